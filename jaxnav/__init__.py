@@ -6,11 +6,12 @@ Layout (one concern per module):
 - ``errors``     the user-facing error type and the CLI wrapper that prints it on one line
 - ``fileio``     atomic file writes
 - ``mapio``      Moving AI ``.map`` / ``.map.scen`` reading and writing
-- ``generate``   seeded maze and random-map generators (the embedded default data)
+- ``generate``   seeded maze and random-map generators (the embedded default data); ``python -m jaxnav.generate``
 - ``astar``      A* and goal distance fields on the host (NumPy + Numba); ``python -m jaxnav.astar``
 - ``reference``  slow, obvious references used by the tests and as benchmark baselines
 - ``sensing``    the eight proximity ranges and the 11-input observation
-- ``dataset``    Table I datasets (A* paths as one step stream), cached on disk
+- ``cache``      the on-disk cache: keyed by map contents and settings, checksummed, atomic
+- ``dataset``    Table I datasets (A* paths as one step stream), cached on disk; ``python -m jaxnav.dataset``
 - ``bank``       many maps packed once on the device, scenarios as arrays
 - ``env``        the functional environment: protocol, state, reset, step
 - ``rollout``    batched online rollout of any recurrent policy (scan x vmap, sharded)

@@ -106,7 +106,12 @@ def _read_lines(path: Path) -> list[str]:
     except UnicodeDecodeError as err:
         line = data[: err.start].count(b"\n") + 1
         raise MapFormatError(path, line, "non-ASCII byte in file") from None
-    return text.splitlines()
+    # Only "\n" (or "\r\n") ends a line: str.splitlines would also split on form feeds and
+    # other control characters, turning them into extra rows instead of unknown characters.
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    return [line[:-1] if line.endswith("\r") else line for line in lines]
 
 
 def _header_int(path: Path, lines: list[str], index: int, key: str) -> int:
@@ -195,6 +200,8 @@ def read_scen(path: str | Path, grid: GridMap | None = None) -> Scenarios:
             length = float(fields[8])
         except ValueError:
             raise MapFormatError(path, lineno, f"optimal length {fields[8]!r} is not a number") from None
+        if bucket < 0:
+            raise MapFormatError(path, lineno, f"bucket {bucket} must be >= 0")
         if not math.isfinite(length) or length < 0:
             raise MapFormatError(path, lineno, f"optimal length {fields[8]!r} must be finite and >= 0")
         name = map_base_name(fields[1])

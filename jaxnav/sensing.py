@@ -105,3 +105,24 @@ def observe(ranges, pos, goal, prev_action, range_cap: float | None = None):
     distance = jnp.sqrt(delta[0] ** 2 + delta[1] ** 2)
     prev = jnp.asarray(prev_action, jnp.float32)
     return jnp.concatenate([ranges, jnp.stack([angle, distance, prev])])
+
+
+# Move index of each sign pair (sign(drow) + 1) * 3 + (sign(dcol) + 1); (0, 0) maps to 0 (E).
+_MOVE_OF_SIGNS = np.array([5, 6, 7, 4, 0, 0, 3, 2, 1], dtype=np.int32)
+
+
+def initial_prev_action(pos, goal, xp=np):
+    """i32[...]: the previous-action input at the first step of a path: the move nearest the goal direction.
+
+    ``pos``, ``goal``: i32[..., 2] (row, col). The one convention for the dataset and the
+    simulator. Exact integer arithmetic (no atan2): the displacement is "near horizontal"
+    when ``|drow| < (sqrt2 - 1) |dcol|``, i.e. ``(|drow| + |dcol|)**2 < 2 dcol**2`` (never
+    a tie for integers), likewise near vertical; otherwise diagonal. ``pos == goal`` gives 0.
+    Pass ``xp=jax.numpy`` inside traced code.
+    """
+    delta = xp.asarray(goal, dtype=xp.int32) - xp.asarray(pos, dtype=xp.int32)
+    drow, dcol = delta[..., 0], delta[..., 1]
+    total = (xp.abs(drow) + xp.abs(dcol)) ** 2
+    srow = xp.where(total < 2 * dcol * dcol, 0, xp.sign(drow))
+    scol = xp.where(total < 2 * drow * drow, 0, xp.sign(dcol))
+    return xp.asarray(_MOVE_OF_SIGNS)[(srow + 1) * 3 + (scol + 1)].astype(xp.int32)

@@ -1,0 +1,328 @@
+"""Speed of the batched JAX rollout against the sequential NumPy reference and a bare LSTM scan.
+
+    python benchmarks/rollout.py [--folder ../shared/movingai/dao] [--scenarios 4096]
+                                 [--steps 512] [--reference-sample 64] [--json]
+
+Rolls out the paper's LSTM (LSTMCell(12) + Dense(8), 1,256 weights, random weights) on
+``--scenarios`` problems spread over every map of ``--folder`` (generated 512x512 maps when
+the folder is absent) for a ``--steps`` budget (absolute, so every agent that neither
+reaches its goal nor collides runs the whole budget). Prints compile time apart from run
+time (``.lower().compile()``), agent-steps per second (steps actually taken by agents still
+running, summed), the same for the sequential NumPy reference on a sample of the same
+scenarios, their ratio, the rate of a bare ``lax.scan`` of the same network on fixed inputs
+(the ceiling of any simulator around it; once as XLA compiles it, which hoists the
+input-only work out of the loop, once with that work kept in every step), the devices and
+the peak resident memory. With ``--json`` the last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import sys
+import time
+from pathlib import Path
+
+
+def _host_devices_from_argv(argv: list[str]) -> int | None:
+    """``--host-devices N`` must act before jax is imported: read it from the raw argv."""
+    for i, arg in enumerate(argv):
+        value = arg.split("=", 1)[1] if arg.startswith("--host-devices=") else (
+            argv[i + 1] if arg == "--host-devices" and i + 1 < len(argv) else None)
+        if value is not None:
+            return int(value) if value.isdigit() and int(value) >= 1 else None
+    return None
+
+
+_HOST_DEVICES = _host_devices_from_argv(sys.argv[1:])
+if _HOST_DEVICES is not None and "jax" not in sys.modules:
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               f" --xla_force_host_platform_device_count={_HOST_DEVICES}").strip()
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from jaxnav.bank import pack  # noqa: E402
+from jaxnav.env import Protocol  # noqa: E402
+from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
+from jaxnav.mapio import load_pair  # noqa: E402
+from jaxnav.models import ModelConfig, init_params, make_policy, numpy_policy, param_count, scale_obs  # noqa: E402
+from jaxnav.policy import Policy  # noqa: E402
+from jaxnav.reference import rollout_one  # noqa: E402
+from jax.sharding import NamedSharding, PartitionSpec as P  # noqa: E402
+
+from jaxnav.rollout import AXIS, CHUNK, lower_rollout, make_mesh  # noqa: E402
+from jaxnav.sensing import OBS_SIZE, range_maps  # noqa: E402
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
+def default_folder() -> Path:
+    root = Path(os.environ.get("JAXNAV_MOVINGAI", REPO.parent / "shared" / "movingai"))
+    return root / "dao"
+
+
+def load_problems(folder: Path, count: int, seed: int):
+    """``count`` (grid, scenarios) problems spread evenly over every map of ``folder`` (or generated maps)."""
+    rng = np.random.default_rng(seed)
+    if folder.is_dir():
+        from jaxnav.mapio import find_scenario_files
+
+        pairs = [load_pair(p) for p in find_scenario_files(folder)]
+        source = str(folder)
+    else:
+        from jaxnav.generate import MapSpec, generate_pair
+
+        specs = [MapSpec("random", 25, i) for i in range(2)] + [MapSpec("maze", 4, i) for i in range(2)]
+        pairs = [generate_pair(s, seed) for s in specs]
+        source = f"generated ({', '.join(s.name for s in specs)}; {folder} not found)"
+    if not pairs:
+        raise JaxnavError(f"{folder}: no scenario files")
+    per_map = -(-count // len(pairs))
+    chosen = []
+    for grid, scen in pairs:
+        take = rng.choice(len(scen), size=min(per_map, len(scen)), replace=False)
+        chosen.append((grid, scen.take(np.sort(take))))
+    total = sum(len(s) for _, s in chosen)
+    while total > count:  # trim the largest sets until exactly ``count``
+        i = max(range(len(chosen)), key=lambda j: len(chosen[j][1]))
+        grid, scen = chosen[i]
+        cut = min(len(scen) - 1, total - count)
+        chosen[i] = (grid, scen.take(slice(0, len(scen) - cut)))
+        total -= cut
+    return chosen, source
+
+
+def timed(fn, repeats: int) -> float:
+    """The best of ``repeats`` wall times of ``fn()`` (blocking on its result)."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+_GATES_X, _GATES_H = ("ii", "if", "ig", "io"), ("hi", "hf", "hg", "ho")
+
+
+def packed_lstm_policy(cfg: ModelConfig) -> Policy:
+    """The same LSTM from the same Flax parameters, computed faster: the four gates in one
+    matmul for the input and one for the hidden state, and ``sigmoid(v) = (1 + tanh(v / 2)) / 2``
+    so that all 48 gate values take one tanh (XLA's CPU logistic is much slower than tanh)."""
+    hidden = cfg.hidden
+    half = np.full(hidden, 0.5, np.float32)
+    scale = np.concatenate([half, half, np.ones(hidden, np.float32), half])  # gates i, f, g, o
+    shift = np.concatenate([half, half, np.zeros(hidden, np.float32), half])
+
+    def apply(params, carry, obs):
+        lstm = params["lstm_0"]
+        w_x = jnp.concatenate([lstm[k]["kernel"] for k in _GATES_X], axis=1) * scale
+        w_h = jnp.concatenate([lstm[k]["kernel"] for k in _GATES_H], axis=1) * scale
+        bias = jnp.concatenate([lstm[k]["bias"] for k in _GATES_H]) * scale
+        (c, h), = carry
+        gates = jnp.tanh(scale_obs(cfg, obs) @ w_x + h @ w_h + bias) * scale + shift
+        i, f, g, o = jnp.split(gates, 4)
+        c = f * c + i * g
+        h = o * jnp.tanh(c)
+        return ((c, h),), h @ params["head"]["kernel"] + params["head"]["bias"]
+
+    return Policy(name="lstm-packed", init_carry=make_policy(cfg).init_carry, apply=apply)
+
+
+def plausible_obs(rng: np.random.Generator, n: int) -> np.ndarray:
+    """f32[n, 11] observations in the ranges the simulator produces (ranges, angle, distance, move)."""
+    obs = np.empty((n, OBS_SIZE), np.float32)
+    obs[:, :8] = rng.integers(0, 40, size=(n, 8)) * np.where(np.arange(8) % 2, np.sqrt(2), 1.0)
+    obs[:, 8] = rng.uniform(-np.pi, np.pi, n)
+    obs[:, 9] = rng.uniform(0, 300, n)
+    obs[:, 10] = rng.integers(0, 8, n)
+    return obs
+
+
+def max_logit_difference(a: Policy, b: Policy, params, steps: int = 20) -> float:
+    """The largest |logit| difference of two policies on the same plausible observations (inf if not finite)."""
+    obs = jnp.asarray(plausible_obs(np.random.default_rng(1), steps))
+    ca, cb, worst = a.init_carry(), b.init_carry(), 0.0
+    for t in range(steps):
+        ca, la = a.apply(params, ca, obs[t])
+        cb, lb = b.apply(params, cb, obs[t])
+        gap = float(jnp.max(jnp.abs(la - lb)))
+        worst = max(worst, gap if np.isfinite(gap) else float("inf"))
+    return worst
+
+
+def bare_lstm_rate(policy, params, n: int, steps: int, repeats: int, barrier: bool) -> float:
+    """Agent-steps/s of a ``lax.scan`` of the policy alone on one fixed observation per agent
+    (split over the devices like the rollout). Without ``barrier`` XLA hoists everything that
+    depends on the fixed input alone (the input scaling and the input matmul) out of the loop;
+    with it, the input passes an ``optimization_barrier`` each step, so every step pays the
+    whole network."""
+    obs = jnp.asarray(plausible_obs(np.random.default_rng(0), n))
+    carry0 = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), policy.init_carry())
+    apply = jax.vmap(policy.apply, in_axes=(None, 0, 0))
+
+    def run(params, carry, obs):
+        def body(loop_carry, _):
+            carry, x = loop_carry
+            if barrier:
+                x = jax.lax.optimization_barrier(x)
+            carry, _ = apply(params, carry, x)
+            return (carry, x), None
+
+        (carry, _), _ = jax.lax.scan(body, (carry, obs), None, length=steps)
+        return carry
+
+    mesh = make_mesh()  # split over the devices like the rollout
+    placed = NamedSharding(mesh, P(AXIS))
+    program = jax.shard_map(run, mesh=mesh, in_specs=(P(), P(AXIS), P(AXIS)), out_specs=P(AXIS))
+    carry0, obs = jax.device_put(carry0, placed), jax.device_put(obs, placed)
+    compiled = jax.jit(program).lower(params, carry0, obs).compile()
+    jax.block_until_ready(compiled(params, carry0, obs))
+    return n * steps / timed(lambda: compiled(params, carry0, obs), repeats)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--folder", type=Path, default=default_folder(), help="Moving AI folder (default: shared dao)")
+    p.add_argument("--scenarios", type=_positive_int, default=4096)
+    p.add_argument("--steps", type=_positive_int, default=512, help="step budget of every scenario")
+    p.add_argument("--reference-sample", type=_positive_int, default=32, help="scenarios for the NumPy reference")
+    p.add_argument("--repeats", type=_positive_int, default=3, help="timed runs (best kept)")
+    p.add_argument("--loop", choices=("while", "scan"), default="while")
+    p.add_argument("--unroll", type=_positive_int, default=1, help="scan unroll factor (loop=scan)")
+    p.add_argument("--chunk", type=_positive_int, default=CHUNK, help="most agents a device steps at once")
+    p.add_argument("--policy", choices=("flax", "packed"), default="flax",
+                   help="flax: jaxnav.models.make_policy (LSTMCell); packed: the same weights, gates packed")
+    p.add_argument("--host-devices", type=_positive_int, default=None,
+                   help="split the CPU into N XLA host devices (one thread each; e.g. the core count)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    return p
+
+
+@cli_main
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    t0 = time.perf_counter()
+    pairs, source = load_problems(args.folder, args.scenarios, args.seed)
+    steps0 = [np.zeros(len(s), np.int32) for _, s in pairs]  # the budget is absolute: A* steps unused
+    bank, batch = pack(pairs, astar_steps=steps0)
+    setup_s = time.perf_counter() - t0
+    protocol = Protocol.strict(name="bench", budget_steps=args.steps)
+    cfg = ModelConfig()
+    params = init_params(cfg, jax.random.key(args.seed))
+    policy = make_policy(cfg)
+    logit_gap = 0.0
+    if args.policy == "packed":
+        logit_gap = max_logit_difference(policy, packed_lstm_policy(cfg), params)
+        if not logit_gap <= 1e-4:
+            raise JaxnavError(f"the packed LSTM differs from models.make_policy by {logit_gap:.2e} in the logits")
+        policy = packed_lstm_policy(cfg)
+    n = len(batch)
+
+    t0 = time.perf_counter()
+    compiled, call_args = lower_rollout(policy, params, bank, batch, protocol, loop=args.loop, unroll=args.unroll,
+                                       chunk=args.chunk)
+    compile_s = time.perf_counter() - t0
+    out = jax.block_until_ready(compiled(*call_args))  # first run: allocations
+    run_s = timed(lambda: compiled(*call_args), args.repeats)
+    agent_steps = int(np.asarray(out.steps)[:n].sum())
+    rate = agent_steps / run_s
+    outcome = {k: int(np.asarray(getattr(out, k))[:n].sum()) for k in ("success", "collision", "timeout")}
+
+    # the sequential reference on a sample of the same scenarios, with precomputed NumPy range maps
+    init_np, apply_np = numpy_policy(cfg, params)
+    sample = np.linspace(0, n - 1, min(args.reference_sample, n)).astype(int)
+    grids = {g.name: g for g, _ in pairs}
+    maps = [grids[name].blocked for name in bank.names]
+    ranges = {}
+    ref_steps, ref_s = 0, 0.0
+    for i in sample:
+        m = int(batch.map_index[i])
+        if m not in ranges:
+            ranges[m] = range_maps(maps[m])
+        t1 = time.perf_counter()
+        ep = rollout_one(init_np, apply_np, maps[m], batch.start[i], batch.goal[i], 0, protocol, ranges=ranges[m])
+        ref_s += time.perf_counter() - t1
+        ref_steps += ep.steps
+    ref_rate = ref_steps / ref_s
+
+    bare_rate = bare_lstm_rate(policy, params, n, args.steps, args.repeats, barrier=False)
+    bare_full_rate = bare_lstm_rate(policy, params, n, args.steps, args.repeats, barrier=True)
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    devices = jax.local_devices()
+    result = {
+        "agent_steps_per_s": rate,
+        "reference_steps_per_s": ref_rate,
+        "speedup": rate / ref_rate,
+        "compile_s": compile_s,
+        "run_s": run_s,
+        "peak_rss_mb": peak_mb,
+        "devices": len(devices),
+        "device_kind": devices[0].device_kind,
+        "bare_lstm_steps_per_s": bare_rate,
+        "fraction_of_bare_lstm": rate / bare_rate,
+        "bare_lstm_unhoisted_steps_per_s": bare_full_rate,
+        "fraction_of_bare_lstm_unhoisted": rate / bare_full_rate,
+        "policy": policy.name,
+        "policy_logit_gap": logit_gap,
+        "scenarios": n,
+        "maps": bank.num_maps,
+        "bank_cells": bank.total_cells,
+        "bank_mb": bank.nbytes() / 2**20,
+        "budget_steps": args.steps,
+        "agent_steps": agent_steps,
+        "loop": args.loop,
+        "unroll": args.unroll,
+        "chunk": args.chunk,
+        "load_average_1min": os.getloadavg()[0],
+        "outcomes": outcome,
+        "reference_sample": len(sample),
+        "reference_steps": ref_steps,
+        "setup_s": setup_s,
+        "params": param_count(params),
+        "source": source,
+        "jax": jax.__version__,
+        "cpu_count": os.cpu_count(),
+        "machine": platform.processor() or platform.machine(),
+    }
+    print(f"source            {source}")
+    print(f"scenarios         {n} on {bank.num_maps} maps ({bank.total_cells:,} cells, bank {result['bank_mb']:.0f} MiB)")
+    print(f"network           LSTMCell(12) + Dense(8), {result['params']} weights, random ({policy.name})")
+    print(f"budget            {args.steps} steps, loop={args.loop}, unroll={args.unroll}, chunk={args.chunk}")
+    print(f"devices           {len(devices)} x {devices[0].device_kind} ({os.cpu_count()} CPU cores, "
+          f"load average {os.getloadavg()[0]:.1f})")
+    print(f"compile           {compile_s:.2f} s")
+    print(f"run               {run_s:.3f} s for {agent_steps:,} agent-steps (best of {args.repeats})")
+    print(f"batched JAX       {rate / 1e6:.2f} M agent-steps/s")
+    print(f"NumPy reference   {ref_rate / 1e3:.2f} k agent-steps/s ({len(sample)} scenarios, {ref_steps} steps)")
+    print(f"speedup           {rate / ref_rate:.0f}x")
+    print(f"bare LSTM scan    {bare_rate / 1e6:.2f} M agent-steps/s on fixed inputs, input matmul hoisted by XLA "
+          f"(rollout = {rate / bare_rate:.0%} of it)")
+    print(f"                  {bare_full_rate / 1e6:.2f} M agent-steps/s on fixed inputs behind a barrier, "
+          f"nothing hoisted (rollout = {rate / bare_full_rate:.0%} of it)")
+    print(f"outcomes          {outcome}")
+    print(f"peak RSS          {peak_mb:.0f} MiB")
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,213 @@
+"""The functional environment: a static :class:`Protocol`, a traced :class:`EnvState`, and
+``reset`` / ``observe_state`` / ``step`` as pure functions for ONE agent (vmap them).
+
+Static versus traced: everything in :class:`Protocol` is a Python value fixed at trace time
+(changing it recompiles); everything in :class:`EnvState` and in the
+:class:`~jaxnav.bank.MapBank` is an array (changing it never recompiles).
+
+Rules of one step (the same in :func:`jaxnav.reference.rollout_reference`):
+
+1. the legal moves: without corner cutting, ``range > 0`` (the A* rule); with it, "the
+   destination is inside the map and free";
+2. the move: ``masked`` takes the most probable *legal* move (first index on ties);
+   ``argmax`` takes the most probable move, legal or not;
+3. an illegal move is a *collision* (only possible under ``argmax``; under ``masked`` an
+   agent with no legal move at all stays put): the agent does not move and the episode
+   ends as a failure;
+4. otherwise the agent moves, ``length`` grows by 1 or sqrt(2), ``prev_action`` becomes the
+   move and ``steps`` grows by one (a collision counts as a step too);
+5. *success* when the euclidean distance to the goal is at most ``goal_radius`` (0: the
+   goal cell itself); else *timeout* once ``steps`` reaches the budget;
+6. a finished agent (``done``) is frozen: ``step`` returns its state unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxnav.bank import MapBank, ScenarioBatch, free_moves_at, ranges_at
+from jaxnav.errors import ConfigError
+from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
+from jaxnav.sensing import initial_prev_action, observe
+
+MOVE_RULES = ("masked", "argmax")
+DEFAULT_BUDGET_FACTOR = 2.0
+
+_DELTA = np.stack([DROW, DCOL], axis=1).astype(np.int32)  # i32[8, 2]
+_STEP_COST32 = STEP_COST.astype(np.float32)  # f32[8]
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    """Static rules of an evaluation (hashable; a jit static argument).
+
+    Budget: ``budget_factor`` times the A* path's steps (rounded up) or an absolute
+    ``budget_steps``; give at most one (neither means ``budget_factor=2.0``).
+    """
+
+    name: str = "strict"
+    cut_corners: bool = False  # True: a diagonal move needs only its destination free
+    goal_radius: float = 0.0  # euclidean, in cells; 0 = the goal cell itself
+    budget_factor: float | None = None
+    budget_steps: int | None = None
+    move_rule: str = "masked"  # "masked" | "argmax"
+    range_cap: float | None = None  # optional cap of the observed ranges
+
+    def __post_init__(self):
+        if self.budget_factor is not None and self.budget_steps is not None:
+            raise ConfigError(f"protocol {self.name!r}: give budget_factor or budget_steps, not both")
+        if self.budget_factor is None and self.budget_steps is None:
+            object.__setattr__(self, "budget_factor", DEFAULT_BUDGET_FACTOR)
+        if self.budget_factor is not None and not (math.isfinite(self.budget_factor) and self.budget_factor > 0):
+            raise ConfigError(f"protocol {self.name!r}: budget_factor must be positive, got {self.budget_factor}")
+        if self.budget_steps is not None and (int(self.budget_steps) != self.budget_steps or self.budget_steps < 1):
+            raise ConfigError(f"protocol {self.name!r}: budget_steps must be a positive integer, got {self.budget_steps}")
+        if self.move_rule not in MOVE_RULES:
+            raise ConfigError(f"protocol {self.name!r}: move_rule {self.move_rule!r} is not one of {', '.join(MOVE_RULES)}")
+        if not (math.isfinite(self.goal_radius) and self.goal_radius >= 0):
+            raise ConfigError(f"protocol {self.name!r}: goal_radius must be >= 0, got {self.goal_radius}")
+        if self.range_cap is not None and not (self.range_cap > 0):
+            raise ConfigError(f"protocol {self.name!r}: range_cap must be positive, got {self.range_cap}")
+
+    @classmethod
+    def strict(cls, **overrides) -> "Protocol":
+        """The default: no corner cutting, the goal cell itself, 2x the A* steps, masked moves."""
+        return cls(**{"name": "strict", **overrides})
+
+    @classmethod
+    def paper(cls, move_rule: str = "argmax", **overrides) -> "Protocol":
+        """The authors' rules: corner cutting, success within distance 1, 1000 steps, plain argmax."""
+        name = "paper" if move_rule == "argmax" else f"paper-{move_rule}"
+        fields = {"name": name, "cut_corners": True, "goal_radius": 1.0, "budget_steps": 1000,
+                  "move_rule": move_rule}
+        return cls(**{**fields, **overrides})
+
+    @property
+    def goal_radius_sq(self) -> int:
+        """The largest squared cell distance that counts as reaching the goal (exact integer test)."""
+        return int(math.floor(self.goal_radius * self.goal_radius + 1e-9))
+
+
+def step_budget(protocol: Protocol, astar_steps, xp=jnp):
+    """i32[...]: each scenario's step budget from its A* step count (f32 arithmetic, shared with NumPy).
+
+    Under a factor rule an unreachable problem (A* steps -1) gets budget 0: a timeout at reset.
+    """
+    astar_steps = xp.asarray(astar_steps, dtype=xp.int32)
+    if protocol.budget_steps is not None:
+        return xp.full(astar_steps.shape, int(protocol.budget_steps), dtype=xp.int32)
+    scaled = xp.float32(protocol.budget_factor) * astar_steps.astype(xp.float32)
+    return xp.maximum(xp.ceil(scaled), 0).astype(xp.int32)
+
+
+class EnvState(struct.PyTreeNode):
+    """One agent's state (vmap adds a leading axis to every field)."""
+
+    pos: jnp.ndarray  # i32[2] (row, col)
+    goal: jnp.ndarray  # i32[2] (row, col)
+    prev_action: jnp.ndarray  # i32[]
+    steps: jnp.ndarray  # i32[]: steps taken
+    done: jnp.ndarray  # bool[]
+    success: jnp.ndarray  # bool[]
+    collision: jnp.ndarray  # bool[]
+    timeout: jnp.ndarray  # bool[]
+    length: jnp.ndarray  # f32[]: octile length travelled
+    map_index: jnp.ndarray  # i32[]
+    budget: jnp.ndarray  # i32[]: steps allowed
+
+
+def at_goal(pos, goal, protocol: Protocol):
+    """bool[]: whether ``pos`` is within ``goal_radius`` of ``goal`` (integer squared distance)."""
+    delta = goal - pos
+    return delta[0] * delta[0] + delta[1] * delta[1] <= protocol.goal_radius_sq
+
+
+def reset(bank: MapBank, scenario: ScenarioBatch, protocol: Protocol) -> EnvState:
+    """The state at the start of ONE scenario (a :class:`ScenarioBatch` row of scalars / i32[2])."""
+    del bank  # the start state needs no map lookup; kept for a uniform signature
+    pos = jnp.asarray(scenario.start, jnp.int32)
+    goal = jnp.asarray(scenario.goal, jnp.int32)
+    budget = step_budget(protocol, scenario.astar_steps)
+    success = at_goal(pos, goal, protocol)
+    timeout = ~success & (budget <= 0)
+    false = jnp.zeros((), bool)
+    return EnvState(
+        pos=pos, goal=goal, prev_action=initial_prev_action(pos, goal, xp=jnp),
+        steps=jnp.zeros((), jnp.int32), done=success | timeout, success=success, collision=false,
+        timeout=timeout, length=jnp.zeros((), jnp.float32),
+        map_index=jnp.asarray(scenario.map_index, jnp.int32), budget=budget,
+    )
+
+
+def observe_state(bank: MapBank, state: EnvState, range_cap: float | None = None):
+    """f32[11]: the observation of ``state`` (:func:`jaxnav.sensing.observe` on the bank's ranges)."""
+    return observe(ranges_at(bank, state.map_index, state.pos), state.pos, state.goal, state.prev_action, range_cap)
+
+
+def legal_moves(bank: MapBank, state: EnvState, protocol: Protocol, obs=None):
+    """bool[8]: the moves legal from ``state.pos`` under ``protocol``.
+
+    ``obs``: optionally the observation of ``state`` already computed; without corner
+    cutting its (possibly capped, cap > 0) ranges say which moves are legal, which saves a
+    second gather.
+    """
+    if protocol.cut_corners:
+        return free_moves_at(bank, state.map_index, state.pos)
+    ranges = ranges_at(bank, state.map_index, state.pos) if obs is None else obs[:NUM_MOVES]
+    return ranges > 0
+
+
+def choose_action(logits, legal, move_rule: str):
+    """i32[]: the move taken: the most probable legal one (``masked``) or the most probable one."""
+    if move_rule == "masked":
+        logits = jnp.where(legal, logits, -jnp.inf)
+    return jnp.argmax(logits).astype(jnp.int32)
+
+
+def apply_move(state: EnvState, action, moved) -> EnvState:
+    """Move by ``action`` when ``moved`` (else stay), count the step and the length."""
+    delta = jnp.asarray(_DELTA)[action]
+    cost = jnp.asarray(_STEP_COST32)[action]
+    return state.replace(
+        pos=jnp.where(moved, state.pos + delta, state.pos),
+        length=state.length + jnp.where(moved, cost, jnp.float32(0)),
+        prev_action=action,
+        steps=state.steps + 1,
+    )
+
+
+def judge(state: EnvState, collided, protocol: Protocol) -> EnvState:
+    """Set success / collision / timeout / done after a move."""
+    success = at_goal(state.pos, state.goal, protocol)
+    collision = collided & ~success
+    timeout = ~success & ~collision & (state.steps >= state.budget)
+    return state.replace(success=success, collision=collision, timeout=timeout,
+                         done=success | collision | timeout)
+
+
+def freeze_done(old: EnvState, new: EnvState) -> EnvState:
+    """``old`` where it was already done, else ``new``."""
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(old.done, a, b), old, new)
+
+
+def step(bank: MapBank, state: EnvState, logits, protocol: Protocol, obs=None) -> EnvState:
+    """One step of ONE agent given the policy's ``logits`` (f32[8]); see the module docstring.
+
+    ``obs``: optionally :func:`observe_state` of ``state``, already computed (saves a gather).
+    """
+    legal = legal_moves(bank, state, protocol, obs)
+    action = choose_action(logits, legal, protocol.move_rule)
+    moved = legal[action]
+    collided = ~moved if protocol.move_rule == "argmax" else jnp.zeros((), bool)
+    new = judge(apply_move(state, action, moved), collided, protocol)
+    return freeze_done(state, new)
+
+
+__all__ = ["MOVE_RULES", "NUM_MOVES", "EnvState", "Protocol", "apply_move", "at_goal", "choose_action",
+           "freeze_done", "judge", "legal_moves", "observe_state", "reset", "step", "step_budget"]

@@ -1,0 +1,371 @@
+"""The paper's LSTM, its deep variants (Figure 3) and the MLP baseline (Figure 7), in Flax.
+
+Every model is a pure function of ``(params, carry, obs)`` for ONE agent and ONE step, wrapped
+as a :class:`jaxnav.policy.Policy` by :func:`make_policy`:
+
+- ``lstm``           Figure 6: ``LSTMCell(12)`` on the 11 inputs, ``Dense(8)``: 1,256 parameters;
+- ``lstm-deep-in``   Dense layer(s) (``deep_dense`` widths) before the LSTM;
+- ``lstm-deep-out``  Dense layer(s) after the LSTM, before ``Dense(8)``;
+- ``lstm-stack``     ``stack_layers`` LSTM layers of ``hidden`` cells, then ``Dense(8)``;
+- ``mlp``            11-110-80-40-8 (``mlp_hidden``): 13,768 parameters, no memory (carry ``()``).
+
+The raw observation of :func:`jaxnav.sensing.observe` goes in; each model first applies the
+same fixed, parameter-free input scaling (:func:`scale_obs`): ranges capped at ``range_cap``
+and divided by it, angle / pi, distance capped at ``distance_cap`` and divided by it, previous
+action / 7. The cap matters: ranges on the Dragon Age maps run far past anything in the
+training mazes, and a capped input keeps them inside the trained range.
+
+The carry of an LSTM layer is ``(c, h)``, two f32[hidden] (Flax's order); a stack's carry is a
+tuple of those, one per layer. :func:`numpy_policy` is a plain-NumPy forward pass of every
+model from the same parameters, used by the sequential reference rollout and tested equal.
+:func:`sequence_logits` runs a batch of whole sequences at once (the training fast path),
+tested equal to stepping the policy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Callable
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav.moves import NUM_MOVES
+from jaxnav.policy import Policy
+from jaxnav.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLICE
+
+KINDS = ("lstm", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "mlp")
+ACTIVATIONS = ("relu", "tanh")
+RANGE_TRANSFORMS = ("linear", "log")
+PREV_ENCODINGS = ("index", "angle")
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """Static settings of one model (hashable: tuples, not lists)."""
+
+    kind: str = "lstm"  # one of KINDS
+    name: str = ""  # key of the model in a run; "" means the kind
+    hidden: int = 12  # LSTM cells per layer
+    stack_layers: int = 2  # lstm-stack: number of LSTM layers
+    deep_dense: tuple[int, ...] = (24,)  # lstm-deep-in / lstm-deep-out: widths of the extra Dense layers
+    mlp_hidden: tuple[int, ...] = (110, 80, 40)  # mlp: hidden widths
+    activation: str = "tanh"  # of the Dense hidden layers (deep variants and MLP): relu | tanh
+    scale_inputs: bool = True  # False: feed the raw observation (for comparison only)
+    range_cap: float = 50.0  # ranges are capped here first
+    range_transform: str = "log"  # linear: min(r, cap) / cap; log: log1p(min(r, cap)) / log1p(cap)
+    distance_cap: float = 100.0  # distance -> min(distance, cap) / cap
+    prev_encoding: str = "angle"  # index: k / 7; angle: the move's angle k * 45 deg wrapped to (-180, 180] / 180
+
+    @property
+    def key(self) -> str:
+        """The model's name in a run: ``name`` or, when empty, ``kind``."""
+        return self.name or self.kind
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad field."""
+        if self.kind not in KINDS:
+            raise ValueError(f"kind {self.kind!r} is not one of {', '.join(KINDS)}")
+        if self.range_transform not in RANGE_TRANSFORMS:
+            raise ValueError(f"range_transform {self.range_transform!r} is not one of {', '.join(RANGE_TRANSFORMS)}")
+        if self.prev_encoding not in PREV_ENCODINGS:
+            raise ValueError(f"prev_encoding {self.prev_encoding!r} is not one of {', '.join(PREV_ENCODINGS)}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
+        if self.hidden < 1:
+            raise ValueError(f"hidden must be >= 1, got {self.hidden}")
+        if self.stack_layers < 2 and self.kind == "lstm-stack":
+            raise ValueError(f"stack_layers must be >= 2 for lstm-stack, got {self.stack_layers}")
+        for label, widths in (("deep_dense", self.deep_dense), ("mlp_hidden", self.mlp_hidden)):
+            if any(int(w) < 1 for w in widths):
+                raise ValueError(f"{label} widths must be >= 1, got {list(widths)}")
+        if self.kind in ("lstm-deep-in", "lstm-deep-out") and not self.deep_dense:
+            raise ValueError(f"deep_dense must name at least one layer for {self.kind}")
+        if not (self.range_cap > 0 and math.isfinite(self.range_cap)):
+            raise ValueError(f"range_cap must be positive and finite, got {self.range_cap}")
+        if not (self.distance_cap > 0 and math.isfinite(self.distance_cap)):
+            raise ValueError(f"distance_cap must be positive and finite, got {self.distance_cap}")
+
+
+# ---------------------------------------------------------------------------- input scaling
+
+
+def _scale_obs(cfg: ModelConfig, obs, xp):
+    f32 = xp.float32
+    ranges = xp.minimum(obs[..., RANGE_SLICE], f32(cfg.range_cap))
+    if cfg.range_transform == "log":
+        ranges = xp.log1p(ranges) / f32(math.log1p(cfg.range_cap))
+    else:
+        ranges = ranges / f32(cfg.range_cap)
+    angle = obs[..., ANGLE : ANGLE + 1] / f32(math.pi)
+    distance = xp.minimum(obs[..., DISTANCE : DISTANCE + 1], f32(cfg.distance_cap)) / f32(cfg.distance_cap)
+    prev = obs[..., PREV_ACTION : PREV_ACTION + 1]
+    if cfg.prev_encoding == "angle":  # move k at k * 45 deg, in the frame of the goal angle: (-1, 1]
+        prev = xp.where(prev > NUM_MOVES / 2, prev - NUM_MOVES, prev) / f32(NUM_MOVES / 2)
+    else:
+        prev = prev / f32(NUM_MOVES - 1)
+    return xp.concatenate([ranges, angle, distance, prev], axis=-1)
+
+
+def scale_obs(cfg: ModelConfig, obs):
+    """f32[..., 11] -> f32[..., 11]: the fixed, parameter-free input scaling of ``cfg`` (JAX)."""
+    if not cfg.scale_inputs:
+        return obs
+    return _scale_obs(cfg, jnp.asarray(obs, jnp.float32), jnp)
+
+
+def scale_obs_np(cfg: ModelConfig, obs: np.ndarray) -> np.ndarray:
+    """The NumPy twin of :func:`scale_obs`."""
+    obs = np.asarray(obs, np.float32)
+    if not cfg.scale_inputs:
+        return obs
+    return _scale_obs(cfg, obs, np).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------- Flax modules
+
+
+def _act(name: str):
+    return {"relu": nn.relu, "tanh": nn.tanh}[name]
+
+
+class LSTMNet(nn.Module):
+    """Optional Dense layers in, ``layers`` LSTM cells, optional Dense layers out, Dense(8)."""
+
+    hidden: int
+    layers: int = 1
+    dense_in: tuple[int, ...] = ()
+    dense_out: tuple[int, ...] = ()
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, carry, x):
+        act = _act(self.activation)
+        for i, width in enumerate(self.dense_in):
+            x = act(nn.Dense(width, name=f"in_{i}")(x))
+        new_carry = []
+        for i in range(self.layers):
+            layer_carry, x = nn.LSTMCell(self.hidden, name=f"lstm_{i}")(carry[i], x)
+            new_carry.append(layer_carry)
+        for i, width in enumerate(self.dense_out):
+            x = act(nn.Dense(width, name=f"out_{i}")(x))
+        logits = nn.Dense(NUM_MOVES, name="head")(x)
+        return tuple(new_carry), logits
+
+
+class MLPNet(nn.Module):
+    """Dense hidden layers of the given widths, then Dense(8); no memory."""
+
+    widths: tuple[int, ...]
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, x):
+        act = _act(self.activation)
+        for i, width in enumerate(self.widths):
+            x = act(nn.Dense(width, name=f"dense_{i}")(x))
+        return nn.Dense(NUM_MOVES, name="head")(x)
+
+
+def _lstm_layout(cfg: ModelConfig) -> dict[str, Any]:
+    """Keyword arguments of :class:`LSTMNet` for an LSTM ``kind``."""
+    layout = {"hidden": cfg.hidden, "layers": 1, "dense_in": (), "dense_out": (), "activation": cfg.activation}
+    if cfg.kind == "lstm-deep-in":
+        layout["dense_in"] = tuple(int(w) for w in cfg.deep_dense)
+    elif cfg.kind == "lstm-deep-out":
+        layout["dense_out"] = tuple(int(w) for w in cfg.deep_dense)
+    elif cfg.kind == "lstm-stack":
+        layout["layers"] = int(cfg.stack_layers)
+    return layout
+
+
+def build_module(cfg: ModelConfig) -> nn.Module:
+    """The Flax module of ``cfg``."""
+    cfg.validate()
+    if cfg.kind == "mlp":
+        return MLPNet(widths=tuple(int(w) for w in cfg.mlp_hidden), activation=cfg.activation)
+    return LSTMNet(**_lstm_layout(cfg))
+
+
+def _num_layers(cfg: ModelConfig) -> int:
+    return 0 if cfg.kind == "mlp" else _lstm_layout(cfg)["layers"]
+
+
+def init_carry_for(cfg: ModelConfig):
+    """One agent's carry at a path start: ``()`` for the MLP, else a tuple of ``(c, h)``, f32[hidden] each."""
+    zeros = jnp.zeros((cfg.hidden,), jnp.float32)
+    return tuple((zeros, zeros) for _ in range(_num_layers(cfg)))
+
+
+@functools.lru_cache(maxsize=None)
+def make_policy(cfg: ModelConfig) -> Policy:
+    """The :class:`Policy` of ``cfg`` (cached: one config gives one object, so jit caches hit)."""
+    module = build_module(cfg)
+
+    if cfg.kind == "mlp":
+
+        def apply(params, carry, obs):
+            return carry, module.apply({"params": params}, scale_obs(cfg, obs))
+
+    else:
+
+        def apply(params, carry, obs):
+            return module.apply({"params": params}, carry, scale_obs(cfg, obs))
+
+    return Policy(name=cfg.key, init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+
+
+def init_params(cfg: ModelConfig, key: jax.Array):
+    """Fresh parameters of ``cfg`` (the Flax ``params`` collection) from PRNG ``key``."""
+    module = build_module(cfg)
+    obs = jnp.zeros((OBS_SIZE,), jnp.float32)
+    args = (obs,) if cfg.kind == "mlp" else (init_carry_for(cfg), obs)
+    return jax.jit(module.init)(key, *args)["params"]  # one compile instead of one per initializer op
+
+
+def param_shapes(cfg: ModelConfig):
+    """The parameter pytree of ``cfg`` as ``jax.ShapeDtypeStruct`` leaves (traced only, nothing computed)."""
+    return jax.eval_shape(functools.partial(init_params, cfg), jax.random.key(0))
+
+
+def param_count(params) -> int:
+    """The number of scalars in a parameter pytree (arrays or ShapeDtypeStructs)."""
+    return int(sum(math.prod(np.shape(leaf)) for leaf in jax.tree_util.tree_leaves(params)))
+
+
+# ---------------------------------------------------------------------------- whole sequences (training)
+
+_GATES_IN = ("ii", "if", "ig", "io")
+_GATES_H = ("hi", "hf", "hg", "ho")
+
+
+def _lstm_layer_sequence(p, x, reset, hidden: int):
+    """One LSTMCell layer over a batch of sequences with the four gates fused.
+
+    ``x``: f32[B, T, I]; ``reset``: bool[B, T]. Returns f32[B, T, hidden]. The same
+    arithmetic as ``flax.linen.LSTMCell`` (same parameters), with the input projection of
+    every step done as one matmul before the scan and one recurrent matmul per step.
+    """
+    w_in = jnp.concatenate([p[k]["kernel"] for k in _GATES_IN], axis=1)  # f32[I, 4H]
+    w_h = jnp.concatenate([p[k]["kernel"] for k in _GATES_H], axis=1)  # f32[H, 4H]
+    bias = jnp.concatenate([p[k]["bias"] for k in _GATES_H])  # f32[4H]
+    z_in = jnp.einsum("bti,ij->tbj", x, w_in) + bias  # f32[T, B, 4H]
+    batch = x.shape[0]
+    zeros = jnp.zeros((batch, hidden), x.dtype)
+
+    def step(carry, inp):
+        c, h = carry
+        z, r = inp
+        c = jnp.where(r[:, None], 0.0, c)
+        h = jnp.where(r[:, None], 0.0, h)
+        z = z + h @ w_h
+        i = jax.nn.sigmoid(z[:, :hidden])
+        f = jax.nn.sigmoid(z[:, hidden : 2 * hidden])
+        g = jnp.tanh(z[:, 2 * hidden : 3 * hidden])
+        o = jax.nn.sigmoid(z[:, 3 * hidden :])
+        c = f * c + i * g
+        h = o * jnp.tanh(c)
+        return (c, h), h
+
+    _, hs = jax.lax.scan(step, (zeros, zeros), (z_in, reset.T))  # f32[T, B, H]
+    return jnp.swapaxes(hs, 0, 1)
+
+
+def _dense_seq(p, x):
+    return x @ p["kernel"] + p["bias"]
+
+
+def sequence_logits(cfg: ModelConfig, params, obs, reset):
+    """f32[B, T, 8]: the model run along a batch of sequences, the carry reset where ``reset``.
+
+    ``obs``: f32[B, T, 11] raw observations; ``reset``: bool[B, T], True where the carry goes
+    back to the path-start carry before the step. Equal (to float rounding) to stepping
+    :func:`make_policy`'s ``apply`` along each sequence, but several times faster on CPU: the
+    memoryless layers run on all steps at once and each LSTM layer is one fused scan.
+    """
+    act = _act(cfg.activation)
+    x = scale_obs(cfg, obs)
+    if cfg.kind == "mlp":
+        for i in range(len(cfg.mlp_hidden)):
+            x = act(_dense_seq(params[f"dense_{i}"], x))
+        return _dense_seq(params["head"], x)
+    layout = _lstm_layout(cfg)
+    for i in range(len(layout["dense_in"])):
+        x = act(_dense_seq(params[f"in_{i}"], x))
+    for i in range(layout["layers"]):
+        x = _lstm_layer_sequence(params[f"lstm_{i}"], x, reset, cfg.hidden)
+    for i in range(len(layout["dense_out"])):
+        x = act(_dense_seq(params[f"out_{i}"], x))
+    return _dense_seq(params["head"], x)
+
+
+# ---------------------------------------------------------------------------- NumPy forward pass
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+def _dense_np(p, x: np.ndarray) -> np.ndarray:
+    y = x @ p["kernel"]
+    return y + p["bias"] if "bias" in p else y
+
+
+def _lstm_np(p, carry, x: np.ndarray):
+    c, h = carry
+    i = _sigmoid(_dense_np(p["ii"], x) + _dense_np(p["hi"], h))
+    f = _sigmoid(_dense_np(p["if"], x) + _dense_np(p["hf"], h))
+    g = np.tanh(_dense_np(p["ig"], x) + _dense_np(p["hg"], h))
+    o = _sigmoid(_dense_np(p["io"], x) + _dense_np(p["ho"], h))
+    new_c = f * c + i * g
+    new_h = o * np.tanh(new_c)
+    return (new_c, new_h), new_h
+
+
+def numpy_policy(cfg: ModelConfig, params) -> tuple[Callable[[], Any], Callable[[Any, np.ndarray], tuple[Any, np.ndarray]]]:
+    """``(init_carry, apply_np)``: a plain-NumPy forward pass of ``cfg`` with ``params``.
+
+    ``apply_np(carry, obs f32[11]) -> (carry, logits f32[8])`` for one agent and one step,
+    equal (to float rounding) to :func:`make_policy`'s ``apply``; the carry has the same
+    structure as the Flax one, as NumPy arrays.
+    """
+    cfg.validate()
+    p = jax.tree_util.tree_map(lambda a: np.asarray(a, np.float32), params)
+    act = {"relu": lambda x: np.maximum(x, 0.0), "tanh": np.tanh}[cfg.activation]
+    layers = _num_layers(cfg)
+
+    def init_carry():
+        zeros = np.zeros((cfg.hidden,), np.float32)
+        return tuple((zeros, zeros) for _ in range(layers))
+
+    if cfg.kind == "mlp":
+        widths = tuple(cfg.mlp_hidden)
+
+        def apply_np(carry, obs):
+            x = scale_obs_np(cfg, obs)
+            for i in range(len(widths)):
+                x = act(_dense_np(p[f"dense_{i}"], x))
+            return carry, _dense_np(p["head"], x).astype(np.float32)
+
+        return init_carry, apply_np
+
+    layout = _lstm_layout(cfg)
+
+    def apply_np(carry, obs):
+        x = scale_obs_np(cfg, obs)
+        for i in range(len(layout["dense_in"])):
+            x = act(_dense_np(p[f"in_{i}"], x))
+        new_carry = []
+        for i in range(layout["layers"]):
+            layer_carry, x = _lstm_np(p[f"lstm_{i}"], carry[i], x)
+            new_carry.append(layer_carry)
+        for i in range(len(layout["dense_out"])):
+            x = act(_dense_np(p[f"out_{i}"], x))
+        return tuple(new_carry), _dense_np(p["head"], x).astype(np.float32)
+
+    return init_carry, apply_np

@@ -1,0 +1,236 @@
+"""Batched online rollout of any recurrent policy: a loop over time, ``vmap`` over scenarios,
+the scenario batch split across devices.
+
+:func:`rollout` is the one entry point. It is jitted once, here at the edge, with the policy,
+the protocol, the loop length and the loop kind static; the parameters, the bank and the
+scenarios are traced, so a new set of weights or scenarios of the same count never
+recompiles. The loop length is the largest step budget of the batch rounded up to a multiple
+of :data:`STEP_BUCKET`, so batches with similar budgets share one compiled program.
+
+Finished agents are frozen by :func:`jaxnav.env.step`. The default loop is a
+``lax.while_loop`` that stops as soon as every agent of a device's shard is done; with
+``record_cells`` a ``lax.scan`` records every position (frozen agents repeat their last cell).
+
+Devices: the batch is padded (with copies of its first scenario, dropped from the results)
+and split over a 1-D mesh (``shard_map``; each device rolls out its own slice against its
+replicated copy of the bank and the parameters, with no communication); a slice larger than
+:data:`CHUNK` agents runs as equal sequential chunks (``lax.map``), which keeps the working
+set in cache. One CPU counts as one device; ``XLA_FLAGS=--xla_force_host_platform_device_count=K``
+(set before jax is imported) splits it into K, one thread each, to use K cores. Several processes
+(``jax.distributed.initialize()``): give each process its own slice of the scenarios and
+call :func:`rollout` with its local devices (the default); gather the per-process results
+with ``jax.experimental.multihost_utils.process_allgather``. With several devices, pass the
+bank through :func:`replicate` once so repeated calls do not copy it to every device again.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from jaxnav.bank import MapBank, ScenarioBatch
+from jaxnav.env import EnvState, Protocol, observe_state, reset, step, step_budget
+from jaxnav.errors import JaxnavError
+from jaxnav.policy import Policy
+
+STEP_BUCKET = 64  # the loop length is rounded up to a multiple of this
+CHUNK = 2048  # a device rolls out at most this many agents at once (sequential chunks beyond)
+LOOPS = ("while", "scan")
+AXIS = "scenarios"
+
+# How many times the rollout program has been traced (for the trace-count test).
+TRACE_COUNT = 0
+
+
+class RolloutResult(NamedTuple):
+    """Per scenario outcome of a rollout (N scenarios, T loop steps)."""
+
+    success: np.ndarray  # bool[N]
+    collision: np.ndarray  # bool[N]
+    timeout: np.ndarray  # bool[N]
+    steps: np.ndarray  # i32[N]: steps taken (including a final collision)
+    length: np.ndarray  # f32[N]: octile length travelled
+    cells: np.ndarray | None = None  # i32[N, T + 1, 2]: start then the cell after each step
+
+
+def loop_length(protocol: Protocol, scenarios: ScenarioBatch, max_steps: int | None = None) -> int:
+    """The static loop length: ``max_steps`` if given, else the largest budget rounded up to :data:`STEP_BUCKET`."""
+    if max_steps is not None:
+        if int(max_steps) != max_steps or max_steps < 1:
+            raise JaxnavError(f"max_steps must be a positive integer, got {max_steps}")
+        return int(max_steps)
+    budgets = step_budget(protocol, np.asarray(scenarios.astar_steps), xp=np)
+    longest = max(int(budgets.max(initial=0)), 1)
+    return -(-longest // STEP_BUCKET) * STEP_BUCKET
+
+
+def _broadcast(tree, n: int):
+    return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), tree)
+
+
+def _agent_step(policy: Policy, protocol: Protocol, params, bank: MapBank, state: EnvState, carry):
+    """One agent, one step: observe, ask the policy, step the environment."""
+    obs = observe_state(bank, state, protocol.range_cap)
+    carry, logits = policy.apply(params, carry, obs)
+    return step(bank, state, logits, protocol, obs=obs), carry
+
+
+def _start(bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol, num_steps: int) -> EnvState:
+    """The batched start states, each budget cut to the loop length."""
+    state = jax.vmap(reset, in_axes=(None, 0, None))(bank, scenarios, protocol)
+    budget = jnp.minimum(state.budget, num_steps)
+    timeout = ~state.success & (budget <= 0)
+    return state.replace(budget=budget, timeout=timeout, done=state.success | timeout)
+
+
+def _scan_loop(batch_step, state, carry, num_steps: int, record_cells: bool, unroll: int):
+    """``num_steps`` steps (finished agents frozen); with ``record_cells`` also i32[T, N, 2] positions."""
+    def body(loop_carry, _):
+        state, carry = batch_step(*loop_carry)
+        return (state, carry), (state.pos if record_cells else None)
+
+    (state, _), path = jax.lax.scan(body, (state, carry), None, length=num_steps, unroll=unroll)
+    return state, path
+
+
+def _while_loop(batch_step, state, carry, num_steps: int):
+    """Steps until every agent is done or ``num_steps`` have passed."""
+    def cond(loop_carry):
+        t, state, _ = loop_carry
+        return (t < num_steps) & ~jnp.all(state.done)
+
+    def body(loop_carry):
+        t, state, carry = loop_carry
+        return (t + 1, *batch_step(state, carry))
+
+    _, state, _ = jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), state, carry))
+    return state
+
+
+def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, params, bank, scenarios):
+    """The rollout of one chunk of scenarios, all agents at once (batched with vmap)."""
+    state = _start(bank, scenarios, protocol, num_steps)
+    carry = _broadcast(policy.init_carry(), scenarios.map_index.shape[0])
+    agent_step = functools.partial(_agent_step, policy, protocol, params, bank)
+    batch_step = jax.vmap(agent_step)
+    cells = None
+    if loop == "scan":
+        state, path = _scan_loop(batch_step, state, carry, num_steps, record_cells, unroll)
+        if record_cells:
+            start = jnp.asarray(scenarios.start, jnp.int32)[None]
+            cells = jnp.concatenate([start, path], axis=0).transpose(1, 0, 2)  # i32[N, T + 1, 2]
+    else:
+        state = _while_loop(batch_step, state, carry, num_steps)
+    return RolloutResult(state.success, state.collision, state.timeout, state.steps, state.length, cells)
+
+
+def _shard_rollout(settings, chunks: int, params, bank, scenarios):
+    """One device's slice: ``chunks`` equal chunks rolled out one after another (``lax.map``)."""
+    run = functools.partial(_chunk_rollout, *settings, params, bank)
+    if chunks == 1:
+        return run(scenarios)
+    split = jax.tree_util.tree_map(lambda a: a.reshape((chunks, -1) + a.shape[1:]), scenarios)
+    out = jax.lax.map(run, split)
+    return jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
+
+
+@functools.partial(jax.jit, static_argnames=("policy", "protocol", "num_steps", "record_cells", "loop", "unroll",
+                                             "chunks", "mesh"))
+def _rollout_program(params, bank, scenarios, *, policy, protocol, num_steps, record_cells, loop, unroll, chunks,
+                     mesh):
+    """The whole batched rollout as one program, split over ``mesh``'s devices."""
+    global TRACE_COUNT
+    TRACE_COUNT += 1
+    settings = (policy, protocol, num_steps, record_cells, loop, unroll)
+    shard = functools.partial(_shard_rollout, settings, chunks)
+    out_specs = RolloutResult(*(P(AXIS),) * 5, P(AXIS) if record_cells else None)
+    return jax.shard_map(shard, mesh=mesh, in_specs=(P(), P(), P(AXIS)), out_specs=out_specs,
+                         check_vma=False)(params, bank, scenarios)
+
+
+def make_mesh(devices=None) -> Mesh:
+    """A 1-D mesh over ``devices`` (default: this process's local devices)."""
+    devices = jax.local_devices() if devices is None else list(devices)
+    return Mesh(np.asarray(devices), (AXIS,))
+
+
+def replicate(tree, devices=None):
+    """``tree`` (a bank, parameters) copied once onto every device of the mesh; :func:`rollout`
+    then uses it in place instead of copying it again on each call."""
+    return jax.device_put(tree, NamedSharding(make_mesh(devices), P()))
+
+
+def _layout(n: int, devices: int, chunk: int) -> tuple[int, int]:
+    """``(chunks per device, padded N)``: the fewest chunks of at most ``chunk`` agents per device."""
+    per_device = -(-n // devices)
+    chunks = max(1, -(-per_device // chunk))
+    size = -(-per_device // chunks)
+    return chunks, devices * chunks * size
+
+
+def _pad(scenarios: ScenarioBatch, total: int) -> ScenarioBatch:
+    """``scenarios`` padded to ``total`` rows with copies of row 0 (their results are dropped)."""
+    n = len(scenarios)
+    extra = total - n
+    if extra == 0:
+        return scenarios
+    index = np.concatenate([np.arange(n), np.zeros(extra, np.int64)])
+    return scenarios.take(index)
+
+
+def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
+            max_steps: int | None = None, record_cells: bool = False, *, devices=None,
+            loop: str | None = None, unroll: int = 1, chunk: int = CHUNK) -> RolloutResult:
+    """Roll ``policy`` out on every scenario at once; per scenario outcome as host arrays.
+
+    ``max_steps`` overrides the loop length (budgets longer than it are cut to it);
+    ``record_cells`` also returns the visited cells i32[N, T + 1, 2]; ``devices`` defaults to
+    the local devices; ``loop`` is ``"while"`` (default; stops when all are done) or
+    ``"scan"`` (always used with ``record_cells``); ``unroll`` is the scan's unroll factor;
+    ``chunk`` the most agents a device steps at once (more run as sequential chunks: a
+    smaller working set stays in cache).
+    """
+    n = len(scenarios)
+    if n == 0:
+        raise JaxnavError("rollout needs at least one scenario")
+    compiled, args = lower_rollout(policy, params, bank, scenarios, protocol, max_steps, record_cells,
+                                   devices=devices, loop=loop, unroll=unroll, chunk=chunk, compile=False)
+    out = compiled(*args)
+    return RolloutResult(*(None if a is None else np.asarray(a)[:n] for a in out))
+
+
+def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
+                  max_steps: int | None = None, record_cells: bool = False, *, devices=None,
+                  loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, compile: bool = True):
+    """``(compiled, args)``: the rollout program compiled ahead of time (to time compiling apart
+    from running); ``compiled(*args)`` returns the padded, device-resident :class:`RolloutResult`.
+
+    Same arguments as :func:`rollout`; ``compile=False`` gives the jitted function instead
+    (compiled on first call, cached across calls).
+    """
+    loop = loop or ("scan" if record_cells else "while")
+    if loop not in LOOPS:
+        raise JaxnavError(f"loop {loop!r} is not one of {', '.join(LOOPS)}")
+    if record_cells and loop != "scan":
+        raise JaxnavError("record_cells needs loop='scan'")
+    if int(chunk) < 1:
+        raise JaxnavError(f"chunk must be a positive integer, got {chunk}")
+    num_steps = loop_length(protocol, scenarios, max_steps)
+    mesh = make_mesh(devices)
+    chunks, total = _layout(len(scenarios), mesh.size, int(chunk))
+    replicated = NamedSharding(mesh, P())
+    args = (jax.device_put(params, replicated), jax.device_put(bank, replicated),
+            jax.device_put(_pad(scenarios, total), NamedSharding(mesh, P(AXIS))))
+    program = functools.partial(_rollout_program, policy=policy, protocol=protocol, num_steps=num_steps,
+                                record_cells=record_cells, loop=loop, unroll=int(unroll), chunks=chunks, mesh=mesh)
+    if not compile:
+        return program, args
+    lowered = _rollout_program.lower(*args, policy=policy, protocol=protocol, num_steps=num_steps,
+                                     record_cells=record_cells, loop=loop, unroll=int(unroll), chunks=chunks,
+                                     mesh=mesh)
+    return lowered.compile(), args

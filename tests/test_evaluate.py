@@ -1,0 +1,408 @@
+"""The evaluator: families, sampling, the Wilson interval, the report, the command line.
+
+Tiny fixtures throughout: synthetic scenario arrays for the sampling rules, 16x16 maps
+written to a temporary folder, and a run folder holding untrained parameters written with
+:mod:`jaxnav.train`'s own functions (evaluation does not care how the weights were made).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav import evaluate as ev
+from jaxnav.errors import JaxnavError
+from jaxnav.mapio import GridMap, Scenarios, write_map, write_scen
+from jaxnav.policy import Policy
+from jaxnav.report import JSON_AGENT_KEYS, summarize, wilson_interval
+
+# ---------------------------------------------------------------------------- fixtures
+
+
+def synthetic_scen(name: str, n: int, seed: int = 0, size: int = 64) -> Scenarios:
+    """``n`` problems with optimal lengths 0.5 .. 350 in file order (no map behind them)."""
+    rng = np.random.default_rng(seed)
+    return Scenarios(
+        map_name=name, height=size, width=size,
+        bucket=np.arange(n, dtype=np.int32) // 10,
+        start=rng.integers(0, size, (n, 2)).astype(np.int32),
+        goal=rng.integers(0, size, (n, 2)).astype(np.int32),
+        optimal=np.linspace(0.5, 350.0, n),
+        lines=np.arange(2, n + 2, dtype=np.int32),
+        path=f"/nowhere/{name}.map.scen",
+    )
+
+
+def open_problems(blocked: np.ndarray, name: str, count: int, seed: int) -> Scenarios:
+    """Problems between free cells of an obstacle-free map (optimal = octile distance)."""
+    rng = np.random.default_rng(seed)
+    free = np.argwhere(~blocked)
+    pick = rng.integers(0, len(free), (count, 2))
+    start, goal = free[pick[:, 0]], free[pick[:, 1]]
+    keep = np.any(start != goal, axis=1)
+    start, goal = start[keep], goal[keep]
+    d = np.abs(goal - start)
+    optimal = np.abs(d[:, 0] - d[:, 1]) + math.sqrt(2) * d.min(1)
+    n = len(start)
+    return Scenarios(map_name=name, height=blocked.shape[0], width=blocked.shape[1],
+                     bucket=(optimal // 4).astype(np.int32), start=start.astype(np.int32),
+                     goal=goal.astype(np.int32), optimal=optimal, lines=np.arange(2, n + 2, dtype=np.int32))
+
+
+@pytest.fixture(scope="module")
+def tiny_maps(tmp_path_factory) -> Path:
+    """A folder ``tiny`` with two open 16x16 maps (one with a border wall) and their problems."""
+    folder = tmp_path_factory.mktemp("maps") / "tiny"
+    for i in range(2):
+        blocked = np.zeros((16, 16), bool)
+        if i == 1:
+            blocked[0, :] = blocked[-1, :] = True
+        grid = GridMap(f"open16-{i}", blocked)
+        write_map(folder / f"{grid.name}.map", grid)
+        write_scen(folder / f"{grid.name}.map.scen", open_problems(blocked, grid.name, 40, seed=i))
+    return folder
+
+
+def greedy_policy() -> Policy:
+    """Memoryless: the move closest in angle to the goal direction (optimal on an open map)."""
+    angles = jnp.arange(8) * (jnp.pi / 4)
+
+    def apply(params, carry, obs):
+        return carry, params["gain"] * jnp.cos(obs[8] - angles)
+
+    return Policy("greedy", lambda: (), apply)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    """A run folder as :mod:`jaxnav.train` writes it, with one untrained paper LSTM."""
+    from jaxnav import config as config_lib
+    from jaxnav.models import ModelConfig, init_params
+    from jaxnav.train import model_file, save_params
+
+    run = tmp_path_factory.mktemp("run")
+    cfg = config_lib.Config(name="tiny-eval", models=(ModelConfig(kind="lstm"),))
+    (run / "config.yaml").write_text(config_lib.to_yaml(cfg))
+    (run / "summary.json").write_text(json.dumps({"models": {}}))
+    save_params(model_file(run, "lstm"), init_params(cfg.models[0], jax.random.key(0)))
+    lines = [{"epoch": e, "models": {"lstm": {"train_loss": 2.0 / e, "train_accuracy": 0.5, "val_loss": 2.1 / e,
+                                              "val_accuracy": 0.4, "seconds": float(e)}}} for e in (1, 2)]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    return run
+
+
+# ---------------------------------------------------------------------------- families
+
+
+@pytest.mark.parametrize("name, folder, family", [
+    ("maze512-8-3", "maze", "maze-8"),
+    ("maze512-2-0", "whatever", "maze-2"),
+    ("random512-25-10", "random", "random-25"),
+    ("random512-40-7", "random", "random-40"),
+    ("arena2", "dao", "dao"),
+    ("maze512-8", "maze", "maze"),  # no index: not a benchmark maze name
+    ("mymaze512-8-1", "mine", "mine"),
+])
+def test_family_of(name, folder, family):
+    assert ev.family_of(name, folder) == family
+
+
+def test_discover_families_groups_by_name_then_folder(tmp_path):
+    for sub, names in {"maze": ["maze512-8-0", "maze512-8-1", "maze512-4-0"], "dao": ["arena", "den101d"]}.items():
+        for name in names:
+            (tmp_path / sub).mkdir(exist_ok=True)
+            (tmp_path / sub / f"{name}.map.scen").write_text("version 1\n")
+    fams = ev.discover_families([tmp_path / "maze", tmp_path / "dao"])
+    assert list(fams) == ["dao", "maze-4", "maze-8"]
+    assert [p.name for p in fams["maze-8"]] == ["maze512-8-0.map.scen", "maze512-8-1.map.scen"]
+    one = ev.discover_families([tmp_path / "dao" / "arena.map.scen"])
+    assert list(one) == ["dao"]
+
+
+def test_folder_without_scenarios_is_a_clear_error(tmp_path):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "notes.txt").write_text("no maps here")
+    with pytest.raises(JaxnavError, match="no .map.scen"):
+        ev.discover_families([tmp_path / "empty"])
+    with pytest.raises(JaxnavError, match="no such folder"):
+        ev.discover_families([tmp_path / "missing"])
+
+
+# ---------------------------------------------------------------------------- sampling
+
+
+@pytest.fixture(scope="module")
+def scens() -> list[Scenarios]:
+    return [synthetic_scen(f"m{i}", 600, seed=i) for i in range(12)] + [synthetic_scen("short", 3, seed=99)]
+
+
+def test_eligible_rules():
+    s = synthetic_scen("a", 600)
+    s.optimal[5] = 0.0
+    strict = ev.eligible(s, ev.strict_sampling(100))
+    assert not strict[5]
+    np.testing.assert_array_equal(strict & (s.optimal > 0), (s.optimal > 0) & (s.optimal <= 100))
+    paper = ev.eligible(s, ev.paper_sampling(300))
+    idx = np.flatnonzero(paper)
+    assert idx.max() < 400  # the first 400 problems (file lines 2..401) only
+    assert np.all((s.optimal[idx] >= 10) & (s.optimal[idx] <= 300))
+    expected = np.flatnonzero((np.arange(600) < 400) & (s.optimal >= 10) & (s.optimal <= 300))
+    np.testing.assert_array_equal(idx, expected)
+
+
+def test_sampling_same_seed_same_problems(scens):
+    a = ev.sample_problems("fam", scens, ev.strict_sampling(300), 5, 10, seed=3)
+    b = ev.sample_problems("fam", scens, ev.strict_sampling(300), 5, 10, seed=3)
+    c = ev.sample_problems("fam", scens, ev.strict_sampling(300), 5, 10, seed=4)
+    assert a.keys() == b.keys()
+    np.testing.assert_array_equal(a.start, b.start)
+    assert a.keys() != c.keys()
+    assert len(a) == 50 and len(set(a.map_names)) == 10
+    assert "short" not in a.map_names  # maps with enough eligible problems come first
+    for m in range(len(a.map_names)):
+        assert np.sum(a.map_index == m) == 5
+    assert np.all(a.optimal <= 300) and np.all(a.optimal > 0)
+    assert len(set(a.keys())) == 50  # without replacement
+
+
+def test_sampling_length_filter_and_paper_rule(scens):
+    short = ev.sample_problems("fam", scens, ev.strict_sampling(40), 5, 10, seed=0)
+    assert np.all(short.optimal <= 40)
+    paper = ev.sample_problems("fam", scens, ev.paper_sampling(300), 5, 10, seed=0)
+    assert np.all(paper.line <= 401) and np.all(paper.optimal >= 10) and np.all(paper.optimal <= 300)
+    with pytest.raises(JaxnavError, match="no problem"):
+        ev.sample_problems("fam", scens, ev.paper_sampling(5), 5, 10, seed=0)  # 10 <= L <= 5: none
+
+
+def test_sampling_tops_up_from_maps_with_few_problems(scens):
+    few = [synthetic_scen("x", 600), synthetic_scen("y", 3, seed=1)]
+    got = ev.sample_problems("fam", few, ev.strict_sampling(400), 5, 10, seed=0)
+    assert sorted(set(got.map_names)) == ["x", "y"]
+    assert len(got) == 5 + 3
+
+
+def test_nested_curve_sampling(scens):
+    limits = [25.0, 100.0, 300.0]
+    problems, index = ev.sample_nested("fam", scens[:3], ev.strict_sampling(300), limits, 40, seed=1)
+    for limit in limits:
+        idx = index[limit]
+        eligible = sum(int(ev.eligible(s, ev.strict_sampling(limit)).sum()) for s in scens[:3])
+        assert idx.size == min(40, eligible)
+        assert len(set(idx.tolist())) == idx.size
+        assert np.all(problems.optimal[idx] <= limit)
+    again, index2 = ev.sample_nested("fam", scens[:3], ev.strict_sampling(300), limits, 40, seed=1)
+    assert again.keys() == problems.keys()
+    assert all(np.array_equal(index[k], index2[k]) for k in limits)
+
+
+# ---------------------------------------------------------------------------- statistics
+
+
+def _wilson_by_bisection(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The score interval as the set of p where |k/n - p| <= z sqrt(p(1-p)/n), by bisection."""
+    phat = k / n
+
+    def inside(p):
+        return abs(phat - p) <= z * math.sqrt(p * (1 - p) / n)
+
+    def edge(lo, hi):  # inside(lo) != inside(hi)
+        for _ in range(200):
+            mid = (lo + hi) / 2
+            if inside(mid) == inside(lo):
+                lo = mid
+            else:
+                hi = mid
+        return (lo + hi) / 2
+
+    low = 0.0 if k == 0 else edge(phat, 0.0)
+    high = 1.0 if k == n else edge(phat, 1.0)
+    return low, high
+
+
+def test_wilson_known_values():
+    # Published values (e.g. Newcombe 1998; Brown, Cai & DasGupta 2001).
+    assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    for k, n in [(34, 50), (13, 50), (41, 50), (1, 3), (999, 1000)]:
+        assert wilson_interval(k, n) == pytest.approx(_wilson_by_bisection(k, n), abs=1e-9)
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+
+
+def test_summarize_averages_over_the_chosen_problems():
+    success = np.array([True, False, True, False])
+    st = summarize("lstm", success, [False, True, False, False], [False, False, False, True],
+                   [10.0, 99.0, 20.0, 77.0], [11.0, 50.0, 21.0, 60.0], 1e-3, 1e-5, average_over=success,
+                   averaged_over="solved")
+    assert (st.successes, st.collisions, st.timeouts, st.paths) == (2, 1, 1, 4)
+    assert st.mean_length == 15.0 and st.mean_expanded == 16.0
+    entry = st.json_entry()
+    assert tuple(entry) == JSON_AGENT_KEYS
+    assert entry["success_low"] == pytest.approx(wilson_interval(2, 4)[0])
+
+
+# ---------------------------------------------------------------------------- running
+
+
+def test_family_table_on_open_maps(tiny_maps):
+    """A greedy agent on obstacle-free maps solves every problem along an optimal path, so
+    its averages equal A*'s and the scenario file's; the paper rule's A* averages are over
+    the agent's solved problems."""
+    families = ev.discover_families([tiny_maps])
+    agents = {"greedy": (greedy_policy(), {"gain": jnp.float32(1.0)})}
+    settings = ev.EvalSettings(paths_per_map=6, maps_per_family=2, max_length=300, time_paths=2, timing_batch=32)
+    [res] = ev.evaluate_protocol(ev.protocol_spec("strict"), families, agents, settings, ev.BankCache(ev.MapCache()))
+    assert len(res.problems) == 12
+    greedy, astar = res.stats["greedy"], res.stats["astar"]
+    assert greedy.successes == 12 and astar.successes == 12
+    assert greedy.mean_length == pytest.approx(res.problems.optimal.mean(), rel=1e-5)
+    assert astar.mean_length == pytest.approx(res.problems.optimal.mean(), rel=1e-9)
+    steps = np.abs(res.problems.goal - res.problems.start).max(1)
+    assert greedy.mean_expanded == pytest.approx(steps.mean())
+    assert greedy.seconds_per_path > 0 and greedy.seconds_per_path_batched > 0
+    cells = res.outcomes["greedy"].cells
+    assert all(tuple(c[0]) == tuple(s) and tuple(c[-1]) == tuple(g)
+               for c, s, g in zip(cells, res.problems.start, res.problems.goal))
+
+    # A policy that always goes east fails most problems; the paper protocol averages over successes.
+    east = {"east": (Policy("east", lambda: (), lambda p, c, o: (c, jnp.eye(8)[0])), {})}
+    [paper] = ev.evaluate_protocol(ev.protocol_spec("paper"), families, east, settings, ev.BankCache(ev.MapCache()),
+                                   timing=False)
+    out = paper.outcomes["east"]
+    assert 0 < out.success.sum() < len(out.success)
+    assert out.success.sum() + out.collision.sum() + out.timeout.sum() == len(out.success)
+    assert paper.stats["east"].averaged_paths == int(out.success.sum())
+    assert paper.stats["east"].mean_length == pytest.approx(out.length[out.success].mean())
+    on_solved = paper.astar_on_solved["east"]
+    assert on_solved.mean_length == pytest.approx(paper.outcomes["astar"].length[out.success].mean())
+
+
+def east_policy() -> Policy:
+    """Always prefers east, then south-east, ... (fixed logits): fails most problems."""
+    return Policy("east", lambda: (), lambda p, c, o: (c, -jnp.arange(8, dtype=jnp.float32)))
+
+
+def test_protocol_pieces(tiny_maps):
+    families = ev.discover_families([tiny_maps])
+    agents = {"east": (east_policy(), {})}
+    settings = ev.EvalSettings(paths_per_map=5, maps_per_family=2, piece_paths=30, time_paths=0)
+    labels = [label for label, _, _ in ev.piece_variants(300)]
+    assert len(labels) == len(set(labels)) == 12
+    wanted = {"strict", "strict + plain argmax", "strict + goal radius 1", "paper", "paper with legal-move masking"}
+    variants = [v for v in ev.piece_variants(300) if v[0] in wanted]  # a subset: each variant compiles anew
+    cache = ev.MapCache()
+    rows = ev.protocol_pieces(families, {"tiny": (0, 1)}, agents, settings, ev.BankCache(cache), variants)
+    stats = {r["variant"]: r["stats"] for r in rows}
+    assert list(stats) == [v[0] for v in variants]
+    assert stats["strict"].paths == 30 and stats["paper"].paths == stats["paper with legal-move masking"].paths > 0
+    # masking never collides; plain argmax walks into walls
+    assert stats["strict"].collisions == 0 and stats["strict + plain argmax"].collisions > 0
+    assert stats["paper"].collisions > 0 and stats["paper with legal-move masking"].collisions == 0
+    # a goal radius of 1 only adds successes on the same problems
+    assert stats["strict + goal radius 1"].successes >= stats["strict"].successes
+    md = ev.pieces_markdown(rows, settings)
+    assert md.count("| tiny | east |") == len(variants) + 2  # + the direction rows of strict and paper
+    # always east under argmax: only goals towards the east can be reached
+    directions = next(r["directions"] for r in rows if r["variant"] == "paper")
+    assert directions[0][0] > 0 and sum(k for k, _ in directions[2:7]) == 0
+    assert sum(n for _, n in directions) == stats["paper"].paths
+
+
+def test_direction_breakdown():
+    goals = np.array([[5, 9], [9, 9], [9, 5], [9, 1], [5, 1], [1, 1], [1, 5], [1, 9], [4, 1], [6, 1]])
+    problems = ev.Problems("f", ("p",), ("m",), np.zeros(10, np.int32), np.full((10, 2), 5, np.int32),
+                           goals.astype(np.int32), np.ones(10), np.arange(10, dtype=np.int32))
+    success = np.array([1, 1, 1, 1, 0, 1, 1, 1, 1, 0], bool)
+    got = ev.direction_breakdown(problems, success)
+    assert got == [[1, 1], [1, 1], [1, 1], [1, 1], [1, 3], [1, 1], [1, 1], [1, 1]]  # W: angles near +pi and -pi
+
+
+# ---------------------------------------------------------------------------- command line
+
+
+def test_cli_json_schema_and_report(tiny_maps, tiny_run, capsys):
+    argv = ["--run", str(tiny_run), "--maps", str(tiny_maps), "--paths-per-map", "4", "--maps-per-family", "2",
+            "--seed", "1", "--protocol", "both", "--curves", "--curve-lengths", "5,10,20", "--curve-paths", "30",
+            "--time-paths", "0", "--json"]
+    assert ev.main(argv) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    both = json.loads(out[-1])
+    assert set(both) == {"protocols"} and set(both["protocols"]) == {"strict", "paper"}
+    for name, obj in both["protocols"].items():
+        assert set(obj) == {"protocol", "families"} and obj["protocol"] == name
+        assert set(obj["families"]) == {"tiny"}
+        agents = obj["families"]["tiny"]
+        assert set(agents) == {"astar", "lstm"}
+        for entry in agents.values():
+            assert tuple(entry) == JSON_AGENT_KEYS
+            assert entry["paths"] == 8
+            assert 0 <= entry["success_low"] <= entry["success_rate"] <= entry["success_high"] <= 1
+        assert agents["astar"]["success_rate"] == 1.0
+    results = json.loads((tiny_run / "results.json").read_text())
+    assert set(results["protocols"]) == {"strict", "paper"}
+    assert results["protocols"]["paper"]["simulator"]["cut_corners"] is True
+    md = (tiny_run / "results.md").read_text()
+    assert "### Protocol `strict`" in md and "### Protocol `paper`" in md
+    assert md.count("move rule") >= 4  # stated on every table
+    eval_dir = tiny_run / "eval"
+    for name in ("curves-strict.csv", "curves-strict.png", "curves-paper.png", "examples-strict-tiny.png",
+                 "training.png"):
+        assert (eval_dir / name).is_file(), name
+    csv = (eval_dir / "curves-strict.csv").read_text().splitlines()
+    assert csv[0].startswith("protocol,family,agent,max_length")
+    assert {line.split(",")[3] for line in csv[1:]} == {"5", "10", "20"}
+
+    # a single protocol keeps the exact issue-5 shape
+    assert ev.main(argv[:argv.index("--protocol")] + ["--protocol", "paper", "--time-paths", "0", "--no-plots",
+                                                      "--json"]) == 0  # same shapes as above: compiled already
+    single = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(single) == {"protocol", "families"} and single["protocol"] == "paper"
+
+
+def test_cli_bad_run_folder(tmp_path, tiny_maps, capsys):
+    assert ev.main(["--run", str(tmp_path / "nope"), "--maps", str(tiny_maps)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "no such run folder" in err[0]
+    (tmp_path / "notarun").mkdir()
+    assert ev.main(["--run", str(tmp_path / "notarun"), "--maps", str(tiny_maps)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a run folder" in err[0]
+
+
+def test_cli_maps_without_scenarios(tmp_path, tiny_run, capsys):
+    (tmp_path / "empty").mkdir()
+    assert ev.main(["--run", str(tiny_run), "--maps", str(tmp_path / "empty")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no .map.scen" in err[0]
+
+
+@pytest.mark.parametrize("flag, value", [("--paths-per-map", "0"), ("--max-length", "-3"), ("--seed", "x"),
+                                         ("--protocol", "fast"), ("--curve-lengths", "10,abc")])
+def test_cli_bad_values(tiny_run, flag, value, capsys):
+    with pytest.raises(SystemExit) as exc:
+        ev.main(["--run", str(tiny_run), flag, value])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and value.split(",")[-1] in err
+
+
+def test_quick_evaluate_after_training(tiny_maps, tiny_run):
+    text = ev.quick_evaluate(tiny_run, maps=[tiny_maps])
+    assert "tiny (10 problems): astar 100%" in text and "lstm" in text
+
+
+def test_training_maps_are_left_out(tmp_path, tiny_maps):
+    families = ev.discover_families([tiny_maps])
+    trained = {(tiny_maps / "open16-0.map.scen").resolve()}
+    kept, dropped = ev.drop_training_maps(families, trained)
+    assert [p.name for p in kept["tiny"]] == ["open16-1.map.scen"] and [p.name for p in dropped] == ["open16-0.map.scen"]
+    kept, _ = ev.drop_training_maps(families, {p.resolve() for p in families["tiny"]})
+    assert kept == {}
