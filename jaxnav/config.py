@@ -19,7 +19,7 @@ import yaml
 from jaxnav.errors import ConfigError
 from jaxnav.models import KINDS, ModelConfig
 
-LABELS = ("field", "astar")
+LABELS = ("field", "astar", "wastar")
 OPTIMIZERS = ("adadelta", "adam")
 SCHEDULES = ("constant", "cosine")
 
@@ -30,7 +30,7 @@ class DataConfig:
 
     maps: str | None = None  # Moving AI folder to train on; None = the embedded generated maps
     cache_dir: str | None = None  # dataset cache; None = the dataset module's default
-    label: str = "field"  # action label source: field (distance-field tie-break) | astar (the A* path)
+    label: str = "wastar"  # action label source: field (distance-field tie-break) | astar (the A* path) | wastar (weighted A* x25, the authors' teacher)
     train_steps: int = 102400  # Table I: training set size (steps)
     val_steps: int = 10240  # Table I: validation set size (steps)
     max_path_length: float = 300.0  # Table I: longest optimal path kept

@@ -22,20 +22,23 @@ previous move, and at a path's first step :func:`jaxnav.sensing.initial_prev_act
 (the move nearest the goal direction, computed from the agent's own inputs, so it leaks
 no label). The label is a move index 0..7:
 
-- ``label="field"`` (default): the path and moves of :func:`jaxnav.astar.field_path` on the
+- ``label="wastar"`` (default): see below;
+- ``label="field"``: the path and moves of :func:`jaxnav.astar.field_path` on the
   goal's distance field, an optimal path whose ties are broken by the angle to the goal
   (a function of the input, so more learnable);
-- ``label="astar"``: the moves of :func:`jaxnav.astar.astar`'s path.
+- ``label="astar"``: the moves of :func:`jaxnav.astar.astar`'s path;
+- ``label="wastar"``: the moves of a weighted A* (heuristic x25), the paper authors'
+  teacher: valid but not optimal paths, which head for the goal greedily.
 
-Both are optimal, so both have the same number of moves for a problem. Each path's length
-is checked against the scenario file's listed optimum (relative 1e-5).
+The first two are optimal, so both have the same number of moves for a problem, and each
+path's length is checked against the scenario file's listed optimum (relative 1e-5).
 
 *Cache.* Each split is one ``.npz`` entry of :mod:`jaxnav.cache`, keyed by the split's maps
 (name, :meth:`~jaxnav.mapio.GridMap.fingerprint`, a hash of their problems), the size,
 length limit, seed, label source, range cap and the previous-action rule.
 
 Command line: ``python -m jaxnav.dataset [--maps DIR] [--cache-dir DIR] [--seed S]
-[--label-source field|astar]`` builds (or loads) both splits and prints a summary.
+[--label-source field|astar|wastar]`` builds (or loads) both splits and prints a summary.
 """
 
 from __future__ import annotations
@@ -59,7 +62,8 @@ from jaxnav.errors import ConfigError, JaxnavError, cli_main
 from jaxnav.mapio import GridMap, Scenarios, find_scenario_files, load_pair
 from jaxnav.moves import MOVE_NAMES, NUM_MOVES, STEP_COST
 
-LABEL_SOURCES = ("field", "astar")
+LABEL_SOURCES = ("field", "astar", "wastar")
+TEACHER_WEIGHT = {"field": 1.0, "astar": 1.0, "wastar": 25.0}  # heuristic weight of the A* that draws each path
 TRAIN_STEPS, VAL_STEPS, MAX_PATH_LENGTH = 102_400, 10_240, 300.0  # Table I
 PREV_ACTION_RULE = "goal-direction"  # sensing.initial_prev_action at each path's first step
 LENGTH_RTOL = 1e-5  # a solved path must match the listed optimal length this closely
@@ -82,7 +86,7 @@ class StepStream:
     goal: np.ndarray  # i32[N, 2]: the path's goal (row, col)
     map_index: np.ndarray  # i32[N]: index into map_names
     map_names: tuple[str, ...]  # M names
-    label_source: str  # "field" or "astar"
+    label_source: str  # "wastar", "field" or "astar"
     range_cap: float | None = None  # the cap applied to the ranges in obs, if any
     last_path_cut: bool = False  # whether the final path was cut to make exactly N steps
 
@@ -227,14 +231,16 @@ def solve_paths(pairs: Sequence[tuple[GridMap, Scenarios]], order: Sequence[tupl
         res = astar(grid.blocked, scen.start[j], scen.goal[j], workspace=ws)
         if not math.isfinite(res.length):
             raise JaxnavError(f"{scen.path or scen.map_name}:{int(scen.lines[j])}: goal unreachable from start")
-        _check_length(scen, j, res.actions, "A*")
+        _check_length(scen, j, res.actions, "A*")  # the listing is checked whatever the teacher
+        if TEACHER_WEIGHT[label] != 1.0:  # a weighted A* path is valid but need not be optimal
+            res = astar(grid.blocked, scen.start[j], scen.goal[j], weight=TEACHER_WEIGHT[label], workspace=ws)
         chosen.append((m, j, res.cells, res.actions))
         total += len(res.actions)
         if bar is not None:
             bar.update(min(len(res.actions), steps - (total - len(res.actions))))
     if bar is not None:
         bar.close()
-    if label == "astar":
+    if label != "field":
         return chosen
     # "field": one distance field per distinct (map, goal), relabel each path along it
     groups: dict[tuple[int, int, int], list[int]] = {}
@@ -353,7 +359,7 @@ def _check_settings(label, train_steps, val_steps, max_path_length, seed, range_
         raise ConfigError(f"range_cap must be a positive number or None, got {range_cap!r}")
 
 
-def build_datasets(maps: str | Path | None = None, cache_dir: str | Path | None = None, label: str = "field",
+def build_datasets(maps: str | Path | None = None, cache_dir: str | Path | None = None, label: str = "wastar",
                    train_steps: int = TRAIN_STEPS, val_steps: int = VAL_STEPS,
                    max_path_length: float = MAX_PATH_LENGTH, seed: int = 0, range_cap: float | None = None,
                    progress: bool = False, refresh: bool = False) -> Datasets:
@@ -361,7 +367,7 @@ def build_datasets(maps: str | Path | None = None, cache_dir: str | Path | None 
 
     ``maps``: a Moving AI folder (see :func:`pick_split_maps`) or None for the embedded
     generated maps; ``cache_dir``: the cache root (else ``$JAXNAV_CACHE``, else the user
-    cache); ``label``: "field" or "astar"; ``refresh``: rebuild even on a cache hit.
+    cache); ``label``: "wastar" (default), "field" or "astar"; ``refresh``: rebuild even on a cache hit.
     """
     from jaxnav.generate import default_maps
 
@@ -468,8 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a Moving AI folder to draw the maps from (default: the embedded generated maps)")
     p.add_argument("--cache-dir", type=Path, default=None, help="cache folder (default $JAXNAV_CACHE or the user cache)")
     p.add_argument("--seed", type=_nonneg_int, default=0, help="path sampling seed (default 0)")
-    p.add_argument("--label-source", choices=LABEL_SOURCES, default="field",
-                   help="action labels: field (distance-field tie-break, default) or astar (A*'s path)")
+    p.add_argument("--label-source", choices=LABEL_SOURCES, default="wastar",
+                   help="action labels: wastar (weighted A* x25, the authors' teacher; default), field (optimal, distance-field tie-break) or astar (optimal, A*'s path)")
     p.add_argument("--train-steps", type=_positive_int, default=TRAIN_STEPS, help=f"default {TRAIN_STEPS}")
     p.add_argument("--val-steps", type=_positive_int, default=VAL_STEPS, help=f"default {VAL_STEPS}")
     p.add_argument("--max-length", type=_positive_float, default=MAX_PATH_LENGTH,

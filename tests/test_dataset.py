@@ -39,7 +39,7 @@ def tiny_maps(tmp_path_factory):
 @pytest.fixture(scope="session")
 def built(tiny_maps, tmp_path_factory):
     root = tmp_path_factory.mktemp("cache")
-    return build_datasets(maps=tiny_maps, cache_dir=root, seed=1, **TINY), root
+    return build_datasets(maps=tiny_maps, cache_dir=root, seed=1, label="field", **TINY), root
 
 
 def path_ranges(stream: StepStream):
@@ -137,12 +137,31 @@ def test_astar_label_source(tiny_maps, tmp_path):
         assert np.array_equal(stream.pos[lo:hi], res.cells[:-1])
 
 
+def test_weighted_astar_label_source_is_the_default(tiny_maps, tmp_path):
+    data = build_datasets(maps=tiny_maps, cache_dir=tmp_path, seed=1, **TINY)
+    stream = data.val
+    assert stream.label_source == "wastar"
+    grids = [load_pair(tiny_maps / f"{n}.map.scen")[0] for n in stream.map_names]
+    longer = 0
+    for lo, hi in path_ranges(stream)[:-1]:
+        blocked = grids[stream.map_index[lo]].blocked
+        res = astar(blocked, stream.pos[lo], stream.goal[lo], weight=25.0)
+        assert np.array_equal(stream.action[lo:hi], res.actions)
+        assert np.array_equal(stream.pos[lo:hi], res.cells[:-1])
+        ref_w, _, _ = astar_python(blocked, stream.pos[lo], stream.goal[lo], weight=25.0)
+        optimal, _, _ = astar_python(blocked, stream.pos[lo], stream.goal[lo])
+        length = STEP_COST[stream.action[lo:hi]].sum()
+        assert abs(length - ref_w) < 1e-9 and length >= optimal - 1e-9
+        longer += length > optimal + 1e-9
+    assert longer > 0  # the weighted teacher is not optimal everywhere
+
+
 def test_reproducible_from_the_seed(built, tiny_maps, tmp_path):
     data, _ = built
-    again = build_datasets(maps=tiny_maps, cache_dir=tmp_path / "a", seed=1, **TINY)
+    again = build_datasets(maps=tiny_maps, cache_dir=tmp_path / "a", seed=1, label="field", **TINY)
     for name in ("obs", "action", "path_start", "pos", "goal", "map_index"):
         assert np.array_equal(getattr(again.train, name), getattr(data.train, name))
-    other = build_datasets(maps=tiny_maps, cache_dir=tmp_path / "a", seed=2, **TINY)
+    other = build_datasets(maps=tiny_maps, cache_dir=tmp_path / "a", seed=2, label="field", **TINY)
     assert other.info["train"]["cache"] == "miss"
     assert not np.array_equal(other.train.pos, data.train.pos)
 
@@ -156,7 +175,7 @@ def test_range_cap(tiny_maps, tmp_path):
 def test_cache_hit_corruption_and_settings(built, tiny_maps, tmp_path):
     data, root = built
     assert data.info["train"]["cache"] in ("miss", "hit")
-    again = build_datasets(maps=tiny_maps, cache_dir=root, seed=1, **TINY)
+    again = build_datasets(maps=tiny_maps, cache_dir=root, seed=1, label="field", **TINY)
     assert again.info["train"]["cache"] == again.info["val"]["cache"] == "hit"
     assert np.array_equal(again.train.obs, data.train.obs)
     path = again.info["train"]["file"]
@@ -166,7 +185,7 @@ def test_cache_hit_corruption_and_settings(built, tiny_maps, tmp_path):
         with open(path, "wb") as fh:
             fh.write(damage)
         with pytest.warns(CacheWarning, match=match):
-            out = build_datasets(maps=tiny_maps, cache_dir=root, seed=1, **TINY)
+            out = build_datasets(maps=tiny_maps, cache_dir=root, seed=1, label="field", **TINY)
         assert out.info["train"]["cache"] == "miss" and out.info["val"]["cache"] == "hit"
         assert np.array_equal(out.train.obs, data.train.obs)
         assert open(path, "rb").read() == good  # rebuilt identically
@@ -181,7 +200,7 @@ def test_cache_hit_corruption_and_settings(built, tiny_maps, tmp_path):
     assert changed.info["train"]["cache"] == "miss" and changed.info["train"]["file"] != path
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert build_datasets(maps=tiny_maps, cache_dir=root, seed=1, **TINY).info["train"]["cache"] == "hit"
+        assert build_datasets(maps=tiny_maps, cache_dir=root, seed=1, label="field", **TINY).info["train"]["cache"] == "hit"
 
 
 def test_cache_key_covers_the_map_contents(tiny_maps, tmp_path):
