@@ -53,7 +53,7 @@ from jaxnav.bank import pack  # noqa: E402
 from jaxnav.env import Protocol  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.mapio import load_pair  # noqa: E402
-from jaxnav.models import ModelConfig, init_params, make_policy, numpy_policy, param_count, scale_obs  # noqa: E402
+from jaxnav.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count  # noqa: E402
 from jaxnav.policy import Policy  # noqa: E402
 from jaxnav.reference import rollout_one  # noqa: E402
 from jax.sharding import NamedSharding, PartitionSpec as P  # noqa: E402
@@ -118,33 +118,6 @@ def timed(fn, repeats: int) -> float:
     return best
 
 
-_GATES_X, _GATES_H = ("ii", "if", "ig", "io"), ("hi", "hf", "hg", "ho")
-
-
-def packed_lstm_policy(cfg: ModelConfig) -> Policy:
-    """The same LSTM from the same Flax parameters, computed faster: the four gates in one
-    matmul for the input and one for the hidden state, and ``sigmoid(v) = (1 + tanh(v / 2)) / 2``
-    so that all 48 gate values take one tanh (XLA's CPU logistic is much slower than tanh)."""
-    hidden = cfg.hidden
-    half = np.full(hidden, 0.5, np.float32)
-    scale = np.concatenate([half, half, np.ones(hidden, np.float32), half])  # gates i, f, g, o
-    shift = np.concatenate([half, half, np.zeros(hidden, np.float32), half])
-
-    def apply(params, carry, obs):
-        lstm = params["lstm_0"]
-        w_x = jnp.concatenate([lstm[k]["kernel"] for k in _GATES_X], axis=1) * scale
-        w_h = jnp.concatenate([lstm[k]["kernel"] for k in _GATES_H], axis=1) * scale
-        bias = jnp.concatenate([lstm[k]["bias"] for k in _GATES_H]) * scale
-        (c, h), = carry
-        gates = jnp.tanh(scale_obs(cfg, obs) @ w_x + h @ w_h + bias) * scale + shift
-        i, f, g, o = jnp.split(gates, 4)
-        c = f * c + i * g
-        h = o * jnp.tanh(c)
-        return ((c, h),), h @ params["head"]["kernel"] + params["head"]["bias"]
-
-    return Policy(name="lstm-packed", init_carry=make_policy(cfg).init_carry, apply=apply)
-
-
 def plausible_obs(rng: np.random.Generator, n: int) -> np.ndarray:
     """f32[n, 11] observations in the ranges the simulator produces (ranges, angle, distance, move)."""
     obs = np.empty((n, OBS_SIZE), np.float32)
@@ -207,8 +180,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loop", choices=("while", "scan"), default="while")
     p.add_argument("--unroll", type=_positive_int, default=1, help="scan unroll factor (loop=scan)")
     p.add_argument("--chunk", type=_positive_int, default=CHUNK, help="most agents a device steps at once")
-    p.add_argument("--policy", choices=("flax", "packed"), default="flax",
-                   help="flax: jaxnav.models.make_policy (LSTMCell); packed: the same weights, gates packed")
+    p.add_argument("--policy", choices=("packed", "flax"), default="packed",
+                   help="packed: jaxnav.models.make_policy (gates packed, the default everywhere); "
+                        "flax: the same weights stepped through flax's LSTMCell (models.flax_policy)")
     p.add_argument("--host-devices", type=_positive_int, default=None,
                    help="split the CPU into N XLA host devices (one thread each; e.g. the core count)")
     p.add_argument("--seed", type=int, default=0)
@@ -228,12 +202,11 @@ def main(argv: list[str] | None = None) -> int:
     cfg = ModelConfig()
     params = init_params(cfg, jax.random.key(args.seed))
     policy = make_policy(cfg)
-    logit_gap = 0.0
-    if args.policy == "packed":
-        logit_gap = max_logit_difference(policy, packed_lstm_policy(cfg), params)
-        if not logit_gap <= 1e-4:
-            raise JaxnavError(f"the packed LSTM differs from models.make_policy by {logit_gap:.2e} in the logits")
-        policy = packed_lstm_policy(cfg)
+    logit_gap = max_logit_difference(policy, flax_policy(cfg), params)
+    if not logit_gap <= 1e-4:
+        raise JaxnavError(f"models.make_policy differs from the Flax module by {logit_gap:.2e} in the logits")
+    if args.policy == "flax":
+        policy = flax_policy(cfg)
     n = len(batch)
 
     t0 = time.perf_counter()

@@ -59,7 +59,8 @@ class ModelConfig:
     scale_inputs: bool = True  # False: feed the raw observation (for comparison only)
     range_cap: float = 50.0  # ranges are capped here first
     range_transform: str = "log"  # linear: min(r, cap) / cap; log: log1p(min(r, cap)) / log1p(cap)
-    distance_cap: float = 100.0  # distance -> min(distance, cap) / cap
+    distance_cap: float = 100.0  # distance is capped here first
+    distance_transform: str = "linear"  # linear: min(d, cap) / cap; log: log1p(min(d, cap)) / log1p(cap)
     prev_encoding: str = "angle"  # index: k / 7; angle: the move's angle k * 45 deg wrapped to (-180, 180] / 180
 
     @property
@@ -73,6 +74,8 @@ class ModelConfig:
             raise ValueError(f"kind {self.kind!r} is not one of {', '.join(KINDS)}")
         if self.range_transform not in RANGE_TRANSFORMS:
             raise ValueError(f"range_transform {self.range_transform!r} is not one of {', '.join(RANGE_TRANSFORMS)}")
+        if self.distance_transform not in RANGE_TRANSFORMS:
+            raise ValueError(f"distance_transform {self.distance_transform!r} is not one of {', '.join(RANGE_TRANSFORMS)}")
         if self.prev_encoding not in PREV_ENCODINGS:
             raise ValueError(f"prev_encoding {self.prev_encoding!r} is not one of {', '.join(PREV_ENCODINGS)}")
         if self.activation not in ACTIVATIONS:
@@ -103,7 +106,11 @@ def _scale_obs(cfg: ModelConfig, obs, xp):
     else:
         ranges = ranges / f32(cfg.range_cap)
     angle = obs[..., ANGLE : ANGLE + 1] / f32(math.pi)
-    distance = xp.minimum(obs[..., DISTANCE : DISTANCE + 1], f32(cfg.distance_cap)) / f32(cfg.distance_cap)
+    distance = xp.minimum(obs[..., DISTANCE : DISTANCE + 1], f32(cfg.distance_cap))
+    if cfg.distance_transform == "log":
+        distance = xp.log1p(distance) / f32(math.log1p(cfg.distance_cap))
+    else:
+        distance = distance / f32(cfg.distance_cap)
     prev = obs[..., PREV_ACTION : PREV_ACTION + 1]
     if cfg.prev_encoding == "angle":  # move k at k * 45 deg, in the frame of the goal angle: (-1, 1]
         prev = xp.where(prev > NUM_MOVES / 2, prev - NUM_MOVES, prev) / f32(NUM_MOVES / 2)
@@ -205,6 +212,14 @@ def init_carry_for(cfg: ModelConfig):
 @functools.lru_cache(maxsize=None)
 def make_policy(cfg: ModelConfig) -> Policy:
     """The :class:`Policy` of ``cfg`` (cached: one config gives one object, so jit caches hit)."""
+    cfg.validate()
+    apply = functools.partial(step_logits, cfg)
+    return Policy(name=cfg.key, init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+
+
+def flax_policy(cfg: ModelConfig) -> Policy:
+    """The same model stepped through its Flax module (``module.apply``): the reference for
+    :func:`make_policy`'s packed fast path in the tests and the rollout benchmark."""
     module = build_module(cfg)
 
     if cfg.kind == "mlp":
@@ -217,7 +232,7 @@ def make_policy(cfg: ModelConfig) -> Policy:
         def apply(params, carry, obs):
             return module.apply({"params": params}, carry, scale_obs(cfg, obs))
 
-    return Policy(name=cfg.key, init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+    return Policy(name=f"{cfg.key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)
 
 
 def init_params(cfg: ModelConfig, key: jax.Array):
@@ -244,6 +259,29 @@ _GATES_IN = ("ii", "if", "ig", "io")
 _GATES_H = ("hi", "hf", "hg", "ho")
 
 
+def _packed_lstm(p):
+    """The four gates of a Flax ``LSTMCell``'s parameters packed: ``(w_in f32[I, 4H], w_h f32[H, 4H], bias f32[4H])``."""
+    w_in = jnp.concatenate([p[k]["kernel"] for k in _GATES_IN], axis=1)
+    w_h = jnp.concatenate([p[k]["kernel"] for k in _GATES_H], axis=1)
+    bias = jnp.concatenate([p[k]["bias"] for k in _GATES_H])
+    return w_in, w_h, bias
+
+
+def _lstm_update(z, c, hidden: int):
+    """``(c', h')`` from the packed gate pre-activations ``z`` f32[..., 4H] (gates i, f, g, o).
+
+    The sigmoids are computed as ``(1 + tanh(v / 2)) / 2``, so all 4H gates take a single
+    tanh (XLA's CPU logistic is several times slower than its tanh); equal to
+    ``flax.linen.LSTMCell`` to float rounding (the tests check it).
+    """
+    sig = (jnp.tanh(0.5 * z[..., : 2 * hidden]) + 1.0) * 0.5
+    i, f = sig[..., :hidden], sig[..., hidden:]
+    g = jnp.tanh(z[..., 2 * hidden : 3 * hidden])
+    o = (jnp.tanh(0.5 * z[..., 3 * hidden :]) + 1.0) * 0.5
+    c = f * c + i * g
+    return c, o * jnp.tanh(c)
+
+
 def _lstm_layer_sequence(p, x, reset, hidden: int):
     """One LSTMCell layer over a batch of sequences with the four gates fused.
 
@@ -251,9 +289,7 @@ def _lstm_layer_sequence(p, x, reset, hidden: int):
     arithmetic as ``flax.linen.LSTMCell`` (same parameters), with the input projection of
     every step done as one matmul before the scan and one recurrent matmul per step.
     """
-    w_in = jnp.concatenate([p[k]["kernel"] for k in _GATES_IN], axis=1)  # f32[I, 4H]
-    w_h = jnp.concatenate([p[k]["kernel"] for k in _GATES_H], axis=1)  # f32[H, 4H]
-    bias = jnp.concatenate([p[k]["bias"] for k in _GATES_H])  # f32[4H]
+    w_in, w_h, bias = _packed_lstm(p)
     z_in = jnp.einsum("bti,ij->tbj", x, w_in) + bias  # f32[T, B, 4H]
     batch = x.shape[0]
     zeros = jnp.zeros((batch, hidden), x.dtype)
@@ -263,13 +299,7 @@ def _lstm_layer_sequence(p, x, reset, hidden: int):
         z, r = inp
         c = jnp.where(r[:, None], 0.0, c)
         h = jnp.where(r[:, None], 0.0, h)
-        z = z + h @ w_h
-        i = jax.nn.sigmoid(z[:, :hidden])
-        f = jax.nn.sigmoid(z[:, hidden : 2 * hidden])
-        g = jnp.tanh(z[:, 2 * hidden : 3 * hidden])
-        o = jax.nn.sigmoid(z[:, 3 * hidden :])
-        c = f * c + i * g
-        h = o * jnp.tanh(c)
+        c, h = _lstm_update(z + h @ w_h, c, hidden)
         return (c, h), h
 
     _, hs = jax.lax.scan(step, (zeros, zeros), (z_in, reset.T))  # f32[T, B, H]
@@ -278,6 +308,32 @@ def _lstm_layer_sequence(p, x, reset, hidden: int):
 
 def _dense_seq(p, x):
     return x @ p["kernel"] + p["bias"]
+
+
+def step_logits(cfg: ModelConfig, params, carry, obs):
+    """``(carry, logits f32[8])``: one step of one agent, the fast path behind :func:`make_policy`.
+
+    The same arithmetic as the Flax modules (same parameters) with each LSTM layer's gates
+    packed into one input and one recurrent matmul (the rollout's hot loop).
+    """
+    act = _act(cfg.activation)
+    x = scale_obs(cfg, obs)
+    if cfg.kind == "mlp":
+        for i in range(len(cfg.mlp_hidden)):
+            x = act(_dense_seq(params[f"dense_{i}"], x))
+        return carry, _dense_seq(params["head"], x)
+    layout = _lstm_layout(cfg)
+    for i in range(len(layout["dense_in"])):
+        x = act(_dense_seq(params[f"in_{i}"], x))
+    new_carry = []
+    for i, (c, h) in enumerate(carry):
+        w_in, w_h, bias = _packed_lstm(params[f"lstm_{i}"])
+        c, h = _lstm_update(x @ w_in + h @ w_h + bias, c, cfg.hidden)
+        new_carry.append((c, h))
+        x = h
+    for i in range(len(layout["dense_out"])):
+        x = act(_dense_seq(params[f"out_{i}"], x))
+    return tuple(new_carry), _dense_seq(params["head"], x)
 
 
 def sequence_logits(cfg: ModelConfig, params, obs, reset):

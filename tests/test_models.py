@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from jaxnav import models
-from jaxnav.models import ModelConfig, init_params, make_policy, numpy_policy, param_count, param_shapes
+from jaxnav.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count, param_shapes
 
 KIND_CONFIGS = {
     "lstm": ModelConfig(kind="lstm"),
@@ -82,7 +82,7 @@ def _random_obs(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize("kind", list(KIND_CONFIGS))
-def test_numpy_forward_equals_flax_over_a_sequence(kind):
+def test_numpy_forward_equals_the_policy_over_a_sequence(kind):
     cfg = KIND_CONFIGS[kind]
     params = random_params(cfg, 2)  # biases non-zero, so a forgotten bias in the NumPy pass shows
     policy = make_policy(cfg)
@@ -95,6 +95,20 @@ def test_numpy_forward_equals_flax_over_a_sequence(kind):
         np.testing.assert_allclose(np.asarray(logits), logits_np, rtol=1e-5, atol=1e-5)
     for a, b in zip(jax.tree_util.tree_leaves(carry), jax.tree_util.tree_leaves(carry_np)):
         np.testing.assert_allclose(np.asarray(a), b, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("kind", list(KIND_CONFIGS))
+def test_packed_policy_equals_the_flax_module_over_a_sequence(kind):
+    cfg = KIND_CONFIGS[kind]
+    params = random_params(cfg, 6)
+    fast, slow = jax.jit(make_policy(cfg).apply), jax.jit(flax_policy(cfg).apply)
+    carry_f = carry_s = make_policy(cfg).init_carry()
+    for obs in _random_obs(np.random.default_rng(7), 12):
+        carry_f, logits_f = fast(params, carry_f, jnp.asarray(obs))
+        carry_s, logits_s = slow(params, carry_s, jnp.asarray(obs))
+        np.testing.assert_allclose(np.asarray(logits_f), np.asarray(logits_s), rtol=1e-5, atol=1e-5)
+    for a, b in zip(jax.tree_util.tree_leaves(carry_f), jax.tree_util.tree_leaves(carry_s)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
 
 
 def test_mlp_is_memoryless_and_lstm_is_not():
