@@ -18,6 +18,7 @@ Layout (one concern per module):
 - ``models``     the paper's LSTM, its deep variants and the MLP, in Flax
 - ``train``      the training loop and ``python -m jaxnav.train``
 - ``evaluate``   the paper's online tests and ``python -m jaxnav.evaluate``
+- ``diagnose``   teacher-forced diagnostics of a run on its validation stream; ``python -m jaxnav.diagnose``
 - ``plots``      pictures: maps with paths, success-vs-length curves, training curves
 """
 
