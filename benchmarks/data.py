@@ -1,5 +1,5 @@
 """Data pipeline figures: generator speed, generated-vs-real map statistics, cold and warm
-dataset builds. Prints Markdown tables (the source of ``docs/bench-data.md``).
+dataset builds. Prints Markdown tables (the source of ``benchmarks/README.md``).
 
     python benchmarks/data.py [--movingai DIR] [--skip-build]
 

@@ -2,7 +2,7 @@
 default data set, so nothing has to be downloaded to run the project.
 
 **Mazes** (``maze512-W-N``) follow the structure of the benchmark's mazes (measured on all
-21 of them, see ``docs/bench-data.md``): a lattice of ``(W + 1)``-cell pitch whose lines
+21 of them, see ``benchmarks/README.md``): a lattice of ``(W + 1)``-cell pitch whose lines
 are walls one cell thick (row 0 and column 0 included, every lattice point blocked), boxes
 of ``W x W`` free cells, and a *perfect* maze (a spanning tree: every free cell reachable,
 no loops, no open areas) carved by opening whole ``W``-cell wall segments between
