@@ -29,7 +29,6 @@ import tempfile
 import time
 
 import jax
-import numpy as np
 
 
 def _median_seconds(fn, args, repeats: int) -> float:
@@ -94,7 +93,7 @@ def bench_epoch(seqs, batch_size: int, repeats: int) -> list[dict]:
     looped = _median_seconds(loop, (state,), repeats)
     n = nb * batch_size
     return [{"variant": f"epoch as lax.scan ({nb} updates of {batch_size})", "seconds": scanned, "seq_per_s": n / scanned},
-            {"variant": f"epoch as a Python loop of jitted updates", "seconds": looped, "seq_per_s": n / looped}]
+            {"variant": "epoch as a Python loop of jitted updates", "seconds": looped, "seq_per_s": n / looped}]
 
 
 def bench_default_run(models: str) -> dict:

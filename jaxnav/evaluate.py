@@ -33,6 +33,8 @@ import numpy as np
 
 from jaxnav.errors import ConfigError, JaxnavError, cli_main
 from jaxnav.mapio import GridMap, Scenarios, find_scenario_files, load_pair, read_scen
+from jaxnav.moves import MOVE_NAMES
+from jaxnav.report import AgentStats, ablation_table, agent_label, family_table, summarize, wilson_interval, write_results
 
 # --------------------------------------------------------------------------------------
 # 1. Families
@@ -656,12 +658,11 @@ class FamilyResult:
     problems: Problems
     maps: tuple[int, ...]  # the selected scenario files (indices into the family's list)
     outcomes: dict[str, Outcomes]  # "astar" and every agent
-    stats: dict[str, "AgentStats"]  # the table rows (and the JSON), same keys
-    astar_on_solved: dict[str, "AgentStats"]  # A* averaged over each agent's solved problems
+    stats: dict[str, AgentStats]  # the table rows (and the JSON), same keys
+    astar_on_solved: dict[str, AgentStats]  # A* averaged over each agent's solved problems
 
 
 def _stats(out: Outcomes, average_over: str, mask=None):
-    from jaxnav.report import summarize
 
     if average_over == "solved" and mask is None:
         mask = out.success
@@ -784,7 +785,6 @@ def success_curves(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], m
     ``(curve points, timings)``; each point from up to ``curve_paths`` problems, all
     families and limits in one batch per agent."""
     from jaxnav.plots import CurvePoint
-    from jaxnav.report import wilson_interval
 
     cache = banks.cache
     scens = _family_scens(cache, families, maps)
@@ -847,7 +847,6 @@ def pick_examples(result: FamilyResult, agent: str, grids: Sequence[GridMap], su
 
 def tables_markdown(spec: ProtocolSpec, results: Sequence[FamilyResult], settings: EvalSettings) -> str:
     """The Tables IV-VI of one protocol, one per family, the paper's numbers beside ours."""
-    from jaxnav.report import agent_label, family_table
 
     parts = [f"### Protocol `{spec.name}`", ""]
     for res in results:
@@ -868,7 +867,6 @@ def tables_markdown(spec: ProtocolSpec, results: Sequence[FamilyResult], setting
 
 def pieces_markdown(rows: Sequence[dict], settings: EvalSettings) -> str:
     """The protocol-piece section of ``results.md``."""
-    from jaxnav.report import ablation_table
 
     caption = (
         "### What moves the numbers: the protocol pieces one at a time\n\n"
@@ -876,7 +874,6 @@ def pieces_markdown(rows: Sequence[dict], settings: EvalSettings) -> str:
         f"uses the same problems per sampling rule (up to {settings.piece_paths} pooled from the table maps, "
         f"seed {settings.seed}). Success over all problems."
     )
-    from jaxnav.moves import MOVE_NAMES
 
     lines = [ablation_table(rows, caption), "",
              "Success (%) by the goal's direction from the start (problems in brackets): the angle input wraps "
@@ -1256,7 +1253,6 @@ def main(argv: list[str] | None = None) -> int:
             if points:
                 atomic_write_text(run_dir / "eval" / f"curves-{name}.csv", curves_csv(points, name))
                 ev.files[f"curves-{name}-csv"] = str(run_dir / "eval" / f"curves-{name}.csv")
-    from jaxnav.report import write_results
 
     md, js = write_results(run_dir, results_markdown(ev, settings, command, run_dir),
                            results_payload(ev, settings, command, run_dir))

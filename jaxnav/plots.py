@@ -123,7 +123,7 @@ def plot_examples(path: str | Path, examples: Sequence[PathExample], suptitle: s
         ax.axis("off")
     for ax, example in zip(axes.flat, examples):
         draw_example(ax, example)
-    handles, labels = {}, []
+    handles = {}
     for ax in axes.flat[: len(examples)]:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)

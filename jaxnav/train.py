@@ -288,37 +288,14 @@ class Streams(NamedTuple):
 
 def load_streams(data, progress: bool = True) -> Streams:
     """Build or load the Table I datasets of ``data`` (:class:`jaxnav.config.DataConfig`)."""
-    try:
-        from jaxnav import dataset
-    except ImportError as err:  # pragma: no cover - the dataset module ships with jaxnav
-        raise JaxnavError(f"the dataset module is not available: {err}") from None
+    from jaxnav import dataset
+
     if data.maps is not None and not Path(data.maps).is_dir():
         raise ConfigError(f"data.maps = {data.maps!r}: no such folder")
-    built = dataset.build_datasets(**_dataset_kwargs(dataset, data, progress))
-    if isinstance(built, dict):
-        return Streams(built["train"], built["val"])
-    if hasattr(built, "train") and hasattr(built, "val"):
-        return Streams(built.train, built.val)
-    train, val = built
-    return Streams(train, val)
-
-
-def _dataset_kwargs(dataset, data, progress: bool) -> dict:
-    """Keyword arguments for ``dataset.build_datasets`` from a DataConfig (only those it takes)."""
-    import inspect
-
-    wanted = {
-        "maps": data.maps,
-        "cache_dir": data.cache_dir,
-        "label": data.label,
-        "train_steps": data.train_steps,
-        "val_steps": data.val_steps,
-        "max_path_length": data.max_path_length,
-        "seed": data.seed,
-        "progress": progress,
-    }
-    params = inspect.signature(dataset.build_datasets).parameters
-    return {k: v for k, v in wanted.items() if k in params}
+    built = dataset.build_datasets(maps=data.maps, cache_dir=data.cache_dir, label=data.label,
+                                   train_steps=data.train_steps, val_steps=data.val_steps,
+                                   max_path_length=data.max_path_length, seed=data.seed, progress=progress)
+    return Streams(built.train, built.val)
 
 
 # ---------------------------------------------------------------------------- run folder
@@ -657,17 +634,10 @@ def resolve_cli(args) -> Config:
 
 
 def _post_eval(out: Path, log: Callable[[str], None]) -> None:
-    """A short online evaluation through the eval module's public function, when it offers one."""
-    try:
-        from jaxnav import evaluate as evaluate_mod
-    except ImportError:
-        return
-    quick = getattr(evaluate_mod, "quick_evaluate", None)
-    if quick is None:
-        return
-    text = quick(out)
-    if text:
-        log(str(text))
+    """A short online evaluation of the new run (:func:`jaxnav.evaluate.quick_evaluate`)."""
+    from jaxnav.evaluate import quick_evaluate
+
+    log(quick_evaluate(out))
 
 
 @cli_main

@@ -15,7 +15,6 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -23,7 +22,7 @@ from jaxnav import config as C
 from jaxnav import train
 from jaxnav.errors import JaxnavError
 from jaxnav.models import ModelConfig, init_params, make_policy, sequence_logits
-from jaxnav.train import Sequences, TrainState, make_sequences
+from jaxnav.train import make_sequences
 
 REPO = Path(__file__).resolve().parents[1]
 KINDS = ("lstm", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "mlp")
