@@ -227,7 +227,9 @@ def solve_paths(pairs: Sequence[tuple[GridMap, Scenarios]], order: Sequence[tupl
         if total >= steps:
             break
         grid, scen = pairs[m]
-        ws = workspaces.setdefault(m, make_workspace(grid.blocked))
+        if m not in workspaces:  # one search workspace per map, built once
+            workspaces[m] = make_workspace(grid.blocked)
+        ws = workspaces[m]
         res = astar(grid.blocked, scen.start[j], scen.goal[j], workspace=ws)
         if not math.isfinite(res.length):
             raise JaxnavError(f"{scen.path or scen.map_name}:{int(scen.lines[j])}: goal unreachable from start")
