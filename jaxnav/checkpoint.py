@@ -36,24 +36,39 @@ def save(manager: ocp.CheckpointManager, step: int, state: Any, meta: dict) -> N
     manager.wait_until_finished()
 
 
+class CheckpointUnreadable(JaxnavError):
+    """A complete checkpoint whose files cannot be read back (damaged on disk)."""
+
+
 def latest_step(manager: ocp.CheckpointManager) -> int | None:
     """The step of the last complete checkpoint, or None."""
     manager.reload()
     return manager.latest_step()
 
 
+def steps_newest_first(manager: ocp.CheckpointManager) -> list[int]:
+    """The steps of every complete checkpoint, newest first."""
+    manager.reload()
+    return sorted(manager.all_steps(), reverse=True)
+
+
 def read_meta(manager: ocp.CheckpointManager, step: int) -> dict:
-    """The ``meta`` dict of checkpoint ``step``."""
-    restored = manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))
-    return dict(restored["meta"])
+    """The ``meta`` dict of checkpoint ``step``; :class:`CheckpointUnreadable` if it is damaged."""
+    where = Path(str(manager.directory)) / str(step)
+    try:
+        restored = manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))
+        return dict(restored["meta"])
+    except Exception as err:  # orbax and json raise many types for damaged files
+        raise CheckpointUnreadable(f"{where}: checkpoint metadata unreadable: {str(err).splitlines()[0]}") from None
 
 
 def restore(manager: ocp.CheckpointManager, step: int, template: Any) -> Any:
-    """The ``state`` of checkpoint ``step``, with the structure, shapes and dtypes of ``template``."""
+    """The ``state`` of checkpoint ``step``, with the structure, shapes and dtypes of ``template``
+    (call it once the checkpoint's config is known to be compatible: a failure is then damage)."""
     abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, template)
     where = Path(str(manager.directory)) / str(step)
     try:
         restored = manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))
     except Exception as err:  # orbax raises many types for a tree that does not fit
-        raise JaxnavError(f"{where}: checkpoint does not fit this config's models: {str(err).splitlines()[0]}") from None
+        raise CheckpointUnreadable(f"{where}: checkpoint state unreadable: {str(err).splitlines()[0]}") from None
     return restored["state"]

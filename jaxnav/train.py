@@ -417,6 +417,29 @@ def _from_tree(tree: dict) -> dict[str, TrainState]:
     return {k: TrainState(v["params"], v["opt_state"]) for k, v in tree.items()}
 
 
+def _last_readable_checkpoint(manager, ck_dir: Path, cfg: Config, states: dict, log: Callable[[str], None]):
+    """``(step, meta)`` of the newest checkpoint that reads back (meta["_states"]: its restored
+    states), skipping damaged ones with a one-line note; ``(None, None)`` when there is none.
+    A checkpoint from an incompatible config is an error, never skipped."""
+    steps = ckpt.steps_newest_first(manager)
+    for step in steps:
+        where = str(ck_dir / str(step))
+        try:
+            meta = ckpt.read_meta(manager, step)
+            try:
+                saved_cfg = config_lib.from_dict(meta["config"])
+            except (ConfigError, KeyError, TypeError) as err:
+                raise ckpt.CheckpointUnreadable(f"{where}: checkpoint metadata unreadable: {err}") from None
+            check_compatible(saved_cfg, cfg, where)
+            meta["_states"] = _from_tree(ckpt.restore(manager, step, _state_tree(states)))
+            return step, meta
+        except ckpt.CheckpointUnreadable as err:
+            log(f"warning: {err}; trying the previous checkpoint")
+    if steps:
+        raise JaxnavError(f"{ck_dir}: no checkpoint could be read back ({len(steps)} damaged)")
+    return None, None
+
+
 def _progress_bar(total: int, initial: int, enabled: bool):
     from tqdm import tqdm
 
@@ -464,16 +487,9 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
     manager = ckpt.open_manager(ck_dir, t.keep_checkpoints)
     step = 0
     metrics: list[dict] = []
-    last = ckpt.latest_step(manager) if resume else None
+    last, meta = _last_readable_checkpoint(manager, ck_dir, cfg, states, log) if resume else (None, None)
     if last is not None:
-        meta = ckpt.read_meta(manager, last)
-        where = str(ck_dir / str(last))
-        try:
-            saved_cfg = config_lib.from_dict(meta["config"])
-        except (ConfigError, KeyError) as err:
-            raise JaxnavError(f"{where}: checkpoint metadata unreadable: {err}") from None
-        check_compatible(saved_cfg, cfg, where)
-        states = _from_tree(ckpt.restore(manager, last, _state_tree(states)))
+        states = meta.pop("_states")
         step = int(meta["step"])
         seconds = {k: float(v) for k, v in meta["seconds"].items()}
         reached = dict(meta["reached"])

@@ -286,6 +286,38 @@ def test_in_process_resume_from_an_earlier_checkpoint_matches(finished_run, tmp_
     assert len(train.read_metrics(copy / "metrics.jsonl")) == 6
 
 
+def test_resume_skips_a_damaged_checkpoint_and_fails_when_all_are(finished_run, tmp_path):
+    """A newest checkpoint damaged on disk is skipped with a note; resuming from the one before
+    ends with the same parameters. With every checkpoint damaged: one clear error."""
+    import shutil
+
+    out, _ = finished_run
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    steps = sorted(int(p.name) for p in (copy / "checkpoints").iterdir() if p.name.isdigit())
+
+    def damage(step):
+        for f in (copy / "checkpoints" / str(step)).rglob("*"):
+            if f.is_file():
+                f.write_bytes(b"garbage")
+
+    damage(steps[-1])
+    (copy / "summary.json").unlink()
+    shutil.rmtree(copy / "models")
+    notes = []
+    train.run(tiny_cfg(), copy, resume=True, streams=tiny_streams(), progress=False, log=notes.append)
+    assert any(f"checkpoints/{steps[-1]}" in n and "trying the previous checkpoint" in n for n in notes)
+    a, b = train.load_run(out).agents, train.load_run(copy).agents
+    for key in a:
+        for x, y in zip(jax.tree_util.tree_leaves(a[key][1]), jax.tree_util.tree_leaves(b[key][1])):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    for step in sorted(int(p.name) for p in (copy / "checkpoints").iterdir() if p.name.isdigit()):
+        damage(step)
+    (copy / "summary.json").unlink()
+    with pytest.raises(JaxnavError, match="no checkpoint could be read back"):
+        train.run(tiny_cfg(), copy, resume=True, streams=tiny_streams(), progress=False, log=lambda m: None)
+
+
 # ---------------------------------------------------------------------------- the CLI, killed and resumed
 
 
