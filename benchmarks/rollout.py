@@ -50,6 +50,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from jaxnav.bank import pack  # noqa: E402
+from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.env import Protocol  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.mapio import load_pair  # noqa: E402
@@ -60,16 +61,6 @@ from jax.sharding import NamedSharding, PartitionSpec as P  # noqa: E402
 
 from jaxnav.rollout import AXIS, CHUNK, lower_rollout, make_mesh  # noqa: E402
 from jaxnav.sensing import OBS_SIZE, range_maps  # noqa: E402
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
-    return value
 
 
 def default_folder() -> Path:
@@ -173,17 +164,17 @@ def bare_lstm_rate(policy, params, n: int, steps: int, repeats: int, barrier: bo
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--folder", type=Path, default=default_folder(), help="Moving AI folder (default: shared dao)")
-    p.add_argument("--scenarios", type=_positive_int, default=4096)
-    p.add_argument("--steps", type=_positive_int, default=512, help="step budget of every scenario")
-    p.add_argument("--reference-sample", type=_positive_int, default=32, help="scenarios for the NumPy reference")
-    p.add_argument("--repeats", type=_positive_int, default=3, help="timed runs (best kept)")
+    p.add_argument("--scenarios", type=positive_int, default=4096)
+    p.add_argument("--steps", type=positive_int, default=512, help="step budget of every scenario")
+    p.add_argument("--reference-sample", type=positive_int, default=32, help="scenarios for the NumPy reference")
+    p.add_argument("--repeats", type=positive_int, default=3, help="timed runs (best kept)")
     p.add_argument("--loop", choices=("while", "scan"), default="while")
-    p.add_argument("--unroll", type=_positive_int, default=1, help="scan unroll factor (loop=scan)")
-    p.add_argument("--chunk", type=_positive_int, default=CHUNK, help="most agents a device steps at once")
+    p.add_argument("--unroll", type=positive_int, default=1, help="scan unroll factor (loop=scan)")
+    p.add_argument("--chunk", type=positive_int, default=CHUNK, help="most agents a device steps at once")
     p.add_argument("--policy", choices=("packed", "flax"), default="packed",
                    help="packed: jaxnav.models.make_policy (gates packed, the default everywhere); "
                         "flax: the same weights stepped through flax's LSTMCell (models.flax_policy)")
-    p.add_argument("--host-devices", type=_positive_int, default=None,
+    p.add_argument("--host-devices", type=positive_int, default=None,
                    help="split the CPU into N XLA host devices (one thread each; e.g. the core count)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")

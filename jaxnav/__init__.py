@@ -4,6 +4,7 @@ Layout (one concern per module):
 
 - ``moves``      the eight moves, in the one fixed order used everywhere
 - ``errors``     the user-facing error type and the CLI wrapper that prints it on one line
+- ``cli``        the shared argument parser and value validators of every command
 - ``fileio``     atomic file writes
 - ``mapio``      Moving AI ``.map`` / ``.map.scen`` reading and writing
 - ``generate``   seeded maze and random-map generators (the embedded default data); ``python -m jaxnav.generate``

@@ -67,6 +67,7 @@ import numba
 import numpy as np
 
 from jaxnav.errors import JaxnavError, cli_main
+from jaxnav.cli import ArgumentParser, positive_int
 from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, SQRT2, STEP_COST
 
 # Constants frozen into the compiled code.
@@ -661,23 +662,6 @@ def _check_file(path: Path, weight: float, max_problems: int | None) -> dict:
     return check_scenarios(grid, scen, weight, max_problems)
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a bad command line as one :class:`JaxnavError` line."""
-
-    def error(self, message):
-        raise JaxnavError(message)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
-
-
 def _weight(text: str) -> float:
     try:
         value = float(text)
@@ -690,19 +674,19 @@ def _weight(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m jaxnav.astar`` argument parser."""
-    parser = _Parser(
+    parser = ArgumentParser(
         prog="python -m jaxnav.astar",
         description="Re-solve Moving AI scenario files with jaxnav's A* (the map is found beside "
                     "each NAME.map.scen) and compare with the listed optimal lengths. "
                     "Exit status 1 on any mismatch, 2 on bad input.",
     )
     parser.add_argument("scen", nargs="+", type=Path, help="scenario files (NAME.map.scen)")
-    parser.add_argument("--max-problems", type=_positive_int, default=None, metavar="N",
+    parser.add_argument("--max-problems", type=positive_int, default=None, metavar="N",
                         help="solve N problems spread evenly over each file (default: all)")
     parser.add_argument("--weight", type=_weight, default=1.0, metavar="W",
                         help="heuristic weight (default 1 = optimal; with W > 1 only paths "
                              "shorter than listed count as mismatches)")
-    parser.add_argument("--jobs", type=_positive_int, default=1, metavar="J",
+    parser.add_argument("--jobs", type=positive_int, default=1, metavar="J",
                         help="solve J files at a time in separate processes (default 1)")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object with the totals and per-file results as the last line")

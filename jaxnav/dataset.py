@@ -58,6 +58,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxnav import cache as cache_mod
+from jaxnav.cli import ArgumentParser, existing_folder, nonneg_int, positive_float, positive_int
 from jaxnav.errors import ConfigError, JaxnavError, cli_main
 from jaxnav.mapio import GridMap, Scenarios, find_scenario_files, load_pair
 from jaxnav.moves import MOVE_NAMES, NUM_MOVES, STEP_COST
@@ -426,63 +427,21 @@ def summarize(name: str, stream: StepStream, info: dict) -> str:
             f"  cache file: {info['file']}")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive integer")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 0")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
-    return value
-
-
-def _folder(text: str) -> Path:
-    path = Path(text)
-    if not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} is not a folder")
-    return path
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit status 2, via cli_main
-        raise JaxnavError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m jaxnav.dataset``."""
-    p = _Parser(prog="python -m jaxnav.dataset",
+    p = ArgumentParser(prog="python -m jaxnav.dataset",
                 description="Build (or load from the cache) the Table I training and validation datasets.")
-    p.add_argument("--maps", type=_folder, default=None,
+    p.add_argument("--maps", type=existing_folder, default=None,
                    help="a Moving AI folder to draw the maps from (default: the embedded generated maps)")
     p.add_argument("--cache-dir", type=Path, default=None, help="cache folder (default $JAXNAV_CACHE or the user cache)")
-    p.add_argument("--seed", type=_nonneg_int, default=0, help="path sampling seed (default 0)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="path sampling seed (default 0)")
     p.add_argument("--label-source", choices=LABEL_SOURCES, default="wastar",
                    help="action labels: wastar (weighted A* x25, the authors' teacher; default), field (optimal, distance-field tie-break) or astar (optimal, A*'s path)")
-    p.add_argument("--train-steps", type=_positive_int, default=TRAIN_STEPS, help=f"default {TRAIN_STEPS}")
-    p.add_argument("--val-steps", type=_positive_int, default=VAL_STEPS, help=f"default {VAL_STEPS}")
-    p.add_argument("--max-length", type=_positive_float, default=MAX_PATH_LENGTH,
+    p.add_argument("--train-steps", type=positive_int, default=TRAIN_STEPS, help=f"default {TRAIN_STEPS}")
+    p.add_argument("--val-steps", type=positive_int, default=VAL_STEPS, help=f"default {VAL_STEPS}")
+    p.add_argument("--max-length", type=positive_float, default=MAX_PATH_LENGTH,
                    help=f"longest optimal path kept (default {MAX_PATH_LENGTH:g})")
-    p.add_argument("--range-cap", type=_positive_float, default=None, help="cap each proximity range (default none)")
+    p.add_argument("--range-cap", type=positive_float, default=None, help="cap each proximity range (default none)")
     p.add_argument("--rebuild", action="store_true", help="rebuild even if the cache holds the datasets")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     return p

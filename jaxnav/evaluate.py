@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxnav.cli import ArgumentParser, nonneg_int, positive_float, positive_int
 from jaxnav.errors import ConfigError, JaxnavError, cli_main
 from jaxnav.mapio import GridMap, Scenarios, find_scenario_files, load_pair, read_scen
 from jaxnav.moves import MOVE_NAMES
@@ -887,46 +888,16 @@ def pieces_markdown(rows: Sequence[dict], settings: EvalSettings) -> str:
     return "\n".join(lines)
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive integer")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
-    return value
-
-
 def _lengths(text: str) -> tuple[float, ...]:
     parts = [p for p in text.replace(" ", "").split(",") if p]
     if not parts:
         raise argparse.ArgumentTypeError(f"{text!r}: give comma-separated lengths, e.g. 25,50,100")
-    return tuple(sorted({_positive_float(p) for p in parts}))
+    return tuple(sorted({positive_float(p) for p in parts}))
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m jaxnav.evaluate``."""
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="python -m jaxnav.evaluate",
         description="The paper's online tests: A* and every trained agent of a run on the same sampled problems "
                     "(Tables IV-VI), optional success-vs-length curves (Figures 8-9) and protocol pieces; "
@@ -934,26 +905,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run", required=True, type=Path, help="the training run folder (python -m jaxnav.train)")
     p.add_argument("--maps", nargs="+", type=Path, metavar="DIR",
                    help="Moving AI folders or .map.scen files (default: freshly generated test maps maze-8, random-25)")
-    p.add_argument("--paths-per-map", type=_positive_int, default=5, metavar="N", help="problems per map (default 5)")
-    p.add_argument("--maps-per-family", type=_positive_int, default=10, metavar="M", help="maps per family (default 10)")
-    p.add_argument("--max-length", type=_positive_float, default=300.0, metavar="L",
+    p.add_argument("--paths-per-map", type=positive_int, default=5, metavar="N", help="problems per map (default 5)")
+    p.add_argument("--maps-per-family", type=positive_int, default=10, metavar="M", help="maps per family (default 10)")
+    p.add_argument("--max-length", type=positive_float, default=300.0, metavar="L",
                    help="longest optimal path length drawn (default 300)")
-    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S", help="problem sampling seed (default 0)")
+    p.add_argument("--seed", type=nonneg_int, default=0, metavar="S", help="problem sampling seed (default 0)")
     p.add_argument("--protocol", choices=("strict", "paper", "both"), default="strict",
                    help="strict (default), paper (the authors' rules) or both side by side")
     p.add_argument("--curves", action="store_true", help="also success rate vs max path length (CSV + PNG)")
     p.add_argument("--curve-lengths", type=_lengths, default=EvalSettings.curve_lengths, metavar="L1,L2,...",
                    help="length limits of the curves (default 25,50,...,300)")
-    p.add_argument("--curve-paths", type=_positive_int, default=2000, metavar="N",
+    p.add_argument("--curve-paths", type=positive_int, default=2000, metavar="N",
                    help="problems per curve point, at most (default 2000)")
     p.add_argument("--pieces", action="store_true",
                    help="also measure the protocol pieces one at a time (corner cutting, goal radius, budget, "
                         "move rule, sampling)")
-    p.add_argument("--piece-paths", type=_positive_int, default=1000, metavar="N",
+    p.add_argument("--piece-paths", type=positive_int, default=1000, metavar="N",
                    help="problems per protocol piece, at most (default 1000)")
-    p.add_argument("--time-paths", type=_nonneg_int, default=50, metavar="N",
+    p.add_argument("--time-paths", type=nonneg_int, default=50, metavar="N",
                    help="problems timed alone, batch of 1, per family and agent (default 50; 0: no agent timing)")
-    p.add_argument("--timing-batch", type=_positive_int, default=2048, metavar="N",
+    p.add_argument("--timing-batch", type=positive_int, default=2048, metavar="N",
                    help="batch size of the amortized time (default 2048)")
     p.add_argument("--no-plots", action="store_true", help="write no PNG files")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")

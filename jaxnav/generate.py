@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxnav.errors import JaxnavError, cli_main
+from jaxnav.cli import ArgumentParser, nonneg_int, positive_int
 from jaxnav.fileio import atomic_write_text
 from jaxnav.mapio import GridMap, Scenarios, read_map, read_scen, write_map, write_scen
 
@@ -371,51 +372,26 @@ def _progress(items, desc: str, enabled: bool):
 # ---------------------------------------------------------------------------- command line
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive integer")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
-    return value
-
-
 def _percent(text: str) -> int:
-    value = _nonneg_int(text)
+    value = nonneg_int(text)
     if value >= 100:
         raise argparse.ArgumentTypeError(f"{text!r} must be a percentage in 0..99")
     return value
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit status 2, via cli_main
-        raise JaxnavError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m jaxnav.generate``."""
-    p = _Parser(prog="python -m jaxnav.generate",
+    p = ArgumentParser(prog="python -m jaxnav.generate",
                 description="Write seeded Moving AI-style maps and .map.scen files.")
     p.add_argument("out_dir", type=Path, help="folder to write NAME.map and NAME.map.scen into")
     p.add_argument("--kind", choices=KINDS, default="maze", help="maze or random (default maze)")
-    p.add_argument("--width", type=_positive_int, default=4, help="maze corridor width W (default 4)")
+    p.add_argument("--width", type=positive_int, default=4, help="maze corridor width W (default 4)")
     p.add_argument("--fill", type=_percent, default=25, help="random map blocked percentage P (default 25)")
-    p.add_argument("--size", type=_positive_int, default=512, help="map height and width (default 512)")
-    p.add_argument("--count", type=_positive_int, default=1, help="number of maps, indices 0..N-1 (default 1)")
-    p.add_argument("--first-index", type=_nonneg_int, default=0, help="index N of the first map (default 0)")
-    p.add_argument("--seed", type=_nonneg_int, default=DEFAULT_SEED, help=f"seed (default {DEFAULT_SEED})")
-    p.add_argument("--max-bucket", type=_nonneg_int, default=DEFAULT_MAX_BUCKET,
+    p.add_argument("--size", type=positive_int, default=512, help="map height and width (default 512)")
+    p.add_argument("--count", type=positive_int, default=1, help="number of maps, indices 0..N-1 (default 1)")
+    p.add_argument("--first-index", type=nonneg_int, default=0, help="index N of the first map (default 0)")
+    p.add_argument("--seed", type=nonneg_int, default=DEFAULT_SEED, help=f"seed (default {DEFAULT_SEED})")
+    p.add_argument("--max-bucket", type=nonneg_int, default=DEFAULT_MAX_BUCKET,
                    help=f"last scenario bucket, lengths < 4*(B+1) (default {DEFAULT_MAX_BUCKET})")
     return p
 

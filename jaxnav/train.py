@@ -56,6 +56,7 @@ from flax import serialization
 from jaxnav import checkpoint as ckpt
 from jaxnav import config as config_lib
 from jaxnav.config import Config
+from jaxnav.cli import ArgumentParser
 from jaxnav.errors import ConfigError, JaxnavError, cli_main
 from jaxnav.fileio import atomic_write_bytes, atomic_write_text
 from jaxnav.models import ModelConfig, init_params, make_policy, param_count, param_shapes, sequence_logits
@@ -611,9 +612,8 @@ def _assignment(text: str) -> str:
     return text
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit status 2, like every jaxnav error
-        raise ConfigError(message)
+class _Parser(ArgumentParser):
+    error_type = ConfigError  # a bad command line is a bad config: one line, exit status 2
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -269,12 +269,12 @@ def test_cli_builds_then_hits(tiny_maps, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,fragment", [
-    (["--maps", "/nonexistent/folder"], "not a folder"),
+    (["--maps", "/nonexistent/folder"], "/nonexistent/folder: no such folder"),
     (["--seed", "-1"], ">= 0"),
-    (["--seed", "x"], "not an integer"),
+    (["--seed", "x"], "integer >= 0, got 'x'"),
     (["--label-source", "dijkstra"], "--label-source"),
     (["--train-steps", "0"], "positive"),
-    (["--val-steps", "1.5"], "not an integer"),
+    (["--val-steps", "1.5"], "positive integer, got '1.5'"),
     (["--max-length", "-3"], "positive"),
     (["--max-length", "inf"], "positive"),
     (["--range-cap", "nan"], "positive"),

@@ -387,11 +387,9 @@ def test_cli_maps_without_scenarios(tmp_path, tiny_run, capsys):
 @pytest.mark.parametrize("flag, value", [("--paths-per-map", "0"), ("--max-length", "-3"), ("--seed", "x"),
                                          ("--protocol", "fast"), ("--curve-lengths", "10,abc")])
 def test_cli_bad_values(tiny_run, flag, value, capsys):
-    with pytest.raises(SystemExit) as exc:
-        ev.main(["--run", str(tiny_run), flag, value])
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert "error:" in err and value.split(",")[-1] in err
+    assert ev.main(["--run", str(tiny_run), flag, value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and value.split(",")[-1] in err[0]
 
 
 def test_quick_evaluate_after_training(tiny_maps, tiny_run):

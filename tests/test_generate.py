@@ -213,13 +213,13 @@ def test_cli_writes_readable_files(tmp_path, capsys):
 @pytest.mark.parametrize("argv,fragment", [
     (["--kind", "hex"], "--kind"),
     (["--width", "0"], "positive"),
-    (["--width", "two"], "not an integer"),
+    (["--width", "two"], "positive integer, got 'two'"),
     (["--fill", "100"], "0..99"),
     (["--fill", "-5"], ">= 0"),
     (["--size", "0"], "positive"),
-    (["--count", "x"], "not an integer"),
+    (["--count", "x"], "positive integer, got 'x'"),
     (["--seed", "-1"], ">= 0"),
-    (["--max-bucket", "1.5"], "not an integer"),
+    (["--max-bucket", "1.5"], "got '1.5'"),
     (["--size", "3", "--width", "4"], "too small"),
 ])
 def test_cli_bad_values(tmp_path, capsys, argv, fragment):
