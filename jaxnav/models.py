@@ -42,7 +42,7 @@ from jaxnav.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLICE
 KINDS = ("lstm", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "mlp")
 ACTIVATIONS = ("relu", "tanh")
 RANGE_TRANSFORMS = ("linear", "log")
-PREV_ENCODINGS = ("index", "angle")
+PREV_ENCODINGS = ("index", "angle", "none")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,7 +61,7 @@ class ModelConfig:
     range_transform: str = "log"  # linear: min(r, cap) / cap; log: log1p(min(r, cap)) / log1p(cap)
     distance_cap: float = 100.0  # distance is capped here first
     distance_transform: str = "linear"  # linear: min(d, cap) / cap; log: log1p(min(d, cap)) / log1p(cap)
-    prev_encoding: str = "angle"  # index: k / 7; angle: the move's angle k * 45 deg wrapped to (-180, 180] / 180
+    prev_encoding: str = "angle"  # index: k / 7; angle: k * 45 deg wrapped to (-180, 180] / 180; none: always 0 (ablation)
 
     @property
     def key(self) -> str:
@@ -114,6 +114,8 @@ def _scale_obs(cfg: ModelConfig, obs, xp):
     prev = obs[..., PREV_ACTION : PREV_ACTION + 1]
     if cfg.prev_encoding == "angle":  # move k at k * 45 deg, in the frame of the goal angle: (-1, 1]
         prev = xp.where(prev > NUM_MOVES / 2, prev - NUM_MOVES, prev) / f32(NUM_MOVES / 2)
+    elif cfg.prev_encoding == "none":  # the input is kept (same parameter count) but carries nothing
+        prev = prev * f32(0)
     else:
         prev = prev / f32(NUM_MOVES - 1)
     return xp.concatenate([ranges, angle, distance, prev], axis=-1)

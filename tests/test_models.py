@@ -198,3 +198,18 @@ def test_policy_vmaps_over_agents():
 def test_bad_model_config_names_the_field(change, word):
     with pytest.raises(ValueError, match=word):
         dataclasses.replace(ModelConfig(), **change).validate()
+
+
+def test_prev_encoding_none_ignores_the_previous_action_input():
+    cfg = ModelConfig(kind="lstm", prev_encoding="none")
+    params = random_params(cfg, 8)
+    policy = make_policy(cfg)
+    obs = _random_obs(np.random.default_rng(9), 1)[0]
+    other = obs.copy()
+    other[10] = (obs[10] + 3) % 8
+    _, a = policy.apply(params, policy.init_carry(), jnp.asarray(obs))
+    _, b = policy.apply(params, policy.init_carry(), jnp.asarray(other))
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    _, c = make_policy(ModelConfig(kind="lstm")).apply(params, policy.init_carry(), jnp.asarray(other))
+    assert not np.allclose(np.asarray(b), np.asarray(c))  # the default encoding does use it
+    assert param_count(params) == 1256
