@@ -44,7 +44,7 @@ def _median_seconds(fn, args, repeats: int) -> float:
 def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
     """Rows of (variant, batch, compile s, update ms, sequences/s)."""
     from jaxnav import train
-    from jaxnav.models import ModelConfig, make_policy
+    from jaxnav.models import ModelConfig, flax_policy
 
     opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)
     variants = {
@@ -54,7 +54,7 @@ def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
     }
     rows = []
     for name, (cfg, how) in variants.items():
-        forward = train.policy_forward(make_policy(cfg)) if how == "policy" else train.model_forward(cfg)
+        forward = train.policy_forward(flax_policy(cfg)) if how == "policy" else train.model_forward(cfg)
         state = train.init_state(cfg, opt, jax.random.key(0))
         for b in batch_sizes:
             batch = jax.tree_util.tree_map(lambda a, b=b: a[:b], seqs)
