@@ -20,14 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.generate import (
+from jaxnav.maps.generate import (
     MapSpec,
     generate_grid,
     generate_pair,
     maze_lattice_shape,
     random_obstacles,
 )
-from jaxnav.mapio import read_map
+from jaxnav.maps.mapio import read_map
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -49,18 +49,18 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from jaxnav.bank import pack  # noqa: E402
+from jaxnav.sim.bank import pack  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
-from jaxnav.env import Protocol  # noqa: E402
+from jaxnav.sim.env import Protocol  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
-from jaxnav.mapio import load_pair  # noqa: E402
-from jaxnav.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count  # noqa: E402
-from jaxnav.policy import Policy  # noqa: E402
+from jaxnav.maps.mapio import load_pair  # noqa: E402
+from jaxnav.agents.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count  # noqa: E402
+from jaxnav.agents.policy import Policy  # noqa: E402
 from jaxnav.reference import rollout_one  # noqa: E402
 from jax.sharding import NamedSharding, PartitionSpec as P  # noqa: E402
 
-from jaxnav.rollout import AXIS, CHUNK, lower_rollout, make_mesh  # noqa: E402
-from jaxnav.sensing import OBS_SIZE, range_maps  # noqa: E402
+from jaxnav.sim.rollout import AXIS, CHUNK, lower_rollout, make_mesh  # noqa: E402
+from jaxnav.sim.sensing import OBS_SIZE, range_maps  # noqa: E402
 
 
 def default_folder() -> Path:
@@ -72,12 +72,12 @@ def load_problems(folder: Path, count: int, seed: int):
     """``count`` (grid, scenarios) problems spread evenly over every map of ``folder`` (or generated maps)."""
     rng = np.random.default_rng(seed)
     if folder.is_dir():
-        from jaxnav.mapio import find_scenario_files
+        from jaxnav.maps.mapio import find_scenario_files
 
         pairs = [load_pair(p) for p in find_scenario_files(folder)]
         source = str(folder)
     else:
-        from jaxnav.generate import MapSpec, generate_pair
+        from jaxnav.maps.generate import MapSpec, generate_pair
 
         specs = [MapSpec("random", 25, i) for i in range(2)] + [MapSpec("maze", 4, i) for i in range(2)]
         pairs = [generate_pair(s, seed) for s in specs]
@@ -172,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--unroll", type=positive_int, default=1, help="scan unroll factor (loop=scan)")
     p.add_argument("--chunk", type=positive_int, default=CHUNK, help="most agents a device steps at once")
     p.add_argument("--policy", choices=("packed", "flax"), default="packed",
-                   help="packed: jaxnav.models.make_policy (gates packed, the default everywhere); "
+                   help="packed: jaxnav.agents.models.make_policy (gates packed, the default everywhere); "
                         "flax: the same weights stepped through flax's LSTMCell (models.flax_policy)")
     p.add_argument("--host-devices", type=positive_int, default=None,
                    help="split the CPU into N XLA host devices (one thread each; e.g. the core count)")

@@ -7,9 +7,9 @@ paper's accuracy.
 
 Update throughput: one optimizer step over a batch of 512-step sequences from the default
 training stream, compiled apart (``.lower().compile()``, timed separately), then the median
-of ``--repeats`` calls. Rows: the fused LSTM forward of :func:`jaxnav.models.sequence_logits`
+of ``--repeats`` calls. Rows: the fused LSTM forward of :func:`jaxnav.agents.models.sequence_logits`
 (the training path), the baseline of stepping the Flax ``LSTMCell`` policy one step at a time
-(:func:`jaxnav.train.policy_forward`), and the MLP; plus one whole epoch as the ``lax.scan``
+(:func:`jaxnav.training.trainer.policy_forward`), and the MLP; plus one whole epoch as the ``lax.scan``
 of updates against a Python loop of jitted updates.
 
 The default run: ``python -m jaxnav.train``'s config (``--models`` picks which), trained into a
@@ -43,8 +43,8 @@ def _median_seconds(fn, args, repeats: int) -> float:
 
 def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
     """Rows of (variant, batch, compile s, update ms, sequences/s)."""
-    from jaxnav import train
-    from jaxnav.models import ModelConfig, flax_policy
+    from jaxnav.training import trainer as train
+    from jaxnav.agents.models import ModelConfig, flax_policy
 
     opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)
     variants = {
@@ -69,8 +69,8 @@ def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
 
 def bench_epoch(seqs, batch_size: int, repeats: int) -> list[dict]:
     """One epoch of the fused LSTM: the scanned epoch program against a Python loop of updates."""
-    from jaxnav import train
-    from jaxnav.models import ModelConfig
+    from jaxnav.training import trainer as train
+    from jaxnav.agents.models import ModelConfig
 
     cfg = ModelConfig(kind="lstm")
     opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)
@@ -100,8 +100,8 @@ def bench_default_run(models: str) -> dict:
     """The default config trained into a temporary folder; its time to the target and total."""
     import dataclasses
 
-    from jaxnav import config as C
-    from jaxnav import train
+    from jaxnav.training import config as C
+    from jaxnav.training import trainer as train
 
     cfg = C.Config()
     if models:
@@ -135,8 +135,8 @@ def main(argv=None) -> int:
     p.add_argument("--models", default="lstm", help="models of the default run to time (default: lstm)")
     args = p.parse_args(argv)
 
-    from jaxnav import config as C
-    from jaxnav import train
+    from jaxnav.training import config as C
+    from jaxnav.training import trainer as train
 
     print(f"machine: {machine()}")
     streams = train.load_streams(C.DataConfig(), progress=True)

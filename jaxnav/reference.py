@@ -89,7 +89,7 @@ class ReferenceEpisode(NamedTuple):
 
 
 def _observe_np(ranges, pos, goal, prev_action, range_cap=None) -> np.ndarray:
-    """f32[11]: the observation in plain NumPy float32 (the formula of :func:`jaxnav.sensing.observe`)."""
+    """f32[11]: the observation in plain NumPy float32 (the formula of :func:`jaxnav.sim.sensing.observe`)."""
     ranges = np.asarray(ranges, np.float32)
     if range_cap is not None:
         ranges = np.minimum(ranges, np.float32(range_cap))
@@ -108,13 +108,13 @@ def _budget_np(protocol, astar_steps: int) -> int:
 
 def rollout_one(init_carry, apply_np, blocked: np.ndarray, start, goal, astar_steps: int, protocol,
                 max_steps: int | None = None, ranges: np.ndarray | None = None) -> ReferenceEpisode:
-    """One scenario, one step at a time, in plain NumPy, under the rules of :mod:`jaxnav.env`.
+    """One scenario, one step at a time, in plain NumPy, under the rules of :mod:`jaxnav.sim.env`.
 
     ``apply_np(carry, obs f32[11]) -> (carry, logits f32[8])``; ``blocked``: bool[H, W];
     ``ranges``: optional f32[8, H, W] range maps (else every range is a ray walk);
     ``max_steps`` cuts the budget like the batched rollout's loop length.
     """
-    from jaxnav.sensing import initial_prev_action
+    from jaxnav.sim.sensing import initial_prev_action
 
     r, c = int(start[0]), int(start[1])
     goal = (int(goal[0]), int(goal[1]))

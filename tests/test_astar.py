@@ -1,4 +1,4 @@
-"""A* and distance fields (jaxnav.astar) against the Moving AI lengths and slow references."""
+"""A* and distance fields (jaxnav.planning.astar) against the Moving AI lengths and slow references."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from jaxnav import astar as A
-from jaxnav.mapio import GridMap, Scenarios, load_pair, map_path_for_scen, write_map, write_scen
+from jaxnav.planning import astar as A
+from jaxnav.maps.mapio import GridMap, Scenarios, load_pair, map_path_for_scen, write_map, write_scen
 from jaxnav.moves import DCOL, DROW, STEP_COST, move_legal
 from jaxnav.reference import astar_python
 

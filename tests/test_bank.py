@@ -7,13 +7,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.bank import (MapBank, build_bank, build_scenarios, cell_index, free_moves_at, is_free, pack,
+from jaxnav.sim.bank import (MapBank, build_bank, build_scenarios, cell_index, free_moves_at, is_free, pack,
                          ranges_at)
 from jaxnav.errors import JaxnavError
-from jaxnav.mapio import GridMap, Scenarios
+from jaxnav.maps.mapio import GridMap, Scenarios
 from jaxnav.moves import NUM_MOVES, move_legal
 from jaxnav.reference import astar_python
-from jaxnav.sensing import range_maps
+from jaxnav.sim.sensing import range_maps
 
 
 def random_grid(rng, name, height, width, density=0.3):
@@ -127,7 +127,7 @@ def test_bank_errors(three_maps):
 
 
 def test_bank_from_real_dao_map(movingai):
-    from jaxnav.mapio import load_pair
+    from jaxnav.maps.mapio import load_pair
 
     grid, scen = load_pair(movingai / "dao" / "lak110d.map.scen")  # 21x30, the smallest DAO map
     bank, batch = pack([(grid, scen.take(slice(0, 8)))])

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from jaxnav import config as C
-from jaxnav import train
+from jaxnav.training import config as C
+import jaxnav.train as train
 from jaxnav.errors import ConfigError
-from jaxnav.models import ModelConfig, param_count, param_shapes
+from jaxnav.agents.models import ModelConfig, param_count, param_shapes
 
 REPO = Path(__file__).resolve().parents[1]
 PRESETS = sorted((REPO / "configs").glob("*.yaml"))

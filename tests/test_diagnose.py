@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from jaxnav import diagnose
+from jaxnav.evaluation import diagnose
 
 
 def test_diagnostics_on_hand_made_logits():

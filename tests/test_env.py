@@ -10,10 +10,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.bank import ScenarioBatch, build_bank
-from jaxnav.env import Protocol, legal_moves, observe_state, reset, step, step_budget
+from jaxnav.sim.bank import ScenarioBatch, build_bank
+from jaxnav.sim.env import Protocol, legal_moves, observe_state, reset, step, step_budget
 from jaxnav.errors import ConfigError
-from jaxnav.mapio import GridMap
+from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import SQRT2
 
 E, SE, S, SW, W, NW, N, NE = range(8)

@@ -2,7 +2,7 @@
 
 Tiny fixtures throughout: synthetic scenario arrays for the sampling rules, 16x16 maps
 written to a temporary folder, and a run folder holding untrained parameters written with
-:mod:`jaxnav.train`'s own functions (evaluation does not care how the weights were made).
+:mod:`jaxnav.training.trainer`'s own functions (evaluation does not care how the weights were made).
 """
 
 from __future__ import annotations
@@ -16,11 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav import evaluate as ev
+from jaxnav.evaluation import experiments as ev
 from jaxnav.errors import JaxnavError
-from jaxnav.mapio import GridMap, Scenarios, write_map, write_scen
-from jaxnav.policy import Policy
-from jaxnav.report import JSON_AGENT_KEYS, summarize, wilson_interval
+from jaxnav.maps.mapio import GridMap, Scenarios, write_map, write_scen
+from jaxnav.agents.policy import Policy
+from jaxnav.reporting.tables import JSON_AGENT_KEYS, summarize, wilson_interval
 
 # ---------------------------------------------------------------------------- fixtures
 
@@ -81,10 +81,10 @@ def greedy_policy() -> Policy:
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory) -> Path:
-    """A run folder as :mod:`jaxnav.train` writes it, with one untrained paper LSTM."""
-    from jaxnav import config as config_lib
-    from jaxnav.models import ModelConfig, init_params
-    from jaxnav.train import model_file, save_params
+    """A run folder as :mod:`jaxnav.training.trainer` writes it, with one untrained paper LSTM."""
+    from jaxnav.training import config as config_lib
+    from jaxnav.agents.models import ModelConfig, init_params
+    from jaxnav.training.runs import model_file, save_params
 
     run = tmp_path_factory.mktemp("run")
     cfg = config_lib.Config(name="tiny-eval", models=(ModelConfig(kind="lstm"),))

@@ -8,9 +8,9 @@ from collections import deque
 import numpy as np
 import pytest
 
-from jaxnav import generate
-from jaxnav.cache import CacheWarning
-from jaxnav.generate import (
+from jaxnav.maps import generate
+from jaxnav.data.cache import CacheWarning
+from jaxnav.maps.generate import (
     DEFAULT_SPLITS,
     MapSpec,
     fill_unreachable,
@@ -24,7 +24,7 @@ from jaxnav.generate import (
     random_obstacles,
     write_pair,
 )
-from jaxnav.mapio import load_pair, read_map
+from jaxnav.maps.mapio import load_pair, read_map
 from jaxnav.reference import astar_python
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxnav.errors import JaxnavError, MapFormatError
-from jaxnav.mapio import (
+from jaxnav.maps.mapio import (
     GridMap,
     find_scenario_files,
     format_map,

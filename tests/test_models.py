@@ -10,8 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav import models
-from jaxnav.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count, param_shapes
+from jaxnav.agents import models
+from jaxnav.agents.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count, param_shapes
 
 KIND_CONFIGS = {
     "lstm": ModelConfig(kind="lstm"),

@@ -8,9 +8,9 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from jaxnav import plots
+from jaxnav.reporting import plots
 from jaxnav.errors import JaxnavError
-from jaxnav.report import wilson_interval
+from jaxnav.reporting.tables import wilson_interval
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

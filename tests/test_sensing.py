@@ -12,11 +12,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from jaxnav.bank import build_bank, ranges_at
-from jaxnav.mapio import GridMap
+from jaxnav.sim.bank import build_bank, ranges_at
+from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import SQRT2
 from jaxnav.reference import ray_walk_ranges
-from jaxnav.sensing import initial_prev_action, legal_moves_map, observe, range_maps
+from jaxnav.sim.sensing import initial_prev_action, legal_moves_map, observe, range_maps
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -18,11 +18,12 @@ import jax
 import numpy as np
 import pytest
 
-from jaxnav import config as C
-from jaxnav import train
+from jaxnav.training import config as C
+from jaxnav.training import runs, trainer as train
+import jaxnav.train as train_cmd
 from jaxnav.errors import JaxnavError
-from jaxnav.models import ModelConfig, init_params, make_policy, sequence_logits
-from jaxnav.train import make_sequences
+from jaxnav.agents.models import ModelConfig, init_params, make_policy, sequence_logits
+from jaxnav.training.trainer import make_sequences
 
 REPO = Path(__file__).resolve().parents[1]
 KINDS = ("lstm", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "mlp")
@@ -217,7 +218,7 @@ def test_run_folder_contents(finished_run):
 
 def test_summary_accuracy_is_recomputable_from_saved_params(finished_run):
     out, summary = finished_run
-    loaded = train.load_run(out)
+    loaded = runs.load_run(out)
     assert set(loaded.agents) == {"lstm", "mlp"}
     s = tiny_streams().val
     seqs = make_sequences(s.obs, s.action, s.path_start, 32)
@@ -231,22 +232,22 @@ def test_summary_accuracy_is_recomputable_from_saved_params(finished_run):
 def test_load_run_errors_are_one_line(finished_run, tmp_path):
     out, _ = finished_run
     with pytest.raises(JaxnavError, match="no such run folder"):
-        train.load_run(tmp_path / "missing")
+        runs.load_run(tmp_path / "missing")
     (tmp_path / "empty").mkdir()
     with pytest.raises(JaxnavError, match="no config.yaml"):
-        train.load_run(tmp_path / "empty")
+        runs.load_run(tmp_path / "empty")
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / "config.yaml").write_text((out / "config.yaml").read_text())
     with pytest.raises(JaxnavError, match="incomplete run"):
-        train.load_run(broken)
+        runs.load_run(broken)
     (broken / "summary.json").write_text((out / "summary.json").read_text())
     with pytest.raises(JaxnavError, match="parameters of model 'lstm' not found"):
-        train.load_run(broken)
+        runs.load_run(broken)
     (broken / "models").mkdir()
     (broken / "models" / "lstm.msgpack").write_bytes((out / "models" / "mlp.msgpack").read_bytes())
     with pytest.raises(JaxnavError) as info:
-        train.load_run(broken)
+        runs.load_run(broken)
     assert "lstm" in str(info.value) and "\n" not in str(info.value)
 
 
@@ -278,12 +279,12 @@ def test_in_process_resume_from_an_earlier_checkpoint_matches(finished_run, tmp_
     (copy / "summary.json").unlink()
     shutil.rmtree(copy / "models")
     summary = train.run(tiny_cfg(), copy, resume=True, streams=tiny_streams(), progress=False, log=lambda m: None)
-    assert summary["models"]["mlp"]["val_accuracy"] == train.load_run(out).summary["models"]["mlp"]["val_accuracy"]
-    a, b = train.load_run(out).agents, train.load_run(copy).agents
+    assert summary["models"]["mlp"]["val_accuracy"] == runs.load_run(out).summary["models"]["mlp"]["val_accuracy"]
+    a, b = runs.load_run(out).agents, runs.load_run(copy).agents
     for key in a:
         for x, y in zip(jax.tree_util.tree_leaves(a[key][1]), jax.tree_util.tree_leaves(b[key][1])):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    assert len(train.read_metrics(copy / "metrics.jsonl")) == 6
+    assert len(runs.read_metrics(copy / "metrics.jsonl")) == 6
 
 
 def test_resume_skips_a_damaged_checkpoint_and_fails_when_all_are(finished_run, tmp_path):
@@ -307,7 +308,7 @@ def test_resume_skips_a_damaged_checkpoint_and_fails_when_all_are(finished_run, 
     notes = []
     train.run(tiny_cfg(), copy, resume=True, streams=tiny_streams(), progress=False, log=notes.append)
     assert any(f"checkpoints/{steps[-1]}" in n and "trying the previous checkpoint" in n for n in notes)
-    a, b = train.load_run(out).agents, train.load_run(copy).agents
+    a, b = runs.load_run(out).agents, runs.load_run(copy).agents
     for key in a:
         for x, y in zip(jax.tree_util.tree_leaves(a[key][1]), jax.tree_util.tree_leaves(b[key][1])):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
@@ -324,7 +325,7 @@ def test_resume_skips_a_damaged_checkpoint_and_fails_when_all_are(finished_run, 
 @pytest.fixture(scope="module")
 def tiny_maps(tmp_path_factory):
     """A Moving AI-style folder of the 8 small generated maps the Table I split plan asks for."""
-    from jaxnav.generate import MapSpec, generate_pair, write_pair
+    from jaxnav.maps.generate import MapSpec, generate_pair, write_pair
 
     folder = tmp_path_factory.mktemp("maps")
     specs = [MapSpec("maze", 4, i, 40) for i in range(3)] + [MapSpec("maze", 2, i, 40) for i in range(2)] \
@@ -350,12 +351,12 @@ def _complete_steps(ck_dir: Path) -> list[int]:
 
 @pytest.mark.slow
 def test_sigkilled_run_resumes_to_identical_parameters(tiny_maps, tmp_path):
-    from jaxnav.dataset import build_datasets
+    from jaxnav.data.dataset import build_datasets
 
     cache = tmp_path / "cache"
     killed = tmp_path / "killed"
     epochs = ["--set", "train.epochs=25"]
-    cfg = train.resolve_cli(train.build_parser().parse_args(_cli_args(tiny_maps, cache, killed, *epochs)))
+    cfg = train_cmd.resolve_cli(train_cmd.build_parser().parse_args(_cli_args(tiny_maps, cache, killed, *epochs)))
     build_datasets(maps=tiny_maps, cache_dir=cache, label=cfg.data.label, train_steps=cfg.data.train_steps,
                    val_steps=cfg.data.val_steps, max_path_length=cfg.data.max_path_length, seed=cfg.data.seed)
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -380,11 +381,11 @@ def test_sigkilled_run_resumes_to_identical_parameters(tiny_maps, tmp_path):
     assert at_kill < 25  # killed mid-training
 
     fewer_saves = ["--set", "train.checkpoint_every=100"]  # allowed to differ on resume
-    assert train.main(_cli_args(tiny_maps, cache, killed, *epochs, *fewer_saves, "--resume")) == 0
+    assert train_cmd.main(_cli_args(tiny_maps, cache, killed, *epochs, *fewer_saves, "--resume")) == 0
     reference = tmp_path / "reference"
-    assert train.main(_cli_args(tiny_maps, cache, reference, *epochs, *fewer_saves)) == 0
+    assert train_cmd.main(_cli_args(tiny_maps, cache, reference, *epochs, *fewer_saves)) == 0
 
-    a, b = train.load_run(killed), train.load_run(reference)
+    a, b = runs.load_run(killed), runs.load_run(reference)
     for key in ("lstm",):
         for x, y in zip(jax.tree_util.tree_leaves(a.agents[key][1]), jax.tree_util.tree_leaves(b.agents[key][1])):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
@@ -395,4 +396,4 @@ def test_sigkilled_run_resumes_to_identical_parameters(tiny_maps, tmp_path):
             (y["model"], y["epoch"], y["train_loss"], y["val_accuracy"])
 
     # resuming the finished run with another model is refused, naming both
-    assert train.main(_cli_args(tiny_maps, cache, killed, *epochs, "--set", "models=lstm-stack", "--resume")) == 2
+    assert train_cmd.main(_cli_args(tiny_maps, cache, killed, *epochs, "--set", "models=lstm-stack", "--resume")) == 2

@@ -1,7 +1,7 @@
 """The paper's LSTM, its deep variants (Figure 3) and the MLP baseline (Figure 7), in Flax.
 
 Every model is a pure function of ``(params, carry, obs)`` for ONE agent and ONE step, wrapped
-as a :class:`jaxnav.policy.Policy` by :func:`make_policy`:
+as a :class:`jaxnav.agents.policy.Policy` by :func:`make_policy`:
 
 - ``lstm``           Figure 6: ``LSTMCell(12)`` on the 11 inputs, ``Dense(8)``: 1,256 parameters;
 - ``lstm-deep-in``   Dense layer(s) (``deep_dense`` widths) before the LSTM;
@@ -9,7 +9,7 @@ as a :class:`jaxnav.policy.Policy` by :func:`make_policy`:
 - ``lstm-stack``     ``stack_layers`` LSTM layers of ``hidden`` cells, then ``Dense(8)``;
 - ``mlp``            11-110-80-40-8 (``mlp_hidden``): 13,768 parameters, no memory (carry ``()``).
 
-The raw observation of :func:`jaxnav.sensing.observe` goes in; each model first applies the
+The raw observation of :func:`jaxnav.sim.sensing.observe` goes in; each model first applies the
 same fixed, parameter-free input scaling (:func:`scale_obs`): ranges capped at ``range_cap``
 and divided by it, angle / pi, distance capped at ``distance_cap`` and divided by it, previous
 action / 7. The cap matters: ranges on the Dragon Age maps run far past anything in the
@@ -36,8 +36,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.moves import NUM_MOVES
-from jaxnav.policy import Policy
-from jaxnav.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLICE
+from jaxnav.agents.policy import Policy
+from jaxnav.sim.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLICE
 
 KINDS = ("lstm", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "mlp")
 ACTIVATIONS = ("relu", "tanh")

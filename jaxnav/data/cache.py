@@ -4,7 +4,7 @@ Where: the ``root`` argument, else ``$JAXNAV_CACHE``, else
 ``platformdirs.user_cache_dir("jaxnav")``. What: one ``.npz`` per entry, named
 ``<kind>-<key>.npz`` where ``key`` is a hash of :data:`FORMAT_VERSION`, the kind and every
 setting that changes the result (callers pass map fingerprints
-(:meth:`jaxnav.mapio.GridMap.fingerprint`), scenario hashes, sizes, seeds, label source).
+(:meth:`jaxnav.maps.mapio.GridMap.fingerprint`), scenario hashes, sizes, seeds, label source).
 
 Each file embeds its key parts (``__meta__``, JSON) and a SHA-256 checksum of its arrays'
 names, dtypes, shapes and bytes plus the meta (``__checksum__``). A file that cannot be

@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 
 from jaxnav.errors import ConfigError
-from jaxnav.models import KINDS, ModelConfig
+from jaxnav.agents.models import KINDS, ModelConfig
 
 LABELS = ("field", "astar", "wastar")
 OPTIMIZERS = ("adadelta", "adam")
@@ -26,7 +26,7 @@ SCHEDULES = ("constant", "cosine")
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
-    """Where the Table I datasets come from (see :mod:`jaxnav.dataset`)."""
+    """Where the Table I datasets come from (see :mod:`jaxnav.data.dataset`)."""
 
     maps: str | None = None  # Moving AI folder to train on; None = the embedded generated maps
     cache_dir: str | None = None  # dataset cache; None = the dataset module's default

@@ -3,7 +3,7 @@
 
 Static versus traced: everything in :class:`Protocol` is a Python value fixed at trace time
 (changing it recompiles); everything in :class:`EnvState` and in the
-:class:`~jaxnav.bank.MapBank` is an array (changing it never recompiles).
+:class:`~jaxnav.sim.bank.MapBank` is an array (changing it never recompiles).
 
 Rules of one step (the same in :func:`jaxnav.reference.rollout_reference`):
 
@@ -31,10 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxnav.bank import MapBank, ScenarioBatch, free_moves_at, ranges_at
+from jaxnav.sim.bank import MapBank, ScenarioBatch, free_moves_at, ranges_at
 from jaxnav.errors import ConfigError
 from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
-from jaxnav.sensing import initial_prev_action, observe
+from jaxnav.sim.sensing import initial_prev_action, observe
 
 MOVE_RULES = ("masked", "argmax")
 DEFAULT_BUDGET_FACTOR = 2.0
@@ -146,7 +146,7 @@ def reset(bank: MapBank, scenario: ScenarioBatch, protocol: Protocol) -> EnvStat
 
 
 def observe_state(bank: MapBank, state: EnvState, range_cap: float | None = None):
-    """f32[11]: the observation of ``state`` (:func:`jaxnav.sensing.observe` on the bank's ranges)."""
+    """f32[11]: the observation of ``state`` (:func:`jaxnav.sim.sensing.observe` on the bank's ranges)."""
     return observe(ranges_at(bank, state.map_index, state.pos), state.pos, state.goal, state.prev_action, range_cap)
 
 

@@ -10,7 +10,7 @@ lookup never needs a second bounds branch.
 Per cell the bank keeps what the simulator reads each step, precomputed once on the host:
 
 - ``blocked``: bool[C + 1] (the sentinel is blocked);
-- ``ranges``: f32[C + 1, 8], the eight proximity ranges of :func:`jaxnav.sensing.range_maps`
+- ``ranges``: f32[C + 1, 8], the eight proximity ranges of :func:`jaxnav.sim.sensing.range_maps`
   (the one definition; cell-major so that one agent's eight ranges are one contiguous row,
   which gathers faster than eight strided reads of an ``[8, C]`` layout);
 - ``free_moves``: u8[C + 1], bit ``k`` set when the destination of move ``k`` lies inside
@@ -31,9 +31,9 @@ import numpy as np
 from flax import struct
 
 from jaxnav.errors import JaxnavError
-from jaxnav.mapio import GridMap, Scenarios
+from jaxnav.maps.mapio import GridMap, Scenarios
 from jaxnav.moves import DCOL, DROW, NUM_MOVES
-from jaxnav.sensing import range_maps
+from jaxnav.sim.sensing import range_maps
 
 _DROW = np.asarray(DROW, np.int32)
 _DCOL = np.asarray(DCOL, np.int32)
@@ -168,7 +168,7 @@ class ScenarioBatch(struct.PyTreeNode):
 
 def astar_step_counts(grid: GridMap, scen: Scenarios) -> np.ndarray:
     """i32[N]: the number of moves of the A* path of each problem (no corner cutting); -1 if unreachable."""
-    from jaxnav.astar import astar, make_workspace
+    from jaxnav.planning.astar import astar, make_workspace
 
     workspace = make_workspace(grid.blocked)
     out = np.empty(len(scen), dtype=np.int32)

@@ -244,7 +244,7 @@ def plot_training_curves(path: str | Path, records: Sequence[Mapping], title: st
     accuracies in another, anything else in a third; one line per model and metric.
 
     A record is one ``metrics.jsonl`` line: per-model metrics under ``"models": {NAME: {...}}``
-    (``jaxnav.train``'s layout), or flat keys with an optional ``"model"`` name.
+    (``jaxnav.training.trainer``'s layout), or flat keys with an optional ``"model"`` name.
     """
     if not records:
         raise JaxnavError("no training metrics to draw")

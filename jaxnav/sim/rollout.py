@@ -7,7 +7,7 @@ scenarios are traced, so a new set of weights or scenarios of the same count nev
 recompiles. The loop length is the largest step budget of the batch rounded up to a multiple
 of :data:`STEP_BUCKET`, so batches with similar budgets share one compiled program.
 
-Finished agents are frozen by :func:`jaxnav.env.step`. The default loop is a
+Finished agents are frozen by :func:`jaxnav.sim.env.step`. The default loop is a
 ``lax.while_loop`` that stops as soon as every agent of a device's shard is done; with
 ``record_cells`` a ``lax.scan`` records every position (frozen agents repeat their last cell).
 
@@ -33,10 +33,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from jaxnav.bank import MapBank, ScenarioBatch
-from jaxnav.env import EnvState, Protocol, observe_state, reset, step, step_budget
+from jaxnav.sim.bank import MapBank, ScenarioBatch
+from jaxnav.sim.env import EnvState, Protocol, observe_state, reset, step, step_budget
 from jaxnav.errors import JaxnavError
-from jaxnav.policy import Policy
+from jaxnav.agents.policy import Policy
 
 STEP_BUCKET = 64  # the loop length is rounded up to a multiple of this
 CHUNK = 2048  # a device rolls out at most this many agents at once (sequential chunks beyond)

@@ -6,7 +6,7 @@ so ``jit``/``vmap`` see the parameters and the carry, never ``self``.
 - ``init_carry()`` -> the carry of one agent at the start of a path (any pytree; ``()``
   for memoryless agents such as the MLP or a scripted agent);
 - ``apply(params, carry, obs)`` -> ``(carry, logits)`` for one agent and one step, with
-  ``obs`` f32[11] the raw observation of :func:`jaxnav.sensing.observe` and ``logits``
+  ``obs`` f32[11] the raw observation of :func:`jaxnav.sim.sensing.observe` and ``logits``
   f32[8] over the moves of :mod:`jaxnav.moves`.
 
 Any scaling of the raw observation is part of ``apply`` (the model owns it), so the

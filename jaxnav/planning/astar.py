@@ -1,0 +1,779 @@
+"""A* and goal distance fields on the host: the ground truth of jaxnav (NumPy + Numba).
+
+Move rules (shared by every function here and by :mod:`jaxnav.moves`): 8-connected,
+octile costs (1 straight, sqrt(2) diagonal); a diagonal move may not cut a corner, i.e.
+both cells beside it must be passable, unless ``cut_corners=True``, where only the
+destination cell is checked (the rule of the paper authors' code). Cells outside the map
+count as blocked. Start and goal should be passable cells; a blocked goal is unreachable.
+
+A* (:func:`astar`, :func:`solve_many`)
+    Octile heuristic times ``weight`` (1.0 = optimal; the paper authors used 25, which is
+    fast but not optimal). The inner loop is Numba-compiled on flat cell indices of the
+    map padded with one blocked border cell, with a precomputed byte of legal-move bits
+    per cell (so neither bounds nor corner checks in the loop), an indexed binary heap
+    (decrease-key, one entry per open cell, keys ``f`` and ``(seq << 32) | cell``) and a
+    generation stamp per cell, so a :class:`Workspace` is reused across searches without
+    clearing anything. Build the workspace once per map (:func:`make_workspace`, a few
+    milliseconds for 512x512) and reuse it: without one, each call builds its own. A
+    workspace is not thread-safe; give each thread its own.
+
+    *Tie-breaking* (deterministic): the open cell with the lowest ``f = g + weight * h``
+    is expanded first; among equal ``f`` the one whose current ``g`` was set first
+    (insertion order, FIFO; an improved ``g`` counts as a new insertion). Neighbours are
+    generated in move order 0..7 and a cell's ``g`` is only replaced by one smaller by
+    more than 1e-12. Closed cells are never reopened (which matters only for
+    ``weight > 1``). These are exactly the rules of the plain-Python reference
+    :func:`jaxnav.reference.astar_python`, with the same floating-point operations in the
+    same order, so both return the same length, the same path and the same count.
+
+    *Nodes expanded* = cells popped from the open list and closed, the goal included
+    (so ``start == goal`` expands 1 node).
+
+Goal distance field (:func:`distance_field`)
+    ``field[r, c]`` is the exact octile distance from ``(r, c)`` to ``goal`` under the
+    same move rules (f64[H, W]; ``inf`` where the goal cannot be reached or the cell is
+    blocked), from one backward Dijkstra search in Numba. Both move rules are symmetric
+    between passable cells, so the backward search is a forward search from the goal.
+
+Optimal actions from a field (:func:`field_action`, :func:`field_actions`, :func:`field_path`)
+    The optimal moves at a cell are the legal moves ``k`` with
+    ``field[cell] == STEP_COST[k] + field[next]`` within a relative tolerance of 1e-9
+    (distinct octile lengths below 10^4 differ by far more; float rounding by far less).
+    *Tie-break*: the optimal move whose direction (``k * 45`` degrees) is closest in angle
+    to the straight line to the goal, ``atan2(drow, dcol)`` -- evaluated exactly as the
+    largest cosine ``(DROW[k] * drow + DCOL[k] * dcol) / |move k|`` -- then the lowest
+    index. This makes the label a function of the agent's own inputs (the angle to the
+    goal), so it is learnable. ``-1`` means no move: at the goal, on a blocked cell, or
+    where the goal is unreachable. Use the same ``cut_corners`` as for the field.
+
+Command line: ``python -m jaxnav.astar SCEN [SCEN ...] [--max-problems N] [--json]
+[--weight W] [--jobs J]`` re-solves the problems of Moving AI scenario files and compares them with
+the listed optimal lengths (see :func:`main`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import json
+import math
+import multiprocessing
+import sys
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from jaxnav.errors import JaxnavError, cli_main
+from jaxnav.cli import ArgumentParser, positive_int
+from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, SQRT2, STEP_COST
+
+# Constants frozen into the compiled code.
+_DR = DROW.astype(np.int64)
+_DC = DCOL.astype(np.int64)
+_DIAG = IS_DIAGONAL.copy()
+_COST = STEP_COST.astype(np.float64)
+_INVNORM = np.where(IS_DIAGONAL, 1.0 / SQRT2, 1.0)  # 1 / |move k|, for the angle tie-break
+_G_EPS = 1e-12  # a g value is replaced only by one smaller by more than this (as in the reference)
+FIELD_RTOL = 1e-9  # relative tolerance of "field[cell] == STEP_COST[k] + field[next]"
+_STAMP_LIMIT = 1 << 30
+
+
+class AStarResult(NamedTuple):
+    """One A* search: ``length`` (inf if unreachable), ``expanded`` nodes, the path as
+    ``cells`` i32[L+1, 2] (row, col) from start to goal and ``actions`` i32[L] move indices
+    (both empty when unreachable)."""
+
+    length: float
+    expanded: int
+    cells: np.ndarray  # i32[L+1, 2]
+    actions: np.ndarray  # i32[L]
+
+
+class Workspace(NamedTuple):
+    """Reusable search buffers for one map: build once with :func:`make_workspace`.
+
+    All arrays are flat over the map padded with one blocked border cell,
+    ``P = (H + 2) * (W + 2)``; the search buffers are overwritten by every search.
+    """
+
+    blocked: np.ndarray  # bool[H, W], the map it was built for (another array must be equal to it)
+    legal: np.ndarray  # u8[2, P]: bit k set where move k is legal; row 0 no corner cutting, row 1 cutting
+    g: np.ndarray  # f64[P]
+    parent_move: np.ndarray  # i8[P], the move that reached each cell
+    stamp: np.ndarray  # i32[P], generation stamps (open = base, closed = base + 1)
+    counter: np.ndarray  # i64[1], the current generation base
+    heap_f: np.ndarray  # f64[P], heap keys: f
+    heap_key: np.ndarray  # i64[P], heap keys: (seq << 32) | cell, so seq breaks f ties
+    heap_pos: np.ndarray  # i32[P], the heap slot of each open cell
+
+
+def _as_blocked(blocked) -> np.ndarray:
+    blocked = np.asarray(blocked)
+    if blocked.ndim != 2 or blocked.shape[0] == 0 or blocked.shape[1] == 0:
+        raise ValueError(f"blocked must be a non-empty bool[H, W] array, got shape {blocked.shape}")
+    return np.ascontiguousarray(blocked, dtype=bool)
+
+
+def make_workspace(blocked) -> Workspace:
+    """Search buffers for ``blocked`` (bool[H, W]); pass to :func:`astar` to reuse them."""
+    blocked = _as_blocked(blocked)
+    legal = _legal_masks(blocked)
+    n = legal.shape[1]
+    # np.full writes every page now, so no search pays the first-touch page faults.
+    return Workspace(
+        blocked=blocked,
+        legal=legal,
+        g=np.full(n, np.inf),
+        parent_move=np.full(n, -1, np.int8),
+        stamp=np.full(n, 0, np.int32),
+        counter=np.zeros(1, np.int64),
+        heap_f=np.full(n, np.inf),
+        heap_key=np.full(n, 0, np.int64),
+        heap_pos=np.full(n, 0, np.int32),
+    )
+
+
+def _workspace_for(blocked, workspace: Workspace | None) -> Workspace:
+    if workspace is None:
+        return make_workspace(blocked)
+    if blocked is not workspace.blocked and not (
+        np.shape(blocked) == workspace.blocked.shape and np.array_equal(blocked, workspace.blocked)
+    ):
+        raise ValueError("workspace was built for a different map")
+    return workspace
+
+
+def _cell(blocked: np.ndarray, cell, name: str) -> tuple[int, int]:
+    try:
+        r, c = cell
+        r, c = int(r), int(c)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a (row, col) pair of integers, got {cell!r}") from None
+    height, width = blocked.shape
+    if not (0 <= r < height and 0 <= c < width):
+        raise ValueError(f"{name} (row={r}, col={c}) is outside the {height}x{width} map")
+    return r, c
+
+
+def _check_weight(weight) -> float:
+    weight = float(weight)
+    if not (weight >= 1.0 and weight < math.inf):
+        raise ValueError(f"weight must be a finite number >= 1, got {weight}")
+    return weight
+
+
+# ---------------------------------------------------------------------------------------
+# Numba kernels: an indexed binary heap keyed by (f, seq), A*, Dijkstra, field actions.
+
+
+@numba.njit(cache=True)
+def _legal_masks_kernel(blocked):
+    height, width = blocked.shape
+    wp = width + 2
+    legal = np.zeros((2, (height + 2) * wp), np.uint8)
+    for r in range(height):
+        for c in range(width):
+            cut = 0
+            strict = 0
+            for k in range(8):
+                nr = r + _DR[k]
+                nc = c + _DC[k]
+                if nr < 0 or nr >= height or nc < 0 or nc >= width or blocked[nr, nc]:
+                    continue
+                cut |= 1 << k
+                if not _DIAG[k] or not (blocked[nr, c] or blocked[r, nc]):
+                    strict |= 1 << k
+            legal[0, (r + 1) * wp + c + 1] = strict
+            legal[1, (r + 1) * wp + c + 1] = cut
+    return legal
+
+
+def _legal_masks(blocked: np.ndarray) -> np.ndarray:
+    """u8[2, (H+2)*(W+2)]: the legal-move bits of every padded cell (0 on the border)."""
+    return _legal_masks_kernel(blocked)
+
+
+_NODE_BITS = np.int64(0xFFFFFFFF)
+
+
+@numba.njit(cache=True)
+def _sift_up(hf, hk, pos, i):
+    f, key = hf[i], hk[i]
+    while i > 0:
+        p = (i - 1) >> 1
+        if f < hf[p] or (f == hf[p] and key < hk[p]):
+            hf[i] = hf[p]
+            hk[i] = hk[p]
+            pos[hk[i] & _NODE_BITS] = i
+            i = p
+        else:
+            break
+    hf[i] = f
+    hk[i] = key
+    pos[key & _NODE_BITS] = i
+
+
+@numba.njit(cache=True)
+def _pop(hf, hk, pos, size):
+    """Remove the root of a heap of ``size`` entries; return its cell."""
+    top = hk[0] & _NODE_BITS
+    size -= 1
+    if size > 0:
+        f, key = hf[size], hk[size]
+        i = 0
+        while True:
+            c = 2 * i + 1
+            if c >= size:
+                break
+            if c + 1 < size and (hf[c + 1] < hf[c] or (hf[c + 1] == hf[c] and hk[c + 1] < hk[c])):
+                c += 1
+            if hf[c] < f or (hf[c] == f and hk[c] < key):
+                hf[i] = hf[c]
+                hk[i] = hk[c]
+                pos[hk[i] & _NODE_BITS] = i
+                i = c
+            else:
+                break
+        hf[i] = f
+        hk[i] = key
+        pos[key & _NODE_BITS] = i
+    return top
+
+
+@numba.njit(cache=True)
+def _next_base(stamp, counter):
+    base = counter[0] + 2
+    if base >= _STAMP_LIMIT:
+        stamp[:] = 0
+        base = 2
+    counter[0] = base
+    return base
+
+
+@numba.njit(cache=True)
+def _octile(r, c, gr, gc):
+    adr = abs(r - gr)
+    adc = abs(c - gc)
+    lo = min(adr, adc)
+    return float(adr + adc - 2 * lo) + SQRT2 * lo
+
+
+@numba.njit(cache=True)
+def _astar_kernel(legal, wp, start, goal, weight, g, pmove, stamp, counter, hf, hk, pos):
+    """One A* search on padded flat indices (``legal``: u8[P] move bits); returns (length, expanded)."""
+    base = _next_base(stamp, counter)
+    closed = base + 1
+    gr = goal // wp
+    gc = goal - gr * wp
+    sr = start // wp
+    g[start] = 0.0
+    pmove[start] = -1
+    stamp[start] = base
+    hf[0] = weight * _octile(sr, start - sr * wp, gr, gc)
+    hk[0] = start
+    pos[start] = 0
+    size = 1
+    seq = 0
+    expanded = 0
+    while size > 0:
+        n = _pop(hf, hk, pos, size)
+        size -= 1
+        stamp[n] = closed
+        expanded += 1
+        if n == goal:
+            return g[n], expanded
+        r = n // wp
+        c = n - r * wp
+        gn = g[n]
+        bits = legal[n]
+        for k in range(8):
+            if not (bits >> k) & 1:
+                continue
+            dr = _DR[k]
+            dc = _DC[k]
+            m = n + dr * wp + dc
+            st = stamp[m]
+            if st == closed:
+                continue
+            ng = gn + _COST[k]
+            if st == base:
+                if not ng < g[m] - _G_EPS:
+                    continue
+                i = pos[m]
+            else:
+                stamp[m] = base
+                i = size
+                size += 1
+            seq += 1
+            g[m] = ng
+            pmove[m] = k
+            hf[i] = ng + weight * _octile(r + dr, c + dc, gr, gc)
+            hk[i] = (seq << 32) | m
+            _sift_up(hf, hk, pos, i)
+    return np.inf, expanded
+
+
+@numba.njit(cache=True)
+def _trace(pmove, wp, start, goal):
+    """The path ending at ``goal`` as (cells i32[L+1, 2] unpadded (row, col), actions i32[L])."""
+    count = 0
+    n = goal
+    while n != start:
+        k = pmove[n]
+        n -= _DR[k] * wp + _DC[k]
+        count += 1
+    cells = np.empty((count + 1, 2), np.int32)
+    actions = np.empty(count, np.int32)
+    n = goal
+    for i in range(count, -1, -1):
+        r = n // wp
+        cells[i, 0] = r - 1
+        cells[i, 1] = n - r * wp - 1
+        if i > 0:
+            k = pmove[n]
+            actions[i - 1] = k
+            n -= _DR[k] * wp + _DC[k]
+    return cells, actions
+
+
+@numba.njit(cache=True)
+def _solve_many_kernel(legal, wp, starts, goals, weight, g, pmove, stamp, counter, hf, hk, pos):
+    count = starts.shape[0]
+    lengths = np.empty(count, np.float64)
+    expanded = np.empty(count, np.int64)
+    for i in range(count):
+        s = (starts[i, 0] + 1) * wp + starts[i, 1] + 1
+        t = (goals[i, 0] + 1) * wp + goals[i, 1] + 1
+        lengths[i], expanded[i] = _astar_kernel(legal, wp, s, t, weight, g, pmove, stamp, counter, hf, hk, pos)
+    return lengths, expanded
+
+
+@numba.njit(cache=True)
+def _dijkstra_kernel(legal, wp, goal, dist, stamp, hf, hk, pos):
+    """Distances from every cell to ``goal`` (padded flat); ``dist`` comes in filled with inf.
+
+    Moves are symmetric between passable cells, so the search runs forward from the goal.
+    """
+    dist[goal] = 0.0
+    stamp[goal] = 1
+    hf[0] = 0.0
+    hk[0] = goal
+    pos[goal] = 0
+    size = 1
+    seq = 0
+    while size > 0:
+        n = _pop(hf, hk, pos, size)
+        size -= 1
+        stamp[n] = 2
+        dn = dist[n]
+        bits = legal[n]
+        for k in range(8):
+            if not (bits >> k) & 1:
+                continue
+            m = n + _DR[k] * wp + _DC[k]
+            st = stamp[m]
+            if st == 2:
+                continue
+            nd = dn + _COST[k]
+            if st == 1:
+                if not nd < dist[m]:
+                    continue
+                i = pos[m]
+            else:
+                stamp[m] = 1
+                i = size
+                size += 1
+            seq += 1
+            dist[m] = nd
+            hf[i] = nd
+            hk[i] = (seq << 32) | m
+            _sift_up(hf, hk, pos, i)
+
+
+@numba.njit(cache=True)
+def _best_move(blocked, field, r, c, gr, gc, cut_corners):
+    """The tie-broken optimal move at (r, c) towards (gr, gc), or -1."""
+    if r == gr and c == gc:
+        return -1
+    if blocked[r, c]:
+        return -1
+    fv = field[r, c]
+    if not np.isfinite(fv):
+        return -1
+    height, width = blocked.shape
+    tol = FIELD_RTOL * max(1.0, fv)
+    drow = gr - r
+    dcol = gc - c
+    best = -1
+    best_score = -np.inf
+    for k in range(8):
+        nr = r + _DR[k]
+        nc = c + _DC[k]
+        if nr < 0 or nr >= height or nc < 0 or nc >= width or blocked[nr, nc]:
+            continue
+        if _DIAG[k] and not cut_corners:
+            if blocked[nr, c] or blocked[r, nc]:
+                continue
+        fn = field[nr, nc]
+        if not np.isfinite(fn) or abs(fv - (_COST[k] + fn)) > tol:
+            continue
+        score = (_DR[k] * drow + _DC[k] * dcol) * _INVNORM[k]
+        if score > best_score:
+            best = k
+            best_score = score
+    return best
+
+
+@numba.njit(cache=True)
+def _field_actions_kernel(blocked, field, rows, cols, gr, gc, cut_corners):
+    out = np.empty(rows.shape[0], np.int32)
+    for i in range(rows.shape[0]):
+        out[i] = _best_move(blocked, field, rows[i], cols[i], gr, gc, cut_corners)
+    return out
+
+
+@numba.njit(cache=True)
+def _field_path_kernel(blocked, field, sr, sc, gr, gc, cut_corners):
+    """Follow the field from (sr, sc); returns (cells, actions, ok)."""
+    limit = blocked.shape[0] * blocked.shape[1]
+    cells = np.empty((limit + 1, 2), np.int32)
+    actions = np.empty(limit, np.int32)
+    r, c = sr, sc
+    cells[0, 0], cells[0, 1] = r, c
+    count = 0
+    while not (r == gr and c == gc):
+        k = _best_move(blocked, field, r, c, gr, gc, cut_corners)
+        if k < 0 or count >= limit:
+            return cells[: count + 1], actions[:count], False
+        actions[count] = k
+        r += _DR[k]
+        c += _DC[k]
+        count += 1
+        cells[count, 0], cells[count, 1] = r, c
+    return cells[: count + 1].copy(), actions[:count].copy(), True
+
+
+# ---------------------------------------------------------------------------------------
+# Public API.
+
+_EMPTY_CELLS = np.zeros((0, 2), np.int32)
+_EMPTY_ACTIONS = np.zeros(0, np.int32)
+
+
+def astar(blocked, start, goal, weight: float = 1.0, cut_corners: bool = False,
+          workspace: Workspace | None = None) -> AStarResult:
+    """A* from ``start`` to ``goal`` ((row, col)) on ``blocked`` (bool[H, W]); see the module doc.
+
+    Pass ``workspace=make_workspace(blocked)`` to reuse buffers across calls on one map.
+    """
+    ws = _workspace_for(blocked, workspace)
+    (sr, sc), (gr, gc) = _cell(ws.blocked, start, "start"), _cell(ws.blocked, goal, "goal")
+    weight = _check_weight(weight)
+    wp = ws.blocked.shape[1] + 2
+    s, t = (sr + 1) * wp + sc + 1, (gr + 1) * wp + gc + 1
+    length, expanded = _astar_kernel(ws.legal[1 if cut_corners else 0], wp, s, t, weight,
+                                     ws.g, ws.parent_move, ws.stamp, ws.counter,
+                                     ws.heap_f, ws.heap_key, ws.heap_pos)
+    if not math.isfinite(length):
+        return AStarResult(math.inf, int(expanded), _EMPTY_CELLS.copy(), _EMPTY_ACTIONS.copy())
+    cells, actions = _trace(ws.parent_move, wp, s, t)
+    return AStarResult(float(length), int(expanded), cells, actions)
+
+
+def _cells_array(blocked: np.ndarray, cells, name: str) -> np.ndarray:
+    cells = np.asarray(cells)
+    if cells.ndim != 2 or cells.shape[1] != 2:
+        raise ValueError(f"{name} must be an i32[N, 2] array of (row, col), got shape {cells.shape}")
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    height, width = blocked.shape
+    bad = np.flatnonzero((cells[:, 0] < 0) | (cells[:, 0] >= height) | (cells[:, 1] < 0) | (cells[:, 1] >= width))
+    if bad.size:
+        r, c = cells[bad[0]]
+        raise ValueError(f"{name}[{bad[0]}] (row={r}, col={c}) is outside the {height}x{width} map")
+    return cells
+
+
+def solve_many(blocked, starts, goals, weight: float = 1.0, cut_corners: bool = False,
+               workspace: Workspace | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Lengths f64[N] (inf if unreachable) and nodes expanded i64[N] of N A* problems on one map.
+
+    ``starts``, ``goals``: i32[N, 2] (row, col). One compiled loop, buffers reused, no paths.
+    """
+    ws = _workspace_for(blocked, workspace)
+    starts = _cells_array(ws.blocked, starts, "starts")
+    goals = _cells_array(ws.blocked, goals, "goals")
+    if starts.shape != goals.shape:
+        raise ValueError(f"starts {starts.shape} and goals {goals.shape} differ in shape")
+    return _solve_many_kernel(ws.legal[1 if cut_corners else 0], ws.blocked.shape[1] + 2, starts, goals,
+                              _check_weight(weight), ws.g, ws.parent_move, ws.stamp, ws.counter,
+                              ws.heap_f, ws.heap_key, ws.heap_pos)
+
+
+def distance_field(blocked, goal, cut_corners: bool = False) -> np.ndarray:
+    """f64[H, W]: the exact octile distance from every cell to ``goal`` (inf: unreachable or blocked)."""
+    blocked = _as_blocked(blocked)
+    gr, gc = _cell(blocked, goal, "goal")
+    height, width = blocked.shape
+    wp = width + 2
+    dist = np.full((height + 2) * wp, np.inf)
+    if not blocked[gr, gc]:
+        legal = _legal_masks(blocked)[1 if cut_corners else 0]
+        n = legal.shape[0]
+        _dijkstra_kernel(legal, wp, (gr + 1) * wp + gc + 1, dist, np.zeros(n, np.int8),
+                         np.empty(n, np.float64), np.empty(n, np.int64), np.empty(n, np.int32))
+    return dist.reshape(height + 2, wp)[1:-1, 1:-1].copy()
+
+
+def _check_field(blocked: np.ndarray, field) -> np.ndarray:
+    field = np.ascontiguousarray(field, dtype=np.float64)
+    if field.shape != blocked.shape:
+        raise ValueError(f"field shape {field.shape} differs from map shape {blocked.shape}")
+    return field
+
+
+def field_action(blocked, field, cell, goal, cut_corners: bool = False) -> int:
+    """The tie-broken optimal move (0..7) at ``cell`` following ``field`` to ``goal``; -1 if none."""
+    blocked = _as_blocked(blocked)
+    field = _check_field(blocked, field)
+    r, c = _cell(blocked, cell, "cell")
+    gr, gc = _cell(blocked, goal, "goal")
+    return int(_best_move(blocked, field, r, c, gr, gc, bool(cut_corners)))
+
+
+def field_actions(blocked, field, goal, cells=None, cut_corners: bool = False) -> np.ndarray:
+    """The move of :func:`field_action` at every cell (i32[H, W]) or at ``cells`` i32[M, 2] (i32[M])."""
+    blocked = _as_blocked(blocked)
+    field = _check_field(blocked, field)
+    gr, gc = _cell(blocked, goal, "goal")
+    if cells is None:
+        height, width = blocked.shape
+        rows, cols = np.divmod(np.arange(height * width, dtype=np.int64), width)
+        out = _field_actions_kernel(blocked, field, rows, cols, gr, gc, bool(cut_corners))
+        return out.reshape(height, width)
+    cells = _cells_array(blocked, cells, "cells")
+    return _field_actions_kernel(blocked, field, np.ascontiguousarray(cells[:, 0]),
+                                 np.ascontiguousarray(cells[:, 1]), gr, gc, bool(cut_corners))
+
+
+def field_path(blocked, field, start, goal, cut_corners: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Follow :func:`field_action` from ``start`` to ``goal``: (cells i32[L+1, 2], actions i32[L]).
+
+    Both empty when the goal is unreachable from ``start``; ValueError if ``field`` does not
+    lead to ``goal`` (not a distance field for this goal and move rule).
+    """
+    blocked = _as_blocked(blocked)
+    field = _check_field(blocked, field)
+    sr, sc = _cell(blocked, start, "start")
+    gr, gc = _cell(blocked, goal, "goal")
+    if (sr, sc) != (gr, gc) and (blocked[sr, sc] or not math.isfinite(field[sr, sc])):
+        return _EMPTY_CELLS.copy(), _EMPTY_ACTIONS.copy()
+    cells, actions, ok = _field_path_kernel(blocked, field, sr, sc, gr, gc, bool(cut_corners))
+    if not ok:
+        r, c = cells[-1]
+        raise ValueError(f"field has no optimal move at (row={r}, col={c}): not a distance field to {goal}")
+    return cells, actions
+
+
+def path_length(actions) -> float:
+    """The octile length of a sequence of moves (i32[L]), summed in path order."""
+    total = 0.0
+    for k in np.asarray(actions).tolist():
+        total += float(STEP_COST[k])
+    return total
+
+
+# ---------------------------------------------------------------------------------------
+# Command line: re-solve Moving AI scenario files and compare with the listed lengths.
+
+MISMATCH_RTOL = 1e-5  # a mismatch: |ours - listed| > MISMATCH_RTOL * max(1, listed)
+_CHUNK = 1000  # problems per compiled call, for the progress bar
+_SHOW_MISMATCHES = 5
+
+
+def spread_indices(count: int, limit: int | None) -> np.ndarray:
+    """i64[min(count, limit)]: ``limit`` indices spread evenly over ``range(count)`` (all if None)."""
+    if limit is None or limit >= count:
+        return np.arange(count, dtype=np.int64)
+    return (np.arange(limit, dtype=np.int64) * count) // limit
+
+
+def check_scenarios(grid, scen, weight: float = 1.0, max_problems: int | None = None,
+                    progress=None) -> dict:
+    """Solve (an even sample of) ``scen`` on ``grid`` and compare with the listed lengths.
+
+    With ``weight > 1`` a longer path is expected and counted as ``suboptimal``; only a
+    path shorter than listed (or none) is a mismatch. Returns a JSON-ready dict.
+    """
+    index = spread_indices(len(scen), max_problems)
+    scen = scen.take(index)
+    ws = make_workspace(grid.blocked)
+    lengths = np.empty(len(scen))
+    expanded = np.empty(len(scen), np.int64)
+    seconds = cpu_seconds = 0.0
+    for lo in range(0, len(scen), _CHUNK):
+        hi = min(lo + _CHUNK, len(scen))
+        t0, c0 = time.perf_counter(), time.process_time()
+        lengths[lo:hi], expanded[lo:hi] = solve_many(grid.blocked, scen.start[lo:hi], scen.goal[lo:hi],
+                                                     weight, workspace=ws)
+        seconds += time.perf_counter() - t0
+        cpu_seconds += time.process_time() - c0
+        if progress is not None:
+            progress(hi - lo)
+    listed = scen.optimal
+    finite = np.isfinite(lengths)
+    error = np.where(finite, lengths - listed, np.inf)
+    tol = MISMATCH_RTOL * np.maximum(1.0, listed)
+    if weight == 1.0:
+        bad = ~finite | (np.abs(error) > tol)
+    else:
+        bad = ~finite | (error < -tol)
+    suboptimal = finite & (error > tol)
+    count = len(scen)
+    return {
+        "file": scen.path,
+        "map": grid.name,
+        "problems": count,
+        "mismatches": int(bad.sum()),
+        "unreachable": int((~finite).sum()),
+        "suboptimal": int(suboptimal.sum()) if weight != 1.0 else 0,
+        "max_abs_error": float(np.abs(error[finite]).max()) if finite.any() else 0.0,
+        "seconds": seconds,
+        "cpu_seconds": cpu_seconds,
+        "mean_seconds_per_path": seconds / count,
+        "mean_expanded": float(expanded.mean()),
+        "first_mismatches": [
+            {"line": int(scen.lines[j]), "ours": float(lengths[j]), "listed": float(listed[j])}
+            for j in np.flatnonzero(bad)[:_SHOW_MISMATCHES]
+        ],
+    }
+
+
+def _check_file(path: Path, weight: float, max_problems: int | None) -> dict:
+    """One file's report (see :func:`check_scenarios`), or ``{"error": message}`` for bad input."""
+    from jaxnav.maps.mapio import load_pair
+
+    try:
+        grid, scen = load_pair(path)
+    except JaxnavError as err:  # returned, not raised: it has to cross a process boundary
+        return {"error": str(err)}
+    return check_scenarios(grid, scen, weight, max_problems)
+
+
+def _weight(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 1, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 1.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 1, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``python -m jaxnav.astar`` argument parser."""
+    parser = ArgumentParser(
+        prog="python -m jaxnav.astar",
+        description="Re-solve Moving AI scenario files with jaxnav's A* (the map is found beside "
+                    "each NAME.map.scen) and compare with the listed optimal lengths. "
+                    "Exit status 1 on any mismatch, 2 on bad input.",
+    )
+    parser.add_argument("scen", nargs="+", type=Path, help="scenario files (NAME.map.scen)")
+    parser.add_argument("--max-problems", type=positive_int, default=None, metavar="N",
+                        help="solve N problems spread evenly over each file (default: all)")
+    parser.add_argument("--weight", type=_weight, default=1.0, metavar="W",
+                        help="heuristic weight (default 1 = optimal; with W > 1 only paths "
+                             "shorter than listed count as mismatches)")
+    parser.add_argument("--jobs", type=positive_int, default=1, metavar="J",
+                        help="solve J files at a time in separate processes (default 1)")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object with the totals and per-file results as the last line")
+    return parser
+
+
+def _summary_line(label: str, rep: dict) -> str:
+    text = (f"{label}: {rep['problems']} problems, {rep['mismatches']} mismatches, "
+            f"max |error| {rep['max_abs_error']:.3g}, {rep['mean_seconds_per_path']:.3g} s/path, "
+            f"{rep['mean_expanded']:.1f} expanded/path")
+    if rep.get("suboptimal"):
+        text += f", {rep['suboptimal']} suboptimal"
+    if rep.get("unreachable"):
+        text += f", {rep['unreachable']} unreachable"
+    return text
+
+
+@cli_main
+def main(argv: list[str] | None = None) -> int:
+    """``python -m jaxnav.astar SCEN [SCEN ...] [--max-problems N] [--json] [--weight W] [--jobs J]``."""
+    from tqdm import tqdm
+
+    from jaxnav.maps.mapio import map_path_for_scen
+
+    args = build_parser().parse_args(argv)
+    for path in args.scen:
+        if not path.is_file():
+            raise JaxnavError(f"{path}: {'is a folder, not a file' if path.is_dir() else 'file not found'}")
+        map_path_for_scen(path)  # a bad file name fails here, before any work
+    wall0 = time.perf_counter()
+    t0 = time.perf_counter()
+    solve_many(np.zeros((2, 2), bool), np.zeros((1, 2), np.int64), np.ones((1, 2), np.int64), args.weight)
+    compile_seconds = time.perf_counter() - t0
+
+    jobs = min(args.jobs, len(args.scen))
+    pool = None
+    if jobs > 1:  # spawned, not forked: the caller may hold threads (JAX, a test runner)
+        pool = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        if pool is None:
+            results = (_check_file(p, args.weight, args.max_problems) for p in args.scen)
+        else:
+            import jaxnav.planning.astar as importable  # not __main__, so workers can unpickle the function
+
+            n = len(args.scen)
+            results = pool.map(importable._check_file, args.scen, [args.weight] * n, [args.max_problems] * n)
+        reports = []
+        with tqdm(total=len(args.scen), unit="file", file=sys.stderr, dynamic_ncols=True, mininterval=0.5) as bar:
+            for path, rep in zip(args.scen, results):
+                if "error" in rep:
+                    raise JaxnavError(rep["error"])
+                reports.append(rep)
+                bar.update(1)
+                bar.set_postfix_str(path.name)
+                tqdm.write(_summary_line(str(path), rep), file=sys.stdout)
+                for mis in rep["first_mismatches"]:
+                    tqdm.write(f"  mismatch at {path}:{mis['line']}: ours {mis['ours']:.8f}, "
+                               f"listed {mis['listed']:.8f}", file=sys.stdout)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+    problems = sum(r["problems"] for r in reports)
+    seconds = sum(r["seconds"] for r in reports)
+    total = {
+        "files": len(reports),
+        "problems": problems,
+        "mismatches": sum(r["mismatches"] for r in reports),
+        "unreachable": sum(r["unreachable"] for r in reports),
+        "suboptimal": sum(r["suboptimal"] for r in reports),
+        "max_abs_error": max(r["max_abs_error"] for r in reports),
+        "mean_seconds_per_path": seconds / problems,
+        "mean_expanded": sum(r["mean_expanded"] * r["problems"] for r in reports) / problems,
+        "solve_seconds": seconds,
+        "solve_cpu_seconds": sum(r["cpu_seconds"] for r in reports),
+        "jobs": jobs,
+        "compile_seconds": compile_seconds,
+        "wall_seconds": time.perf_counter() - wall0,
+        "weight": args.weight,
+        "tolerance": f"|ours - listed| <= {MISMATCH_RTOL:g} * max(1, listed)",
+    }
+    print(_summary_line(f"total ({len(reports)} files)", total))
+    if args.json:
+        total["per_file"] = [{k: v for k, v in r.items() if k != "first_mismatches"} for r in reports]
+        print(json.dumps(total))
+    return 1 if total["mismatches"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

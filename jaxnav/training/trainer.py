@@ -1,0 +1,508 @@
+"""Supervised training on A* step streams (Table II) and ``python -m jaxnav.train``.
+
+The library half is pure functions of plain values: a step stream becomes fixed
+:class:`Sequences` of ``seq_len`` steps (:func:`make_sequences`); a ``forward(params, obs, reset)`` runs a model
+along a batch of sequences, resetting the carry wherever a path starts (the fused
+:func:`jaxnav.agents.models.sequence_logits` for training, :func:`policy_forward` stepping any
+policy as the reference); :func:`update`
+is one optimizer step over a batch of sequences; :func:`train_epoch` is a ``lax.scan`` of
+updates over a shuffled epoch; :func:`evaluate` gives loss and accuracy. The caller jits
+(:func:`make_programs`), once per model.
+
+The entry point half (:func:`run`, :func:`main`) reads the typed config, builds or loads the
+datasets, trains the models of the config one after the other (the first, the headline,
+first), checkpoints with Orbax, and writes the run folder:
+
+- ``RUN/config.yaml``   the resolved config;
+- ``RUN/metrics.jsonl`` one JSON line per model and epoch: ``model``, ``epoch`` (1-based, per
+  model), ``step`` (epochs over all models), ``train_loss`` / ``train_accuracy`` (running
+  means over the epoch's updates), ``val_loss`` / ``val_accuracy`` (after the epoch),
+  ``seconds`` (that model's training time so far), ``wall_seconds`` (the run's);
+- ``RUN/checkpoints/``  Orbax checkpoints (the last ``train.keep_checkpoints``);
+- ``RUN/models/NAME.msgpack`` the final parameters of each model;
+- ``RUN/summary.json``  the headline (first) model's numbers at top level (``params``,
+  ``train_loss``, ``train_accuracy``, ``val_accuracy``: full passes with the final
+  parameters; ``seconds``: the run's wall time; ``seconds_to_target``: the run's wall time
+  when validation accuracy first reached ``train.target_accuracy``) and every model's under
+  ``models``, beside the paper's Table III under ``paper``.
+
+:func:`jaxnav.training.runs.load_run` reads a finished folder back as :class:`~jaxnav.training.runs.Run` (``agents``: name -> (Policy,
+params)).
+
+Randomness: ``key = PRNGKey(train.seed)`` is split once into ``key_init`` (model ``i`` gets
+``fold_in(key_init, i)``) and ``key_shuffle`` (epoch ``e`` shuffles with
+``fold_in(key_shuffle, e)``), so a resumed run replays exactly the epochs it missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import functools
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import serialization
+
+from jaxnav.training import checkpoint as ckpt
+from jaxnav.training import config as config_lib
+from jaxnav.training.config import Config
+from jaxnav.cli import ArgumentParser
+from jaxnav.errors import ConfigError, JaxnavError, cli_main
+from jaxnav.fileio import atomic_write_bytes, atomic_write_text
+from jaxnav.training.runs import model_file, read_metrics, save_params
+from jaxnav.agents.models import ModelConfig, init_params, make_policy, param_count, param_shapes, sequence_logits
+from jaxnav.agents.policy import Policy
+
+PAPER_TABLE_III = {
+    "lstm": {"params": 1256, "train_loss": 0.3208, "train_accuracy": 0.8997, "val_accuracy": 0.8860},
+    "mlp": {"params": 13768, "train_loss": 0.2276, "train_accuracy": 0.9208, "val_accuracy": 0.8843},
+}
+
+# ---------------------------------------------------------------------------- sequences
+
+
+class Sequences(NamedTuple):
+    """A step stream cut into ``S`` sequences of ``T`` steps (host or device arrays)."""
+
+    obs: Any  # f32[S, T, 11] raw observations
+    action: Any  # i32[S, T] label moves
+    reset: Any  # bool[S, T] True where the carry restarts: a path start, and t = 0
+    mask: Any  # bool[S, T] False on the padding after the stream's end
+
+
+def make_sequences(obs: np.ndarray, action: np.ndarray, path_start: np.ndarray, seq_len: int) -> Sequences:
+    """Cut a stream (``obs`` f32[N, 11], ``action`` i32[N], ``path_start`` bool[N]) into sequences.
+
+    The last sequence is padded (mask False). Every sequence's first step resets the carry,
+    whether or not a path starts there (truncated back-propagation through time).
+    """
+    obs = np.asarray(obs, np.float32)
+    action = np.asarray(action, np.int32)
+    path_start = np.asarray(path_start, bool)
+    n = int(action.shape[0])
+    if n == 0:
+        raise JaxnavError("empty step stream: nothing to train on")
+    if obs.shape != (n, 11) or path_start.shape != (n,):
+        raise ValueError(f"stream shapes disagree: obs {obs.shape}, action {action.shape}, path_start {path_start.shape}")
+    s = -(-n // seq_len)
+    pad = s * seq_len - n
+    obs = np.concatenate([obs, np.zeros((pad, 11), np.float32)])
+    action = np.concatenate([action, np.zeros(pad, np.int32)])
+    reset = np.concatenate([path_start, np.ones(pad, bool)])
+    mask = np.arange(s * seq_len) < n
+    reset = reset.reshape(s, seq_len).copy()
+    reset[:, 0] = True
+    return Sequences(obs.reshape(s, seq_len, 11), action.reshape(s, seq_len), reset, mask.reshape(s, seq_len))
+
+
+# ---------------------------------------------------------------------------- forward, loss
+
+
+def _is_memoryless(policy: Policy) -> bool:
+    return not jax.tree_util.tree_leaves(policy.init_carry())
+
+
+def policy_sequence_logits(policy: Policy, params, obs, reset):
+    """f32[T, 8]: a policy stepped along one sequence (``obs`` f32[T, 11], ``reset`` bool[T]).
+
+    The carry is put back to ``policy.init_carry()`` before every step where ``reset`` is
+    True, so a path starting mid-sequence sees exactly what a fresh start would. Works for
+    any :class:`Policy`; the obvious reference for :func:`jaxnav.agents.models.sequence_logits`.
+    A memoryless policy is mapped over the steps instead of scanned.
+    """
+    init = policy.init_carry()
+    if _is_memoryless(policy):
+        return jax.vmap(lambda o: policy.apply(params, init, o)[1])(obs)
+
+    def step(carry, x):
+        o, r = x
+        carry = jax.tree_util.tree_map(lambda c0, c: jnp.where(r, c0, c), init, carry)
+        carry, logits = policy.apply(params, carry, o)
+        return carry, logits
+
+    _, logits = jax.lax.scan(step, init, (obs, reset))
+    return logits
+
+
+def policy_forward(policy: Policy) -> Callable:
+    """A ``forward(params, obs f32[B, T, 11], reset bool[B, T]) -> f32[B, T, 8]`` stepping ``policy``."""
+
+    def forward(params, obs, reset):
+        return jax.vmap(policy_sequence_logits, in_axes=(None, None, 0, 0))(policy, params, obs, reset)
+
+    return forward
+
+
+def model_forward(model_cfg: ModelConfig) -> Callable:
+    """The fused ``forward`` of a model (:func:`jaxnav.agents.models.sequence_logits`): the training path."""
+    return functools.partial(sequence_logits, model_cfg)
+
+
+class Stats(NamedTuple):
+    """Sums over the valid steps of a batch: cross-entropy, correct predictions, steps."""
+
+    loss_sum: Any  # f32[]
+    correct: Any  # f32[]
+    count: Any  # f32[]
+
+
+def batch_stats(forward: Callable, params, seqs: Sequences) -> Stats:
+    """Cross-entropy and accuracy sums of ``forward`` with ``params`` on ``seqs`` (padding excluded)."""
+    logits = forward(params, seqs.obs, seqs.reset)
+    ce = optax.softmax_cross_entropy_with_integer_labels(logits, seqs.action)
+    mask = seqs.mask.astype(jnp.float32)
+    correct = (jnp.argmax(logits, axis=-1) == seqs.action).astype(jnp.float32)
+    return Stats(jnp.sum(ce * mask), jnp.sum(correct * mask), jnp.sum(mask))
+
+
+def l1_norm(params):
+    """f32[]: the sum of absolute values of every parameter."""
+    return sum(jnp.sum(jnp.abs(leaf)) for leaf in jax.tree_util.tree_leaves(params))
+
+
+def loss_fn(forward: Callable, l1: float, params, seqs: Sequences):
+    """Mean cross-entropy over valid steps plus ``l1 * |params|_1``; aux: the :class:`Stats`."""
+    stats = batch_stats(forward, params, seqs)
+    loss = stats.loss_sum / jnp.maximum(stats.count, 1.0) + l1 * l1_norm(params)
+    return loss, stats
+
+
+# ---------------------------------------------------------------------------- optimizer, update, epoch
+
+
+def make_optimizer(name: str, learning_rate: float, rho: float, schedule: str, total_updates: int,
+                   adadelta_eps: float = 1e-6):
+    """The optax optimizer: ``adadelta`` (Table II: lr 0.1, rho 0.95) or ``adam``; optional cosine decay."""
+    lr = learning_rate
+    if schedule == "cosine":
+        lr = optax.cosine_decay_schedule(learning_rate, max(int(total_updates), 1))
+    if name == "adadelta":
+        return optax.adadelta(learning_rate=lr, rho=rho, eps=adadelta_eps)
+    if name == "adam":
+        return optax.adam(learning_rate=lr)
+    raise ValueError(f"unknown optimizer {name!r}")
+
+
+class TrainState(NamedTuple):
+    """One model's parameters and optimizer state."""
+
+    params: Any
+    opt_state: Any
+
+
+def update(forward: Callable, optimizer, l1: float, state: TrainState, seqs: Sequences) -> tuple[TrainState, Stats]:
+    """One optimizer step on a batch of sequences (``seqs`` arrays [B, T, ...])."""
+    grads, stats = jax.grad(functools.partial(loss_fn, forward, l1), has_aux=True)(state.params, seqs)
+    updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
+    return TrainState(optax.apply_updates(state.params, updates), opt_state), stats
+
+
+def epoch_batches(key, seqs: Sequences, batch_size: int) -> Sequences:
+    """The sequences shuffled by ``key`` and grouped [num_batches, B, T, ...] (the remainder dropped)."""
+    s = seqs.action.shape[0]
+    nb = s // batch_size
+    order = jax.random.permutation(key, s)[: nb * batch_size]
+    return jax.tree_util.tree_map(lambda a: a[order].reshape(nb, batch_size, *a.shape[1:]), seqs)
+
+
+def train_epoch(forward: Callable, optimizer, l1: float, batch_size: int,
+                state: TrainState, key, seqs: Sequences) -> tuple[TrainState, Stats]:
+    """One epoch: ``lax.scan`` of :func:`update` over shuffled batches; Stats summed over the epoch."""
+    batches = epoch_batches(key, seqs, batch_size)
+    state, stats = jax.lax.scan(functools.partial(update, forward, optimizer, l1), state, batches)
+    return state, jax.tree_util.tree_map(jnp.sum, stats)
+
+
+def evaluate(forward: Callable, params, seqs: Sequences) -> Stats:
+    """Cross-entropy and accuracy sums of ``params`` over all of ``seqs``."""
+    return batch_stats(forward, params, seqs)
+
+
+def summarize(stats: Stats) -> tuple[float, float]:
+    """(mean loss, accuracy) of summed :class:`Stats`."""
+    count = max(float(stats.count), 1.0)
+    return float(stats.loss_sum) / count, float(stats.correct) / count
+
+
+class Programs(NamedTuple):
+    """The jitted programs of one model."""
+
+    epoch: Callable  # (TrainState, key, Sequences) -> (TrainState, Stats)
+    evaluate: Callable  # (params, Sequences) -> Stats
+
+
+def make_programs(forward: Callable, optimizer, l1: float, batch_size: int) -> Programs:
+    """jit :func:`train_epoch` and :func:`evaluate` for one model (the edge where jit is applied)."""
+    epoch = jax.jit(functools.partial(train_epoch, forward, optimizer, l1, batch_size))
+    return Programs(epoch=epoch, evaluate=jax.jit(functools.partial(evaluate, forward)))
+
+
+class OptimizerSettings(NamedTuple):
+    """The plain values that define an optimizer (hashable, so programs can be cached on them)."""
+
+    name: str
+    learning_rate: float
+    rho: float
+    schedule: str
+    total_updates: int
+    adadelta_eps: float
+
+    def build(self):
+        """The optax optimizer."""
+        return make_optimizer(self.name, self.learning_rate, self.rho, self.schedule, self.total_updates,
+                              self.adadelta_eps)
+
+
+@functools.lru_cache(maxsize=32)
+def programs_for(model_cfg: ModelConfig, opt: OptimizerSettings, l1: float, batch_size: int) -> tuple[Programs, Callable]:
+    """``(programs, init)`` of one model, cached on plain settings so repeated runs in one process
+    (tests, notebooks, resume) reuse the compiled code; ``init(key) -> TrainState`` is jitted."""
+    optimizer = opt.build()
+    init = jax.jit(functools.partial(init_state, model_cfg, optimizer))
+    return make_programs(model_forward(model_cfg), optimizer, l1, batch_size), init
+
+
+def init_state(model_cfg: ModelConfig, optimizer, key) -> TrainState:
+    """Fresh parameters and optimizer state of one model."""
+    params = init_params(model_cfg, key)
+    return TrainState(params, optimizer.init(params))
+
+
+# ---------------------------------------------------------------------------- datasets
+
+
+class Streams(NamedTuple):
+    """Training and validation step streams (any objects with ``obs``, ``action``, ``path_start``)."""
+
+    train: Any
+    val: Any
+
+
+def load_streams(data, progress: bool = True) -> Streams:
+    """Build or load the Table I datasets of ``data`` (:class:`jaxnav.training.config.DataConfig`)."""
+    from jaxnav.data import dataset
+
+    if data.maps is not None and not Path(data.maps).is_dir():
+        raise ConfigError(f"data.maps = {data.maps!r}: no such folder")
+    built = dataset.build_datasets(maps=data.maps, cache_dir=data.cache_dir, label=data.label,
+                                   train_steps=data.train_steps, val_steps=data.val_steps,
+                                   max_path_length=data.max_path_length, seed=data.seed, progress=progress)
+    return Streams(built.train, built.val)
+
+
+# ---------------------------------------------------------------------------- run folder
+
+
+def _write_metrics(path: Path, lines: list[dict]) -> None:
+    atomic_write_text(path, "".join(json.dumps(line) + "\n" for line in lines))
+
+
+def default_out(cfg: Config) -> Path:
+    """``runs/<name>-<timestamp>``."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{cfg.name}-{stamp}"
+
+
+# ---------------------------------------------------------------------------- the training run
+
+# Fields that may differ between a checkpoint and the config resuming it (they change no parameter).
+RESUME_IGNORES = ("data.cache_dir", "train.checkpoint_every", "train.keep_checkpoints", "train.target_accuracy")
+
+
+def check_compatible(saved: Config, current: Config, where: str) -> None:
+    """Raise JaxnavError naming both values when a checkpoint's config cannot be resumed by ``current``."""
+    diffs = config_lib.differences(saved, current, ignore=RESUME_IGNORES)
+    if diffs:
+        key, there, here = diffs[0]
+        more = f" (and {len(diffs) - 1} more)" if len(diffs) > 1 else ""
+        raise JaxnavError(f"{where}: checkpoint is from an incompatible config: {key} is {there!r} there "
+                          f"but {here!r} here{more}")
+
+
+def _state_tree(states: dict[str, TrainState]) -> dict:
+    return {k: {"params": s.params, "opt_state": s.opt_state} for k, s in states.items()}
+
+
+def _from_tree(tree: dict) -> dict[str, TrainState]:
+    return {k: TrainState(v["params"], v["opt_state"]) for k, v in tree.items()}
+
+
+def _last_readable_checkpoint(manager, ck_dir: Path, cfg: Config, states: dict, log: Callable[[str], None]):
+    """``(step, meta)`` of the newest checkpoint that reads back (meta["_states"]: its restored
+    states), skipping damaged ones with a one-line note; ``(None, None)`` when there is none.
+    A checkpoint from an incompatible config is an error, never skipped."""
+    steps = ckpt.steps_newest_first(manager)
+    for step in steps:
+        where = str(ck_dir / str(step))
+        try:
+            meta = ckpt.read_meta(manager, step)
+            try:
+                saved_cfg = config_lib.from_dict(meta["config"])
+            except (ConfigError, KeyError, TypeError) as err:
+                raise ckpt.CheckpointUnreadable(f"{where}: checkpoint metadata unreadable: {err}") from None
+            check_compatible(saved_cfg, cfg, where)
+            meta["_states"] = _from_tree(ckpt.restore(manager, step, _state_tree(states)))
+            return step, meta
+        except ckpt.CheckpointUnreadable as err:
+            log(f"warning: {err}; trying the previous checkpoint")
+    if steps:
+        raise JaxnavError(f"{ck_dir}: no checkpoint could be read back ({len(steps)} damaged)")
+    return None, None
+
+
+def _progress_bar(total: int, initial: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, desc="training", unit="epoch", disable=not enabled,
+                file=sys.stderr, dynamic_ncols=True)
+
+
+def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | None = None,
+        progress: bool = True, log: Callable[[str], None] | None = None) -> dict:
+    """Train every model of ``cfg`` into run folder ``out``, one after the other; returns the summary.
+
+    ``streams`` (else built from ``cfg.data``); ``resume``: continue from the last complete
+    checkpoint in ``out`` (a fresh start when there is none). Checkpoint steps count epochs
+    over all models: model ``i``'s epoch ``e`` (1-based) is step ``i * train.epochs + e``.
+    """
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    t_start = time.perf_counter()
+    out = Path(out)
+    t = cfg.train
+    ck_dir = out / "checkpoints"
+    if not resume and (ck_dir.exists() or (out / "summary.json").exists()):
+        raise JaxnavError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
+    if streams is None:
+        streams = load_streams(cfg.data, progress)
+    train_seqs = jax.device_put(make_sequences(streams.train.obs, streams.train.action, streams.train.path_start, t.seq_len))
+    val_seqs = jax.device_put(make_sequences(streams.val.obs, streams.val.action, streams.val.path_start, t.seq_len))
+    num_train = int(train_seqs.action.shape[0])
+    if num_train < t.batch_size:
+        raise ConfigError(f"train.batch_size = {t.batch_size}: more than the {num_train} training sequences "
+                          f"of {t.seq_len} steps")
+    opt = OptimizerSettings(t.optimizer, t.learning_rate, t.rho, t.schedule, (num_train // t.batch_size) * t.epochs,
+                            t.adadelta_eps)
+
+    key_init, key_shuffle = jax.random.split(jax.random.key(t.seed))
+    models = list(cfg.models)
+    compiled = {m.key: programs_for(m, opt, t.l1, t.batch_size) for m in models}
+    programs = {k: p for k, (p, _) in compiled.items()}
+    states = {m.key: compiled[m.key][1](jax.random.fold_in(key_init, i)) for i, m in enumerate(models)}
+    # per model: its own training seconds, and the run's wall seconds when val accuracy first reached the target
+    seconds = {m.key: 0.0 for m in models}
+    reached = {m.key: None for m in models}
+    wall_before = 0.0  # wall seconds spent by earlier processes of a resumed run
+
+    out.mkdir(parents=True, exist_ok=True)
+    manager = ckpt.open_manager(ck_dir, t.keep_checkpoints)
+    step = 0
+    metrics: list[dict] = []
+    last, meta = _last_readable_checkpoint(manager, ck_dir, cfg, states, log) if resume else (None, None)
+    if last is not None:
+        states = meta.pop("_states")
+        step = int(meta["step"])
+        seconds = {k: float(v) for k, v in meta["seconds"].items()}
+        reached = dict(meta["reached"])
+        wall_before = float(meta["wall_seconds"]) - (time.perf_counter() - t_start)
+        metrics = [m for m in read_metrics(out / "metrics.jsonl") if m["step"] <= step]
+        log(f"resuming {out} from checkpoint {last} (step {step} of {len(models) * t.epochs})")
+    atomic_write_text(out / "config.yaml", config_lib.to_yaml(cfg))
+    _write_metrics(out / "metrics.jsonl", metrics)
+
+    def wall() -> float:
+        return wall_before + time.perf_counter() - t_start
+
+    total = len(models) * t.epochs
+    bar = _progress_bar(total, step, progress)
+    try:
+        for i, m in enumerate(models):
+            if step >= (i + 1) * t.epochs:
+                continue
+            for epoch in range(step - i * t.epochs, t.epochs):
+                tic = time.perf_counter()
+                key_epoch = jax.random.fold_in(key_shuffle, epoch)
+                states[m.key], train_stats = programs[m.key].epoch(states[m.key], key_epoch, train_seqs)
+                val_stats = programs[m.key].evaluate(states[m.key].params, val_seqs)
+                train_loss, train_acc = summarize(train_stats)
+                val_loss, val_acc = summarize(val_stats)
+                seconds[m.key] += time.perf_counter() - tic
+                if reached[m.key] is None and val_acc >= t.target_accuracy:
+                    reached[m.key] = wall()
+                step += 1
+                metrics.append({"model": m.key, "epoch": epoch + 1, "step": step, "train_loss": train_loss,
+                                "train_accuracy": train_acc, "val_loss": val_loss, "val_accuracy": val_acc,
+                                "seconds": seconds[m.key], "wall_seconds": wall()})
+                _write_metrics(out / "metrics.jsonl", metrics)
+                if (epoch + 1) % t.checkpoint_every == 0 or epoch + 1 == t.epochs:
+                    meta = {"config": config_lib.to_dict(cfg), "step": step, "seconds": seconds,
+                            "reached": reached, "wall_seconds": wall()}
+                    ckpt.save(manager, step, _state_tree(states), meta)
+                bar.set_postfix_str(f"{m.key} loss {train_loss:.4f} acc {train_acc:.4f} val {val_acc:.4f}")
+                bar.update(1)
+    finally:
+        bar.close()
+        manager.close()
+    return finish(cfg, out, states, programs, train_seqs, val_seqs, seconds, reached, wall())
+
+
+def finish(cfg: Config, out: Path, states: dict[str, TrainState], programs: dict[str, Programs],
+           train_seqs: Sequences, val_seqs: Sequences, seconds: dict, reached: dict, wall: float) -> dict:
+    """Final full-pass numbers of every model, its parameters on disk, and ``summary.json``."""
+    per_model = {}
+    for m in cfg.models:
+        params = states[m.key].params
+        save_params(model_file(out, m.key), params)
+        ev = programs[m.key].evaluate
+        train_loss, train_acc = summarize(ev(params, train_seqs))
+        val_loss, val_acc = summarize(ev(params, val_seqs))
+        per_model[m.key] = {
+            "kind": m.kind,
+            "params": param_count(params),
+            "train_loss": train_loss,
+            "train_accuracy": train_acc,
+            "val_loss": val_loss,
+            "val_accuracy": val_acc,
+            "train_seconds": seconds[m.key],
+            "seconds_to_target": reached[m.key],
+            "file": str(model_file(out, m.key).relative_to(out)),
+        }
+    head = per_model[cfg.models[0].key]
+    summary = {
+        "name": cfg.name,
+        "model": cfg.models[0].key,
+        **{k: head[k] for k in ("params", "train_loss", "train_accuracy", "val_accuracy", "val_loss",
+                                "train_seconds", "seconds_to_target")},
+        "seconds": wall,
+        "epochs": cfg.train.epochs,
+        "target_accuracy": cfg.train.target_accuracy,
+        "train_steps": int(np.sum(np.asarray(train_seqs.mask))),
+        "val_steps": int(np.sum(np.asarray(val_seqs.mask))),
+        "models": per_model,
+        "paper": PAPER_TABLE_III,
+    }
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
+    return summary
+
+
+def format_table(summary: dict) -> str:
+    """The Table III comparison of a summary: our numbers beside the paper's."""
+    rows = [f"{'model':<16}{'params':>8}{'train loss':>12}{'train acc':>11}{'val acc':>9}{'to target':>11}"]
+    for key, m in summary["models"].items():
+        to = m.get("seconds_to_target")
+        rows.append(f"{key:<16}{m['params']:>8}{m['train_loss']:>12.4f}{100 * m['train_accuracy']:>10.2f}%"
+                    f"{100 * m['val_accuracy']:>8.2f}%{(f'{to:.1f} s' if to is not None else '-'):>11}")
+        paper = PAPER_TABLE_III.get(m["kind"]) if key == m["kind"] else None
+        if paper:
+            rows.append(f"{'  paper':<16}{paper['params']:>8}{paper['train_loss']:>12.4f}"
+                        f"{100 * paper['train_accuracy']:>10.2f}%{100 * paper['val_accuracy']:>8.2f}%{'':>11}")
+    return "\n".join(rows)
