@@ -55,7 +55,7 @@ from jaxnav.sim.env import Protocol  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.maps.mapio import load_pair  # noqa: E402
 from jaxnav.agents.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count  # noqa: E402
-from jaxnav.agents.policy import Policy  # noqa: E402
+from jaxnav.sim.policy import Policy  # noqa: E402
 from jaxnav.reference import rollout_one  # noqa: E402
 from jax.sharding import NamedSharding, PartitionSpec as P  # noqa: E402
 

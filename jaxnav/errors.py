@@ -27,6 +27,10 @@ class ConfigError(JaxnavError):
     """A bad configuration value, key or file."""
 
 
+class CacheWarning(UserWarning):
+    """A cache file was unreadable, corrupted or stale and is being rebuilt."""
+
+
 def cli_main(fn: Callable[..., int | None]) -> Callable[..., int]:
     """Wrap a ``main(argv)`` so a :class:`JaxnavError` prints ``error: ...`` on stderr and exits 2."""
 

@@ -39,3 +39,18 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+CACHE_ENV_VAR = "JAXNAV_CACHE"
+
+
+def cache_dir(root: str | Path | None = None) -> Path:
+    """The cache folder: ``root``, else ``$JAXNAV_CACHE``, else the user cache folder."""
+    if root is not None:
+        return Path(root).expanduser()
+    env = os.environ.get(CACHE_ENV_VAR)
+    if env:
+        return Path(env).expanduser()
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("jaxnav"))

@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+import jaxnav.astar as astar_cmd
 from jaxnav.planning import astar as A
 from jaxnav.maps.mapio import GridMap, Scenarios, load_pair, map_path_for_scen, write_map, write_scen
 from jaxnav.moves import DCOL, DROW, STEP_COST, move_legal
@@ -326,7 +327,7 @@ def test_field_path_rejects_wrong_field(tiny_maze):
 
 
 def run_cli(capsys, *argv):
-    code = A.main(list(map(str, argv)))
+    code = astar_cmd.main(list(map(str, argv)))
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -390,7 +391,7 @@ def test_cli_jobs_same_report_and_errors(tmp_path, capsys):
         assert rep1[key] == rep2[key], key
     # A worker hands a bad file back as a message (an exception might not survive the pickling).
     (tmp_path / "1" / "toy.map").write_text("type octile\nheight 3\nwidth 4\nmap\n....\n.@@.\n...\n")
-    rep = A._check_file(files[1], 1.0, None)
+    rep = astar_cmd._check_file(files[1], 1.0, None)
     assert set(rep) == {"error"} and "toy.map:7: row has 3 cells" in rep["error"]
     code, _, err = run_cli(capsys, *files)
     assert code == 2 and "toy.map:7: row has 3 cells" in err

@@ -19,7 +19,7 @@ import pytest
 from jaxnav.evaluation import experiments as ev
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios, write_map, write_scen
-from jaxnav.agents.policy import Policy
+from jaxnav.sim.policy import Policy
 from jaxnav.reporting.tables import JSON_AGENT_KEYS, summarize, wilson_interval
 
 # ---------------------------------------------------------------------------- fixtures

@@ -19,7 +19,7 @@ from jaxnav.sim.bank import ScenarioBatch, build_bank
 from jaxnav.sim.env import Protocol
 from jaxnav.maps.mapio import GridMap
 from jaxnav.agents.models import ModelConfig, init_params, make_policy, numpy_policy
-from jaxnav.agents.policy import Policy
+from jaxnav.sim.policy import Policy
 from jaxnav.reference import astar_python, rollout_reference
 from jaxnav.sim.rollout import RolloutResult, rollout
 

@@ -1,7 +1,7 @@
 """The paper's LSTM, its deep variants (Figure 3) and the MLP baseline (Figure 7), in Flax.
 
 Every model is a pure function of ``(params, carry, obs)`` for ONE agent and ONE step, wrapped
-as a :class:`jaxnav.agents.policy.Policy` by :func:`make_policy`:
+as a :class:`jaxnav.sim.policy.Policy` by :func:`make_policy`:
 
 - ``lstm``           Figure 6: ``LSTMCell(12)`` on the 11 inputs, ``Dense(8)``: 1,256 parameters;
 - ``lstm-deep-in``   Dense layer(s) (``deep_dense`` widths) before the LSTM;
@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.moves import NUM_MOVES
-from jaxnav.agents.policy import Policy
+from jaxnav.sim.policy import Policy
 from jaxnav.sim.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLICE
 
 KINDS = ("lstm", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "mlp")

@@ -1,32 +1,5 @@
-"""The one interface every agent is rolled out through.
+"""The agent interface (an alias: it is defined beside the rollout that drives it, :mod:`jaxnav.sim.policy`)."""
 
-A policy is static (hashable, no arrays); its parameters travel separately as a pytree,
-so ``jit``/``vmap`` see the parameters and the carry, never ``self``.
+from jaxnav.sim.policy import Carry, Params, Policy
 
-- ``init_carry()`` -> the carry of one agent at the start of a path (any pytree; ``()``
-  for memoryless agents such as the MLP or a scripted agent);
-- ``apply(params, carry, obs)`` -> ``(carry, logits)`` for one agent and one step, with
-  ``obs`` f32[11] the raw observation of :func:`jaxnav.sim.sensing.observe` and ``logits``
-  f32[8] over the moves of :mod:`jaxnav.moves`.
-
-Any scaling of the raw observation is part of ``apply`` (the model owns it), so the
-dataset, the simulator and the NumPy reference all hand over the same raw inputs.
-"""
-
-from __future__ import annotations
-
-import dataclasses
-from collections.abc import Callable
-from typing import Any
-
-Params = Any
-Carry = Any
-
-
-@dataclasses.dataclass(frozen=True)
-class Policy:
-    """A named recurrent policy: ``init_carry`` and ``apply`` as described in the module doc."""
-
-    name: str
-    init_carry: Callable[[], Carry]
-    apply: Callable[[Params, Carry, Any], tuple[Carry, Any]]
+__all__ = ["Carry", "Params", "Policy"]

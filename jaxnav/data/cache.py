@@ -27,27 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.fileio import atomic_write_bytes
+from jaxnav.errors import CacheWarning
+from jaxnav.fileio import CACHE_ENV_VAR as ENV_VAR, atomic_write_bytes, cache_dir
 
 FORMAT_VERSION = 1  # bump when the layout or meaning of any cached entry changes
-ENV_VAR = "JAXNAV_CACHE"
 _META, _CHECKSUM = "__meta__", "__checksum__"
-
-
-class CacheWarning(UserWarning):
-    """A cache file was unreadable, corrupted or stale and is being rebuilt."""
-
-
-def cache_dir(root: str | Path | None = None) -> Path:
-    """The cache folder: ``root``, else ``$JAXNAV_CACHE``, else the user cache folder."""
-    if root is not None:
-        return Path(root).expanduser()
-    env = os.environ.get(ENV_VAR)
-    if env:
-        return Path(env).expanduser()
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir("jaxnav"))
 
 
 def _canonical(parts: Mapping) -> str:

@@ -42,9 +42,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.errors import JaxnavError, cli_main
+from jaxnav.errors import CacheWarning, JaxnavError, cli_main
 from jaxnav.cli import ArgumentParser, nonneg_int, positive_int
-from jaxnav.fileio import atomic_write_text
+from jaxnav.fileio import atomic_write_text, cache_dir
 from jaxnav.maps.mapio import GridMap, Scenarios, read_map, read_scen, write_map, write_scen
 
 GENERATOR_VERSION = 1  # bump when any generator's output changes for the same seed
@@ -301,8 +301,6 @@ def _sha256(path: Path) -> str:
 
 def default_maps_folder(root: str | Path | None = None) -> Path:
     """Where the default maps live: ``<cache>/maps/v<GENERATOR_VERSION>-seed<DEFAULT_SEED>``."""
-    from jaxnav.data.cache import cache_dir
-
     return cache_dir(root) / "maps" / f"v{GENERATOR_VERSION}-seed{DEFAULT_SEED}"
 
 
@@ -315,17 +313,11 @@ def _pair_ok(folder: Path, name: str, manifest: dict) -> bool:
         try:
             if _sha256(path) != entry.get(suffix):
                 warnings.warn(f"{path}: content does not match its manifest checksum; regenerating",
-                              _cache_warning(), stacklevel=3)
+                              CacheWarning, stacklevel=3)
                 return False
         except FileNotFoundError:
             return False
     return True
-
-
-def _cache_warning():
-    from jaxnav.data.cache import CacheWarning
-
-    return CacheWarning
 
 
 def default_maps(root: str | Path | None = None, splits=("train", "val", "test"),

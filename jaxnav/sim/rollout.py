@@ -36,7 +36,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from jaxnav.sim.bank import MapBank, ScenarioBatch
 from jaxnav.sim.env import EnvState, Protocol, observe_state, reset, step, step_budget
 from jaxnav.errors import JaxnavError
-from jaxnav.agents.policy import Policy
+from jaxnav.sim.policy import Policy
 
 STEP_BUCKET = 64  # the loop length is rounded up to a multiple of this
 CHUNK = 2048  # a device rolls out at most this many agents at once (sequential chunks beyond)

@@ -17,7 +17,7 @@ import numpy as np
 from flax import serialization
 
 from jaxnav.agents.models import ModelConfig, make_policy, param_shapes
-from jaxnav.agents.policy import Policy
+from jaxnav.sim.policy import Policy
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_bytes
 from jaxnav.training import config as config_lib

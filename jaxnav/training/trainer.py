@@ -61,7 +61,7 @@ from jaxnav.errors import ConfigError, JaxnavError, cli_main
 from jaxnav.fileio import atomic_write_bytes, atomic_write_text
 from jaxnav.training.runs import model_file, read_metrics, save_params
 from jaxnav.agents.models import ModelConfig, init_params, make_policy, param_count, param_shapes, sequence_logits
-from jaxnav.agents.policy import Policy
+from jaxnav.sim.policy import Policy
 
 PAPER_TABLE_III = {
     "lstm": {"params": 1256, "train_loss": 0.3208, "train_accuracy": 0.8997, "val_accuracy": 0.8860},
