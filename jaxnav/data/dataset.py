@@ -218,25 +218,28 @@ def solve_paths(pairs: Sequence[tuple[GridMap, Scenarios]], order: Sequence[tupl
                 label: str, progress: bool = False) -> list[tuple[int, int, np.ndarray, np.ndarray]]:
     """``(map, problem, cells i32[L+1, 2], actions i32[L])`` of the first paths of ``order``
     that together have at least ``steps`` moves (all of them if they have fewer)."""
-    from jaxnav.planning.astar import astar, distance_field, field_path, make_workspace
+    from jaxnav.planning.astar import distance_field, field_path, solve_each
 
     bar = _bar(progress, steps, "A* paths", "step")
-    workspaces: dict[int, object] = {}
+    maps = [grid.blocked for grid, _ in pairs]
+    index = np.array([m for m, _ in order], np.int64)
+    starts = [pairs[m][1].start[j] for m, j in order]
+    goals = [pairs[m][1].goal[j] for m, j in order]
+    optimal = solve_each(maps, index, starts, goals)
+    weight = TEACHER_WEIGHT[label]  # a weighted A* path is valid but need not be optimal
+    teacher = solve_each(maps, index, starts, goals, weight=weight) if weight != 1.0 else None
     chosen: list[tuple[int, int, np.ndarray, np.ndarray]] = []
     total = 0
     for m, j in order:
         if total >= steps:
             break
-        grid, scen = pairs[m]
-        if m not in workspaces:  # one search workspace per map, built once
-            workspaces[m] = make_workspace(grid.blocked)
-        ws = workspaces[m]
-        res = astar(grid.blocked, scen.start[j], scen.goal[j], workspace=ws)
+        scen = pairs[m][1]
+        res, _ = next(optimal)
         if not math.isfinite(res.length):
             raise JaxnavError(f"{scen.path or scen.map_name}:{int(scen.lines[j])}: goal unreachable from start")
         _check_length(scen, j, res.actions, "A*")  # the listing is checked whatever the teacher
-        if TEACHER_WEIGHT[label] != 1.0:  # a weighted A* path is valid but need not be optimal
-            res = astar(grid.blocked, scen.start[j], scen.goal[j], weight=TEACHER_WEIGHT[label], workspace=ws)
+        if teacher is not None:
+            res, _ = next(teacher)
         chosen.append((m, j, res.cells, res.actions))
         total += len(res.actions)
         if bar is not None:

@@ -349,7 +349,7 @@ def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSetti
 
     ``steps`` is the number of moves of each path found (-1 if unreachable).
     """
-    from jaxnav.planning.astar import astar, make_workspace
+    from jaxnav.planning.astar import astar, solve_each
 
     n = len(problems)
     length = np.full(n, np.inf)
@@ -357,18 +357,12 @@ def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSetti
     steps = np.full(n, -1, np.int32)
     seconds = np.zeros(n)
     cells: list | None = [None] * n if keep_cells else None
-    workspaces = {}
     warm = np.zeros((3, 3), bool)
     astar(warm, (0, 0), (2, 2), settings.weight, settings.cut_corners)  # compile outside the clock
-    for i in range(n):
-        m = int(problems.map_index[i])
-        blocked = grids[m].blocked
-        ws = workspaces.get(m)
-        if ws is None:
-            ws = workspaces[m] = make_workspace(blocked)
-        t0 = time.perf_counter()
-        res = astar(blocked, problems.start[i], problems.goal[i], settings.weight, settings.cut_corners, workspace=ws)
-        seconds[i] = time.perf_counter() - t0
+    solved = solve_each([g.blocked for g in grids], problems.map_index, problems.start, problems.goal,
+                        settings.weight, settings.cut_corners)
+    for i, (res, secs) in enumerate(solved):
+        seconds[i] = secs
         length[i], expanded[i] = res.length, res.expanded
         if math.isfinite(res.length):
             steps[i] = len(res.actions)
@@ -382,33 +376,17 @@ def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSetti
 
 def astar_steps(problems: Problems, grids: Sequence[GridMap]) -> np.ndarray:
     """i32[N]: moves of the optimal A* path of each problem (no corner cutting): the strict budget's base."""
-    from jaxnav.planning.astar import astar, make_workspace
+    from jaxnav.planning.astar import step_counts
 
-    out = np.full(len(problems), -1, np.int32)
-    workspaces = {}
-    for i in range(len(problems)):
-        m = int(problems.map_index[i])
-        ws = workspaces.get(m)
-        if ws is None:
-            ws = workspaces[m] = make_workspace(grids[m].blocked)
-        res = astar(grids[m].blocked, problems.start[i], problems.goal[i], workspace=ws)
-        if math.isfinite(res.length):
-            out[i] = len(res.actions)
-    return out
+    return step_counts([g.blocked for g in grids], problems.map_index, problems.start, problems.goal)
 
 
 def scenario_batch(problems: Problems, bank, steps: np.ndarray):
     """The :class:`jaxnav.sim.bank.ScenarioBatch` of ``problems`` (maps by name in ``bank``)."""
-    from jaxnav.sim.bank import ScenarioBatch
+    from jaxnav.sim.bank import batch_of
 
-    index = np.array([bank.index_of(name) for name in problems.map_names], np.int32)
-    return ScenarioBatch(
-        map_index=index[problems.map_index] if len(problems) else np.zeros(0, np.int32),
-        start=np.asarray(problems.start, np.int32),
-        goal=np.asarray(problems.goal, np.int32),
-        optimal=np.asarray(problems.optimal, np.float32),
-        astar_steps=np.asarray(steps, np.int32),
-    )
+    return batch_of(bank, problems.map_names, problems.map_index, problems.start, problems.goal,
+                    problems.optimal, steps)
 
 
 class BankCache:

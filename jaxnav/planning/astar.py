@@ -56,6 +56,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
+from collections.abc import Iterator, Sequence
 from typing import NamedTuple
 
 import numba
@@ -503,6 +504,30 @@ def solve_many(blocked, starts, goals, weight: float = 1.0, cut_corners: bool = 
     return _solve_many_kernel(ws.legal[1 if cut_corners else 0], ws.blocked.shape[1] + 2, starts, goals,
                               _check_weight(weight), ws.g, ws.parent_move, ws.stamp, ws.counter,
                               ws.heap_f, ws.heap_key, ws.heap_pos)
+
+
+def solve_each(maps: Sequence[np.ndarray], map_index, starts, goals, weight: float = 1.0,
+               cut_corners: bool = False) -> Iterator[tuple[AStarResult, float]]:
+    """A* on problem ``i`` = (``maps[map_index[i]]``, ``starts[i]``, ``goals[i]``), in order, lazily.
+
+    ``maps``: bool[H_m, W_m] per map; ``map_index``: i32[N]; ``starts``, ``goals``: i32[N, 2]. One
+    :class:`Workspace` per map, built when the map is first needed and reused. Yields
+    ``(result, seconds)``, ``seconds`` timing the search alone (not the workspace).
+    """
+    workspaces: dict[int, Workspace] = {}
+    for m, start, goal in zip(np.asarray(map_index).tolist(), starts, goals):
+        ws = workspaces.get(m)
+        if ws is None:
+            ws = workspaces[m] = make_workspace(maps[m])
+        t0 = time.perf_counter()
+        res = astar(ws.blocked, start, goal, weight, cut_corners, workspace=ws)
+        yield res, time.perf_counter() - t0
+
+
+def step_counts(maps: Sequence[np.ndarray], map_index, starts, goals) -> np.ndarray:
+    """i32[N]: moves of the optimal A* path (no corner cutting) of each problem of :func:`solve_each`; -1 if none."""
+    return np.array([len(res.actions) if math.isfinite(res.length) else -1
+                     for res, _ in solve_each(maps, map_index, starts, goals)], dtype=np.int32).reshape(-1)
 
 
 def distance_field(blocked, goal, cut_corners: bool = False) -> np.ndarray:

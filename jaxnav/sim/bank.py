@@ -33,6 +33,7 @@ from flax import struct
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
 from jaxnav.moves import DCOL, DROW, NUM_MOVES
+from jaxnav.planning.astar import step_counts
 from jaxnav.sim.sensing import range_maps
 
 _DROW = np.asarray(DROW, np.int32)
@@ -168,14 +169,23 @@ class ScenarioBatch(struct.PyTreeNode):
 
 def astar_step_counts(grid: GridMap, scen: Scenarios) -> np.ndarray:
     """i32[N]: the number of moves of the A* path of each problem (no corner cutting); -1 if unreachable."""
-    from jaxnav.planning.astar import astar, make_workspace
+    return step_counts([grid.blocked], np.zeros(len(scen), np.int32), scen.start, scen.goal)
 
-    workspace = make_workspace(grid.blocked)
-    out = np.empty(len(scen), dtype=np.int32)
-    for i, (start, goal) in enumerate(zip(scen.start, scen.goal)):
-        res = astar(grid.blocked, start, goal, workspace=workspace)
-        out[i] = len(res.actions) if np.isfinite(res.length) else -1
-    return out
+
+def batch_of(bank: MapBank, names: Sequence[str], map_index, start, goal, optimal, astar_steps) -> ScenarioBatch:
+    """The :class:`ScenarioBatch` of N problems on maps ``names[map_index[i]]`` (each must be in ``bank``).
+
+    ``map_index`` i32[N] into ``names``; ``start``, ``goal`` i32[N, 2]; ``optimal`` f32[N]; ``astar_steps`` i32[N].
+    """
+    n = len(map_index)
+    index = np.array([bank.index_of(name) for name in names], np.int32)
+    return ScenarioBatch(
+        map_index=index[np.asarray(map_index, np.int64)] if n else np.zeros(0, np.int32),
+        start=np.asarray(start, np.int32).reshape(n, 2),
+        goal=np.asarray(goal, np.int32).reshape(n, 2),
+        optimal=np.asarray(optimal, np.float32).reshape(n),
+        astar_steps=np.asarray(astar_steps, np.int32).reshape(n),
+    )
 
 
 def build_scenarios(bank: MapBank, pairs: Sequence[tuple[GridMap, Scenarios]],
@@ -184,29 +194,22 @@ def build_scenarios(bank: MapBank, pairs: Sequence[tuple[GridMap, Scenarios]],
 
     ``astar_steps``: optional i32[N_i] per pair (else computed with A* on the host).
     """
-    idx, starts, goals, optimal, steps = [], [], [], [], []
+    steps = []
     for i, (grid, scen) in enumerate(pairs):
         m = bank.index_of(grid.name)
         if (int(bank.height[m]), int(bank.width[m])) != (grid.height, grid.width):
             raise JaxnavError(f"map {grid.name!r} has a different size in the bank")
-        n = len(scen)
-        idx.append(np.full(n, m, np.int32))
-        starts.append(np.asarray(scen.start, np.int32).reshape(n, 2))
-        goals.append(np.asarray(scen.goal, np.int32).reshape(n, 2))
-        optimal.append(np.asarray(scen.optimal, np.float32))
         counts = astar_step_counts(grid, scen) if astar_steps is None else np.asarray(astar_steps[i], np.int32)
-        if counts.shape != (n,):
-            raise JaxnavError(f"astar_steps for {grid.name!r} has shape {counts.shape}, expected ({n},)")
+        if counts.shape != (len(scen),):
+            raise JaxnavError(f"astar_steps for {grid.name!r} has shape {counts.shape}, expected ({len(scen)},)")
         steps.append(counts)
-    if not idx:
+    if not steps:
         raise JaxnavError("no scenarios")
-    return ScenarioBatch(
-        map_index=np.concatenate(idx),
-        start=np.concatenate(starts),
-        goal=np.concatenate(goals),
-        optimal=np.concatenate(optimal),
-        astar_steps=np.concatenate(steps),
-    )
+    sizes = [len(scen) for _, scen in pairs]
+    return batch_of(bank, [grid.name for grid, _ in pairs], np.repeat(np.arange(len(pairs)), sizes),
+                    np.concatenate([np.asarray(s.start).reshape(-1, 2) for _, s in pairs]),
+                    np.concatenate([np.asarray(s.goal).reshape(-1, 2) for _, s in pairs]),
+                    np.concatenate([np.asarray(s.optimal) for _, s in pairs]), np.concatenate(steps))
 
 
 def pack(pairs: Sequence[tuple[GridMap, Scenarios]],
