@@ -1,12 +1,120 @@
-"""``python -m jaxnav.evaluate``: the paper's online tests, curves, pictures and the report of a run folder (see :mod:`jaxnav.evaluation.experiments`)."""
+"""``python -m jaxnav.evaluate``: the paper's online tests, curves, pictures and the report of a run folder
+(the library: :mod:`jaxnav.evaluation.experiments`)."""
 
 from __future__ import annotations
 
+import argparse
+import json
 import sys
+from pathlib import Path
 
-from jaxnav.evaluation.experiments import build_parser, main
+from jaxnav.cli import ArgumentParser, nonneg_int, positive_float, positive_int
+from jaxnav.errors import JaxnavError, cli_main
+from jaxnav.evaluation.experiments import (PROTOCOL_NAMES, EvalSettings, Evaluation, default_test_maps,
+                                           drop_training_maps, evaluate, load_agents, training_scenario_files,
+                                           write_pictures)
+from jaxnav.evaluation.problems import _map_name_of_file, discover_families
+from jaxnav.reporting.tables import json_summary, results_markdown, results_payload, write_results
 
-__all__ = ["build_parser", "main"]
+
+def _lengths(text: str) -> tuple[float, ...]:
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    if not parts:
+        raise argparse.ArgumentTypeError(f"{text!r}: give comma-separated lengths, e.g. 25,50,100")
+    return tuple(sorted({positive_float(p) for p in parts}))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m jaxnav.evaluate``."""
+    p = ArgumentParser(
+        prog="python -m jaxnav.evaluate",
+        description="The paper's online tests: A* and every trained agent of a run on the same sampled problems "
+                    "(Tables IV-VI), optional success-vs-length curves (Figures 8-9) and protocol pieces; "
+                    "writes results.md, results.json and pictures into the run folder.")
+    p.add_argument("--run", required=True, type=Path, help="the training run folder (python -m jaxnav.train)")
+    p.add_argument("--maps", nargs="+", type=Path, metavar="DIR",
+                   help="Moving AI folders or .map.scen files (default: freshly generated test maps maze-8, random-25)")
+    p.add_argument("--paths-per-map", type=positive_int, default=5, metavar="N", help="problems per map (default 5)")
+    p.add_argument("--maps-per-family", type=positive_int, default=10, metavar="M", help="maps per family (default 10)")
+    p.add_argument("--max-length", type=positive_float, default=300.0, metavar="L",
+                   help="longest optimal path length drawn (default 300)")
+    p.add_argument("--seed", type=nonneg_int, default=0, metavar="S", help="problem sampling seed (default 0)")
+    p.add_argument("--protocol", choices=("strict", "paper", "both"), default="strict",
+                   help="strict (default), paper (the authors' rules) or both side by side")
+    p.add_argument("--curves", action="store_true", help="also success rate vs max path length (CSV + PNG)")
+    p.add_argument("--curve-lengths", type=_lengths, default=EvalSettings.curve_lengths, metavar="L1,L2,...",
+                   help="length limits of the curves (default 25,50,...,300)")
+    p.add_argument("--curve-paths", type=positive_int, default=2000, metavar="N",
+                   help="problems per curve point, at most (default 2000)")
+    p.add_argument("--pieces", action="store_true",
+                   help="also measure the protocol pieces one at a time (corner cutting, goal radius, budget, "
+                        "move rule, sampling)")
+    p.add_argument("--piece-paths", type=positive_int, default=1000, metavar="N",
+                   help="problems per protocol piece, at most (default 1000)")
+    p.add_argument("--time-paths", type=nonneg_int, default=50, metavar="N",
+                   help="problems timed alone, batch of 1, per family and agent (default 50; 0: no agent timing)")
+    p.add_argument("--timing-batch", type=positive_int, default=2048, metavar="N",
+                   help="batch size of the amortized time (default 2048)")
+    p.add_argument("--no-plots", action="store_true", help="write no PNG files")
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    return p
+
+
+def _print_summary(ev: Evaluation) -> None:
+    for spec in ev.specs:
+        for res in ev.tables[spec.name]:
+            parts = []
+            for name, st in res.stats.items():
+                low, high = st.interval
+                parts.append(f"{name} {100 * st.success_rate:.0f}% [{100 * low:.0f}-{100 * high:.0f}]")
+            print(f"{spec.name:6s} {res.family:10s} ({len(res.problems)} problems): " + ", ".join(parts))
+        for t in ev.curve_timings.get(spec.name, []):
+            print(f"{spec.name:6s} curves, {t['agent']}: {t['problems']} problems ({', '.join(t['families'])}) in "
+                  f"{t['run_s']:.2f} s (+ {t['compile_s']:.2f} s compile)")
+
+
+@cli_main
+def main(argv: list[str] | None = None) -> int:
+    """``python -m jaxnav.evaluate``: tables, curves, pictures and report into the run folder."""
+    args = build_parser().parse_args(argv)
+    command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
+    run, agents = load_agents(args.run)
+    sources = args.maps if args.maps else default_test_maps()
+    families, dropped = drop_training_maps(discover_families(sources), training_scenario_files(run))
+    if dropped:
+        print(f"note: left out {len(dropped)} map(s) the run trained or validated on: "
+              + ", ".join(_map_name_of_file(Path(p)) for p in dropped), file=sys.stderr)
+    if not families:
+        raise JaxnavError("every map given is one the run trained or validated on; give held-apart test maps")
+    settings = EvalSettings(
+        paths_per_map=args.paths_per_map, maps_per_family=args.maps_per_family, max_length=args.max_length,
+        seed=args.seed, time_paths=max(args.time_paths, 1), timing_batch=args.timing_batch,
+        curve_lengths=tuple(args.curve_lengths), curve_paths=args.curve_paths, piece_paths=args.piece_paths,
+    )
+    protocols = PROTOCOL_NAMES if args.protocol == "both" else (args.protocol,)
+    ev = evaluate(agents, families, protocols, settings, curves=args.curves, pieces=args.pieces,
+                  timing=args.time_paths > 0)
+    run_dir = Path(args.run)
+    if not args.no_plots:
+        ev.files.update(write_pictures(ev, run, run_dir / "eval", ev.cache.grids))
+    elif args.curves:
+        from jaxnav.fileio import atomic_write_text
+        from jaxnav.reporting.plots import curves_csv
+
+        for name, points in ev.curves.items():
+            if points:
+                atomic_write_text(run_dir / "eval" / f"curves-{name}.csv", curves_csv(points, name))
+                ev.files[f"curves-{name}-csv"] = str(run_dir / "eval" / f"curves-{name}.csv")
+
+    md, js = write_results(run_dir, results_markdown(ev, settings, command, run_dir),
+                           results_payload(ev, settings, command, run_dir))
+    _print_summary(ev)
+    print(f"wrote {md} and {js}" + (f" and {len(ev.files)} more files under {run_dir / 'eval'}" if ev.files else ""))
+    if args.json:
+        print(json.dumps(json_summary(ev), allow_nan=False))
+    return 0
+
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -16,11 +16,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxnav.evaluate as evaluate_cmd
 from jaxnav.evaluation import experiments as ev
+from jaxnav.evaluation import problems as probs, solvers
+from jaxnav.reporting import tables
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios, write_map, write_scen
 from jaxnav.sim.policy import Policy
-from jaxnav.reporting.tables import JSON_AGENT_KEYS, summarize, wilson_interval
+from jaxnav.reporting.stats import JSON_AGENT_KEYS, wilson_interval
+from jaxnav.reporting.stats import outcome_stats
 
 # ---------------------------------------------------------------------------- fixtures
 
@@ -110,7 +114,7 @@ def tiny_run(tmp_path_factory) -> Path:
     ("mymaze512-8-1", "mine", "mine"),
 ])
 def test_family_of(name, folder, family):
-    assert ev.family_of(name, folder) == family
+    assert probs.family_of(name, folder) == family
 
 
 def test_discover_families_groups_by_name_then_folder(tmp_path):
@@ -118,10 +122,10 @@ def test_discover_families_groups_by_name_then_folder(tmp_path):
         for name in names:
             (tmp_path / sub).mkdir(exist_ok=True)
             (tmp_path / sub / f"{name}.map.scen").write_text("version 1\n")
-    fams = ev.discover_families([tmp_path / "maze", tmp_path / "dao"])
+    fams = probs.discover_families([tmp_path / "maze", tmp_path / "dao"])
     assert list(fams) == ["dao", "maze-4", "maze-8"]
     assert [p.name for p in fams["maze-8"]] == ["maze512-8-0.map.scen", "maze512-8-1.map.scen"]
-    one = ev.discover_families([tmp_path / "dao" / "arena.map.scen"])
+    one = probs.discover_families([tmp_path / "dao" / "arena.map.scen"])
     assert list(one) == ["dao"]
 
 
@@ -129,9 +133,9 @@ def test_folder_without_scenarios_is_a_clear_error(tmp_path):
     (tmp_path / "empty").mkdir()
     (tmp_path / "empty" / "notes.txt").write_text("no maps here")
     with pytest.raises(JaxnavError, match="no .map.scen"):
-        ev.discover_families([tmp_path / "empty"])
+        probs.discover_families([tmp_path / "empty"])
     with pytest.raises(JaxnavError, match="no such folder"):
-        ev.discover_families([tmp_path / "missing"])
+        probs.discover_families([tmp_path / "missing"])
 
 
 # ---------------------------------------------------------------------------- sampling
@@ -145,10 +149,10 @@ def scens() -> list[Scenarios]:
 def test_eligible_rules():
     s = synthetic_scen("a", 600)
     s.optimal[5] = 0.0
-    strict = ev.eligible(s, ev.strict_sampling(100))
+    strict = probs.eligible(s, probs.strict_sampling(100))
     assert not strict[5]
     np.testing.assert_array_equal(strict & (s.optimal > 0), (s.optimal > 0) & (s.optimal <= 100))
-    paper = ev.eligible(s, ev.paper_sampling(300))
+    paper = probs.eligible(s, probs.paper_sampling(300))
     idx = np.flatnonzero(paper)
     assert idx.max() < 400  # the first 400 problems (file lines 2..401) only
     assert np.all((s.optimal[idx] >= 10) & (s.optimal[idx] <= 300))
@@ -157,9 +161,9 @@ def test_eligible_rules():
 
 
 def test_sampling_same_seed_same_problems(scens):
-    a = ev.sample_problems("fam", scens, ev.strict_sampling(300), 5, 10, seed=3)
-    b = ev.sample_problems("fam", scens, ev.strict_sampling(300), 5, 10, seed=3)
-    c = ev.sample_problems("fam", scens, ev.strict_sampling(300), 5, 10, seed=4)
+    a = probs.sample_problems("fam", scens, probs.strict_sampling(300), 5, 10, seed=3)
+    b = probs.sample_problems("fam", scens, probs.strict_sampling(300), 5, 10, seed=3)
+    c = probs.sample_problems("fam", scens, probs.strict_sampling(300), 5, 10, seed=4)
     assert a.keys() == b.keys()
     np.testing.assert_array_equal(a.start, b.start)
     assert a.keys() != c.keys()
@@ -172,31 +176,31 @@ def test_sampling_same_seed_same_problems(scens):
 
 
 def test_sampling_length_filter_and_paper_rule(scens):
-    short = ev.sample_problems("fam", scens, ev.strict_sampling(40), 5, 10, seed=0)
+    short = probs.sample_problems("fam", scens, probs.strict_sampling(40), 5, 10, seed=0)
     assert np.all(short.optimal <= 40)
-    paper = ev.sample_problems("fam", scens, ev.paper_sampling(300), 5, 10, seed=0)
+    paper = probs.sample_problems("fam", scens, probs.paper_sampling(300), 5, 10, seed=0)
     assert np.all(paper.line <= 401) and np.all(paper.optimal >= 10) and np.all(paper.optimal <= 300)
     with pytest.raises(JaxnavError, match="no problem"):
-        ev.sample_problems("fam", scens, ev.paper_sampling(5), 5, 10, seed=0)  # 10 <= L <= 5: none
+        probs.sample_problems("fam", scens, probs.paper_sampling(5), 5, 10, seed=0)  # 10 <= L <= 5: none
 
 
 def test_sampling_tops_up_from_maps_with_few_problems(scens):
     few = [synthetic_scen("x", 600), synthetic_scen("y", 3, seed=1)]
-    got = ev.sample_problems("fam", few, ev.strict_sampling(400), 5, 10, seed=0)
+    got = probs.sample_problems("fam", few, probs.strict_sampling(400), 5, 10, seed=0)
     assert sorted(set(got.map_names)) == ["x", "y"]
     assert len(got) == 5 + 3
 
 
 def test_nested_curve_sampling(scens):
     limits = [25.0, 100.0, 300.0]
-    problems, index = ev.sample_nested("fam", scens[:3], ev.strict_sampling(300), limits, 40, seed=1)
+    problems, index = probs.sample_nested("fam", scens[:3], probs.strict_sampling(300), limits, 40, seed=1)
     for limit in limits:
         idx = index[limit]
-        eligible = sum(int(ev.eligible(s, ev.strict_sampling(limit)).sum()) for s in scens[:3])
+        eligible = sum(int(probs.eligible(s, probs.strict_sampling(limit)).sum()) for s in scens[:3])
         assert idx.size == min(40, eligible)
         assert len(set(idx.tolist())) == idx.size
         assert np.all(problems.optimal[idx] <= limit)
-    again, index2 = ev.sample_nested("fam", scens[:3], ev.strict_sampling(300), limits, 40, seed=1)
+    again, index2 = probs.sample_nested("fam", scens[:3], probs.strict_sampling(300), limits, 40, seed=1)
     assert again.keys() == problems.keys()
     assert all(np.array_equal(index[k], index2[k]) for k in limits)
 
@@ -239,7 +243,7 @@ def test_wilson_known_values():
 
 def test_summarize_averages_over_the_chosen_problems():
     success = np.array([True, False, True, False])
-    st = summarize("lstm", success, [False, True, False, False], [False, False, False, True],
+    st = outcome_stats("lstm", success, [False, True, False, False], [False, False, False, True],
                    [10.0, 99.0, 20.0, 77.0], [11.0, 50.0, 21.0, 60.0], 1e-3, 1e-5, average_over=success,
                    averaged_over="solved")
     assert (st.successes, st.collisions, st.timeouts, st.paths) == (2, 1, 1, 4)
@@ -256,10 +260,10 @@ def test_family_table_on_open_maps(tiny_maps):
     """A greedy agent on obstacle-free maps solves every problem along an optimal path, so
     its averages equal A*'s and the scenario file's; the paper rule's A* averages are over
     the agent's solved problems."""
-    families = ev.discover_families([tiny_maps])
+    families = probs.discover_families([tiny_maps])
     agents = {"greedy": (greedy_policy(), {"gain": jnp.float32(1.0)})}
     settings = ev.EvalSettings(paths_per_map=6, maps_per_family=2, max_length=300, time_paths=2, timing_batch=32)
-    [res] = ev.evaluate_protocol(ev.protocol_spec("strict"), families, agents, settings, ev.BankCache(ev.MapCache()))
+    [res] = ev.evaluate_protocol(ev.protocol_spec("strict"), families, agents, settings, solvers.BankCache(solvers.MapCache()))
     assert len(res.problems) == 12
     greedy, astar = res.stats["greedy"], res.stats["astar"]
     assert greedy.successes == 12 and astar.successes == 12
@@ -274,7 +278,7 @@ def test_family_table_on_open_maps(tiny_maps):
 
     # A policy that always goes east fails most problems; the paper protocol averages over successes.
     east = {"east": (Policy("east", lambda: (), lambda p, c, o: (c, jnp.eye(8)[0])), {})}
-    [paper] = ev.evaluate_protocol(ev.protocol_spec("paper"), families, east, settings, ev.BankCache(ev.MapCache()),
+    [paper] = ev.evaluate_protocol(ev.protocol_spec("paper"), families, east, settings, solvers.BankCache(solvers.MapCache()),
                                    timing=False)
     out = paper.outcomes["east"]
     assert 0 < out.success.sum() < len(out.success)
@@ -291,15 +295,15 @@ def east_policy() -> Policy:
 
 
 def test_protocol_pieces(tiny_maps):
-    families = ev.discover_families([tiny_maps])
+    families = probs.discover_families([tiny_maps])
     agents = {"east": (east_policy(), {})}
     settings = ev.EvalSettings(paths_per_map=5, maps_per_family=2, piece_paths=30, time_paths=0)
     labels = [label for label, _, _ in ev.piece_variants(300)]
     assert len(labels) == len(set(labels)) == 12
     wanted = {"strict", "strict + plain argmax", "strict + goal radius 1", "paper", "paper with legal-move masking"}
     variants = [v for v in ev.piece_variants(300) if v[0] in wanted]  # a subset: each variant compiles anew
-    cache = ev.MapCache()
-    rows = ev.protocol_pieces(families, {"tiny": (0, 1)}, agents, settings, ev.BankCache(cache), variants)
+    cache = solvers.MapCache()
+    rows = ev.protocol_pieces(families, {"tiny": (0, 1)}, agents, settings, solvers.BankCache(cache), variants)
     stats = {r["variant"]: r["stats"] for r in rows}
     assert list(stats) == [v[0] for v in variants]
     assert stats["strict"].paths == 30 and stats["paper"].paths == stats["paper with legal-move masking"].paths > 0
@@ -308,7 +312,7 @@ def test_protocol_pieces(tiny_maps):
     assert stats["paper"].collisions > 0 and stats["paper with legal-move masking"].collisions == 0
     # a goal radius of 1 only adds successes on the same problems
     assert stats["strict + goal radius 1"].successes >= stats["strict"].successes
-    md = ev.pieces_markdown(rows, settings)
+    md = tables.pieces_markdown(rows, settings)
     assert md.count("| tiny | east |") == len(variants) + 2  # + the direction rows of strict and paper
     # always east under argmax: only goals towards the east can be reached
     directions = next(r["directions"] for r in rows if r["variant"] == "paper")
@@ -318,7 +322,7 @@ def test_protocol_pieces(tiny_maps):
 
 def test_direction_breakdown():
     goals = np.array([[5, 9], [9, 9], [9, 5], [9, 1], [5, 1], [1, 1], [1, 5], [1, 9], [4, 1], [6, 1]])
-    problems = ev.Problems("f", ("p",), ("m",), np.zeros(10, np.int32), np.full((10, 2), 5, np.int32),
+    problems = probs.Problems("f", ("p",), ("m",), np.zeros(10, np.int32), np.full((10, 2), 5, np.int32),
                            goals.astype(np.int32), np.ones(10), np.arange(10, dtype=np.int32))
     success = np.array([1, 1, 1, 1, 0, 1, 1, 1, 1, 0], bool)
     got = ev.direction_breakdown(problems, success)
@@ -332,7 +336,7 @@ def test_cli_json_schema_and_report(tiny_maps, tiny_run, capsys):
     argv = ["--run", str(tiny_run), "--maps", str(tiny_maps), "--paths-per-map", "4", "--maps-per-family", "2",
             "--seed", "1", "--protocol", "both", "--curves", "--curve-lengths", "5,10,20", "--curve-paths", "30",
             "--time-paths", "0", "--json"]
-    assert ev.main(argv) == 0
+    assert evaluate_cmd.main(argv) == 0
     out = capsys.readouterr().out.strip().splitlines()
     both = json.loads(out[-1])
     assert set(both) == {"protocols"} and set(both["protocols"]) == {"strict", "paper"}
@@ -361,25 +365,25 @@ def test_cli_json_schema_and_report(tiny_maps, tiny_run, capsys):
     assert {line.split(",")[3] for line in csv[1:]} == {"5", "10", "20"}
 
     # a single protocol keeps the exact issue-5 shape
-    assert ev.main(argv[:argv.index("--protocol")] + ["--protocol", "paper", "--time-paths", "0", "--no-plots",
+    assert evaluate_cmd.main(argv[:argv.index("--protocol")] + ["--protocol", "paper", "--time-paths", "0", "--no-plots",
                                                       "--json"]) == 0  # same shapes as above: compiled already
     single = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert set(single) == {"protocol", "families"} and single["protocol"] == "paper"
 
 
 def test_cli_bad_run_folder(tmp_path, tiny_maps, capsys):
-    assert ev.main(["--run", str(tmp_path / "nope"), "--maps", str(tiny_maps)]) == 2
+    assert evaluate_cmd.main(["--run", str(tmp_path / "nope"), "--maps", str(tiny_maps)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and "no such run folder" in err[0]
     (tmp_path / "notarun").mkdir()
-    assert ev.main(["--run", str(tmp_path / "notarun"), "--maps", str(tiny_maps)]) == 2
+    assert evaluate_cmd.main(["--run", str(tmp_path / "notarun"), "--maps", str(tiny_maps)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a run folder" in err[0]
 
 
 def test_cli_maps_without_scenarios(tmp_path, tiny_run, capsys):
     (tmp_path / "empty").mkdir()
-    assert ev.main(["--run", str(tiny_run), "--maps", str(tmp_path / "empty")]) == 2
+    assert evaluate_cmd.main(["--run", str(tiny_run), "--maps", str(tmp_path / "empty")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no .map.scen" in err[0]
 
@@ -387,7 +391,7 @@ def test_cli_maps_without_scenarios(tmp_path, tiny_run, capsys):
 @pytest.mark.parametrize("flag, value", [("--paths-per-map", "0"), ("--max-length", "-3"), ("--seed", "x"),
                                          ("--protocol", "fast"), ("--curve-lengths", "10,abc")])
 def test_cli_bad_values(tiny_run, flag, value, capsys):
-    assert ev.main(["--run", str(tiny_run), flag, value]) == 2
+    assert evaluate_cmd.main(["--run", str(tiny_run), flag, value]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and value.split(",")[-1] in err[0]
 
@@ -398,7 +402,7 @@ def test_quick_evaluate_after_training(tiny_maps, tiny_run):
 
 
 def test_training_maps_are_left_out(tmp_path, tiny_maps):
-    families = ev.discover_families([tiny_maps])
+    families = probs.discover_families([tiny_maps])
     trained = {(tiny_maps / "open16-0.map.scen").resolve()}
     kept, dropped = ev.drop_training_maps(families, trained)
     assert [p.name for p in kept["tiny"]] == ["open16-1.map.scen"] and [p.name for p in dropped] == ["open16-0.map.scen"]

@@ -10,7 +10,7 @@ import pytest
 
 from jaxnav.reporting import plots
 from jaxnav.errors import JaxnavError
-from jaxnav.reporting.tables import wilson_interval
+from jaxnav.reporting.stats import wilson_interval
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

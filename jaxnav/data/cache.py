@@ -19,7 +19,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 import warnings
 import zipfile
 from collections.abc import Callable, Mapping
@@ -28,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxnav.errors import CacheWarning
-from jaxnav.fileio import CACHE_ENV_VAR as ENV_VAR, atomic_write_bytes, cache_dir
+from jaxnav.fileio import atomic_write_bytes, cache_dir
 
 FORMAT_VERSION = 1  # bump when the layout or meaning of any cached entry changes
 _META, _CHECKSUM = "__meta__", "__checksum__"

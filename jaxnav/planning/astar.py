@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 from collections.abc import Iterator, Sequence
 from typing import NamedTuple
 

@@ -1,8 +1,8 @@
-"""The results report: per-agent statistics, the Wilson interval, the paper's own numbers,
-the tables of Tables IV-VI as Markdown, and ``results.md`` / ``results.json``.
+"""The results report, all its Markdown and JSON: the paper's own numbers, the tables of Tables IV-VI,
+the protocol pieces, the curves' table, and ``results.md`` / ``results.json``.
 
-Everything here is plain Python and NumPy on the host: it turns per-problem outcome
-arrays into :class:`AgentStats` and the stats into text. Nothing here runs an agent.
+Everything here is plain Python on the host: it turns :class:`~jaxnav.reporting.stats.AgentStats` (and an
+evaluation's results, duck-typed) into text. Nothing here runs an agent.
 """
 
 from __future__ import annotations
@@ -13,138 +13,13 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import numpy as np
 
 from jaxnav.fileio import atomic_write_text
+from jaxnav.moves import MOVE_NAMES
+from jaxnav.reporting.stats import AgentStats
 
-Z95 = 1.959963984540054  # the two-sided 95% normal quantile
 
 # The keys of one agent in the ``--json`` line, in this order (issue 5's schema).
-JSON_AGENT_KEYS = (
-    "success_rate",
-    "success_low",
-    "success_high",
-    "mean_length",
-    "mean_expanded",
-    "seconds_per_path",
-    "collisions",
-    "timeouts",
-    "paths",
-)
-
-
-def wilson_interval(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:
-    """The Wilson score interval ``(low, high)`` of a success proportion; ``(0, 1)`` for no trials."""
-    if trials < 0 or successes < 0 or successes > trials:
-        raise ValueError(f"need 0 <= successes <= trials, got {successes} of {trials}")
-    if trials == 0:
-        return 0.0, 1.0
-    n = float(trials)
-    p = successes / n
-    z2 = z * z
-    denom = 1.0 + z2 / n
-    center = (p + z2 / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denom
-    # Exact ends at 0 and n (the closed forms give them up to rounding).
-    low = 0.0 if successes == 0 else max(0.0, center - half)
-    high = 1.0 if successes == trials else min(1.0, center + half)
-    return low, high
-
-
-@dataclasses.dataclass(frozen=True)
-class AgentStats:
-    """One agent's results on one family's problems under one protocol (a table row)."""
-
-    agent: str
-    paths: int
-    successes: int
-    collisions: int
-    timeouts: int
-    mean_length: float  # path length travelled, averaged as ``averaged_over`` says
-    mean_expanded: float  # A*: nodes expanded; online agent: steps taken
-    seconds_per_path: float  # one path run alone (A*: wall time per problem)
-    seconds_per_path_batched: float  # amortized over the whole batch (A*: same as alone)
-    averaged_over: str  # "all" or "solved" (the problems the averages cover)
-    averaged_paths: int  # how many problems the averages cover
-
-    @property
-    def success_rate(self) -> float:
-        return self.successes / self.paths if self.paths else float("nan")
-
-    @property
-    def interval(self) -> tuple[float, float]:
-        return wilson_interval(self.successes, self.paths)
-
-    def json_entry(self) -> dict:
-        """The issue-5 JSON object of this row (exactly :data:`JSON_AGENT_KEYS`)."""
-        low, high = self.interval
-        return {
-            "success_rate": _finite(self.success_rate),
-            "success_low": low,
-            "success_high": high,
-            "mean_length": _finite(self.mean_length),
-            "mean_expanded": _finite(self.mean_expanded),
-            "seconds_per_path": _finite(self.seconds_per_path),
-            "collisions": int(self.collisions),
-            "timeouts": int(self.timeouts),
-            "paths": int(self.paths),
-        }
-
-    def full_entry(self) -> dict:
-        """The JSON entry plus the batched time and what the averages cover (``results.json``)."""
-        out = self.json_entry()
-        out.update(
-            successes=int(self.successes),
-            seconds_per_path_batched=_finite(self.seconds_per_path_batched),
-            averaged_over=self.averaged_over,
-            averaged_paths=int(self.averaged_paths),
-        )
-        return out
-
-
-def _finite(x: float) -> float | None:
-    """``x`` as a float, or None (JSON null) when it is nan or infinite."""
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def summarize(
-    agent: str,
-    success,
-    collision,
-    timeout,
-    length,
-    expanded,
-    seconds_per_path: float,
-    seconds_per_path_batched: float | None = None,
-    average_over=None,
-    averaged_over: str = "all",
-) -> AgentStats:
-    """Per-problem outcomes (bool[N] success/collision/timeout, f64[N] length/expanded) to a row.
-
-    ``average_over``: optional bool[N], the problems the means cover (default: all of them).
-    """
-    success = np.asarray(success, bool)
-    n = int(success.shape[0])
-    mask = np.ones(n, bool) if average_over is None else np.asarray(average_over, bool)
-    length = np.asarray(length, np.float64)
-    expanded = np.asarray(expanded, np.float64)
-    k = int(mask.sum())
-    mean_length = float(length[mask].mean()) if k else float("nan")
-    mean_expanded = float(expanded[mask].mean()) if k else float("nan")
-    return AgentStats(
-        agent=agent,
-        paths=n,
-        successes=int(success.sum()),
-        collisions=int(np.asarray(collision, bool).sum()),
-        timeouts=int(np.asarray(timeout, bool).sum()),
-        mean_length=mean_length,
-        mean_expanded=mean_expanded,
-        seconds_per_path=float(seconds_per_path),
-        seconds_per_path_batched=float(seconds_per_path if seconds_per_path_batched is None else seconds_per_path_batched),
-        averaged_over=averaged_over,
-        averaged_paths=k,
-    )
 
 
 # --------------------------------------------------------------------------------------
@@ -283,3 +158,154 @@ def write_results(run_dir: str | Path, markdown: str, payload: Mapping) -> tuple
     atomic_write_text(md, markdown if markdown.endswith("\n") else markdown + "\n")
     atomic_write_text(js, json.dumps(payload, indent=2, sort_keys=False, allow_nan=False) + "\n")
     return md, js
+
+
+# ---------------------------------------------------------------------------- an evaluation's report
+# (duck-typed: the objects are jaxnav.evaluation.experiments' ProtocolSpec, FamilyResult, EvalSettings, Evaluation)
+
+
+def tables_markdown(spec, results: Sequence, settings) -> str:
+    """The Tables IV-VI of one protocol, one per family, the paper's numbers beside ours."""
+
+    parts = [f"### Protocol `{spec.name}`", ""]
+    for res in results:
+        rows = [("astar" if spec.average_over == "all" else "", res.stats["astar"], "A* (all problems)")]
+        if spec.average_over == "solved":
+            for name, st in res.astar_on_solved.items():
+                rows.append(("astar" if name == "lstm" else "", st, f"A* (on the problems {agent_label(name)} solved)"))
+        for name, st in res.stats.items():
+            if name != "astar":
+                rows.append((name if name == "lstm" else "", st, None))
+        n_maps = len(res.problems.map_names)
+        where = (f"{len(res.problems)} problems: up to {settings.paths_per_map} from each of {n_maps} maps "
+                 f"({', '.join(res.problems.map_names)}); {spec.sampling.describe()}; seed {settings.seed}. "
+                 f"{spec.describe()}.")
+        parts += [family_table(res.family, rows, where), ""]
+    return "\n".join(parts)
+
+
+def pieces_markdown(rows: Sequence[dict], settings) -> str:
+    """The protocol-piece section of ``results.md``."""
+
+    caption = (
+        "### What moves the numbers: the protocol pieces one at a time\n\n"
+        f"Each variant changes one rule of `strict` towards `paper` (or of `paper` back); every row of a family "
+        f"uses the same problems per sampling rule (up to {settings.piece_paths} pooled from the table maps, "
+        f"seed {settings.seed}). Success over all problems."
+    )
+
+    lines = [ablation_table(rows, caption), "",
+             "Success (%) by the goal's direction from the start (problems in brackets): the angle input wraps "
+             "from +pi to -pi at W.", "",
+             "| Family | Agent | Variant | " + " | ".join(MOVE_NAMES) + " |", "|---|---|---|" + "---|" * 8]
+    for row in rows:
+        if row["variant"] not in ("strict", "paper") or "directions" not in row:
+            continue
+        cells = [f"{100 * k / n:.0f} ({n})" if n else "-" for k, n in row["directions"]]
+        lines.append(f"| {row['family']} | {row['agent']} | {row['variant']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def results_markdown(ev, settings, command: str, run_dir: Path) -> str:
+    """The whole ``results.md``."""
+    lines = [
+        "# Online tests (Tables IV-VI)",
+        "",
+        f"Run `{run_dir}`; made by `{command}`.",
+        "",
+        "Agents: A* on the host (wall time per problem) and every trained model of the run through the batched "
+        "simulator. *Average nodes expanded* is A*'s expansions and, for an online agent, the steps it took. "
+        "Time *alone*: one path rolled out by itself (a batch of 1, compiled apart, median of 3 runs, mean over "
+        f"{settings.time_paths} problems); *batched*: amortized over one batch of at least {settings.timing_batch} "
+        "paths. The 95% interval is Wilson's. The paper's columns repeat Tables IV-VI (50 paths, 5 from each of "
+        "10 maps, length <= 300).",
+        "",
+    ]
+    for spec in ev.specs:
+        lines += [tables_markdown(spec, ev.tables[spec.name], settings), ""]
+    curve_files = {k: v for k, v in ev.files.items() if k.startswith("curves")}
+    if ev.curves:
+        lines += ["### Success rate against the maximum path length (Figures 8, 9)", ""]
+        for spec in ev.specs:
+            if spec.name not in ev.curves:
+                continue
+            lines.append(f"- `{spec.name}`: {spec.describe()}; up to {settings.curve_paths} problems per point "
+                         f"({spec.sampling.with_max(max(settings.curve_lengths)).describe()}, nested per limit).")
+            for role in (f"curves-{spec.name}-csv", f"curves-{spec.name}-png"):
+                if role in curve_files:
+                    lines.append(f"  - `{Path(curve_files[role]).name}`")
+        lines.append("")
+        lines += _curve_table(ev)
+    if ev.pieces:
+        lines += [pieces_markdown(ev.pieces, settings), ""]
+    pictures = [v for k, v in ev.files.items() if k.startswith(("examples", "training"))]
+    if pictures:
+        lines += ["### Pictures", ""] + [f"- `{Path(p).relative_to(run_dir) if Path(p).is_relative_to(run_dir) else p}`"
+                                          for p in pictures] + [""]
+    return "\n".join(lines)
+
+
+def _curve_table(ev) -> list[str]:
+    """The curve points as a compact Markdown table (success % per limit, one row per agent)."""
+    out = []
+    for protocol, points in ev.curves.items():
+        if not points:
+            continue
+        limits = sorted({p.max_length for p in points})
+        out += [f"`{protocol}` success rate (%) by maximum optimal length:", "",
+                "| Family | Agent | " + " | ".join(f"<= {x:g}" for x in limits) + " |",
+                "|---|---|" + "---|" * len(limits)]
+        for family in sorted({p.family for p in points}):
+            for agent in dict.fromkeys(p.agent for p in points):
+                row = {p.max_length: p for p in points if p.family == family and p.agent == agent}
+                if row:
+                    cells = [f"{100 * row[x].rate:.1f}" if x in row else "-" for x in limits]
+                    out.append(f"| {family} | {agent} | " + " | ".join(cells) + " |")
+        out.append("")
+    return out
+
+
+def results_payload(ev, settings, command: str, run_dir: Path) -> dict:
+    """The whole ``results.json``: per protocol the ``--json`` shape plus full detail."""
+    protocols = {}
+    for spec in ev.specs:
+        fams = {}
+        for res in ev.tables[spec.name]:
+            fams[res.family] = {
+                "agents": {k: st.full_entry() for k, st in res.stats.items()},
+                "astar_on_solved": {k: st.full_entry() for k, st in res.astar_on_solved.items()},
+                "maps": list(res.problems.map_names),
+                "problems": [[m, ln] for m, ln in res.problems.keys()],
+            }
+        protocols[spec.name] = {
+            "protocol": spec.name,
+            "description": spec.describe(),
+            "sampling": dataclasses.asdict(spec.sampling),
+            "simulator": dataclasses.asdict(spec.protocol),
+            "astar": dataclasses.asdict(spec.astar),
+            "average_over": spec.average_over,
+            "families": fams,
+        }
+        if spec.name in ev.curves:
+            protocols[spec.name]["curves"] = [dataclasses.asdict(p) | {"success_rate": p.rate} for p in ev.curves[spec.name]]
+            protocols[spec.name]["curve_timings"] = ev.curve_timings[spec.name]
+    pieces = [{"family": r["family"], "agent": r["agent"], "variant": r["variant"], "settings": r["settings"],
+               "compile_s": r["compile_s"], "run_s": r["run_s"], "batch": r["batch"],
+               "directions": r.get("directions"), **r["stats"].full_entry()}
+              for r in ev.pieces]
+    return {
+        "command": command,
+        "run": str(run_dir),
+        "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(settings).items()},
+        "protocols": protocols,
+        "pieces": pieces,
+        "files": ev.files,
+    }
+
+
+def json_summary(ev) -> dict:
+    """The ``--json`` line: one protocol's exact shape, or ``{"protocols": {NAME: that shape}}`` for both."""
+    objs = {spec.name: json_line(spec.name, {r.family: r.stats for r in ev.tables[spec.name]}) for spec in ev.specs}
+    if len(objs) == 1:
+        return next(iter(objs.values()))
+    return {"protocols": objs}

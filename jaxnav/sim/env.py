@@ -211,3 +211,23 @@ def step(bank: MapBank, state: EnvState, logits, protocol: Protocol, obs=None) -
 
 __all__ = ["MOVE_RULES", "NUM_MOVES", "EnvState", "Protocol", "apply_move", "at_goal", "choose_action",
            "freeze_done", "judge", "legal_moves", "observe_state", "reset", "step", "step_budget"]
+
+
+def describe_protocol(protocol) -> str:
+    """The simulator rules of a :class:`jaxnav.sim.env.Protocol` in words."""
+    move = ("masked: the most probable legal move" if protocol.move_rule == "masked"
+            else "plain argmax: an illegal move is a collision")
+    corners = "diagonals may cut corners" if protocol.cut_corners else "no corner cutting"
+    goal = ("success = the goal cell itself" if protocol.goal_radius == 0
+            else f"success = within euclidean distance {protocol.goal_radius:g} of the goal")
+    budget = (f"step budget {protocol.budget_steps} steps (absolute)" if protocol.budget_steps is not None
+              else f"step budget {protocol.budget_factor:g}x the optimal A* path's steps")
+    cap = "" if protocol.range_cap is None else f"; observed ranges capped at {protocol.range_cap:g}"
+    return f"protocol `{protocol.name}`: move rule {move}; {corners}; {goal}; {budget}{cap}"
+
+
+def short_protocol(protocol) -> str:
+    """The simulator rules in a few words: move rule, corners, goal radius, budget."""
+    budget = f"{protocol.budget_steps} steps" if protocol.budget_steps is not None else f"{protocol.budget_factor:g}x A* steps"
+    corners = "corner cutting" if protocol.cut_corners else "no corner cutting"
+    return f"{protocol.move_rule}, {corners}, goal radius {protocol.goal_radius:g}, budget {budget}"

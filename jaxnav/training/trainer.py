@@ -36,8 +36,6 @@ Randomness: ``key = PRNGKey(train.seed)`` is split once into ``key_init`` (model
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import datetime
 import functools
 import json
@@ -51,16 +49,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from flax import serialization
 
 from jaxnav.training import checkpoint as ckpt
 from jaxnav.training import config as config_lib
 from jaxnav.training.config import Config
-from jaxnav.cli import ArgumentParser
-from jaxnav.errors import ConfigError, JaxnavError, cli_main
-from jaxnav.fileio import atomic_write_bytes, atomic_write_text
+from jaxnav.errors import ConfigError, JaxnavError
+from jaxnav.fileio import atomic_write_text
 from jaxnav.training.runs import model_file, read_metrics, save_params
-from jaxnav.agents.models import ModelConfig, init_params, make_policy, param_count, param_shapes, sequence_logits
+from jaxnav.agents.models import ModelConfig, init_params, param_count, sequence_logits
 from jaxnav.sim.policy import Policy
 
 PAPER_TABLE_III = {

@@ -1,0 +1,297 @@
+"""Running A* and the agents on :class:`~jaxnav.evaluation.problems.Problems`: the map and bank caches, the
+per-problem :class:`Outcomes`, and the timers (one path alone, and amortized over a big batch).
+
+:func:`run_astar` solves the problems on the host with :func:`jaxnav.planning.astar.solve_each`;
+:func:`run_agent` rolls a trained agent out on the same problems in one batch through
+:func:`jaxnav.sim.rollout.rollout` and times it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from jaxnav.evaluation.problems import Problems
+from jaxnav.maps.mapio import GridMap, Scenarios, load_pair, read_scen
+
+
+@dataclasses.dataclass(frozen=True)
+class AStarSettings:
+    """How A* is run: heuristic ``weight`` and corner rule (strict: 1, no; paper: 25, yes)."""
+
+    weight: float = 1.0
+    cut_corners: bool = False
+
+    def describe(self) -> str:
+        """A short human text."""
+        corners = "corner cutting" if self.cut_corners else "no corner cutting"
+        return f"A* weight {self.weight:g}, {corners}"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Outcomes:
+    """Per-problem outcomes of one agent on one :class:`Problems` (N problems).
+
+    ``success``, ``collision``, ``timeout``: bool[N]; ``length``: f64[N] travelled (A*: the
+    path found); ``expanded``: f64[N] (A*: nodes expanded; online agent: steps taken);
+    ``cells``: optional list of N i32[L_i, 2] visited cells.
+    """
+
+    agent: str
+    success: np.ndarray
+    collision: np.ndarray
+    timeout: np.ndarray
+    length: np.ndarray
+    expanded: np.ndarray
+    seconds_alone: float  # per path, run alone
+    seconds_batched: float  # per path, amortized over a big batch
+    cells: list | None = None
+
+
+class MapCache:
+    """Maps and scenario files read once per evaluation, by scenario path."""
+
+    def __init__(self):
+        self._pairs: dict[str, tuple[GridMap, Scenarios]] = {}
+        self._scens: dict[str, Scenarios] = {}
+
+    def scenarios(self, paths: Sequence[str | Path]) -> list[Scenarios]:
+        """The scenario files ``paths`` (read without their maps)."""
+        out = []
+        for p in paths:
+            key = str(p)
+            if key not in self._scens:
+                self._scens[key] = read_scen(p)
+            out.append(self._scens[key])
+        return out
+
+    def grid(self, scen_path: str | Path) -> GridMap:
+        """The map beside ``scen_path``, checked against its scenarios."""
+        key = str(scen_path)
+        if key not in self._pairs:
+            self._pairs[key] = load_pair(scen_path)
+        return self._pairs[key][0]
+
+    def grids(self, problems: Problems) -> list[GridMap]:
+        """The maps of ``problems``, in map-index order."""
+        return [self.grid(p) for p in problems.map_paths]
+
+
+def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSettings,
+              keep_cells: bool = False) -> tuple[Outcomes, np.ndarray]:
+    """A* on every problem, timed one by one on the host: ``(outcomes, steps i32[N])``.
+
+    ``steps`` is the number of moves of each path found (-1 if unreachable).
+    """
+    from jaxnav.planning.astar import astar, solve_each
+
+    n = len(problems)
+    length = np.full(n, np.inf)
+    expanded = np.zeros(n)
+    steps = np.full(n, -1, np.int32)
+    seconds = np.zeros(n)
+    cells: list | None = [None] * n if keep_cells else None
+    warm = np.zeros((3, 3), bool)
+    astar(warm, (0, 0), (2, 2), settings.weight, settings.cut_corners)  # compile outside the clock
+    solved = solve_each([g.blocked for g in grids], problems.map_index, problems.start, problems.goal,
+                        settings.weight, settings.cut_corners)
+    for i, (res, secs) in enumerate(solved):
+        seconds[i] = secs
+        length[i], expanded[i] = res.length, res.expanded
+        if math.isfinite(res.length):
+            steps[i] = len(res.actions)
+        if cells is not None:
+            cells[i] = np.asarray(res.cells, np.int32)
+    ok = np.isfinite(length)
+    mean_seconds = float(seconds.mean()) if n else float("nan")
+    out = Outcomes("astar", ok, np.zeros(n, bool), ~ok, length, expanded, mean_seconds, mean_seconds, cells)
+    return out, steps
+
+
+def astar_steps(problems: Problems, grids: Sequence[GridMap]) -> np.ndarray:
+    """i32[N]: moves of the optimal A* path of each problem (no corner cutting): the strict budget's base."""
+    from jaxnav.planning.astar import step_counts
+
+    return step_counts([g.blocked for g in grids], problems.map_index, problems.start, problems.goal)
+
+
+def scenario_batch(problems: Problems, bank, steps: np.ndarray):
+    """The :class:`jaxnav.sim.bank.ScenarioBatch` of ``problems`` (maps by name in ``bank``)."""
+    from jaxnav.sim.bank import batch_of
+
+    return batch_of(bank, problems.map_names, problems.map_index, problems.start, problems.goal,
+                    problems.optimal, steps)
+
+
+class BankCache:
+    """Map banks built once per set of maps (by scenario path), shared by every run on them."""
+
+    def __init__(self, cache: MapCache):
+        self.cache = cache
+        self._banks: dict[tuple[str, ...], object] = {}
+
+    def bank_for(self, parts: Sequence[Problems]):
+        """A bank holding every map of ``parts`` (the maps of several families at once)."""
+        from jaxnav.sim.bank import build_bank
+
+        paths = tuple(sorted({p for part in parts for p in part.map_paths}))
+        if paths not in self._banks:
+            self._banks[paths] = build_bank([self.cache.grid(p) for p in paths])
+        return self._banks[paths]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Packed:
+    """The problems of several families as ONE scenario batch on one bank: one compiled
+    rollout per agent serves every family. ``slices[i]`` are ``parts[i]``'s rows."""
+
+    parts: tuple[Problems, ...]
+    slices: tuple[slice, ...]
+    bank: object  # jaxnav.sim.bank.MapBank
+    batch: object  # jaxnav.sim.bank.ScenarioBatch
+
+    def part_batch(self, i: int):
+        """The scenario rows of family ``i``."""
+        return self.batch.take(np.arange(self.slices[i].start, self.slices[i].stop))
+
+
+def pack_families(parts: Sequence[Problems], steps: Sequence[np.ndarray], banks: BankCache) -> Packed:
+    """One bank and one batch for all ``parts`` (``steps[i]``: i32[N_i] A* step counts)."""
+    bank = banks.bank_for(parts)
+    batches = [scenario_batch(p, bank, s) for p, s in zip(parts, steps)]
+    import jax
+
+    batch = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *batches)
+    ends = np.cumsum([0] + [len(p) for p in parts])
+    slices = tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:]))
+    return Packed(tuple(parts), slices, bank, batch)
+
+
+def _block(tree):
+    import jax
+
+    return jax.block_until_ready(tree)
+
+
+def _device_count() -> int:
+    import jax
+
+    return len(jax.local_devices())
+
+
+def _device_like(placed, host):
+    """``host`` put on the devices the way ``placed`` is (same sharding)."""
+    import jax
+
+    return jax.tree_util.tree_map(lambda p, h: jax.device_put(np.asarray(h), p.sharding), placed, host)
+
+
+class AgentTimer:
+    """Times one agent per path, two ways, compiling each program once for every family:
+    *alone* (a batch of 1 per device, median of ``repeats`` runs of each timed problem) and
+    *batched* (exactly ``batch_rows`` paths in one batch, the family's problems repeated)."""
+
+    def __init__(self, policy, params, bank, protocol, max_steps: int, batch_rows: int, repeats: int = 3):
+        self.policy, self.params, self.bank, self.protocol = policy, params, bank, protocol
+        self.max_steps, self.repeats = max_steps, repeats
+        ndev = _device_count()
+        self.batch_rows = -(-max(batch_rows, 1) // ndev) * ndev
+        self._one = self._big = None
+
+    def _run(self, which: str, host_batch) -> float:
+        from jaxnav.sim.rollout import lower_rollout
+
+        slot = getattr(self, which)
+        if slot is None:
+            compiled, args = lower_rollout(self.policy, self.params, self.bank, host_batch, self.protocol,
+                                           max_steps=self.max_steps)
+            setattr(self, which, (compiled, args))
+            _block(compiled(*args))  # a first run: allocations, caches
+        else:
+            compiled, args = slot
+            args = args[:2] + (_device_like(args[2], host_batch),)
+        runs = []
+        for _ in range(self.repeats if which == "_one" else 1):
+            t0 = time.perf_counter()
+            _block(compiled(*args))
+            runs.append(time.perf_counter() - t0)
+        return float(np.median(runs))
+
+    def alone(self, batch, paths: int) -> float:
+        """Mean seconds of one path run alone, over ``paths`` problems spread evenly over ``batch``."""
+        n = len(batch)
+        if n == 0 or paths <= 0:
+            return float("nan")
+        chosen = np.unique(np.linspace(0, n - 1, min(paths, n)).round().astype(int))
+        ndev = _device_count()
+        return float(np.mean([self._run("_one", batch.take(np.full(ndev, i))) for i in chosen]))
+
+    def batched(self, batch) -> float:
+        """Seconds per path amortized over one batch of ``batch_rows`` paths (``batch`` repeated)."""
+        if len(batch) == 0:
+            return float("nan")
+        return self._run("_big", batch.take(np.resize(np.arange(len(batch)), self.batch_rows))) / self.batch_rows
+
+
+def _trim_path(cells: np.ndarray, steps: int) -> np.ndarray:
+    """The visited cells up to the last step taken (i32[steps + 1, 2]); repeats dropped."""
+    path = np.asarray(cells[: steps + 1], np.int32)
+    if len(path) > 1:
+        keep = np.concatenate([[True], np.any(path[1:] != path[:-1], axis=1)])
+        path = path[keep]
+    return path
+
+
+def timed_rollout(policy, params, bank, batch, protocol):
+    """One batched rollout, compiled apart: ``(RolloutResult, compile seconds, run seconds)``."""
+    from jaxnav.sim.rollout import RolloutResult, lower_rollout
+
+    t0 = time.perf_counter()
+    compiled, args = lower_rollout(policy, params, bank, batch, protocol)
+    t1 = time.perf_counter()
+    out = _block(compiled(*args))
+    t2 = time.perf_counter()
+    n = len(batch)
+    res = RolloutResult(*(None if a is None else np.asarray(a)[:n] for a in out))
+    return res, t1 - t0, t2 - t1
+
+
+def run_agent(name: str, policy, params, packed: Packed, protocol, timing: tuple[int, int] | None = (50, 2048),
+              record_cells: bool = True) -> list[Outcomes]:
+    """Roll ``policy`` out on every family of ``packed`` in one batch (cells recorded), and
+    time it per family alone and amortized; one :class:`Outcomes` per family.
+
+    ``timing``: (problems timed alone per family, batch size of the amortized time), or None.
+    """
+    from jaxnav.sim.rollout import loop_length, rollout
+
+    res = rollout(policy, params, packed.bank, packed.batch, protocol, record_cells=record_cells)
+    timer = None
+    if timing is not None:
+        timer = AgentTimer(policy, params, packed.bank, protocol, loop_length(protocol, packed.batch), timing[1])
+    out = []
+    for i, rows in enumerate(packed.slices):
+        cells = None
+        if res.cells is not None:
+            cells = [_trim_path(res.cells[j], int(res.steps[j])) for j in range(rows.start, rows.stop)]
+        alone = batched = float("nan")
+        if timer is not None:
+            fam_batch = packed.part_batch(i)
+            alone, batched = timer.alone(fam_batch, timing[0]), timer.batched(fam_batch)
+        out.append(Outcomes(
+            agent=name,
+            success=np.asarray(res.success[rows], bool),
+            collision=np.asarray(res.collision[rows], bool),
+            timeout=np.asarray(res.timeout[rows], bool),
+            length=np.asarray(res.length[rows], np.float64),
+            expanded=np.asarray(res.steps[rows], np.float64),
+            seconds_alone=alone,
+            seconds_batched=batched,
+            cells=cells,
+        ))
+    return out
