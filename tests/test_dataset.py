@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from jaxnav.data import cache
+import jaxnav.dataset as dataset_cmd
 from jaxnav.data import dataset
 from jaxnav.planning.astar import astar, distance_field, field_action
 from jaxnav.data.cache import CacheWarning
@@ -261,11 +262,11 @@ def test_stream_arrays_round_trip(built):
 def test_cli_builds_then_hits(tiny_maps, tmp_path, capsys):
     argv = ["--maps", str(tiny_maps), "--cache-dir", str(tmp_path), "--seed", "5", "--label-source", "astar",
             "--train-steps", "300", "--val-steps", "100", "--max-length", "40", "--no-progress"]
-    assert dataset.main(argv) == 0
+    assert dataset_cmd.main(argv) == 0
     out = capsys.readouterr().out
     assert "training: 300 steps" in out and "validation: 100 steps" in out and "cache miss" in out
     assert "labels from astar" in out
-    assert dataset.main(argv) == 0
+    assert dataset_cmd.main(argv) == 0
     assert capsys.readouterr().out.count("cache hit") == 2
 
 
@@ -282,7 +283,7 @@ def test_cli_builds_then_hits(tiny_maps, tmp_path, capsys):
     (["--bogus"], "unrecognized"),
 ])
 def test_cli_bad_values(argv, fragment, capsys):
-    assert dataset.main(argv) == 2
+    assert dataset_cmd.main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and fragment in err
 

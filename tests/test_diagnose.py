@@ -2,6 +2,7 @@
 
 import numpy as np
 
+import jaxnav.diagnose as diagnose_cmd
 from jaxnav.evaluation import diagnose
 
 
@@ -24,6 +25,6 @@ def test_diagnostics_on_hand_made_logits():
 
 
 def test_bad_run_folder_is_one_line(tmp_path, capsys):
-    assert diagnose.main(["--run", str(tmp_path / "absent")]) == 2
+    assert diagnose_cmd.main(["--run", str(tmp_path / "absent")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and "absent" in err and "\n" not in err

@@ -8,6 +8,7 @@ from collections import deque
 import numpy as np
 import pytest
 
+import jaxnav.generate as generate_cmd
 from jaxnav.maps import generate
 from jaxnav.data.cache import CacheWarning
 from jaxnav.maps.generate import (
@@ -200,7 +201,7 @@ def test_generated_pair_written_and_read_back(tmp_path):
 
 
 def test_cli_writes_readable_files(tmp_path, capsys):
-    rc = generate.main([str(tmp_path / "out"), "--kind", "maze", "--width", "2", "--size", "30",
+    rc = generate_cmd.main([str(tmp_path / "out"), "--kind", "maze", "--width", "2", "--size", "30",
                         "--count", "2", "--seed", "4", "--max-bucket", "4"])
     assert rc == 0
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
@@ -223,14 +224,14 @@ def test_cli_writes_readable_files(tmp_path, capsys):
     (["--size", "3", "--width", "4"], "too small"),
 ])
 def test_cli_bad_values(tmp_path, capsys, argv, fragment):
-    assert generate.main([str(tmp_path / "o")] + argv) == 2
+    assert generate_cmd.main([str(tmp_path / "o")] + argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and fragment in err
 
 
 def test_cli_out_dir_is_a_file(tmp_path, capsys):
     (tmp_path / "f").write_text("x")
-    assert generate.main([str(tmp_path / "f")]) == 2
+    assert generate_cmd.main([str(tmp_path / "f")]) == 2
     assert "not a folder" in capsys.readouterr().err
 
 

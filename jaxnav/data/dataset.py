@@ -43,14 +43,12 @@ Command line: ``python -m jaxnav.dataset [--maps DIR] [--cache-dir DIR] [--seed 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import hashlib
 import math
 import re
 import sys
 import time
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -58,12 +56,11 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxnav.data import cache as cache_mod
-from jaxnav.cli import ArgumentParser, existing_folder, nonneg_int, positive_float, positive_int
-from jaxnav.errors import ConfigError, JaxnavError, cli_main
+from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios, find_scenario_files, load_pair
-from jaxnav.moves import MOVE_NAMES, NUM_MOVES, STEP_COST
+from jaxnav.moves import NUM_MOVES, STEP_COST
 
-LABEL_SOURCES = ("field", "astar", "wastar")
+LABELS = ("field", "astar", "wastar")  # the label sources (config data.label, --label-source)
 TEACHER_WEIGHT = {"field": 1.0, "astar": 1.0, "wastar": 25.0}  # heuristic weight of the A* that draws each path
 TRAIN_STEPS, VAL_STEPS, MAX_PATH_LENGTH = 102_400, 10_240, 300.0  # Table I
 PREV_ACTION_RULE = "goal-direction"  # sensing.initial_prev_action at each path's first step
@@ -324,8 +321,8 @@ def assemble(pairs: Sequence[tuple[GridMap, Scenarios]], paths, steps: int, labe
 def build_stream(pairs: Sequence[tuple[GridMap, Scenarios]], steps: int, max_path_length: float, label: str,
                  rng: np.random.Generator, range_cap: float | None = None, progress: bool = False) -> StepStream:
     """One split: paths drawn from ``pairs`` (:func:`draw_order`), labelled, as ``steps`` steps."""
-    if label not in LABEL_SOURCES:
-        raise ConfigError(f"label source {label!r}: choose from {', '.join(LABEL_SOURCES)}")
+    if label not in LABELS:
+        raise ConfigError(f"label source {label!r}: choose from {', '.join(LABELS)}")
     order = draw_order([s for _, s in pairs], max_path_length, rng)
     paths = solve_paths(pairs, order, steps, label, progress)
     return assemble(pairs, paths, steps, label, range_cap)
@@ -352,8 +349,8 @@ def _split_seed(seed: int, split: str) -> np.random.Generator:
 
 
 def _check_settings(label, train_steps, val_steps, max_path_length, seed, range_cap) -> None:
-    if label not in LABEL_SOURCES:
-        raise ConfigError(f"label source {label!r}: choose from {', '.join(LABEL_SOURCES)}")
+    if label not in LABELS:
+        raise ConfigError(f"label source {label!r}: choose from {', '.join(LABELS)}")
     for name, value in (("train_steps", train_steps), ("val_steps", val_steps)):
         if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value <= 0:
             raise ConfigError(f"{name} must be a positive integer, got {value!r}")
@@ -408,69 +405,3 @@ def _bar(enabled: bool, total: int, desc: str, unit: str):
     from tqdm import tqdm
 
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)
-
-
-# ---------------------------------------------------------------------------- command line
-
-
-def summarize(name: str, stream: StepStream, info: dict) -> str:
-    """A readable multi-line summary of one split."""
-    counts = stream.label_counts()
-    share = counts / max(1, counts.sum())
-    labels = "  ".join(f"{MOVE_NAMES[k]} {share[k]:.1%}" for k in range(NUM_MOVES))
-    begin, end = stream.path_bounds()
-    lengths = end - begin
-    per_map = np.bincount(stream.map_index, minlength=len(stream.map_names))
-    maps = ", ".join(f"{n} ({c})" for n, c in zip(stream.map_names, per_map))
-    cut = ", the last one cut to fit" if stream.last_path_cut else ""
-    return (f"{name}: {len(stream)} steps, {stream.num_paths} paths{cut} (mean {lengths.mean():.1f} steps), "
-            f"labels from {stream.label_source}, cache {info['cache']}, {info['seconds']:.2f} s\n"
-            f"  maps (steps): {maps}\n"
-            f"  labels: {labels}\n"
-            f"  cache file: {info['file']}")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``python -m jaxnav.dataset``."""
-    p = ArgumentParser(prog="python -m jaxnav.dataset",
-                description="Build (or load from the cache) the Table I training and validation datasets.")
-    p.add_argument("--maps", type=existing_folder, default=None,
-                   help="a Moving AI folder to draw the maps from (default: the embedded generated maps)")
-    p.add_argument("--cache-dir", type=Path, default=None, help="cache folder (default $JAXNAV_CACHE or the user cache)")
-    p.add_argument("--seed", type=nonneg_int, default=0, help="path sampling seed (default 0)")
-    p.add_argument("--label-source", choices=LABEL_SOURCES, default="wastar",
-                   help="action labels: wastar (weighted A* x25, the authors' teacher; default), field (optimal, distance-field tie-break) or astar (optimal, A*'s path)")
-    p.add_argument("--train-steps", type=positive_int, default=TRAIN_STEPS, help=f"default {TRAIN_STEPS}")
-    p.add_argument("--val-steps", type=positive_int, default=VAL_STEPS, help=f"default {VAL_STEPS}")
-    p.add_argument("--max-length", type=positive_float, default=MAX_PATH_LENGTH,
-                   help=f"longest optimal path kept (default {MAX_PATH_LENGTH:g})")
-    p.add_argument("--range-cap", type=positive_float, default=None, help="cap each proximity range (default none)")
-    p.add_argument("--rebuild", action="store_true", help="rebuild even if the cache holds the datasets")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    return p
-
-
-@cli_main
-def main(argv: list[str] | None = None) -> int:
-    """``python -m jaxnav.dataset``: build or load both splits and print a summary."""
-    args = build_parser().parse_args(argv)
-    t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("always", cache_mod.CacheWarning)
-        warnings.showwarning = _one_line_warning
-        data = build_datasets(maps=args.maps, cache_dir=args.cache_dir, label=args.label_source,
-                              train_steps=args.train_steps, val_steps=args.val_steps,
-                              max_path_length=args.max_length, seed=args.seed, range_cap=args.range_cap,
-                              progress=not args.no_progress, refresh=args.rebuild)
-    print(summarize("training", data.train, data.info["train"]))
-    print(summarize("validation", data.val, data.info["val"]))
-    print(f"total {time.perf_counter() - t0:.2f} s")
-    return 0
-
-
-def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"warning: {message}", file=sys.stderr if file is None else file)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -9,16 +9,12 @@ copy-the-last-move shortcut of imitation learning).
 
 from __future__ import annotations
 
-import argparse
-import json
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav.cli import ArgumentParser
-from jaxnav.errors import cli_main
 from jaxnav.sim.sensing import DISTANCE, PREV_ACTION, RANGE_SLICE
 
 DISTANCE_BINS = ((0.0, 1.01), (1.01, 1.5), (1.5, 3.0), (3.0, 10.0), (10.0, 50.0), (50.0, float("inf")))
@@ -74,26 +70,3 @@ def format_report(report: dict) -> str:
         lines.append(f"  repeats the previous move: prediction {100 * d['prediction_repeats_previous']:.1f} %, "
                      f"label {100 * d['label_repeats_previous']:.1f} %")
     return "\n".join(lines)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The ``python -m jaxnav.diagnose`` argument parser (bad flags: one ``error:`` line, exit 2)."""
-    p = ArgumentParser(prog="python -m jaxnav.diagnose", description=__doc__.splitlines()[0])
-    p.add_argument("--run", required=True, help="a run folder of python -m jaxnav.train")
-    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
-    return p
-
-
-@cli_main
-def main(argv: list[str] | None = None) -> int:
-    """``python -m jaxnav.diagnose``: print the diagnostics of every model of a run."""
-    args = build_parser().parse_args(argv)
-    report = diagnose_run(args.run)
-    print(format_report(report))
-    if args.json:
-        print(json.dumps(report))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

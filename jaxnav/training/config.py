@@ -16,10 +16,11 @@ from typing import Any
 
 import yaml
 
+from jaxnav.data.dataset import LABELS
 from jaxnav.errors import ConfigError
 from jaxnav.agents.models import KINDS, ModelConfig
 
-LABELS = ("field", "astar", "wastar")
+
 OPTIMIZERS = ("adadelta", "adam")
 SCHEDULES = ("constant", "cosine")
 
