@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 NUM_MOVES = 8
@@ -34,6 +35,8 @@ DCOL = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int32)  # i32[8]
 IS_DIAGONAL = (DROW != 0) & (DCOL != 0)  # bool[8]
 SQRT2 = math.sqrt(2.0)
 STEP_COST = np.where(IS_DIAGONAL, SQRT2, 1.0)  # f64[8]: octile cost of each move
+_DR, _DC = DROW.astype(np.int64), DCOL.astype(np.int64)  # frozen into the Numba kernels
+_DIAG = IS_DIAGONAL.copy()
 
 
 def move_index(drow: int, dcol: int) -> int:
@@ -44,25 +47,51 @@ def move_index(drow: int, dcol: int) -> int:
     raise ValueError(f"({drow}, {dcol}) is not one of the eight moves")
 
 
-def is_free(blocked: np.ndarray, row: int, col: int) -> bool:
-    """True when ``(row, col)`` lies inside ``blocked`` (bool[H, W]) and is passable."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def is_free(blocked, row, col):
+    """True when ``(row, col)`` lies inside ``blocked`` (bool[H, W]) and is passable (Numba: from Python or njit)."""
     height, width = blocked.shape
     return 0 <= row < height and 0 <= col < width and not blocked[row, col]
 
 
-def move_legal(blocked: np.ndarray, row: int, col: int, k: int, cut_corners: bool = False) -> bool:
-    """Whether move ``k`` from ``(row, col)`` is legal: destination free and, unless
-    ``cut_corners``, both side cells of a diagonal move free."""
-    dr, dc = int(DROW[k]), int(DCOL[k])
+@numba.njit(cache=True, nogil=True, inline="always")  # inlined into the kernels that call it
+def move_legal(blocked, row, col, k, cut_corners=False):
+    """THE legal-move rule: move ``k`` from ``(row, col)`` is legal when its destination is free and, unless
+    ``cut_corners``, both side cells of a diagonal move are free (the origin is not checked).
+
+    Numba-compiled: call it from Python or from other njit kernels; :func:`legal_moves_map` is its
+    vectorised form.
+    """
+    dr, dc = _DR[k], _DC[k]
     if not is_free(blocked, row + dr, col + dc):
         return False
-    if IS_DIAGONAL[k] and not cut_corners:
+    if _DIAG[k] and not cut_corners:
         return is_free(blocked, row + dr, col) and is_free(blocked, row, col + dc)
     return True
 
 
-def octile(drow, dcol, xp=np):
-    """Octile distance of displacement arrays; pass ``xp=jax.numpy`` inside traced code."""
-    adr, adc = xp.abs(drow), xp.abs(dcol)
-    lo = xp.minimum(adr, adc)
-    return (adr + adc - 2 * lo) + SQRT2 * lo
+def legal_moves_map(blocked: np.ndarray, cut_corners: bool = False) -> np.ndarray:
+    """bool[8, H, W]: :func:`move_legal` of every move from every cell of ``blocked`` (bool[H, W]), vectorised."""
+    blocked = np.asarray(blocked, dtype=bool)
+    height, width = blocked.shape
+    free = np.zeros((height + 2, width + 2), dtype=bool)
+    free[1:-1, 1:-1] = ~blocked
+
+    def shifted(dr: int, dc: int) -> np.ndarray:  # free[r + dr, c + dc] for every (r, c)
+        return free[1 + dr : 1 + dr + height, 1 + dc : 1 + dc + width]
+
+    legal = np.empty((NUM_MOVES, height, width), dtype=bool)
+    for k in range(NUM_MOVES):
+        dr, dc = int(DROW[k]), int(DCOL[k])
+        legal[k] = shifted(dr, dc)
+        if IS_DIAGONAL[k] and not cut_corners:
+            legal[k] &= shifted(dr, 0) & shifted(0, dc)
+    return legal
+
+
+def move_bits(legal: np.ndarray) -> np.ndarray:
+    """u8[H, W]: bit ``k`` set where ``legal[k]`` (bool[8, H, W]) is."""
+    bits = np.zeros(legal.shape[1:], dtype=np.uint8)
+    for k in range(NUM_MOVES):
+        bits |= legal[k].astype(np.uint8) << np.uint8(k)
+    return bits

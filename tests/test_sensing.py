@@ -127,3 +127,16 @@ def test_initial_prev_action_is_nearest_move(drow, dcol):
     want = 0 if drow == dcol == 0 else round(math.degrees(math.atan2(drow, dcol)) / 45) % 8
     assert int(initial_prev_action((3, 4), (3 + drow, 4 + dcol))) == want
     assert int(initial_prev_action(jnp.array([3, 4]), jnp.array([3 + drow, 4 + dcol]), xp=jnp)) == want
+
+
+@pytest.mark.parametrize("cut_corners", [False, True])
+def test_legal_moves_map_is_the_scalar_rule(cut_corners):
+    """moves.legal_moves_map (vectorised) equals moves.move_legal at every cell, move and corner rule."""
+    from jaxnav.moves import legal_moves_map as vectorised, move_legal
+
+    rng = np.random.default_rng(7)
+    for shape in [(1, 1), (3, 5), (9, 7)]:
+        blocked = rng.random(shape) < 0.35
+        want = np.array([[[move_legal(blocked, r, c, k, cut_corners) for c in range(shape[1])]
+                          for r in range(shape[0])] for k in range(8)])
+        np.testing.assert_array_equal(vectorised(blocked, cut_corners), want)

@@ -61,12 +61,11 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, SQRT2, STEP_COST
+from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, SQRT2, STEP_COST, legal_moves_map, move_bits, move_legal
 
 # Constants frozen into the compiled code.
 _DR = DROW.astype(np.int64)
 _DC = DCOL.astype(np.int64)
-_DIAG = IS_DIAGONAL.copy()
 _COST = STEP_COST.astype(np.float64)
 _INVNORM = np.where(IS_DIAGONAL, 1.0 / SQRT2, 1.0)  # 1 / |move k|, for the angle tie-break
 _G_EPS = 1e-12  # a g value is replaced only by one smaller by more than this (as in the reference)
@@ -162,31 +161,14 @@ def _check_weight(weight) -> float:
 # Numba kernels: an indexed binary heap keyed by (f, seq), A*, Dijkstra, field actions.
 
 
-@numba.njit(cache=True)
-def _legal_masks_kernel(blocked):
-    height, width = blocked.shape
-    wp = width + 2
-    legal = np.zeros((2, (height + 2) * wp), np.uint8)
-    for r in range(height):
-        for c in range(width):
-            cut = 0
-            strict = 0
-            for k in range(8):
-                nr = r + _DR[k]
-                nc = c + _DC[k]
-                if nr < 0 or nr >= height or nc < 0 or nc >= width or blocked[nr, nc]:
-                    continue
-                cut |= 1 << k
-                if not _DIAG[k] or not (blocked[nr, c] or blocked[r, nc]):
-                    strict |= 1 << k
-            legal[0, (r + 1) * wp + c + 1] = strict
-            legal[1, (r + 1) * wp + c + 1] = cut
-    return legal
-
-
 def _legal_masks(blocked: np.ndarray) -> np.ndarray:
-    """u8[2, (H+2)*(W+2)]: the legal-move bits of every padded cell (0 on the border)."""
-    return _legal_masks_kernel(blocked)
+    """u8[2, (H+2)*(W+2)]: the legal-move bits (:func:`jaxnav.moves.legal_moves_map`) of every padded cell,
+    row 0 without and row 1 with corner cutting (0 on the border)."""
+    height, width = blocked.shape
+    legal = np.zeros((2, height + 2, width + 2), np.uint8)
+    for row, cut in ((0, False), (1, True)):
+        legal[row, 1:-1, 1:-1] = move_bits(legal_moves_map(blocked, cut))
+    return legal.reshape(2, -1)
 
 
 _NODE_BITS = np.int64(0xFFFFFFFF)
@@ -396,21 +378,15 @@ def _best_move(blocked, field, r, c, gr, gc, cut_corners):
     fv = field[r, c]
     if not np.isfinite(fv):
         return -1
-    height, width = blocked.shape
     tol = FIELD_RTOL * max(1.0, fv)
     drow = gr - r
     dcol = gc - c
     best = -1
     best_score = -np.inf
     for k in range(8):
-        nr = r + _DR[k]
-        nc = c + _DC[k]
-        if nr < 0 or nr >= height or nc < 0 or nc >= width or blocked[nr, nc]:
+        if not move_legal(blocked, r, c, k, cut_corners):
             continue
-        if _DIAG[k] and not cut_corners:
-            if blocked[nr, c] or blocked[r, nc]:
-                continue
-        fn = field[nr, nc]
+        fn = field[r + _DR[k], c + _DC[k]]
         if not np.isfinite(fn) or abs(fv - (_COST[k] + fn)) > tol:
             continue
         score = (_DR[k] * drow + _DC[k] * dcol) * _INVNORM[k]

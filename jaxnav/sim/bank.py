@@ -32,12 +32,10 @@ from flax import struct
 
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
-from jaxnav.moves import DCOL, DROW, NUM_MOVES
+from jaxnav.moves import NUM_MOVES, legal_moves_map, move_bits
 from jaxnav.planning.astar import step_counts
 from jaxnav.sim.sensing import range_maps
 
-_DROW = np.asarray(DROW, np.int32)
-_DCOL = np.asarray(DCOL, np.int32)
 _BITS = (1 << np.arange(NUM_MOVES)).astype(np.uint8)  # u8[8]
 
 
@@ -75,16 +73,9 @@ class MapBank(struct.PyTreeNode):
 
 
 def free_moves_map(blocked: np.ndarray) -> np.ndarray:
-    """u8[H, W]: bit ``k`` set when move ``k``'s destination is inside and free (corners ignored)."""
-    height, width = blocked.shape
-    free = np.zeros((height + 2, width + 2), dtype=bool)
-    free[1:-1, 1:-1] = ~blocked
-    out = np.zeros((height, width), dtype=np.uint8)
-    for k in range(NUM_MOVES):
-        dr, dc = int(_DROW[k]), int(_DCOL[k])
-        dest = free[1 + dr : 1 + dr + height, 1 + dc : 1 + dc + width]
-        out |= np.where(dest & ~blocked, _BITS[k], 0).astype(np.uint8)
-    return out
+    """u8[H, W]: bit ``k`` set when move ``k``'s destination is inside and free (corners ignored; none from a
+    blocked cell): :func:`jaxnav.moves.legal_moves_map` with corner cutting, as bits."""
+    return move_bits(legal_moves_map(blocked, cut_corners=True) & ~np.asarray(blocked, bool)[None])
 
 
 def build_bank(grids: Sequence[GridMap]) -> MapBank:

@@ -21,7 +21,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, NUM_MOVES, STEP_COST
+from jaxnav import moves
+from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
 
 OBS_SIZE = 11
 RANGE_SLICE = slice(0, 8)
@@ -29,22 +30,11 @@ ANGLE, DISTANCE, PREV_ACTION = 8, 9, 10
 
 
 def legal_moves_map(blocked: np.ndarray) -> np.ndarray:
-    """bool[8, H, W]: whether each move is legal from each cell (no corner cutting).
+    """bool[8, H, W]: whether each move is legal from each free cell (no corner cutting; none from a blocked cell).
 
-    ``blocked``: bool[H, W]. Cells outside the map count as blocked.
+    ``blocked``: bool[H, W]. Cells outside the map count as blocked. The rule: :func:`jaxnav.moves.move_legal`.
     """
-    height, width = blocked.shape
-    free = np.zeros((height + 2, width + 2), dtype=bool)
-    free[1:-1, 1:-1] = ~blocked
-    legal = np.empty((NUM_MOVES, height, width), dtype=bool)
-    for k in range(NUM_MOVES):
-        dr, dc = int(DROW[k]), int(DCOL[k])
-        ok = free[1 + dr : 1 + dr + height, 1 + dc : 1 + dc + width].copy()
-        if IS_DIAGONAL[k]:
-            ok &= free[1 + dr : 1 + dr + height, 1 : 1 + width]
-            ok &= free[1 : 1 + height, 1 + dc : 1 + dc + width]
-        legal[k] = ok & ~blocked
-    return legal
+    return moves.legal_moves_map(blocked) & ~np.asarray(blocked, bool)[None]
 
 
 def range_steps(blocked: np.ndarray) -> np.ndarray:
