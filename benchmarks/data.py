@@ -88,8 +88,8 @@ def bench_generators() -> None:
     generate_pair(MapSpec("maze", 8, 0, 64), 0)  # compile the distance-field kernel first
     for spec in (MapSpec("maze", 2, 0), MapSpec("maze", 4, 0), MapSpec("maze", 8, 0),
                  MapSpec("random", 25, 0), MapSpec("random", 40, 0)):
-        t_grid, _ = timed(lambda: generate_grid(spec, 2012))
-        t_pair, (grid, scen) = timed(lambda: generate_pair(spec, 2012), repeat=1)
+        t_grid, _ = timed(lambda spec=spec: generate_grid(spec, 2012))
+        t_pair, (grid, scen) = timed(lambda spec=spec: generate_pair(spec, 2012), repeat=1)
         full = int((np.bincount(scen.bucket, minlength=100) >= 10).sum())
         goals = len({tuple(g) for g in scen.goal.tolist()})
         print(f"| {spec.name} | {t_grid:.3f} | {t_pair:.2f} | {len(scen)} | {full} | {goals} |")

@@ -49,16 +49,17 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from jaxnav.sim.bank import pack  # noqa: E402
+from jax.sharding import NamedSharding  # noqa: E402
+from jax.sharding import PartitionSpec as P
+
+from jaxnav.agents.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
-from jaxnav.sim.env import Protocol  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.maps.mapio import load_pair  # noqa: E402
-from jaxnav.agents.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count  # noqa: E402
-from jaxnav.sim.policy import Policy  # noqa: E402
 from jaxnav.reference import rollout_one  # noqa: E402
-from jax.sharding import NamedSharding, PartitionSpec as P  # noqa: E402
-
+from jaxnav.sim.bank import pack  # noqa: E402
+from jaxnav.sim.env import Protocol  # noqa: E402
+from jaxnav.sim.policy import Policy  # noqa: E402
 from jaxnav.sim.rollout import AXIS, CHUNK, lower_rollout, make_mesh  # noqa: E402
 from jaxnav.sim.sensing import OBS_SIZE, range_maps  # noqa: E402
 

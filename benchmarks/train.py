@@ -43,8 +43,8 @@ def _median_seconds(fn, args, repeats: int) -> float:
 
 def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
     """Rows of (variant, batch, compile s, update ms, sequences/s)."""
-    from jaxnav.training import trainer as train
     from jaxnav.agents.models import ModelConfig, flax_policy
+    from jaxnav.training import trainer as train
 
     opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)
     variants = {
@@ -69,8 +69,8 @@ def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
 
 def bench_epoch(seqs, batch_size: int, repeats: int) -> list[dict]:
     """One epoch of the fused LSTM: the scanned epoch program against a Python loop of updates."""
-    from jaxnav.training import trainer as train
     from jaxnav.agents.models import ModelConfig
+    from jaxnav.training import trainer as train
 
     cfg = ModelConfig(kind="lstm")
     opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)

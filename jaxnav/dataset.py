@@ -12,10 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from jaxnav.cli import ArgumentParser, existing_folder, nonneg_int, positive_float, positive_int
-from jaxnav.data.dataset import MAX_PATH_LENGTH, TRAIN_STEPS, VAL_STEPS, StepStream, build_datasets
+from jaxnav.data.dataset import LABELS, MAX_PATH_LENGTH, TRAIN_STEPS, VAL_STEPS, StepStream, build_datasets
 from jaxnav.errors import CacheWarning, cli_main
 from jaxnav.moves import MOVE_NAMES, NUM_MOVES
-from jaxnav.data.dataset import LABELS
 
 
 def split_summary(name: str, stream: StepStream, info: dict) -> str:
@@ -41,10 +40,12 @@ def build_parser() -> argparse.ArgumentParser:
                 description="Build (or load from the cache) the Table I training and validation datasets.")
     p.add_argument("--maps", type=existing_folder, default=None,
                    help="a Moving AI folder to draw the maps from (default: the embedded generated maps)")
-    p.add_argument("--cache-dir", type=Path, default=None, help="cache folder (default $JAXNAV_CACHE or the user cache)")
+    p.add_argument("--cache-dir", type=Path, default=None,
+                   help="cache folder (default $JAXNAV_CACHE or the user cache)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="path sampling seed (default 0)")
     p.add_argument("--label-source", choices=LABELS, default="wastar",
-                   help="action labels: wastar (weighted A* x25, the authors' teacher; default), field (optimal, distance-field tie-break) or astar (optimal, A*'s path)")
+                   help="action labels: wastar (weighted A* x25, the authors' teacher; default), "
+                        "field (optimal, distance-field tie-break) or astar (optimal, A*'s path)")
     p.add_argument("--train-steps", type=positive_int, default=TRAIN_STEPS, help=f"default {TRAIN_STEPS}")
     p.add_argument("--val-steps", type=positive_int, default=VAL_STEPS, help=f"default {VAL_STEPS}")
     p.add_argument("--max-length", type=positive_float, default=MAX_PATH_LENGTH,

@@ -10,9 +10,17 @@ from pathlib import Path
 
 from jaxnav.cli import ArgumentParser, nonneg_int, positive_float, positive_int
 from jaxnav.errors import JaxnavError, cli_main
-from jaxnav.evaluation.experiments import (PROTOCOL_NAMES, EvalSettings, Evaluation, default_test_maps,
-                                           drop_training_maps, evaluate, load_agents, training_scenario_files,
-                                           write_pictures)
+from jaxnav.evaluation.experiments import (
+    PROTOCOL_NAMES,
+    EvalSettings,
+    Evaluation,
+    default_test_maps,
+    drop_training_maps,
+    evaluate,
+    load_agents,
+    training_scenario_files,
+    write_pictures,
+)
 from jaxnav.evaluation.problems import _map_name_of_file, discover_families
 from jaxnav.reporting.tables import json_summary, results_markdown, results_payload, write_results
 

@@ -12,7 +12,15 @@ import numpy as np
 
 from jaxnav.cli import ArgumentParser, nonneg_int, positive_int
 from jaxnav.errors import JaxnavError, cli_main
-from jaxnav.maps.generate import DEFAULT_MAX_BUCKET, DEFAULT_SEED, MAP_KINDS, PER_BUCKET, MapSpec, generate_pair, write_pair
+from jaxnav.maps.generate import (
+    DEFAULT_MAX_BUCKET,
+    DEFAULT_SEED,
+    MAP_KINDS,
+    PER_BUCKET,
+    MapSpec,
+    generate_pair,
+    write_pair,
+)
 from jaxnav.maps.mapio import read_map, read_scen
 
 

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST, SQRT2, move_legal
+from jaxnav.moves import DCOL, DROW, NUM_MOVES, SQRT2, STEP_COST, move_legal
 
 
 def ray_walk_ranges(blocked: np.ndarray, row: int, col: int) -> np.ndarray:

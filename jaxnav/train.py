@@ -19,6 +19,7 @@ from jaxnav.training import config as config_lib
 from jaxnav.training.config import Config
 from jaxnav.training.trainer import default_out, format_table, run
 
+
 def _existing_file(text: str) -> Path:
     path = Path(text)
     if not path.is_file():

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import jaxnav.astar as astar_cmd
-from jaxnav.planning import astar as A
 from jaxnav.maps.mapio import GridMap, Scenarios, load_pair, map_path_for_scen, write_map, write_scen
 from jaxnav.moves import DCOL, DROW, STEP_COST, move_legal
+from jaxnav.planning import astar as A
 from jaxnav.reference import astar_python
 
 PER_FILE = 15  # problems per scenario file, spread evenly over the file (so over all buckets)

@@ -7,12 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.sim.bank import (MapBank, build_bank, build_scenarios, cell_index, free_moves_at, is_free, pack,
-                         ranges_at)
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
 from jaxnav.moves import NUM_MOVES, move_legal
 from jaxnav.reference import astar_python
+from jaxnav.sim.bank import MapBank, build_bank, build_scenarios, cell_index, free_moves_at, is_free, pack, ranges_at
 from jaxnav.sim.sensing import range_maps
 
 

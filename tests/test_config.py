@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from jaxnav.training import config as C
 import jaxnav.train as train
-from jaxnav.errors import ConfigError
 from jaxnav.agents.models import ModelConfig, param_count, param_shapes
+from jaxnav.errors import ConfigError
+from jaxnav.training import config as C
 
 REPO = Path(__file__).resolve().parents[1]
 PRESETS = sorted((REPO / "configs").glob("*.yaml"))
@@ -97,7 +97,7 @@ def test_preset_then_set(tmp_path):
     path.write_text("name: p\ntrain:\n  epochs: 4\n  l1: 1e-5\nmodels:\n  - lstm\n  - kind: mlp\n    name: small\n    mlp_hidden: [8]\n")
     cfg = C.resolve(path, ["train.epochs=9"])
     assert cfg.train.epochs == 9 and cfg.train.l1 == 1e-5 and cfg.train.batch_size == C.TrainConfig().batch_size
-    assert [m.key for m in cfg.models] == ["lstm", "small"] and cfg.model("small").mlp_hidden == (8,)
+    assert [m.model_key for m in cfg.models] == ["lstm", "small"] and cfg.model("small").mlp_hidden == (8,)
 
 
 @pytest.mark.parametrize(

@@ -10,11 +10,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.sim.bank import ScenarioBatch, build_bank
-from jaxnav.sim.env import Protocol, legal_moves, observe_state, reset, step, step_budget
 from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import SQRT2
+from jaxnav.sim.bank import ScenarioBatch, build_bank
+from jaxnav.sim.env import Protocol, legal_moves, observe_state, reset, step, step_budget
 
 E, SE, S, SW, W, NW, N, NE = range(8)
 

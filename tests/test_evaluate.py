@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 
 import jaxnav.evaluate as evaluate_cmd
-from jaxnav.evaluation import experiments as ev
-from jaxnav.evaluation import problems as probs, solvers
-from jaxnav.reporting import tables
 from jaxnav.errors import JaxnavError
+from jaxnav.evaluation import experiments as ev
+from jaxnav.evaluation import problems as probs
+from jaxnav.evaluation import solvers
 from jaxnav.maps.mapio import GridMap, Scenarios, write_map, write_scen
+from jaxnav.reporting import tables
+from jaxnav.reporting.stats import JSON_AGENT_KEYS, outcome_stats, wilson_interval
 from jaxnav.sim.policy import Policy
-from jaxnav.reporting.stats import JSON_AGENT_KEYS, wilson_interval
-from jaxnav.reporting.stats import outcome_stats
 
 # ---------------------------------------------------------------------------- fixtures
 
@@ -86,8 +86,8 @@ def greedy_policy() -> Policy:
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory) -> Path:
     """A run folder as :mod:`jaxnav.training.trainer` writes it, with one untrained paper LSTM."""
-    from jaxnav.training import config as config_lib
     from jaxnav.agents.models import ModelConfig, init_params
+    from jaxnav.training import config as config_lib
     from jaxnav.training.runs import model_file, save_params
 
     run = tmp_path_factory.mktemp("run")

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import jaxnav.generate as generate_cmd
-from jaxnav.maps import generate
 from jaxnav.data.cache import CacheWarning
+from jaxnav.maps import generate
 from jaxnav.maps.generate import (
     DEFAULT_SPLITS,
     MapSpec,
@@ -127,7 +127,7 @@ def test_random_fill_fraction_and_reproducible():
     a = random_obstacles(64, 64, 25, rng(1))
     assert np.array_equal(a, random_obstacles(64, 64, 25, rng(1)))
     assert not np.array_equal(a, random_obstacles(64, 64, 25, rng(2)))
-    with pytest.raises(Exception):
+    with pytest.raises(JaxnavError):
         random_obstacles(8, 8, 100, rng(0))
 
 

@@ -11,7 +11,15 @@ import numpy as np
 import pytest
 
 from jaxnav.agents import models
-from jaxnav.agents.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count, param_shapes
+from jaxnav.agents.models import (
+    ModelConfig,
+    flax_policy,
+    init_params,
+    make_policy,
+    numpy_policy,
+    param_count,
+    param_shapes,
+)
 
 KIND_CONFIGS = {
     "lstm": ModelConfig(kind="lstm"),

@@ -8,8 +8,8 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from jaxnav.reporting import plots
 from jaxnav.errors import JaxnavError
+from jaxnav.reporting import plots
 from jaxnav.reporting.stats import wilson_interval
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -14,13 +14,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxnav.agents.models import ModelConfig, init_params, make_policy, numpy_policy
+from jaxnav.maps.mapio import GridMap
+from jaxnav.reference import astar_python, rollout_reference
 from jaxnav.sim import rollout as rollout_mod
 from jaxnav.sim.bank import ScenarioBatch, build_bank
 from jaxnav.sim.env import Protocol
-from jaxnav.maps.mapio import GridMap
-from jaxnav.agents.models import ModelConfig, init_params, make_policy, numpy_policy
 from jaxnav.sim.policy import Policy
-from jaxnav.reference import astar_python, rollout_reference
 from jaxnav.sim.rollout import RolloutResult, rollout
 
 REPO = Path(__file__).resolve().parents[1]
@@ -64,7 +64,7 @@ SPINNER = Policy("spinner", lambda: jnp.zeros((), jnp.int32), _spinner_apply)
 LSTM_CFG = ModelConfig()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def lstm_params(seed: int = 0, scale: float = 4.0):
     """Random LSTM weights, scaled up so that the agent's choices vary from step to step."""
     return jax.tree_util.tree_map(lambda a: a * scale, init_params(LSTM_CFG, jax.random.key(seed)))
@@ -177,8 +177,8 @@ def test_rollout_traces_once_per_shape(world):
 
 
 def test_rollout_on_a_dao_map(movingai):
-    from jaxnav.sim.bank import pack
     from jaxnav.maps.mapio import load_pair
+    from jaxnav.sim.bank import pack
 
     grid, scen = load_pair(movingai / "dao" / "arena.map.scen")
     bank, batch = pack([(grid, scen.take(np.arange(0, len(scen), max(1, len(scen) // 12))[:12]))])
@@ -216,10 +216,10 @@ def test_sharded_over_four_devices_equals_one_device():
 
 def test_dataset_features_equal_simulator_features(movingai):
     """Replaying the dataset's labelled paths through the environment sees the dataset's observations."""
-    from jaxnav.sim.bank import pack
     from jaxnav.data.dataset import build_stream
-    from jaxnav.sim.env import observe_state, reset, step
     from jaxnav.maps.mapio import load_pair
+    from jaxnav.sim.bank import pack
+    from jaxnav.sim.env import observe_state, reset, step
 
     pairs = [load_pair(movingai / "dao" / name) for name in ("arena.map.scen", "lak110d.map.scen")]
     stream = build_stream(pairs, 400, 40.0, "field", np.random.default_rng(0))

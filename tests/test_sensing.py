@@ -12,10 +12,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from jaxnav.sim.bank import build_bank, ranges_at
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import SQRT2
 from jaxnav.reference import ray_walk_ranges
+from jaxnav.sim.bank import build_bank, ranges_at
 from jaxnav.sim.sensing import initial_prev_action, legal_moves_map, observe, range_maps
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -132,7 +132,8 @@ def test_initial_prev_action_is_nearest_move(drow, dcol):
 @pytest.mark.parametrize("cut_corners", [False, True])
 def test_legal_moves_map_is_the_scalar_rule(cut_corners):
     """moves.legal_moves_map (vectorised) equals moves.move_legal at every cell, move and corner rule."""
-    from jaxnav.moves import legal_moves_map as vectorised, move_legal
+    from jaxnav.moves import legal_moves_map as vectorised
+    from jaxnav.moves import move_legal
 
     rng = np.random.default_rng(7)
     for shape in [(1, 1), (3, 5), (9, 7)]:

@@ -18,11 +18,12 @@ import jax
 import numpy as np
 import pytest
 
-from jaxnav.training import config as C
-from jaxnav.training import runs, trainer as train
 import jaxnav.train as train_cmd
-from jaxnav.errors import JaxnavError
 from jaxnav.agents.models import ModelConfig, init_params, make_policy, sequence_logits
+from jaxnav.errors import JaxnavError
+from jaxnav.training import config as C
+from jaxnav.training import runs
+from jaxnav.training import trainer as train
 from jaxnav.training.trainer import make_sequences
 
 REPO = Path(__file__).resolve().parents[1]
@@ -147,7 +148,7 @@ def test_scanned_epoch_equals_a_python_loop_of_updates():
     step = jax.jit(functools.partial(train.update, fwd, opt, 1e-5))
     looped, count = state, 0.0
     for b in range(batches.action.shape[0]):
-        looped, st = step(looped, jax.tree_util.tree_map(lambda a: a[b], batches))
+        looped, st = step(looped, jax.tree_util.tree_map(lambda a, b=b: a[b], batches))
         count += float(st.count)
     assert float(stats.count) == count == 32 * 6
     for a, b in zip(jax.tree_util.tree_leaves(scanned.params), jax.tree_util.tree_leaves(looped.params)):
@@ -177,12 +178,12 @@ def test_training_learns_a_learnable_label():
     opt = train.make_optimizer("adam", 0.01, 0.95, "constant", 1)
     fwd = train.model_forward(cfg)
     state = train.init_state(cfg, opt, jax.random.key(6))
-    ev = jax.jit(functools.partial(train.evaluate, fwd))
-    before = train.summarize(ev(state.params, seqs))[1]
+    ev = jax.jit(functools.partial(train.eval_stats, fwd))
+    before = train.loss_accuracy(ev(state.params, seqs))[1]
     epoch = jax.jit(functools.partial(train.train_epoch, fwd, opt, 0.0, 4))
     for e in range(20):
         state, _ = epoch(state, jax.random.key(e), seqs)
-    after = train.summarize(ev(state.params, seqs))[1]
+    after = train.loss_accuracy(ev(state.params, seqs))[1]
     assert before < 0.3 and after > 0.8
 
 
@@ -224,7 +225,7 @@ def test_summary_accuracy_is_recomputable_from_saved_params(finished_run):
     seqs = make_sequences(s.obs, s.action, s.path_start, 32)
     for key, (policy, params) in loaded.agents.items():
         assert policy.name == key
-        acc = train.summarize(jax.jit(functools.partial(train.evaluate, train.model_forward(loaded.model_configs[key])))(params, seqs))[1]
+        acc = train.loss_accuracy(jax.jit(functools.partial(train.eval_stats, train.model_forward(loaded.model_configs[key])))(params, seqs))[1]
         assert acc == pytest.approx(summary["models"][key]["val_accuracy"], abs=1e-9)
     assert len(loaded.metrics) == 6 and loaded.summary["params"] == 1256
 

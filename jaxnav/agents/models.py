@@ -61,12 +61,15 @@ class ModelConfig:
     range_transform: str = "log"  # linear: min(r, cap) / cap; log: log1p(min(r, cap)) / log1p(cap)
     distance_cap: float = 100.0  # distance is capped here first
     distance_transform: str = "linear"  # linear: min(d, cap) / cap; log: log1p(min(d, cap)) / log1p(cap)
-    prev_encoding: str = "angle"  # index: k / 7; angle: k * 45 deg wrapped to (-180, 180] / 180; none: always 0 (ablation)
+    # index: k / 7; angle: k * 45 deg wrapped to (-180, 180] / 180; none: always 0 (ablation)
+    prev_encoding: str = "angle"
 
     @property
-    def key(self) -> str:
-        """The model's name in a run: ``name`` or, when empty, ``kind``."""
+    def model_key(self) -> str:
+        """The model's name in a run: ``name`` or, when empty, ``kind`` (never a PRNG key)."""
         return self.name or self.kind
+
+    key = model_key  # the old name
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
@@ -75,7 +78,8 @@ class ModelConfig:
         if self.range_transform not in RANGE_TRANSFORMS:
             raise ValueError(f"range_transform {self.range_transform!r} is not one of {', '.join(RANGE_TRANSFORMS)}")
         if self.distance_transform not in RANGE_TRANSFORMS:
-            raise ValueError(f"distance_transform {self.distance_transform!r} is not one of {', '.join(RANGE_TRANSFORMS)}")
+            raise ValueError(f"distance_transform {self.distance_transform!r} is not one of "
+                             f"{', '.join(RANGE_TRANSFORMS)}")
         if self.prev_encoding not in PREV_ENCODINGS:
             raise ValueError(f"prev_encoding {self.prev_encoding!r} is not one of {', '.join(PREV_ENCODINGS)}")
         if self.activation not in ACTIVATIONS:
@@ -211,12 +215,12 @@ def init_carry_for(cfg: ModelConfig):
     return tuple((zeros, zeros) for _ in range(_num_layers(cfg)))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def make_policy(cfg: ModelConfig) -> Policy:
     """The :class:`Policy` of ``cfg`` (cached: one config gives one object, so jit caches hit)."""
     cfg.validate()
     apply = functools.partial(step_logits, cfg)
-    return Policy(name=cfg.key, init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+    return Policy(name=cfg.model_key, init_carry=functools.partial(init_carry_for, cfg), apply=apply)
 
 
 def flax_policy(cfg: ModelConfig) -> Policy:
@@ -234,7 +238,7 @@ def flax_policy(cfg: ModelConfig) -> Policy:
         def apply(params, carry, obs):
             return module.apply({"params": params}, carry, scale_obs(cfg, obs))
 
-    return Policy(name=f"{cfg.key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+    return Policy(name=f"{cfg.model_key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)
 
 
 def init_params(cfg: ModelConfig, key: jax.Array):
@@ -262,7 +266,7 @@ _GATES_H = ("hi", "hf", "hg", "ho")
 
 
 def _packed_lstm(p):
-    """The four gates of a Flax ``LSTMCell``'s parameters packed: ``(w_in f32[I, 4H], w_h f32[H, 4H], bias f32[4H])``."""
+    """A Flax ``LSTMCell``'s four gates packed: ``(w_in f32[I, 4H], w_h f32[H, 4H], bias f32[4H])``."""
     w_in = jnp.concatenate([p[k]["kernel"] for k in _GATES_IN], axis=1)
     w_h = jnp.concatenate([p[k]["kernel"] for k in _GATES_H], axis=1)
     bias = jnp.concatenate([p[k]["bias"] for k in _GATES_H])
@@ -385,7 +389,7 @@ def _lstm_np(p, carry, x: np.ndarray):
     return (new_c, new_h), new_h
 
 
-def numpy_policy(cfg: ModelConfig, params) -> tuple[Callable[[], Any], Callable[[Any, np.ndarray], tuple[Any, np.ndarray]]]:
+def numpy_policy(cfg: ModelConfig, params) -> tuple[Callable[[], Any], Callable[[Any, np.ndarray], tuple]]:
     """``(init_carry, apply_np)``: a plain-NumPy forward pass of ``cfg`` with ``params``.
 
     ``apply_np(carry, obs f32[11]) -> (carry, logits f32[8])`` for one agent and one step,

@@ -116,7 +116,7 @@ class StepStream:
         }
 
     @classmethod
-    def from_arrays(cls, a: dict[str, np.ndarray]) -> "StepStream":
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> StepStream:
         """The inverse of :meth:`to_arrays`."""
         cap = float(a["range_cap"])
         return cls(obs=a["obs"], action=a["action"], path_start=a["path_start"], pos=a["pos"],
@@ -306,7 +306,8 @@ def assemble(pairs: Sequence[tuple[GridMap, Scenarios]], paths, steps: int, labe
     prev[1:] = action[:-1]
     prev[path_start] = initial_prev_action(cells[path_start], goal[path_start])
     cut = action.size > steps
-    cells, action, path_start, map_index, goal, prev = (a[:steps] for a in (cells, action, path_start, map_index, goal, prev))
+    cells, action, path_start, map_index, goal, prev = (
+        a[:steps] for a in (cells, action, path_start, map_index, goal, prev))
     ranges = np.empty((steps, NUM_MOVES), np.float32)
     for m in np.unique(map_index).tolist():
         sel = map_index == m

@@ -24,14 +24,32 @@ from pathlib import Path
 import numpy as np
 
 from jaxnav.errors import ConfigError, JaxnavError
-from jaxnav.evaluation.problems import (Problems, SamplingRule, discover_families, paper_sampling, sample_nested,
-                                        sample_pooled, sample_problems, select_maps, strict_sampling)
-from jaxnav.evaluation.solvers import (AStarSettings, BankCache, MapCache, Outcomes, Packed, astar_steps,
-                                       pack_families, run_agent, run_astar, timed_rollout)
+from jaxnav.evaluation.problems import (
+    Problems,
+    SamplingRule,
+    discover_families,
+    paper_sampling,
+    sample_nested,
+    sample_pooled,
+    sample_problems,
+    select_maps,
+    strict_sampling,
+)
+from jaxnav.evaluation.solvers import (
+    AStarSettings,
+    BankCache,
+    MapCache,
+    Outcomes,
+    Packed,
+    astar_steps,
+    pack_families,
+    run_agent,
+    run_astar,
+    timed_rollout,
+)
 from jaxnav.maps.mapio import GridMap
 from jaxnav.reporting.stats import AgentStats, outcome_stats, wilson_interval
 from jaxnav.sim.env import describe_protocol, short_protocol
-
 
 # --------------------------------------------------------------------------------------
 # 4. Protocols, tables, pieces, curves
@@ -109,7 +127,7 @@ def _stats(out: Outcomes, average_over: str, mask=None):
 
     if average_over == "solved" and mask is None:
         mask = out.success
-    return outcome_stats(out.agent, out.success, out.collision, out.timeout, out.length, out.expanded,
+    return outcome_stats(out.agent, out.success, out.collision, out.timeout, out.length, out.effort,
                      out.seconds_alone, out.seconds_batched, average_over=mask,
                      averaged_over="all" if mask is None else "solved")
 
@@ -166,7 +184,8 @@ def piece_variants(max_length: float):
         ("paper", paper, p_rule),
         ("paper - corner cutting", r(paper, name="paper-corners", cut_corners=False), p_rule),
         ("paper - goal radius (cell itself)", r(paper, name="paper-radius", goal_radius=0.0), p_rule),
-        ("paper - 1000 steps (2x A* steps)", r(paper, name="paper-budget", budget_steps=None, budget_factor=2.0), p_rule),
+        ("paper - 1000 steps (2x A* steps)",
+         r(paper, name="paper-budget", budget_steps=None, budget_factor=2.0), p_rule),
         ("paper with legal-move masking", r(paper, name="paper-masked", move_rule="masked"), p_rule),
         ("paper with strict sampling", paper, s_rule),
     ]
@@ -279,7 +298,7 @@ def pick_examples(result: FamilyResult, agent: str, grids: Sequence[GridMap], su
         name = p.map_names[int(p.map_index[i])]
         examples.append(PathExample(
             title=f"{name} line {int(p.line[i])}: {kind}\noptimal {p.optimal[i]:.1f}, "
-                  f"{agent} {int(out.expanded[i])} steps",
+                  f"{agent} {int(out.effort[i])} steps",
             blocked=grids[int(p.map_index[i])].blocked,
             start=tuple(int(v) for v in p.start[i]), goal=tuple(int(v) for v in p.goal[i]),
             astar_cells=astar_out.cells[i] if astar_out.cells is not None else np.zeros((0, 2), np.int32),

@@ -19,7 +19,6 @@ import numpy as np
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.maps.mapio import Scenarios, find_scenario_files
 
-
 _MAZE = re.compile(r"maze\d+-(\d+)-\d+")
 
 
@@ -76,7 +75,7 @@ class SamplingRule:
     min_length: float = 0.0
     first_lines: int | None = None
 
-    def with_max(self, max_length: float) -> "SamplingRule":
+    def with_max(self, max_length: float) -> SamplingRule:
         """The same rule with another length limit."""
         return dataclasses.replace(self, max_length=float(max_length))
 
@@ -131,7 +130,7 @@ class Problems:
         """``(map name, line)`` of every problem: what identifies a problem across runs."""
         return [(self.map_names[m], int(ln)) for m, ln in zip(self.map_index, self.line)]
 
-    def take(self, index) -> "Problems":
+    def take(self, index) -> Problems:
         """The problems at ``index`` (int array or bool mask), same maps."""
         return dataclasses.replace(
             self, map_index=self.map_index[index], start=self.start[index], goal=self.goal[index],

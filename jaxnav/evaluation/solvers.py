@@ -38,7 +38,7 @@ class Outcomes:
     """Per-problem outcomes of one agent on one :class:`Problems` (N problems).
 
     ``success``, ``collision``, ``timeout``: bool[N]; ``length``: f64[N] travelled (A*: the
-    path found); ``expanded``: f64[N] (A*: nodes expanded; online agent: steps taken);
+    path found); ``effort``: f64[N], the work per problem (A*: nodes expanded; an online agent: steps taken);
     ``cells``: optional list of N i32[L_i, 2] visited cells.
     """
 
@@ -47,7 +47,7 @@ class Outcomes:
     collision: np.ndarray
     timeout: np.ndarray
     length: np.ndarray
-    expanded: np.ndarray
+    effort: np.ndarray  # f64[N]: A* nodes expanded, or an online agent's steps
     seconds_alone: float  # per path, run alone
     seconds_batched: float  # per path, amortized over a big batch
     cells: list | None = None
@@ -289,7 +289,7 @@ def run_agent(name: str, policy, params, packed: Packed, protocol, timing: tuple
             collision=np.asarray(res.collision[rows], bool),
             timeout=np.asarray(res.timeout[rows], bool),
             length=np.asarray(res.length[rows], np.float64),
-            expanded=np.asarray(res.steps[rows], np.float64),
+            effort=np.asarray(res.steps[rows], np.float64),
             seconds_alone=alone,
             seconds_batched=batched,
             cells=cells,

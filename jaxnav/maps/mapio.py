@@ -74,7 +74,7 @@ class Scenarios:
     def __len__(self) -> int:
         return int(self.bucket.shape[0])
 
-    def take(self, index) -> "Scenarios":
+    def take(self, index) -> Scenarios:
         """The problems at ``index`` (an int array or slice), as a new :class:`Scenarios`."""
         return dataclasses.replace(
             self,

@@ -274,7 +274,7 @@ def plot_training_curves(path: str | Path, records: Sequence[Mapping], title: st
     fig, axes = plt.subplots(1, len(panels), figsize=(5.0 * len(panels), 3.8), squeeze=False)
     owners = list(dict.fromkeys(o for o, _ in series))
     for ax, panel in zip(axes[0], panels):
-        for j, ((owner, key), pts) in enumerate(sorted(series.items())):
+        for (owner, key), pts in sorted(series.items()):
             if panel_of(key) != panel:
                 continue
             pts.sort()

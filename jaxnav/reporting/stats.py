@@ -132,7 +132,8 @@ def outcome_stats(
         mean_length=mean_length,
         mean_expanded=mean_expanded,
         seconds_per_path=float(seconds_per_path),
-        seconds_per_path_batched=float(seconds_per_path if seconds_per_path_batched is None else seconds_per_path_batched),
+        seconds_per_path_batched=float(seconds_per_path if seconds_per_path_batched is None
+                                       else seconds_per_path_batched),
         averaged_over=averaged_over,
         averaged_paths=k,
     )

@@ -13,11 +13,9 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-
 from jaxnav.fileio import atomic_write_text
 from jaxnav.moves import MOVE_NAMES
 from jaxnav.reporting.stats import AgentStats
-
 
 # The keys of one agent in the ``--json`` line, in this order (issue 5's schema).
 
@@ -104,7 +102,8 @@ def table_row(stats: AgentStats, label: str | None = None, paper: PaperRow | Non
     if paper is None:
         cells += ["", "", "", ""]
     else:
-        cells += [_pct(paper.success_rate, 0), _sec(paper.seconds), _num(paper.mean_length), _num(paper.mean_expanded, 3)]
+        cells += [_pct(paper.success_rate, 0), _sec(paper.seconds), _num(paper.mean_length),
+                  _num(paper.mean_expanded, 3)]
     return "| " + " | ".join(cells) + " |"
 
 
@@ -135,7 +134,8 @@ def ablation_table(rows: Sequence[Mapping], caption: str) -> str:
         low, high = stats.interval
         lines.append(
             f"| {row['family']} | {agent_label(stats.agent)} | {row['variant']} | {_pct(stats.success_rate)} "
-            f"| {_pct(low)} - {_pct(high)} | {stats.collisions} | {stats.timeouts} | {stats.paths} | {row['settings']} |"
+            f"| {_pct(low)} - {_pct(high)} | {stats.collisions} | {stats.timeouts} | {stats.paths} "
+            f"| {row['settings']} |"
         )
     return "\n".join(lines)
 
@@ -287,7 +287,8 @@ def results_payload(ev, settings, command: str, run_dir: Path) -> dict:
             "families": fams,
         }
         if spec.name in ev.curves:
-            protocols[spec.name]["curves"] = [dataclasses.asdict(p) | {"success_rate": p.rate} for p in ev.curves[spec.name]]
+            protocols[spec.name]["curves"] = [dataclasses.asdict(p) | {"success_rate": p.rate}
+                                              for p in ev.curves[spec.name]]
             protocols[spec.name]["curve_timings"] = ev.curve_timings[spec.name]
     pieces = [{"family": r["family"], "agent": r["agent"], "variant": r["variant"], "settings": r["settings"],
                "compile_s": r["compile_s"], "run_s": r["run_s"], "batch": r["batch"],

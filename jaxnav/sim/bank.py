@@ -153,7 +153,7 @@ class ScenarioBatch(struct.PyTreeNode):
     def __len__(self) -> int:
         return int(self.map_index.shape[0])
 
-    def take(self, index) -> "ScenarioBatch":
+    def take(self, index) -> ScenarioBatch:
         """The scenarios at ``index`` (an int array or slice)."""
         return jax.tree_util.tree_map(lambda a: np.asarray(a)[index], self)
 

@@ -31,9 +31,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxnav.sim.bank import MapBank, ScenarioBatch, free_moves_at, ranges_at
 from jaxnav.errors import ConfigError
 from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
+from jaxnav.sim.bank import MapBank, ScenarioBatch, free_moves_at, ranges_at
 from jaxnav.sim.sensing import initial_prev_action, observe
 
 MOVE_RULES = ("masked", "argmax")
@@ -67,21 +67,23 @@ class Protocol:
         if self.budget_factor is not None and not (math.isfinite(self.budget_factor) and self.budget_factor > 0):
             raise ConfigError(f"protocol {self.name!r}: budget_factor must be positive, got {self.budget_factor}")
         if self.budget_steps is not None and (int(self.budget_steps) != self.budget_steps or self.budget_steps < 1):
-            raise ConfigError(f"protocol {self.name!r}: budget_steps must be a positive integer, got {self.budget_steps}")
+            raise ConfigError(f"protocol {self.name!r}: budget_steps must be a positive integer, "
+                              f"got {self.budget_steps}")
         if self.move_rule not in MOVE_RULES:
-            raise ConfigError(f"protocol {self.name!r}: move_rule {self.move_rule!r} is not one of {', '.join(MOVE_RULES)}")
+            raise ConfigError(f"protocol {self.name!r}: move_rule {self.move_rule!r} is not one of "
+                              f"{', '.join(MOVE_RULES)}")
         if not (math.isfinite(self.goal_radius) and self.goal_radius >= 0):
             raise ConfigError(f"protocol {self.name!r}: goal_radius must be >= 0, got {self.goal_radius}")
         if self.range_cap is not None and not (self.range_cap > 0):
             raise ConfigError(f"protocol {self.name!r}: range_cap must be positive, got {self.range_cap}")
 
     @classmethod
-    def strict(cls, **overrides) -> "Protocol":
+    def strict(cls, **overrides) -> Protocol:
         """The default: no corner cutting, the goal cell itself, 2x the A* steps, masked moves."""
         return cls(**{"name": "strict", **overrides})
 
     @classmethod
-    def paper(cls, move_rule: str = "argmax", **overrides) -> "Protocol":
+    def paper(cls, move_rule: str = "argmax", **overrides) -> Protocol:
         """The authors' rules: corner cutting, success within distance 1, 1000 steps, plain argmax."""
         name = "paper" if move_rule == "argmax" else f"paper-{move_rule}"
         fields = {"name": name, "cut_corners": True, "goal_radius": 1.0, "budget_steps": 1000,
@@ -228,6 +230,7 @@ def describe_protocol(protocol) -> str:
 
 def short_protocol(protocol) -> str:
     """The simulator rules in a few words: move rule, corners, goal radius, budget."""
-    budget = f"{protocol.budget_steps} steps" if protocol.budget_steps is not None else f"{protocol.budget_factor:g}x A* steps"
+    budget = (f"{protocol.budget_steps} steps" if protocol.budget_steps is not None
+              else f"{protocol.budget_factor:g}x A* steps")
     corners = "corner cutting" if protocol.cut_corners else "no corner cutting"
     return f"{protocol.move_rule}, {corners}, goal radius {protocol.goal_radius:g}, budget {budget}"

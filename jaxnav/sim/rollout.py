@@ -31,11 +31,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
+from jaxnav.errors import JaxnavError
 from jaxnav.sim.bank import MapBank, ScenarioBatch
 from jaxnav.sim.env import EnvState, Protocol, observe_state, reset, step, step_budget
-from jaxnav.errors import JaxnavError
 from jaxnav.sim.policy import Policy
 
 STEP_BUCKET = 64  # the loop length is rounded up to a multiple of this

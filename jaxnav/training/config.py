@@ -16,10 +16,9 @@ from typing import Any
 
 import yaml
 
+from jaxnav.agents.models import KINDS, ModelConfig
 from jaxnav.data.dataset import LABELS
 from jaxnav.errors import ConfigError
-from jaxnav.agents.models import KINDS, ModelConfig
-
 
 OPTIMIZERS = ("adadelta", "adam")
 SCHEDULES = ("constant", "cosine")
@@ -31,7 +30,9 @@ class DataConfig:
 
     maps: str | None = None  # Moving AI folder to train on; None = the embedded generated maps
     cache_dir: str | None = None  # dataset cache; None = the dataset module's default
-    label: str = "wastar"  # action label source: field (distance-field tie-break) | astar (the A* path) | wastar (weighted A* x25, the authors' teacher)
+    # action label source: field (distance-field tie-break) | astar (the A* path) | wastar (weighted A* x25,
+    # the authors' teacher)
+    label: str = "wastar"
     train_steps: int = 102400  # Table I: training set size (steps)
     val_steps: int = 10240  # Table I: validation set size (steps)
     max_path_length: float = 300.0  # Table I: longest optimal path kept
@@ -69,9 +70,9 @@ class Config:
     def model(self, key: str) -> ModelConfig:
         """The model named ``key``."""
         for m in self.models:
-            if m.key == key:
+            if m.model_key == key:
                 return m
-        raise ConfigError(f"no model {key!r} in this config (models: {', '.join(m.key for m in self.models)})")
+        raise ConfigError(f"no model {key!r} in this config (models: {', '.join(m.model_key for m in self.models)})")
 
 
 # ---------------------------------------------------------------------------- validation
@@ -109,9 +110,9 @@ def validate(cfg: Config) -> Config:
             m.validate()
         except ValueError as err:
             raise ConfigError(f"models.{i}: {err}") from None
-        if m.key in seen:
-            raise ConfigError(f"models.{i}: two models named {m.key!r} (set a distinct name)")
-        seen.add(m.key)
+        if m.model_key in seen:
+            raise ConfigError(f"models.{i}: two models named {m.model_key!r} (set a distinct name)")
+        seen.add(m.model_key)
     return cfg
 
 
@@ -329,7 +330,7 @@ def _set_models(cfg: Config, parts: list[str], text: str, full: str) -> Config:
                 raise ConfigError(f"models = {text!r}: {k!r} is not one of {', '.join(KINDS)}")
         return dataclasses.replace(cfg, models=tuple(ModelConfig(kind=k) for k in kinds))
     selector, rest = parts[0], parts[1:]
-    keys = [m.key for m in cfg.models]
+    keys = [m.model_key for m in cfg.models]
     if selector.isdigit():
         index = int(selector)
         if index >= len(cfg.models):
@@ -345,7 +346,8 @@ def _set_models(cfg: Config, parts: list[str], text: str, full: str) -> Config:
     return dataclasses.replace(cfg, models=tuple(models))
 
 
-def resolve(config_path: str | Path | None = None, sets: list[str] | tuple[str, ...] = (), base: Config | None = None) -> Config:
+def resolve(config_path: str | Path | None = None, sets: list[str] | tuple[str, ...] = (),
+            base: Config | None = None) -> Config:
     """The preset at ``config_path`` over the defaults (else ``base``, else the defaults), then each ``--set``."""
     if config_path is not None:
         cfg = load_yaml(config_path)

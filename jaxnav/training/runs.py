@@ -17,9 +17,9 @@ import numpy as np
 from flax import serialization
 
 from jaxnav.agents.models import ModelConfig, make_policy, param_shapes
-from jaxnav.sim.policy import Policy
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_bytes
+from jaxnav.sim.policy import Policy
 from jaxnav.training import config as config_lib
 from jaxnav.training.config import Config
 
@@ -37,7 +37,7 @@ class Run:
     @property
     def model_configs(self) -> dict[str, ModelConfig]:
         """Model name -> its ModelConfig."""
-        return {m.key: m for m in self.config.models}
+        return {m.model_key: m for m in self.config.models}
 
 
 def model_file(run_dir: Path, key: str) -> Path:
@@ -55,8 +55,8 @@ def load_params(path: Path, model_cfg: ModelConfig):
     try:
         data = Path(path).read_bytes()
     except FileNotFoundError:
-        raise JaxnavError(f"{path}: parameters of model {model_cfg.key!r} not found (incomplete run?)") from None
-    what = f"{path}: not the parameters of model {model_cfg.key!r} ({model_cfg.kind})"
+        raise JaxnavError(f"{path}: parameters of model {model_cfg.model_key!r} not found (incomplete run?)") from None
+    what = f"{path}: not the parameters of model {model_cfg.model_key!r} ({model_cfg.kind})"
     try:
         params = serialization.msgpack_restore(data)
     except Exception as err:
@@ -86,8 +86,9 @@ def load_run(run_dir: str | Path) -> Run:
         raise JaxnavError(f"{run_dir}: incomplete run (no summary.json; resume it with --resume)") from None
     except ValueError as err:
         raise JaxnavError(f"{summary_path}: unreadable JSON: {err}") from None
-    agents = {m.key: (make_policy(m), load_params(model_file(run_dir, m.key), m)) for m in cfg.models}
-    return Run(path=run_dir, config=cfg, summary=summary, metrics=read_metrics(run_dir / "metrics.jsonl"), agents=agents)
+    agents = {m.model_key: (make_policy(m), load_params(model_file(run_dir, m.model_key), m)) for m in cfg.models}
+    return Run(path=run_dir, config=cfg, summary=summary, metrics=read_metrics(run_dir / "metrics.jsonl"),
+               agents=agents)
 
 
 def read_metrics(path: Path) -> list[dict]:

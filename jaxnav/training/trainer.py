@@ -1,4 +1,4 @@
-"""Supervised training on A* step streams (Table II) and ``python -m jaxnav.train``.
+"""Supervised training on A* step streams (Table II); the command is :mod:`jaxnav.train`.
 
 The library half is pure functions of plain values: a step stream becomes fixed
 :class:`Sequences` of ``seq_len`` steps (:func:`make_sequences`); a ``forward(params, obs, reset)`` runs a model
@@ -6,28 +6,12 @@ along a batch of sequences, resetting the carry wherever a path starts (the fuse
 :func:`jaxnav.agents.models.sequence_logits` for training, :func:`policy_forward` stepping any
 policy as the reference); :func:`update`
 is one optimizer step over a batch of sequences; :func:`train_epoch` is a ``lax.scan`` of
-updates over a shuffled epoch; :func:`evaluate` gives loss and accuracy. The caller jits
+updates over a shuffled epoch; :func:`eval_stats` gives loss and accuracy. The caller jits
 (:func:`make_programs`), once per model.
 
-The entry point half (:func:`run`, :func:`main`) reads the typed config, builds or loads the
-datasets, trains the models of the config one after the other (the first, the headline,
-first), checkpoints with Orbax, and writes the run folder:
-
-- ``RUN/config.yaml``   the resolved config;
-- ``RUN/metrics.jsonl`` one JSON line per model and epoch: ``model``, ``epoch`` (1-based, per
-  model), ``step`` (epochs over all models), ``train_loss`` / ``train_accuracy`` (running
-  means over the epoch's updates), ``val_loss`` / ``val_accuracy`` (after the epoch),
-  ``seconds`` (that model's training time so far), ``wall_seconds`` (the run's);
-- ``RUN/checkpoints/``  Orbax checkpoints (the last ``train.keep_checkpoints``);
-- ``RUN/models/NAME.msgpack`` the final parameters of each model;
-- ``RUN/summary.json``  the headline (first) model's numbers at top level (``params``,
-  ``train_loss``, ``train_accuracy``, ``val_accuracy``: full passes with the final
-  parameters; ``seconds``: the run's wall time; ``seconds_to_target``: the run's wall time
-  when validation accuracy first reached ``train.target_accuracy``) and every model's under
-  ``models``, beside the paper's Table III under ``paper``.
-
-:func:`jaxnav.training.runs.load_run` reads a finished folder back as :class:`~jaxnav.training.runs.Run` (``agents``: name -> (Policy,
-params)).
+The entry point half (:func:`run`) reads the typed config, builds or loads the datasets, trains the models
+of the config one after the other (the first, the headline, first), checkpoints with Orbax, and writes the
+run folder (its format: ``docs/run-folder.md``; read back by :func:`jaxnav.training.runs.load_run`).
 
 Randomness: ``key = PRNGKey(train.seed)`` is split once into ``key_init`` (model ``i`` gets
 ``fold_in(key_init, i)``) and ``key_shuffle`` (epoch ``e`` shuffles with
@@ -50,14 +34,14 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxnav.agents.models import ModelConfig, init_params, param_count, sequence_logits
+from jaxnav.errors import ConfigError, JaxnavError
+from jaxnav.fileio import atomic_write_text
+from jaxnav.sim.policy import Policy
 from jaxnav.training import checkpoint as ckpt
 from jaxnav.training import config as config_lib
 from jaxnav.training.config import Config
-from jaxnav.errors import ConfigError, JaxnavError
-from jaxnav.fileio import atomic_write_text
 from jaxnav.training.runs import model_file, read_metrics, save_params
-from jaxnav.agents.models import ModelConfig, init_params, param_count, sequence_logits
-from jaxnav.sim.policy import Policy
 
 PAPER_TABLE_III = {
     "lstm": {"params": 1256, "train_loss": 0.3208, "train_accuracy": 0.8997, "val_accuracy": 0.8860},
@@ -89,7 +73,8 @@ def make_sequences(obs: np.ndarray, action: np.ndarray, path_start: np.ndarray, 
     if n == 0:
         raise JaxnavError("empty step stream: nothing to train on")
     if obs.shape != (n, 11) or path_start.shape != (n,):
-        raise ValueError(f"stream shapes disagree: obs {obs.shape}, action {action.shape}, path_start {path_start.shape}")
+        raise ValueError(f"stream shapes disagree: obs {obs.shape}, action {action.shape}, "
+                         f"path_start {path_start.shape}")
     s = -(-n // seq_len)
     pad = s * seq_len - n
     obs = np.concatenate([obs, np.zeros((pad, 11), np.float32)])
@@ -219,12 +204,12 @@ def train_epoch(forward: Callable, optimizer, l1: float, batch_size: int,
     return state, jax.tree_util.tree_map(jnp.sum, stats)
 
 
-def evaluate(forward: Callable, params, seqs: Sequences) -> Stats:
+def eval_stats(forward: Callable, params, seqs: Sequences) -> Stats:
     """Cross-entropy and accuracy sums of ``params`` over all of ``seqs``."""
     return batch_stats(forward, params, seqs)
 
 
-def summarize(stats: Stats) -> tuple[float, float]:
+def loss_accuracy(stats: Stats) -> tuple[float, float]:
     """(mean loss, accuracy) of summed :class:`Stats`."""
     count = max(float(stats.count), 1.0)
     return float(stats.loss_sum) / count, float(stats.correct) / count
@@ -234,13 +219,13 @@ class Programs(NamedTuple):
     """The jitted programs of one model."""
 
     epoch: Callable  # (TrainState, key, Sequences) -> (TrainState, Stats)
-    evaluate: Callable  # (params, Sequences) -> Stats
+    eval_stats: Callable  # (params, Sequences) -> Stats
 
 
 def make_programs(forward: Callable, optimizer, l1: float, batch_size: int) -> Programs:
-    """jit :func:`train_epoch` and :func:`evaluate` for one model (the edge where jit is applied)."""
+    """jit :func:`train_epoch` and :func:`eval_stats` for one model (the edge where jit is applied)."""
     epoch = jax.jit(functools.partial(train_epoch, forward, optimizer, l1, batch_size))
-    return Programs(epoch=epoch, evaluate=jax.jit(functools.partial(evaluate, forward)))
+    return Programs(epoch=epoch, eval_stats=jax.jit(functools.partial(eval_stats, forward)))
 
 
 class OptimizerSettings(NamedTuple):
@@ -260,7 +245,8 @@ class OptimizerSettings(NamedTuple):
 
 
 @functools.lru_cache(maxsize=32)
-def programs_for(model_cfg: ModelConfig, opt: OptimizerSettings, l1: float, batch_size: int) -> tuple[Programs, Callable]:
+def programs_for(model_cfg: ModelConfig, opt: OptimizerSettings, l1: float,
+                 batch_size: int) -> tuple[Programs, Callable]:
     """``(programs, init)`` of one model, cached on plain settings so repeated runs in one process
     (tests, notebooks, resume) reuse the compiled code; ``init(key) -> TrainState`` is jitted."""
     optimizer = opt.build()
@@ -380,7 +366,8 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
         raise JaxnavError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
     if streams is None:
         streams = load_streams(cfg.data, progress)
-    train_seqs = jax.device_put(make_sequences(streams.train.obs, streams.train.action, streams.train.path_start, t.seq_len))
+    train_seqs = jax.device_put(make_sequences(streams.train.obs, streams.train.action, streams.train.path_start,
+                                               t.seq_len))
     val_seqs = jax.device_put(make_sequences(streams.val.obs, streams.val.action, streams.val.path_start, t.seq_len))
     num_train = int(train_seqs.action.shape[0])
     if num_train < t.batch_size:
@@ -391,12 +378,12 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
 
     key_init, key_shuffle = jax.random.split(jax.random.key(t.seed))
     models = list(cfg.models)
-    compiled = {m.key: programs_for(m, opt, t.l1, t.batch_size) for m in models}
+    compiled = {m.model_key: programs_for(m, opt, t.l1, t.batch_size) for m in models}
     programs = {k: p for k, (p, _) in compiled.items()}
-    states = {m.key: compiled[m.key][1](jax.random.fold_in(key_init, i)) for i, m in enumerate(models)}
+    states = {m.model_key: compiled[m.model_key][1](jax.random.fold_in(key_init, i)) for i, m in enumerate(models)}
     # per model: its own training seconds, and the run's wall seconds when val accuracy first reached the target
-    seconds = {m.key: 0.0 for m in models}
-    reached = {m.key: None for m in models}
+    seconds = {m.model_key: 0.0 for m in models}
+    reached = {m.model_key: None for m in models}
     wall_before = 0.0  # wall seconds spent by earlier processes of a resumed run
 
     out.mkdir(parents=True, exist_ok=True)
@@ -427,23 +414,24 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
             for epoch in range(step - i * t.epochs, t.epochs):
                 tic = time.perf_counter()
                 key_epoch = jax.random.fold_in(key_shuffle, epoch)
-                states[m.key], train_stats = programs[m.key].epoch(states[m.key], key_epoch, train_seqs)
-                val_stats = programs[m.key].evaluate(states[m.key].params, val_seqs)
-                train_loss, train_acc = summarize(train_stats)
-                val_loss, val_acc = summarize(val_stats)
-                seconds[m.key] += time.perf_counter() - tic
-                if reached[m.key] is None and val_acc >= t.target_accuracy:
-                    reached[m.key] = wall()
+                name = m.model_key
+                states[name], train_stats = programs[name].epoch(states[name], key_epoch, train_seqs)
+                val_stats = programs[m.model_key].eval_stats(states[m.model_key].params, val_seqs)
+                train_loss, train_acc = loss_accuracy(train_stats)
+                val_loss, val_acc = loss_accuracy(val_stats)
+                seconds[m.model_key] += time.perf_counter() - tic
+                if reached[m.model_key] is None and val_acc >= t.target_accuracy:
+                    reached[m.model_key] = wall()
                 step += 1
-                metrics.append({"model": m.key, "epoch": epoch + 1, "step": step, "train_loss": train_loss,
+                metrics.append({"model": m.model_key, "epoch": epoch + 1, "step": step, "train_loss": train_loss,
                                 "train_accuracy": train_acc, "val_loss": val_loss, "val_accuracy": val_acc,
-                                "seconds": seconds[m.key], "wall_seconds": wall()})
+                                "seconds": seconds[m.model_key], "wall_seconds": wall()})
                 _write_metrics(out / "metrics.jsonl", metrics)
                 if (epoch + 1) % t.checkpoint_every == 0 or epoch + 1 == t.epochs:
                     meta = {"config": config_lib.to_dict(cfg), "step": step, "seconds": seconds,
                             "reached": reached, "wall_seconds": wall()}
                     ckpt.save(manager, step, _state_tree(states), meta)
-                bar.set_postfix_str(f"{m.key} loss {train_loss:.4f} acc {train_acc:.4f} val {val_acc:.4f}")
+                bar.set_postfix_str(f"{m.model_key} loss {train_loss:.4f} acc {train_acc:.4f} val {val_acc:.4f}")
                 bar.update(1)
     finally:
         bar.close()
@@ -456,26 +444,26 @@ def finish(cfg: Config, out: Path, states: dict[str, TrainState], programs: dict
     """Final full-pass numbers of every model, its parameters on disk, and ``summary.json``."""
     per_model = {}
     for m in cfg.models:
-        params = states[m.key].params
-        save_params(model_file(out, m.key), params)
-        ev = programs[m.key].evaluate
-        train_loss, train_acc = summarize(ev(params, train_seqs))
-        val_loss, val_acc = summarize(ev(params, val_seqs))
-        per_model[m.key] = {
+        params = states[m.model_key].params
+        save_params(model_file(out, m.model_key), params)
+        ev = programs[m.model_key].eval_stats
+        train_loss, train_acc = loss_accuracy(ev(params, train_seqs))
+        val_loss, val_acc = loss_accuracy(ev(params, val_seqs))
+        per_model[m.model_key] = {
             "kind": m.kind,
             "params": param_count(params),
             "train_loss": train_loss,
             "train_accuracy": train_acc,
             "val_loss": val_loss,
             "val_accuracy": val_acc,
-            "train_seconds": seconds[m.key],
-            "seconds_to_target": reached[m.key],
-            "file": str(model_file(out, m.key).relative_to(out)),
+            "train_seconds": seconds[m.model_key],
+            "seconds_to_target": reached[m.model_key],
+            "file": str(model_file(out, m.model_key).relative_to(out)),
         }
-    head = per_model[cfg.models[0].key]
+    head = per_model[cfg.models[0].model_key]
     summary = {
         "name": cfg.name,
-        "model": cfg.models[0].key,
+        "model": cfg.models[0].model_key,
         **{k: head[k] for k in ("params", "train_loss", "train_accuracy", "val_accuracy", "val_loss",
                                 "train_seconds", "seconds_to_target")},
         "seconds": wall,
