@@ -1,7 +1,8 @@
-"""Atomic file writes: a reader sees the old file or the new one, never half of one."""
+"""Files: atomic writes (a reader sees the old file or the new one, never half of one), JSON lines, the cache folder."""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -54,3 +55,25 @@ def cache_dir(root: str | Path | None = None) -> Path:
     import platformdirs
 
     return Path(platformdirs.user_cache_dir("jaxnav"))
+
+
+def read_jsonl(path: str | Path) -> list[dict]:
+    """The JSON objects of a JSON-lines file (e.g. ``metrics.jsonl``): blank lines and non-objects skipped,
+    a missing file gives ``[]``, an unreadable line a one-line :class:`~jaxnav.errors.JaxnavError`."""
+    from jaxnav.errors import JaxnavError
+
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        return []
+    records = []
+    for i, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            raise JaxnavError(f"{path}:{i}: unreadable JSON line") from None
+        if isinstance(rec, dict):
+            records.append(rec)
+    return records

@@ -10,6 +10,7 @@ import pytest
 
 import jaxnav.generate as generate_cmd
 from jaxnav.data.cache import CacheWarning
+from jaxnav.errors import JaxnavError
 from jaxnav.maps import generate
 from jaxnav.maps.generate import (
     DEFAULT_SPLITS,

@@ -11,6 +11,7 @@ import pytest
 from jaxnav.errors import JaxnavError
 from jaxnav.reporting import plots
 from jaxnav.reporting.stats import wilson_interval
+from jaxnav.training import runs
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -79,7 +80,7 @@ def test_training_curves_png(tmp_path):
                                      for m in ("lstm", "mlp")}, "wall_seconds": e} for e in range(1, 6)]
     path = tmp_path / "metrics.jsonl"
     path.write_text("".join(json.dumps(x) + "\n" for x in lines) + "\n")
-    records = plots.read_metrics(path)
+    records = runs.read_metrics(path)
     assert len(records) == 5
     assert_png(plots.plot_training_curves(tmp_path / "t.png", records))
     flat = [{"step": s, "model": "lstm", "loss": 1.0 / s} for s in range(1, 4)]
@@ -88,4 +89,16 @@ def test_training_curves_png(tmp_path):
         plots.plot_training_curves(tmp_path / "none.png", [{"epoch": 1, "note": "x"}])
     (tmp_path / "bad.jsonl").write_text('{"epoch": 1}\nnot json\n')
     with pytest.raises(JaxnavError, match="bad.jsonl:2"):
-        plots.read_metrics(tmp_path / "bad.jsonl")
+        runs.read_metrics(tmp_path / "bad.jsonl")
+
+
+def test_import_and_plot_keep_the_backend(tmp_path):
+    """Importing and using the plots module never switches matplotlib's (a notebook's) backend."""
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; matplotlib.use('pdf'); from jaxnav.reporting import plots; import numpy as np; "
+            f"plots.plot_examples({str(tmp_path / 'x.png')!r}, [plots.PathExample('t', np.zeros((4, 4), bool), (0, 0), "
+            "(3, 3), np.array([[0, 0], [3, 3]]), np.array([[0, 0], [3, 3]]), 'success', 'lstm')]); "
+            "assert matplotlib.get_backend() == 'pdf', matplotlib.get_backend()")
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -417,6 +417,7 @@ def write_pictures(ev: Evaluation, run, out_dir: Path, cache_grids) -> dict[str,
     """Example maps, curves (CSV + PNG) and training curves into ``out_dir``; ``{role: path}``."""
     from jaxnav.fileio import atomic_write_text
     from jaxnav.reporting import plots
+    from jaxnav.training.runs import read_metrics
 
     files: dict[str, str] = {}
     for spec in ev.specs:
@@ -440,7 +441,7 @@ def write_pictures(ev: Evaluation, run, out_dir: Path, cache_grids) -> dict[str,
             files[f"curves-{spec.name}-png"] = str(png)
     metrics_path = Path(run.path) / "metrics.jsonl"
     if metrics_path.is_file():
-        records = plots.read_metrics(metrics_path)
+        records = read_metrics(metrics_path)
         if records:
             path = out_dir / "training.png"
             plots.plot_training_curves(path, records, f"training curves of {Path(run.path).name}")

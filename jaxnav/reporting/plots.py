@@ -9,19 +9,16 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from jaxnav.errors import JaxnavError  # noqa: E402
-from jaxnav.fileio import atomic_write_bytes  # noqa: E402
+from jaxnav.errors import JaxnavError
+from jaxnav.fileio import atomic_write_bytes
 
 COLORS = {"astar": "#1f77b4", "lstm": "#d62728", "mlp": "#2ca02c"}
 _CYCLE = ["#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f"]
@@ -39,11 +36,18 @@ def agent_color(agent: str, index: int = 0) -> str:
     return COLORS.get(agent, _CYCLE[index % len(_CYCLE)])
 
 
+def _subplots(rows: int, columns: int, figsize, **options):
+    """A new Figure (not pyplot's) and its ``axes`` array (always 2-D)."""
+    layout = options.pop("layout", None)
+    fig = Figure(figsize=figsize, layout=layout)
+    return fig, fig.subplots(rows, columns, squeeze=False, **options)
+
+
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     """Render ``fig`` to PNG bytes, write them atomically to ``path`` and close the figure."""
     buf = io.BytesIO()
+    FigureCanvasAgg(fig)  # the figure gets an Agg canvas of its own: pyplot's (a notebook's) backend is untouched
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
     path = Path(path)
     atomic_write_bytes(path, buf.getvalue())
     return path
@@ -117,7 +121,7 @@ def plot_examples(path: str | Path, examples: Sequence[PathExample], suptitle: s
         raise JaxnavError("no examples to draw")
     columns = max(1, min(columns, len(examples)))
     rows = math.ceil(len(examples) / columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 4.6 * rows + 0.8), squeeze=False,
+    fig, axes = _subplots(rows, columns, figsize=(4.2 * columns, 4.6 * rows + 0.8),
                              layout="constrained")
     for ax in axes.flat[len(examples):]:
         ax.axis("off")
@@ -175,7 +179,7 @@ def plot_success_curves(path: str | Path, points: Sequence[CurvePoint], title: s
     agents = list(dict.fromkeys(p.agent for p in points))
     columns = min(3, len(families))
     rows = math.ceil(len(families) / columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(5.0 * columns, 3.8 * rows + 0.8), squeeze=False)
+    fig, axes = _subplots(rows, columns, figsize=(5.0 * columns, 3.8 * rows + 0.8))
     for ax in axes.flat[len(families):]:
         ax.axis("off")
     for ax, family in zip(axes.flat, families):
@@ -202,25 +206,6 @@ def plot_success_curves(path: str | Path, points: Sequence[CurvePoint], title: s
 
 # --------------------------------------------------------------------------------------
 # Training curves
-
-def read_metrics(path: str | Path) -> list[dict]:
-    """The records of a ``metrics.jsonl`` file (one JSON object per line; blank lines skipped)."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise JaxnavError(f"{path}: no such metrics file") from None
-    records = []
-    for i, line in enumerate(text.splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            raise JaxnavError(f"{path}:{i}: not a JSON object") from None
-        if isinstance(rec, dict):
-            records.append(rec)
-    return records
 
 
 _X_KEYS = ("step", "epoch", "iteration", "update")
@@ -271,7 +256,7 @@ def plot_training_curves(path: str | Path, records: Sequence[Mapping], title: st
         return "loss" if "loss" in key else "accuracy" if "acc" in key else "other"
 
     panels = [p for p in ("loss", "accuracy", "other") if any(panel_of(k) == p for _, k in series)]
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.0 * len(panels), 3.8), squeeze=False)
+    fig, axes = _subplots(1, len(panels), figsize=(5.0 * len(panels), 3.8))
     owners = list(dict.fromkeys(o for o, _ in series))
     for ax, panel in zip(axes[0], panels):
         for (owner, key), pts in sorted(series.items()):

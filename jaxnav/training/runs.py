@@ -19,6 +19,7 @@ from flax import serialization
 from jaxnav.agents.models import ModelConfig, make_policy, param_shapes
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_bytes
+from jaxnav.fileio import read_jsonl as read_metrics  # the epoch lines of a metrics.jsonl
 from jaxnav.sim.policy import Policy
 from jaxnav.training import config as config_lib
 from jaxnav.training.config import Config
@@ -91,17 +92,3 @@ def load_run(run_dir: str | Path) -> Run:
                agents=agents)
 
 
-def read_metrics(path: Path) -> list[dict]:
-    """The epoch lines of a ``metrics.jsonl`` (missing file: empty)."""
-    try:
-        text = Path(path).read_text()
-    except FileNotFoundError:
-        return []
-    out = []
-    for i, line in enumerate(text.splitlines(), 1):
-        if line.strip():
-            try:
-                out.append(json.loads(line))
-            except ValueError:
-                raise JaxnavError(f"{path}:{i}: unreadable JSON line") from None
-    return out
