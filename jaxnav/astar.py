@@ -6,19 +6,18 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import json
-import math
 import multiprocessing
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from jaxnav.cli import ArgumentParser, positive_int
 from jaxnav.errors import JaxnavError, cli_main
 from jaxnav.maps.mapio import load_pair, map_path_for_scen
-from jaxnav.planning.astar import MISMATCH_RTOL, check_scenarios, solve_many
+from jaxnav.planning.astar import MISMATCH_RTOL, check_scenarios, check_weight, solve_many
+from jaxnav.progress import progress_bar
 
 
 def _check_file(path: Path, weight: float, max_problems: int | None) -> dict:
@@ -32,12 +31,9 @@ def _check_file(path: Path, weight: float, max_problems: int | None) -> dict:
 
 def _weight(text: str) -> float:
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number >= 1, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 1.0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 1, got {text!r}")
-    return value
+        return check_weight(float(text))
+    except ValueError:  # InputError is a ValueError too
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 1, got {text!r}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -98,16 +94,16 @@ def main(argv: list[str] | None = None) -> int:
             n = len(args.scen)
             results = pool.map(importable._check_file, args.scen, [args.weight] * n, [args.max_problems] * n)
         reports = []
-        with tqdm(total=len(args.scen), unit="file", file=sys.stderr, dynamic_ncols=True, mininterval=0.5) as bar:
+        with progress_bar(total=len(args.scen), unit="file", dynamic_ncols=True, mininterval=0.5) as bar:
             for path, rep in zip(args.scen, results):
                 if "error" in rep:
                     raise JaxnavError(rep["error"])
                 reports.append(rep)
                 bar.update(1)
                 bar.set_postfix_str(path.name)
-                tqdm.write(_summary_line(str(path), rep), file=sys.stdout)
+                bar.write(_summary_line(str(path), rep), file=sys.stdout)
                 for mis in rep["first_mismatches"]:
-                    tqdm.write(f"  mismatch at {path}:{mis['line']}: ours {mis['ours']:.8f}, "
+                    bar.write(f"  mismatch at {path}:{mis['line']}: ours {mis['ours']:.8f}, "
                                f"listed {mis['listed']:.8f}", file=sys.stdout)
     finally:
         if pool is not None:

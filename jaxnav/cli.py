@@ -56,9 +56,9 @@ def positive_float(text: str) -> float:
     return value
 
 
-def existing_folder(text: str) -> Path:
-    """A path to an existing folder."""
+def existing_folder(text: str, what: str = "folder") -> Path:
+    """A path to an existing folder (``what`` names it in the message, e.g. "maps folder")."""
     path = Path(text)
     if not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text}: no such folder")
+        raise argparse.ArgumentTypeError(f"{text}: no such {what}")
     return path

@@ -27,6 +27,14 @@ class ConfigError(JaxnavError):
     """A bad configuration value, key or file."""
 
 
+class InputError(JaxnavError, ValueError):
+    """A bad value handed to a library function (a shape, a cell, a weight, a model setting); also a ValueError."""
+
+
+class CheckpointUnreadable(JaxnavError):
+    """A complete checkpoint whose files cannot be read back (damaged on disk)."""
+
+
 class CacheWarning(UserWarning):
     """A cache file was unreadable, corrupted or stale and is being rebuilt."""
 

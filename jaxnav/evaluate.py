@@ -19,6 +19,7 @@ from jaxnav.evaluation.experiments import (
     evaluate,
     load_agents,
     training_scenario_files,
+    write_curves_csv,
     write_pictures,
 )
 from jaxnav.evaluation.problems import _map_name_of_file, discover_families
@@ -106,13 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_plots:
         ev.files.update(write_pictures(ev, run, run_dir / "eval", ev.cache.grids))
     elif args.curves:
-        from jaxnav.fileio import atomic_write_text
-        from jaxnav.reporting.plots import curves_csv
-
-        for name, points in ev.curves.items():
-            if points:
-                atomic_write_text(run_dir / "eval" / f"curves-{name}.csv", curves_csv(points, name))
-                ev.files[f"curves-{name}-csv"] = str(run_dir / "eval" / f"curves-{name}.csv")
+        ev.files.update(write_curves_csv(ev, run_dir / "eval"))
 
     md, js = write_results(run_dir, results_markdown(ev, settings, command, run_dir),
                            results_payload(ev, settings, command, run_dir))

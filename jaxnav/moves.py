@@ -28,6 +28,8 @@ import math
 import numba
 import numpy as np
 
+from jaxnav.errors import InputError
+
 NUM_MOVES = 8
 MOVE_NAMES = ("E", "SE", "S", "SW", "W", "NW", "N", "NE")
 DROW = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int32)  # i32[8]
@@ -44,7 +46,7 @@ def move_index(drow: int, dcol: int) -> int:
     for k in range(NUM_MOVES):
         if DROW[k] == drow and DCOL[k] == dcol:
             return k
-    raise ValueError(f"({drow}, {dcol}) is not one of the eight moves")
+    raise InputError(f"({drow}, {dcol}) is not one of the eight moves")
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

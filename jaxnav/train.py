@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from jaxnav.cli import ArgumentParser
+from jaxnav.cli import ArgumentParser, existing_folder
 from jaxnav.errors import ConfigError, cli_main
 from jaxnav.training import config as config_lib
 from jaxnav.training.config import Config
@@ -24,13 +25,6 @@ def _existing_file(text: str) -> Path:
     path = Path(text)
     if not path.is_file():
         raise argparse.ArgumentTypeError(f"{text}: no such config file")
-    return path
-
-
-def _existing_dir(text: str) -> Path:
-    path = Path(text)
-    if not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text}: no such maps folder")
     return path
 
 
@@ -51,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="sets", action="append", default=[], type=_assignment, metavar="KEY=VALUE",
                    help="override a config field, e.g. train.epochs=3 or models.lstm.hidden=16 (repeatable)")
     p.add_argument("--out", type=Path, help="run folder (default: runs/<name>-<timestamp>)")
-    p.add_argument("--maps", type=_existing_dir, help="train on the Moving AI files in this folder")
+    maps_folder = functools.partial(existing_folder, what="maps folder")
+    p.add_argument("--maps", type=maps_folder, help="train on the Moving AI files in this folder")
     p.add_argument("--cache-dir", type=Path, help="dataset cache folder")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--no-eval", action="store_true", help="skip the short online evaluation after training")

@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.errors import InputError
 from jaxnav.moves import NUM_MOVES
 from jaxnav.sim.policy import Policy
 from jaxnav.sim.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLICE
@@ -74,29 +75,29 @@ class ModelConfig:
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
         if self.kind not in KINDS:
-            raise ValueError(f"kind {self.kind!r} is not one of {', '.join(KINDS)}")
+            raise InputError(f"kind {self.kind!r} is not one of {', '.join(KINDS)}")
         if self.range_transform not in RANGE_TRANSFORMS:
-            raise ValueError(f"range_transform {self.range_transform!r} is not one of {', '.join(RANGE_TRANSFORMS)}")
+            raise InputError(f"range_transform {self.range_transform!r} is not one of {', '.join(RANGE_TRANSFORMS)}")
         if self.distance_transform not in RANGE_TRANSFORMS:
-            raise ValueError(f"distance_transform {self.distance_transform!r} is not one of "
+            raise InputError(f"distance_transform {self.distance_transform!r} is not one of "
                              f"{', '.join(RANGE_TRANSFORMS)}")
         if self.prev_encoding not in PREV_ENCODINGS:
-            raise ValueError(f"prev_encoding {self.prev_encoding!r} is not one of {', '.join(PREV_ENCODINGS)}")
+            raise InputError(f"prev_encoding {self.prev_encoding!r} is not one of {', '.join(PREV_ENCODINGS)}")
         if self.activation not in ACTIVATIONS:
-            raise ValueError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
+            raise InputError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
         if self.hidden < 1:
-            raise ValueError(f"hidden must be >= 1, got {self.hidden}")
+            raise InputError(f"hidden must be >= 1, got {self.hidden}")
         if self.stack_layers < 2 and self.kind == "lstm-stack":
-            raise ValueError(f"stack_layers must be >= 2 for lstm-stack, got {self.stack_layers}")
+            raise InputError(f"stack_layers must be >= 2 for lstm-stack, got {self.stack_layers}")
         for label, widths in (("deep_dense", self.deep_dense), ("mlp_hidden", self.mlp_hidden)):
             if any(int(w) < 1 for w in widths):
-                raise ValueError(f"{label} widths must be >= 1, got {list(widths)}")
+                raise InputError(f"{label} widths must be >= 1, got {list(widths)}")
         if self.kind in ("lstm-deep-in", "lstm-deep-out") and not self.deep_dense:
-            raise ValueError(f"deep_dense must name at least one layer for {self.kind}")
+            raise InputError(f"deep_dense must name at least one layer for {self.kind}")
         if not (self.range_cap > 0 and math.isfinite(self.range_cap)):
-            raise ValueError(f"range_cap must be positive and finite, got {self.range_cap}")
+            raise InputError(f"range_cap must be positive and finite, got {self.range_cap}")
         if not (self.distance_cap > 0 and math.isfinite(self.distance_cap)):
-            raise ValueError(f"distance_cap must be positive and finite, got {self.distance_cap}")
+            raise InputError(f"distance_cap must be positive and finite, got {self.distance_cap}")
 
 
 # ---------------------------------------------------------------------------- input scaling

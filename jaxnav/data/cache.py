@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.errors import CacheWarning
+from jaxnav.errors import CacheWarning, InputError
 from jaxnav.fileio import atomic_write_bytes, cache_dir
 
 FORMAT_VERSION = 1  # bump when the layout or meaning of any cached entry changes
@@ -78,7 +78,7 @@ def save(path: str | Path, arrays: Mapping[str, np.ndarray], meta: Mapping) -> N
     arrays = {name: np.asarray(a) for name, a in arrays.items()}
     for name in arrays:
         if name.startswith("__"):
-            raise ValueError(f"array name {name!r} is reserved")
+            raise InputError(f"array name {name!r} is reserved")
     meta_text = _canonical(meta)
     buf = io.BytesIO()
     np.savez(buf, **arrays, **{_META: np.array(meta_text), _CHECKSUM: np.array(array_checksum(arrays, meta_text))})

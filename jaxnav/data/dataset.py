@@ -47,7 +47,6 @@ import dataclasses
 import hashlib
 import math
 import re
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -59,6 +58,7 @@ from jaxnav.data import cache as cache_mod
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios, find_scenario_files, load_pair
 from jaxnav.moves import NUM_MOVES, STEP_COST
+from jaxnav.progress import progress_bar
 
 LABELS = ("field", "astar", "wastar")  # the label sources (config data.label, --label-source)
 TEACHER_WEIGHT = {"field": 1.0, "astar": 1.0, "wastar": 25.0}  # heuristic weight of the A* that draws each path
@@ -217,7 +217,7 @@ def solve_paths(pairs: Sequence[tuple[GridMap, Scenarios]], order: Sequence[tupl
     that together have at least ``steps`` moves (all of them if they have fewer)."""
     from jaxnav.planning.astar import distance_field, field_path, solve_each
 
-    bar = _bar(progress, steps, "A* paths", "step")
+    bar = progress_bar(desc="A* paths", total=steps, unit="step", enabled=progress, leave=False)
     maps = [grid.blocked for grid, _ in pairs]
     index = np.array([m for m, _ in order], np.int64)
     starts = [pairs[m][1].start[j] for m, j in order]
@@ -250,7 +250,7 @@ def solve_paths(pairs: Sequence[tuple[GridMap, Scenarios]], order: Sequence[tupl
     for i, (m, j, _, _) in enumerate(chosen):
         gr, gc = (int(v) for v in pairs[m][1].goal[j])
         groups.setdefault((m, gr, gc), []).append(i)
-    bar = _bar(progress, len(groups), "distance fields", "field")
+    bar = progress_bar(desc="distance fields", total=len(groups), unit="field", enabled=progress, leave=False)
     for (m, gr, gc), members in groups.items():
         grid, scen = pairs[m]
         field = distance_field(grid.blocked, (gr, gc))
@@ -379,9 +379,7 @@ def build_datasets(maps: str | Path | None = None, cache_dir: str | Path | None 
     if maps is None:
         files = default_maps(cache_dir, splits=("train", "val"), progress=progress)
     else:
-        if not Path(maps).is_dir():
-            raise JaxnavError(f"{maps}: no such folder")
-        files = pick_split_maps(maps)
+        files = pick_split_maps(maps)  # a missing folder: find_scenario_files' one-line error
     streams, info = {}, {}
     for split, steps in (("train", train_steps), ("val", val_steps)):
         t0 = time.perf_counter()
@@ -400,9 +398,3 @@ def build_datasets(maps: str | Path | None = None, cache_dir: str | Path | None 
     return Datasets(streams["train"], streams["val"], info)
 
 
-def _bar(enabled: bool, total: int, desc: str, unit: str):
-    if not enabled:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)

@@ -17,7 +17,6 @@ The protocols are a registry (:data:`PROTOCOLS`, name -> factory); see ``docs/pr
 from __future__ import annotations
 
 import dataclasses
-import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -48,6 +47,7 @@ from jaxnav.evaluation.solvers import (
     timed_rollout,
 )
 from jaxnav.maps.mapio import GridMap
+from jaxnav.progress import progress_bar
 from jaxnav.reporting.stats import AgentStats, outcome_stats, wilson_interval
 from jaxnav.sim.env import describe_protocol, short_protocol
 
@@ -139,7 +139,7 @@ def evaluate_protocol(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]]
     cache = banks.cache
     parts, selected, astar_outs, budget_steps = [], [], [], []
     optimal_astar = spec.astar.weight == 1.0 and not spec.astar.cut_corners
-    for family in _progress(list(families), f"{spec.name}: A*"):
+    for family in progress_bar(list(families), desc=f"{spec.name}: A*", enabled=None, leave=False):
         scens = cache.scenarios(families[family])
         problems = sample_problems(family, scens, spec.sampling, settings.paths_per_map, settings.maps_per_family,
                                    settings.seed)
@@ -152,7 +152,8 @@ def evaluate_protocol(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]]
         budget_steps.append(found_steps if optimal_astar else astar_steps(problems, grids))
     packed = pack_families(parts, budget_steps, banks)
     per_agent = {}
-    for name, (policy, params) in _progress(list(agents.items()), f"{spec.name}: agents"):
+    bar = progress_bar(list(agents.items()), desc=f"{spec.name}: agents", enabled=None, leave=False)
+    for name, (policy, params) in bar:
         per_agent[name] = run_agent(name, policy, params, packed, spec.protocol,
                                     timing=(settings.time_paths, settings.timing_batch)
                                     if timing and settings.time_paths else None)
@@ -208,7 +209,7 @@ def protocol_pieces(families: Mapping[str, Sequence[Path]], maps: Mapping[str, S
     scens = _family_scens(cache, families, maps)
     pools: dict[SamplingRule, Packed | None] = {}
     rows = []
-    for label, protocol, rule in _progress(list(variants), "protocol pieces"):
+    for label, protocol, rule in progress_bar(list(variants), desc="protocol pieces", enabled=None, leave=False):
         if rule not in pools:
             parts = [sample_pooled(f, scens[f], rule, settings.piece_paths, settings.seed) for f in families]
             parts = [p for p in parts if len(p)]
@@ -307,13 +308,6 @@ def pick_examples(result: FamilyResult, agent: str, grids: Sequence[GridMap], su
     return examples
 
 
-def _progress(items, desc: str, total: int | None = None):
-    from tqdm import tqdm
-
-    return tqdm(items, desc=desc, total=total, file=sys.stderr, leave=False,
-                disable=None)  # None: off when stderr is not a terminal
-
-
 def default_test_maps() -> list[Path]:
     """The scenario files of the generated test maps (maze-8, random-25), never the training maps."""
     from jaxnav.maps.generate import default_maps
@@ -326,9 +320,7 @@ def load_agents(run_dir: str | Path):
     from jaxnav.training.runs import load_run
 
     run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise JaxnavError(f"{run_dir}: no such run folder")
-    run = load_run(run_dir)
+    run = load_run(run_dir)  # a one-line error when it is not a run folder
     if not run.agents:
         raise JaxnavError(f"{run_dir}: the run has no trained models")
     return run, dict(run.agents)
@@ -413,13 +405,25 @@ def quick_evaluate(run_dir: str | Path, maps: Sequence[str | Path] | None = None
     return "\n".join(lines)
 
 
+def write_curves_csv(ev: Evaluation, out_dir: Path) -> dict[str, str]:
+    """Each protocol's curve points as ``out_dir/curves-NAME.csv``; ``{role: path}``."""
+    from jaxnav.fileio import atomic_write_text
+    from jaxnav.reporting.plots import curves_csv
+
+    files = {}
+    for name, points in ev.curves.items():
+        if points:
+            atomic_write_text(out_dir / f"curves-{name}.csv", curves_csv(points, name))
+            files[f"curves-{name}-csv"] = str(out_dir / f"curves-{name}.csv")
+    return files
+
+
 def write_pictures(ev: Evaluation, run, out_dir: Path, cache_grids) -> dict[str, str]:
     """Example maps, curves (CSV + PNG) and training curves into ``out_dir``; ``{role: path}``."""
-    from jaxnav.fileio import atomic_write_text
     from jaxnav.reporting import plots
     from jaxnav.training.runs import read_metrics
 
-    files: dict[str, str] = {}
+    files = write_curves_csv(ev, out_dir)
     for spec in ev.specs:
         for res in ev.tables[spec.name]:
             agent = "lstm" if "lstm" in res.outcomes else next((k for k in res.outcomes if k != "astar"), None)
@@ -432,9 +436,6 @@ def write_pictures(ev: Evaluation, run, out_dir: Path, cache_grids) -> dict[str,
                 files[f"examples-{spec.name}-{res.family}"] = str(path)
         points = ev.curves.get(spec.name)
         if points:
-            csv = out_dir / f"curves-{spec.name}.csv"
-            atomic_write_text(csv, plots.curves_csv(points, spec.name))
-            files[f"curves-{spec.name}-csv"] = str(csv)
             png = out_dir / f"curves-{spec.name}.png"
             plots.plot_success_curves(png, points, f"Success rate vs maximum optimal path length ({spec.name})",
                                       spec.describe())

@@ -34,7 +34,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import sys
 import warnings
 from pathlib import Path
 
@@ -43,6 +42,7 @@ import numpy as np
 from jaxnav.errors import CacheWarning, JaxnavError
 from jaxnav.fileio import atomic_write_text, cache_dir
 from jaxnav.maps.mapio import GridMap, Scenarios, write_map, write_scen
+from jaxnav.progress import progress_bar
 
 GENERATOR_VERSION = 1  # bump when any generator's output changes for the same seed
 MAP_KINDS = ("maze", "random")
@@ -341,7 +341,7 @@ def default_maps(root: str | Path | None = None, splits=("train", "val", "test")
             raise JaxnavError(f"unknown split {split!r} (choose from {', '.join(DEFAULT_SPLITS)})")
         specs = DEFAULT_SPLITS[split]
         todo = [s for s in specs if not _pair_ok(folder, s.name, manifest)]
-        bar = _progress(todo, f"generating {split} maps", progress)
+        bar = progress_bar(todo, desc=f"generating {split} maps", unit="map", enabled=progress and bool(todo))
         for spec in bar:
             grid, scen = generate_pair(spec, DEFAULT_SEED)
             write_pair(folder, grid, scen)
@@ -351,9 +351,3 @@ def default_maps(root: str | Path | None = None, splits=("train", "val", "test")
     return out
 
 
-def _progress(items, desc: str, enabled: bool):
-    if not enabled or not items:
-        return items
-    from tqdm import tqdm
-
-    return tqdm(items, desc=desc, unit="map", file=sys.stderr)

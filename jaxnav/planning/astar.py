@@ -61,6 +61,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from jaxnav.errors import InputError
 from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, SQRT2, STEP_COST, legal_moves_map, move_bits, move_legal
 
 # Constants frozen into the compiled code.
@@ -105,7 +106,7 @@ class Workspace(NamedTuple):
 def _as_blocked(blocked) -> np.ndarray:
     blocked = np.asarray(blocked)
     if blocked.ndim != 2 or blocked.shape[0] == 0 or blocked.shape[1] == 0:
-        raise ValueError(f"blocked must be a non-empty bool[H, W] array, got shape {blocked.shape}")
+        raise InputError(f"blocked must be a non-empty bool[H, W] array, got shape {blocked.shape}")
     return np.ascontiguousarray(blocked, dtype=bool)
 
 
@@ -134,7 +135,7 @@ def _workspace_for(blocked, workspace: Workspace | None) -> Workspace:
     if blocked is not workspace.blocked and not (
         np.shape(blocked) == workspace.blocked.shape and np.array_equal(blocked, workspace.blocked)
     ):
-        raise ValueError("workspace was built for a different map")
+        raise InputError("workspace was built for a different map")
     return workspace
 
 
@@ -143,17 +144,18 @@ def _cell(blocked: np.ndarray, cell, name: str) -> tuple[int, int]:
         r, c = cell
         r, c = int(r), int(c)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a (row, col) pair of integers, got {cell!r}") from None
+        raise InputError(f"{name} must be a (row, col) pair of integers, got {cell!r}") from None
     height, width = blocked.shape
     if not (0 <= r < height and 0 <= c < width):
-        raise ValueError(f"{name} (row={r}, col={c}) is outside the {height}x{width} map")
+        raise InputError(f"{name} (row={r}, col={c}) is outside the {height}x{width} map")
     return r, c
 
 
-def _check_weight(weight) -> float:
+def check_weight(weight) -> float:
+    """``weight`` as a float; InputError unless it is a finite number >= 1 (the heuristic weight rule)."""
     weight = float(weight)
     if not (weight >= 1.0 and weight < math.inf):
-        raise ValueError(f"weight must be a finite number >= 1, got {weight}")
+        raise InputError(f"weight must be a finite number >= 1, got {weight}")
     return weight
 
 
@@ -440,7 +442,7 @@ def astar(blocked, start, goal, weight: float = 1.0, cut_corners: bool = False,
     """
     ws = _workspace_for(blocked, workspace)
     (sr, sc), (gr, gc) = _cell(ws.blocked, start, "start"), _cell(ws.blocked, goal, "goal")
-    weight = _check_weight(weight)
+    weight = check_weight(weight)
     wp = ws.blocked.shape[1] + 2
     s, t = (sr + 1) * wp + sc + 1, (gr + 1) * wp + gc + 1
     length, expanded = _astar_kernel(ws.legal[1 if cut_corners else 0], wp, s, t, weight,
@@ -455,13 +457,13 @@ def astar(blocked, start, goal, weight: float = 1.0, cut_corners: bool = False,
 def _cells_array(blocked: np.ndarray, cells, name: str) -> np.ndarray:
     cells = np.asarray(cells)
     if cells.ndim != 2 or cells.shape[1] != 2:
-        raise ValueError(f"{name} must be an i32[N, 2] array of (row, col), got shape {cells.shape}")
+        raise InputError(f"{name} must be an i32[N, 2] array of (row, col), got shape {cells.shape}")
     cells = np.ascontiguousarray(cells, dtype=np.int64)
     height, width = blocked.shape
     bad = np.flatnonzero((cells[:, 0] < 0) | (cells[:, 0] >= height) | (cells[:, 1] < 0) | (cells[:, 1] >= width))
     if bad.size:
         r, c = cells[bad[0]]
-        raise ValueError(f"{name}[{bad[0]}] (row={r}, col={c}) is outside the {height}x{width} map")
+        raise InputError(f"{name}[{bad[0]}] (row={r}, col={c}) is outside the {height}x{width} map")
     return cells
 
 
@@ -475,9 +477,9 @@ def solve_many(blocked, starts, goals, weight: float = 1.0, cut_corners: bool = 
     starts = _cells_array(ws.blocked, starts, "starts")
     goals = _cells_array(ws.blocked, goals, "goals")
     if starts.shape != goals.shape:
-        raise ValueError(f"starts {starts.shape} and goals {goals.shape} differ in shape")
+        raise InputError(f"starts {starts.shape} and goals {goals.shape} differ in shape")
     return _solve_many_kernel(ws.legal[1 if cut_corners else 0], ws.blocked.shape[1] + 2, starts, goals,
-                              _check_weight(weight), ws.g, ws.parent_move, ws.stamp, ws.counter,
+                              check_weight(weight), ws.g, ws.parent_move, ws.stamp, ws.counter,
                               ws.heap_f, ws.heap_key, ws.heap_pos)
 
 
@@ -523,7 +525,7 @@ def distance_field(blocked, goal, cut_corners: bool = False) -> np.ndarray:
 def _check_field(blocked: np.ndarray, field) -> np.ndarray:
     field = np.ascontiguousarray(field, dtype=np.float64)
     if field.shape != blocked.shape:
-        raise ValueError(f"field shape {field.shape} differs from map shape {blocked.shape}")
+        raise InputError(f"field shape {field.shape} differs from map shape {blocked.shape}")
     return field
 
 
@@ -566,7 +568,7 @@ def field_path(blocked, field, start, goal, cut_corners: bool = False) -> tuple[
     cells, actions, ok = _field_path_kernel(blocked, field, sr, sc, gr, gc, bool(cut_corners))
     if not ok:
         r, c = cells[-1]
-        raise ValueError(f"field has no optimal move at (row={r}, col={c}): not a distance field to {goal}")
+        raise InputError(f"field has no optimal move at (row={r}, col={c}): not a distance field to {goal}")
     return cells, actions
 
 

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+from jaxnav.errors import InputError
+
 Z95 = 1.959963984540054  # the two-sided 95% normal quantile
 
 
@@ -27,7 +29,7 @@ JSON_AGENT_KEYS = (
 def wilson_interval(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:
     """The Wilson score interval ``(low, high)`` of a success proportion; ``(0, 1)`` for no trials."""
     if trials < 0 or successes < 0 or successes > trials:
-        raise ValueError(f"need 0 <= successes <= trials, got {successes} of {trials}")
+        raise InputError(f"need 0 <= successes <= trials, got {successes} of {trials}")
     if trials == 0:
         return 0.0, 1.0
     n = float(trials)

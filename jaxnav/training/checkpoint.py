@@ -16,7 +16,7 @@ from typing import Any
 import jax
 import orbax.checkpoint as ocp
 
-from jaxnav.errors import JaxnavError
+from jaxnav.errors import CheckpointUnreadable
 
 
 def open_manager(directory: str | Path, keep: int) -> ocp.CheckpointManager:
@@ -34,10 +34,6 @@ def save(manager: ocp.CheckpointManager, step: int, state: Any, meta: dict) -> N
     """Write checkpoint ``step``: the ``state`` pytree and the JSON ``meta`` dict."""
     manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)))
     manager.wait_until_finished()
-
-
-class CheckpointUnreadable(JaxnavError):
-    """A complete checkpoint whose files cannot be read back (damaged on disk)."""
 
 
 def latest_step(manager: ocp.CheckpointManager) -> int | None:

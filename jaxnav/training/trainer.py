@@ -35,8 +35,9 @@ import numpy as np
 import optax
 
 from jaxnav.agents.models import ModelConfig, init_params, param_count, sequence_logits
-from jaxnav.errors import ConfigError, JaxnavError
+from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.fileio import atomic_write_text
+from jaxnav.progress import progress_bar
 from jaxnav.sim.policy import Policy
 from jaxnav.training import checkpoint as ckpt
 from jaxnav.training import config as config_lib
@@ -73,7 +74,7 @@ def make_sequences(obs: np.ndarray, action: np.ndarray, path_start: np.ndarray, 
     if n == 0:
         raise JaxnavError("empty step stream: nothing to train on")
     if obs.shape != (n, 11) or path_start.shape != (n,):
-        raise ValueError(f"stream shapes disagree: obs {obs.shape}, action {action.shape}, "
+        raise InputError(f"stream shapes disagree: obs {obs.shape}, action {action.shape}, "
                          f"path_start {path_start.shape}")
     s = -(-n // seq_len)
     pad = s * seq_len - n
@@ -171,7 +172,7 @@ def make_optimizer(name: str, learning_rate: float, rho: float, schedule: str, t
         return optax.adadelta(learning_rate=lr, rho=rho, eps=adadelta_eps)
     if name == "adam":
         return optax.adam(learning_rate=lr)
-    raise ValueError(f"unknown optimizer {name!r}")
+    raise InputError(f"unknown optimizer {name!r}")
 
 
 class TrainState(NamedTuple):
@@ -274,8 +275,6 @@ def load_streams(data, progress: bool = True) -> Streams:
     """Build or load the Table I datasets of ``data`` (:class:`jaxnav.training.config.DataConfig`)."""
     from jaxnav.data import dataset
 
-    if data.maps is not None and not Path(data.maps).is_dir():
-        raise ConfigError(f"data.maps = {data.maps!r}: no such folder")
     built = dataset.build_datasets(maps=data.maps, cache_dir=data.cache_dir, label=data.label,
                                    train_steps=data.train_steps, val_steps=data.val_steps,
                                    max_path_length=data.max_path_length, seed=data.seed, progress=progress)
@@ -342,13 +341,6 @@ def _last_readable_checkpoint(manager, ck_dir: Path, cfg: Config, states: dict, 
     return None, None
 
 
-def _progress_bar(total: int, initial: int, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, desc="training", unit="epoch", disable=not enabled,
-                file=sys.stderr, dynamic_ncols=True)
-
-
 def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | None = None,
         progress: bool = True, log: Callable[[str], None] | None = None) -> dict:
     """Train every model of ``cfg`` into run folder ``out``, one after the other; returns the summary.
@@ -406,7 +398,8 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
         return wall_before + time.perf_counter() - t_start
 
     total = len(models) * t.epochs
-    bar = _progress_bar(total, step, progress)
+    bar = progress_bar(desc="training", total=total, initial=step, unit="epoch", enabled=progress,
+                       dynamic_ncols=True)
     try:
         for i, m in enumerate(models):
             if step >= (i + 1) * t.epochs:
