@@ -52,11 +52,14 @@ sys.path.insert(0, str(REPO))
 from jax.sharding import NamedSharding  # noqa: E402
 from jax.sharding import PartitionSpec as P
 
-from jaxnav.agents.models import ModelConfig, flax_policy, init_params, make_policy, numpy_policy, param_count  # noqa: E402
+from jaxnav.agents.models import ModelConfig, flax_policy, init_params, make_policy, param_count  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.maps.mapio import load_pair  # noqa: E402
-from jaxnav.reference import rollout_one  # noqa: E402
+from jaxnav.reference import (
+    numpy_policy,  # noqa: E402
+    rollout_one,  # noqa: E402
+)
 from jaxnav.sim.bank import pack  # noqa: E402
 from jaxnav.sim.env import Protocol  # noqa: E402
 from jaxnav.sim.policy import Policy  # noqa: E402

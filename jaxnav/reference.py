@@ -171,3 +171,62 @@ def rollout_reference(init_carry, apply_np, blocked_maps, scenarios, protocol, m
                                int(scenarios.astar_steps[i]), protocol, max_steps,
                                None if range_maps is None else range_maps[m]))
     return out
+
+
+# ---------------------------------------------------------------------------- the network, in NumPy
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+def _dense_np(p, x: np.ndarray) -> np.ndarray:
+    y = x @ p["kernel"]
+    return y + p["bias"] if "bias" in p else y
+
+
+def _lstm_np(p, carry, x: np.ndarray):
+    c, h = carry
+    i = _sigmoid(_dense_np(p["ii"], x) + _dense_np(p["hi"], h))
+    f = _sigmoid(_dense_np(p["if"], x) + _dense_np(p["hf"], h))
+    g = np.tanh(_dense_np(p["ig"], x) + _dense_np(p["hg"], h))
+    o = _sigmoid(_dense_np(p["io"], x) + _dense_np(p["ho"], h))
+    new_c = f * c + i * g
+    new_h = o * np.tanh(new_c)
+    return (new_c, new_h), new_h
+
+
+
+def numpy_policy(cfg, params):
+    """``(init_carry, apply_np)``: a plain-NumPy forward pass of ``cfg`` (a ModelConfig) with ``params``.
+
+    ``apply_np(carry, obs f32[11]) -> (carry, logits f32[8])`` for one agent and one step, equal (to float
+    rounding) to :func:`jaxnav.agents.models.make_policy`'s ``apply``, read from the same
+    :func:`~jaxnav.agents.models.layer_plan`; the carry has the Flax structure, as NumPy arrays.
+    """
+    import jax
+
+    from jaxnav.agents.models import layer_plan, scale_obs_np
+
+    cfg.validate()
+    p = jax.tree_util.tree_map(lambda a: np.asarray(a, np.float32), params)
+    act = {"relu": lambda x: np.maximum(x, 0.0), "tanh": np.tanh}[cfg.activation]
+    plan = layer_plan(cfg)
+
+    def init_carry():
+        zeros = np.zeros((cfg.hidden,), np.float32)
+        return tuple((zeros, zeros) for layer in plan if layer.kind == "lstm")
+
+    def apply_np(carry, obs):
+        x = scale_obs_np(cfg, obs)
+        new_carry = []
+        for layer in plan:
+            if layer.kind == "lstm":
+                layer_carry, x = _lstm_np(p[layer.name], carry[len(new_carry)], x)
+                new_carry.append(layer_carry)
+            else:
+                x = _dense_np(p[layer.name], x)
+                x = act(x) if layer.activate else x
+        return tuple(new_carry), x.astype(np.float32)
+
+    return init_carry, apply_np

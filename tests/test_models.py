@@ -16,10 +16,10 @@ from jaxnav.agents.models import (
     flax_policy,
     init_params,
     make_policy,
-    numpy_policy,
     param_count,
     param_shapes,
 )
+from jaxnav.reference import numpy_policy
 
 KIND_CONFIGS = {
     "lstm": ModelConfig(kind="lstm"),

@@ -14,9 +14,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.agents.models import ModelConfig, init_params, make_policy, numpy_policy
+from jaxnav.agents.models import ModelConfig, init_params, make_policy
 from jaxnav.maps.mapio import GridMap
-from jaxnav.reference import astar_python, rollout_reference
+from jaxnav.reference import astar_python, numpy_policy, rollout_reference
 from jaxnav.sim import rollout as rollout_mod
 from jaxnav.sim.bank import ScenarioBatch, build_bank
 from jaxnav.sim.env import Protocol

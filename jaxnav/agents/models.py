@@ -28,7 +28,7 @@ import dataclasses
 import functools
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import NamedTuple
 
 import flax.linen as nn
 import jax
@@ -40,7 +40,6 @@ from jaxnav.moves import NUM_MOVES
 from jaxnav.sim.policy import Policy
 from jaxnav.sim.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLICE
 
-KINDS = ("lstm", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "mlp")
 ACTIVATIONS = ("relu", "tanh")
 RANGE_TRANSFORMS = ("linear", "log")
 PREV_ENCODINGS = ("index", "angle", "none")
@@ -50,7 +49,7 @@ PREV_ENCODINGS = ("index", "angle", "none")
 class ModelConfig:
     """Static settings of one model (hashable: tuples, not lists)."""
 
-    kind: str = "lstm"  # one of KINDS
+    kind: str = "lstm"  # one of MODEL_KINDS
     name: str = ""  # key of the model in a run; "" means the kind
     hidden: int = 12  # LSTM cells per layer
     stack_layers: int = 2  # lstm-stack: number of LSTM layers
@@ -74,8 +73,8 @@ class ModelConfig:
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
-        if self.kind not in KINDS:
-            raise InputError(f"kind {self.kind!r} is not one of {', '.join(KINDS)}")
+        if self.kind not in MODEL_KINDS:
+            raise InputError(f"kind {self.kind!r} is not one of {', '.join(MODEL_KINDS)}")
         if self.range_transform not in RANGE_TRANSFORMS:
             raise InputError(f"range_transform {self.range_transform!r} is not one of {', '.join(RANGE_TRANSFORMS)}")
         if self.distance_transform not in RANGE_TRANSFORMS:
@@ -98,6 +97,51 @@ class ModelConfig:
             raise InputError(f"range_cap must be positive and finite, got {self.range_cap}")
         if not (self.distance_cap > 0 and math.isfinite(self.distance_cap)):
             raise InputError(f"distance_cap must be positive and finite, got {self.distance_cap}")
+
+
+# ---------------------------------------------------------------------------- the layer description
+
+
+class Layer(NamedTuple):
+    """One layer of a model: ``kind`` "dense" or "lstm", the ``name`` of its parameters, its output ``width``
+    and whether the activation follows it (``activate``: the hidden Dense layers)."""
+
+    kind: str
+    name: str
+    width: int
+    activate: bool = False
+
+
+_HEAD = Layer("dense", "head", NUM_MOVES)
+
+
+def _dense(prefix: str, widths) -> tuple[Layer, ...]:
+    return tuple(Layer("dense", f"{prefix}_{i}", int(w), True) for i, w in enumerate(widths))
+
+
+def _lstms(cfg: ModelConfig, count: int = 1) -> tuple[Layer, ...]:
+    return tuple(Layer("lstm", f"lstm_{i}", cfg.hidden) for i in range(count))
+
+
+# The model kinds: name -> the layers of a config of that kind (the one description every forward pass reads).
+MODEL_PLANS: dict[str, Callable[[ModelConfig], tuple[Layer, ...]]] = {
+    "lstm": lambda cfg: _lstms(cfg) + (_HEAD,),
+    "lstm-deep-in": lambda cfg: _dense("in", cfg.deep_dense) + _lstms(cfg) + (_HEAD,),
+    "lstm-deep-out": lambda cfg: _lstms(cfg) + _dense("out", cfg.deep_dense) + (_HEAD,),
+    "lstm-stack": lambda cfg: _lstms(cfg, int(cfg.stack_layers)) + (_HEAD,),
+    "mlp": lambda cfg: _dense("dense", cfg.mlp_hidden) + (_HEAD,),
+}
+MODEL_KINDS = tuple(MODEL_PLANS)
+KINDS = MODEL_KINDS  # the old name
+
+
+def layer_plan(cfg: ModelConfig) -> tuple[Layer, ...]:
+    """The layers of ``cfg``, input to output (the last is the Dense(8) head)."""
+    return MODEL_PLANS[cfg.kind](cfg)
+
+
+def _num_layers(cfg: ModelConfig) -> int:
+    return sum(layer.kind == "lstm" for layer in layer_plan(cfg))
 
 
 # ---------------------------------------------------------------------------- input scaling
@@ -148,66 +192,30 @@ def _act(name: str):
     return {"relu": nn.relu, "tanh": nn.tanh}[name]
 
 
-class LSTMNet(nn.Module):
-    """Optional Dense layers in, ``layers`` LSTM cells, optional Dense layers out, Dense(8)."""
+class PlanNet(nn.Module):
+    """The Flax module of a :func:`layer_plan`: ``(carry, x) -> (carry, logits)``, carry ``()`` without LSTMs."""
 
-    hidden: int
-    layers: int = 1
-    dense_in: tuple[int, ...] = ()
-    dense_out: tuple[int, ...] = ()
+    plan: tuple[Layer, ...]
     activation: str = "tanh"
 
     @nn.compact
     def __call__(self, carry, x):
         act = _act(self.activation)
-        for i, width in enumerate(self.dense_in):
-            x = act(nn.Dense(width, name=f"in_{i}")(x))
         new_carry = []
-        for i in range(self.layers):
-            layer_carry, x = nn.LSTMCell(self.hidden, name=f"lstm_{i}")(carry[i], x)
-            new_carry.append(layer_carry)
-        for i, width in enumerate(self.dense_out):
-            x = act(nn.Dense(width, name=f"out_{i}")(x))
-        logits = nn.Dense(NUM_MOVES, name="head")(x)
-        return tuple(new_carry), logits
-
-
-class MLPNet(nn.Module):
-    """Dense hidden layers of the given widths, then Dense(8); no memory."""
-
-    widths: tuple[int, ...]
-    activation: str = "tanh"
-
-    @nn.compact
-    def __call__(self, x):
-        act = _act(self.activation)
-        for i, width in enumerate(self.widths):
-            x = act(nn.Dense(width, name=f"dense_{i}")(x))
-        return nn.Dense(NUM_MOVES, name="head")(x)
-
-
-def _lstm_layout(cfg: ModelConfig) -> dict[str, Any]:
-    """Keyword arguments of :class:`LSTMNet` for an LSTM ``kind``."""
-    layout = {"hidden": cfg.hidden, "layers": 1, "dense_in": (), "dense_out": (), "activation": cfg.activation}
-    if cfg.kind == "lstm-deep-in":
-        layout["dense_in"] = tuple(int(w) for w in cfg.deep_dense)
-    elif cfg.kind == "lstm-deep-out":
-        layout["dense_out"] = tuple(int(w) for w in cfg.deep_dense)
-    elif cfg.kind == "lstm-stack":
-        layout["layers"] = int(cfg.stack_layers)
-    return layout
+        for layer in self.plan:
+            if layer.kind == "lstm":
+                layer_carry, x = nn.LSTMCell(layer.width, name=layer.name)(carry[len(new_carry)], x)
+                new_carry.append(layer_carry)
+            else:
+                x = nn.Dense(layer.width, name=layer.name)(x)
+                x = act(x) if layer.activate else x
+        return tuple(new_carry), x
 
 
 def build_module(cfg: ModelConfig) -> nn.Module:
     """The Flax module of ``cfg``."""
     cfg.validate()
-    if cfg.kind == "mlp":
-        return MLPNet(widths=tuple(int(w) for w in cfg.mlp_hidden), activation=cfg.activation)
-    return LSTMNet(**_lstm_layout(cfg))
-
-
-def _num_layers(cfg: ModelConfig) -> int:
-    return 0 if cfg.kind == "mlp" else _lstm_layout(cfg)["layers"]
+    return PlanNet(plan=layer_plan(cfg), activation=cfg.activation)
 
 
 def init_carry_for(cfg: ModelConfig):
@@ -229,15 +237,8 @@ def flax_policy(cfg: ModelConfig) -> Policy:
     :func:`make_policy`'s packed fast path in the tests and the rollout benchmark."""
     module = build_module(cfg)
 
-    if cfg.kind == "mlp":
-
-        def apply(params, carry, obs):
-            return carry, module.apply({"params": params}, scale_obs(cfg, obs))
-
-    else:
-
-        def apply(params, carry, obs):
-            return module.apply({"params": params}, carry, scale_obs(cfg, obs))
+    def apply(params, carry, obs):
+        return module.apply({"params": params}, carry, scale_obs(cfg, obs))
 
     return Policy(name=f"{cfg.model_key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)
 
@@ -246,8 +247,8 @@ def init_params(cfg: ModelConfig, key: jax.Array):
     """Fresh parameters of ``cfg`` (the Flax ``params`` collection) from PRNG ``key``."""
     module = build_module(cfg)
     obs = jnp.zeros((OBS_SIZE,), jnp.float32)
-    args = (obs,) if cfg.kind == "mlp" else (init_carry_for(cfg), obs)
-    return jax.jit(module.init)(key, *args)["params"]  # one compile instead of one per initializer op
+    # one compile instead of one per initializer op
+    return jax.jit(module.init)(key, init_carry_for(cfg), obs)["params"]
 
 
 def param_shapes(cfg: ModelConfig):
@@ -317,30 +318,30 @@ def _dense_seq(p, x):
     return x @ p["kernel"] + p["bias"]
 
 
+# ---------------------------------------------------------------------------- NumPy forward pass
+
+
 def step_logits(cfg: ModelConfig, params, carry, obs):
     """``(carry, logits f32[8])``: one step of one agent, the fast path behind :func:`make_policy`.
 
-    The same arithmetic as the Flax modules (same parameters) with each LSTM layer's gates
-    packed into one input and one recurrent matmul (the rollout's hot loop).
+    The same arithmetic as the Flax module (same parameters, same :func:`layer_plan`) with each LSTM
+    layer's gates packed into one input and one recurrent matmul (the rollout's hot loop).
     """
     act = _act(cfg.activation)
     x = scale_obs(cfg, obs)
-    if cfg.kind == "mlp":
-        for i in range(len(cfg.mlp_hidden)):
-            x = act(_dense_seq(params[f"dense_{i}"], x))
-        return carry, _dense_seq(params["head"], x)
-    layout = _lstm_layout(cfg)
-    for i in range(len(layout["dense_in"])):
-        x = act(_dense_seq(params[f"in_{i}"], x))
     new_carry = []
-    for i, (c, h) in enumerate(carry):
-        w_in, w_h, bias = _packed_lstm(params[f"lstm_{i}"])
-        c, h = _lstm_update(x @ w_in + h @ w_h + bias, c, cfg.hidden)
-        new_carry.append((c, h))
-        x = h
-    for i in range(len(layout["dense_out"])):
-        x = act(_dense_seq(params[f"out_{i}"], x))
-    return tuple(new_carry), _dense_seq(params["head"], x)
+    for layer in layer_plan(cfg):
+        p = params[layer.name]
+        if layer.kind == "lstm":
+            c, h = carry[len(new_carry)]
+            w_in, w_h, bias = _packed_lstm(p)
+            c, h = _lstm_update(x @ w_in + h @ w_h + bias, c, layer.width)
+            new_carry.append((c, h))
+            x = h
+        else:
+            x = _dense_seq(p, x)
+            x = act(x) if layer.activate else x
+    return tuple(new_carry), x
 
 
 def sequence_logits(cfg: ModelConfig, params, obs, reset):
@@ -353,82 +354,11 @@ def sequence_logits(cfg: ModelConfig, params, obs, reset):
     """
     act = _act(cfg.activation)
     x = scale_obs(cfg, obs)
-    if cfg.kind == "mlp":
-        for i in range(len(cfg.mlp_hidden)):
-            x = act(_dense_seq(params[f"dense_{i}"], x))
-        return _dense_seq(params["head"], x)
-    layout = _lstm_layout(cfg)
-    for i in range(len(layout["dense_in"])):
-        x = act(_dense_seq(params[f"in_{i}"], x))
-    for i in range(layout["layers"]):
-        x = _lstm_layer_sequence(params[f"lstm_{i}"], x, reset, cfg.hidden)
-    for i in range(len(layout["dense_out"])):
-        x = act(_dense_seq(params[f"out_{i}"], x))
-    return _dense_seq(params["head"], x)
-
-
-# ---------------------------------------------------------------------------- NumPy forward pass
-
-
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
-
-
-def _dense_np(p, x: np.ndarray) -> np.ndarray:
-    y = x @ p["kernel"]
-    return y + p["bias"] if "bias" in p else y
-
-
-def _lstm_np(p, carry, x: np.ndarray):
-    c, h = carry
-    i = _sigmoid(_dense_np(p["ii"], x) + _dense_np(p["hi"], h))
-    f = _sigmoid(_dense_np(p["if"], x) + _dense_np(p["hf"], h))
-    g = np.tanh(_dense_np(p["ig"], x) + _dense_np(p["hg"], h))
-    o = _sigmoid(_dense_np(p["io"], x) + _dense_np(p["ho"], h))
-    new_c = f * c + i * g
-    new_h = o * np.tanh(new_c)
-    return (new_c, new_h), new_h
-
-
-def numpy_policy(cfg: ModelConfig, params) -> tuple[Callable[[], Any], Callable[[Any, np.ndarray], tuple]]:
-    """``(init_carry, apply_np)``: a plain-NumPy forward pass of ``cfg`` with ``params``.
-
-    ``apply_np(carry, obs f32[11]) -> (carry, logits f32[8])`` for one agent and one step,
-    equal (to float rounding) to :func:`make_policy`'s ``apply``; the carry has the same
-    structure as the Flax one, as NumPy arrays.
-    """
-    cfg.validate()
-    p = jax.tree_util.tree_map(lambda a: np.asarray(a, np.float32), params)
-    act = {"relu": lambda x: np.maximum(x, 0.0), "tanh": np.tanh}[cfg.activation]
-    layers = _num_layers(cfg)
-
-    def init_carry():
-        zeros = np.zeros((cfg.hidden,), np.float32)
-        return tuple((zeros, zeros) for _ in range(layers))
-
-    if cfg.kind == "mlp":
-        widths = tuple(cfg.mlp_hidden)
-
-        def apply_np(carry, obs):
-            x = scale_obs_np(cfg, obs)
-            for i in range(len(widths)):
-                x = act(_dense_np(p[f"dense_{i}"], x))
-            return carry, _dense_np(p["head"], x).astype(np.float32)
-
-        return init_carry, apply_np
-
-    layout = _lstm_layout(cfg)
-
-    def apply_np(carry, obs):
-        x = scale_obs_np(cfg, obs)
-        for i in range(len(layout["dense_in"])):
-            x = act(_dense_np(p[f"in_{i}"], x))
-        new_carry = []
-        for i in range(layout["layers"]):
-            layer_carry, x = _lstm_np(p[f"lstm_{i}"], carry[i], x)
-            new_carry.append(layer_carry)
-        for i in range(len(layout["dense_out"])):
-            x = act(_dense_np(p[f"out_{i}"], x))
-        return tuple(new_carry), _dense_np(p["head"], x).astype(np.float32)
-
-    return init_carry, apply_np
+    for layer in layer_plan(cfg):
+        p = params[layer.name]
+        if layer.kind == "lstm":
+            x = _lstm_layer_sequence(p, x, reset, layer.width)
+        else:
+            x = _dense_seq(p, x)
+            x = act(x) if layer.activate else x
+    return x

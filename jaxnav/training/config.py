@@ -16,7 +16,7 @@ from typing import Any
 
 import yaml
 
-from jaxnav.agents.models import KINDS, ModelConfig
+from jaxnav.agents.models import MODEL_KINDS, ModelConfig
 from jaxnav.data.dataset import LABELS
 from jaxnav.errors import ConfigError
 
@@ -326,8 +326,8 @@ def _set_models(cfg: Config, parts: list[str], text: str, full: str) -> Config:
     if not parts:
         kinds = [k.strip() for k in text.split(",") if k.strip()]
         for k in kinds:
-            if k not in KINDS:
-                raise ConfigError(f"models = {text!r}: {k!r} is not one of {', '.join(KINDS)}")
+            if k not in MODEL_KINDS:
+                raise ConfigError(f"models = {text!r}: {k!r} is not one of {', '.join(MODEL_KINDS)}")
         return dataclasses.replace(cfg, models=tuple(ModelConfig(kind=k) for k in kinds))
     selector, rest = parts[0], parts[1:]
     keys = [m.model_key for m in cfg.models]
