@@ -3,12 +3,15 @@
 Layout (one room per concern; a room imports only rooms above it in this list, see
 ``docs/architecture.md`` and ``tests/test_layers.py``):
 
-- core        ``moves`` (the eight moves and the legal-move rule), ``errors``, ``fileio``, ``cli``
+- core        ``moves`` (the eight moves and the legal-move rule), ``errors``, ``fileio``, ``cli``, ``progress``
+- ground truth ``planning.astar``: A*, distance fields, optimal moves (the maps' generator needs them)
 - ``maps``        Moving AI file IO (``mapio``) and the seeded generators (``generate``)
-- ``sim``         the JAX simulator: ranges and observation (``sensing``), the map bank, the environment, the rollout
-- ``planning``    host-side planners: A* and distance fields (``astar``); the classic online planners
+- ``sim``         the JAX simulator: ranges and observation (``sensing``), the map bank, the environment, the
+  agent interface (``policy``), the rollout
+- ``planning``    the classic online planners
 - ``data``        the on-disk cache and the Table I datasets
-- ``agents``      the policy interface and the networks
+- ``agents``      the networks (one layer description); ``agents.policy`` re-exports ``sim.policy``
+- ``robot``       the robot simulator
 - ``training``    the typed config, the train program, checkpoints, the run folder (``runs``)
 - ``reporting``   statistics, Markdown/JSON tables, pictures
 - ``evaluation``  problems, solvers and timers, experiments, diagnostics

@@ -1,44 +1,8 @@
 """The paper's Table I datasets: A* paths on maze-4/maze-2/random-25/random-40 maps as one
-stream of steps, cached on disk.
+stream of steps, cached on disk (:func:`build_datasets`).
 
-Sizes (Table I): training 102,400 steps from 5 maps, validation 10,240 steps from 3 other
-maps, paths with optimal length <= 300. By default the maps are the embedded generated
-ones (:func:`jaxnav.maps.generate.default_maps`); ``maps=DIR`` picks them from a Moving AI
-folder instead (:func:`pick_split_maps`).
-
-*Paths.* Every problem of a split's maps with ``0 < optimal <= max_path_length`` is
-eligible. Each map's eligible problems are shuffled (seeded) and the maps take turns
-(round robin), so every map contributes about as many paths; paths are taken in that
-order until the split has its size. The **last path is cut** after the step that fills
-the split exactly (``StepStream.last_path_cut`` says whether that happened); every other
-path is whole and ends at the goal.
-
-*Steps.* A path of ``L`` moves gives ``L`` steps, at its cells ``0 .. L-1`` (the goal cell
-is no step). A step's input is :func:`jaxnav.sim.sensing.observe` of the ranges of
-:func:`jaxnav.sim.sensing.range_maps` at the cell, the goal and the previous action -- the one
-definition the simulator uses too -- evaluated with ``jax.jit(jax.vmap(...))`` over all
-steps at once (raw units; ``range_cap`` optional). The previous action is the path's
-previous move, and at a path's first step :func:`jaxnav.sim.sensing.initial_prev_action`
-(the move nearest the goal direction, computed from the agent's own inputs, so it leaks
-no label). The label is a move index 0..7:
-
-- ``label="wastar"`` (default): see below;
-- ``label="field"``: the path and moves of :func:`jaxnav.planning.astar.field_path` on the
-  goal's distance field, an optimal path whose ties are broken by the angle to the goal
-  (a function of the input, so more learnable);
-- ``label="astar"``: the moves of :func:`jaxnav.planning.astar.astar`'s path;
-- ``label="wastar"``: the moves of a weighted A* (heuristic x25), the paper authors'
-  teacher: valid but not optimal paths, which head for the goal greedily.
-
-The first two are optimal, so both have the same number of moves for a problem, and each
-path's length is checked against the scenario file's listed optimum (relative 1e-5).
-
-*Cache.* Each split is one ``.npz`` entry of :mod:`jaxnav.data.cache`, keyed by the split's maps
-(name, :meth:`~jaxnav.maps.mapio.GridMap.fingerprint`, a hash of their problems), the size,
-length limit, seed, label source, range cap and the previous-action rule.
-
-Command line: ``python -m jaxnav.dataset [--maps DIR] [--cache-dir DIR] [--seed S]
-[--label-source field|astar|wastar]`` builds (or loads) both splits and prints a summary.
+How paths are drawn, what a step and its label (``LABELS``: wastar, field, astar) are, and the cache key:
+``docs/dataset.md``.
 """
 
 from __future__ import annotations

@@ -1,54 +1,9 @@
 """A* and goal distance fields on the host: the ground truth of jaxnav (NumPy + Numba).
 
-Move rules (shared by every function here and by :mod:`jaxnav.moves`): 8-connected,
-octile costs (1 straight, sqrt(2) diagonal); a diagonal move may not cut a corner, i.e.
-both cells beside it must be passable, unless ``cut_corners=True``, where only the
-destination cell is checked (the rule of the paper authors' code). Cells outside the map
-count as blocked. Start and goal should be passable cells; a blocked goal is unreachable.
-
-A* (:func:`astar`, :func:`solve_many`)
-    Octile heuristic times ``weight`` (1.0 = optimal; the paper authors used 25, which is
-    fast but not optimal). The inner loop is Numba-compiled on flat cell indices of the
-    map padded with one blocked border cell, with a precomputed byte of legal-move bits
-    per cell (so neither bounds nor corner checks in the loop), an indexed binary heap
-    (decrease-key, one entry per open cell, keys ``f`` and ``(seq << 32) | cell``) and a
-    generation stamp per cell, so a :class:`Workspace` is reused across searches without
-    clearing anything. Build the workspace once per map (:func:`make_workspace`, a few
-    milliseconds for 512x512) and reuse it: without one, each call builds its own. A
-    workspace is not thread-safe; give each thread its own.
-
-    *Tie-breaking* (deterministic): the open cell with the lowest ``f = g + weight * h``
-    is expanded first; among equal ``f`` the one whose current ``g`` was set first
-    (insertion order, FIFO; an improved ``g`` counts as a new insertion). Neighbours are
-    generated in move order 0..7 and a cell's ``g`` is only replaced by one smaller by
-    more than 1e-12. Closed cells are never reopened (which matters only for
-    ``weight > 1``). These are exactly the rules of the plain-Python reference
-    :func:`jaxnav.reference.astar_python`, with the same floating-point operations in the
-    same order, so both return the same length, the same path and the same count.
-
-    *Nodes expanded* = cells popped from the open list and closed, the goal included
-    (so ``start == goal`` expands 1 node).
-
-Goal distance field (:func:`distance_field`)
-    ``field[r, c]`` is the exact octile distance from ``(r, c)`` to ``goal`` under the
-    same move rules (f64[H, W]; ``inf`` where the goal cannot be reached or the cell is
-    blocked), from one backward Dijkstra search in Numba. Both move rules are symmetric
-    between passable cells, so the backward search is a forward search from the goal.
-
-Optimal actions from a field (:func:`field_action`, :func:`field_actions`, :func:`field_path`)
-    The optimal moves at a cell are the legal moves ``k`` with
-    ``field[cell] == STEP_COST[k] + field[next]`` within a relative tolerance of 1e-9
-    (distinct octile lengths below 10^4 differ by far more; float rounding by far less).
-    *Tie-break*: the optimal move whose direction (``k * 45`` degrees) is closest in angle
-    to the straight line to the goal, ``atan2(drow, dcol)`` -- evaluated exactly as the
-    largest cosine ``(DROW[k] * drow + DCOL[k] * dcol) / |move k|`` -- then the lowest
-    index. This makes the label a function of the agent's own inputs (the angle to the
-    goal), so it is learnable. ``-1`` means no move: at the goal, on a blocked cell, or
-    where the goal is unreachable. Use the same ``cut_corners`` as for the field.
-
-Command line: ``python -m jaxnav.astar SCEN [SCEN ...] [--max-problems N] [--json]
-[--weight W] [--jobs J]`` re-solves the problems of Moving AI scenario files and compares them with
-the listed optimal lengths (see :func:`main`).
+8-connected, octile costs, no corner cutting unless ``cut_corners``; :func:`astar` / :func:`solve_many` /
+:func:`solve_each` (one search workspace per map, reused), :func:`distance_field` and the tie-broken optimal
+moves :func:`field_action` / :func:`field_actions` / :func:`field_path`. The rules, the deterministic
+tie-breaking and what "expanded" counts: ``docs/astar.md``.
 """
 
 from __future__ import annotations
