@@ -132,7 +132,6 @@ MODEL_PLANS: dict[str, Callable[[ModelConfig], tuple[Layer, ...]]] = {
     "mlp": lambda cfg: _dense("dense", cfg.mlp_hidden) + (_HEAD,),
 }
 MODEL_KINDS = tuple(MODEL_PLANS)
-KINDS = MODEL_KINDS  # the old name
 
 
 def layer_plan(cfg: ModelConfig) -> tuple[Layer, ...]:

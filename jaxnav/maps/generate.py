@@ -46,7 +46,6 @@ from jaxnav.progress import progress_bar
 
 GENERATOR_VERSION = 1  # bump when any generator's output changes for the same seed
 MAP_KINDS = ("maze", "random")
-KINDS = MAP_KINDS  # the old name
 _KIND_ID = {"maze": 1, "random": 2}
 BUCKET_WIDTH = 4.0  # bucket = floor(length / BUCKET_WIDTH), as in the benchmark
 PER_BUCKET = 10
