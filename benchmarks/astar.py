@@ -49,9 +49,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from jaxnav.planning import astar as A  # noqa: E402
 from jaxnav.maps.mapio import load_pair  # noqa: E402
 from jaxnav.moves import STEP_COST, move_index, move_legal  # noqa: E402
+from jaxnav.planning import astar as A  # noqa: E402
 from jaxnav.reference import astar_python  # noqa: E402
 
 PAPER_SECONDS = 3.37e-4  # the paper's A* time per Dragon Age path
