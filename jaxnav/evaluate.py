@@ -24,6 +24,7 @@ from jaxnav.evaluation.experiments import (
 )
 from jaxnav.evaluation.problems import _map_name_of_file, discover_families
 from jaxnav.reporting.tables import json_summary, results_markdown, results_payload, write_results
+from jaxnav.robot import commands as robot_commands
 
 
 def _lengths(text: str) -> tuple[float, ...]:
@@ -85,6 +86,8 @@ def _print_summary(ev: Evaluation) -> None:
 @cli_main
 def main(argv: list[str] | None = None) -> int:
     """``python -m jaxnav.evaluate``: tables, curves, pictures and report into the run folder."""
+    if robot_commands.wants_robot_evaluate(argv):  # a `task: robot` config: the laser-scanner robot (issue 12)
+        return robot_commands.evaluate_main(argv)
     args = build_parser().parse_args(argv)
     command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     run, agents = load_agents(args.run)

@@ -23,10 +23,10 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("planning", ("jaxnav.planning",)),
     ("data", ("jaxnav.data",)),
     ("agents", ("jaxnav.agents",)),
-    ("robot", ("jaxnav.robot",)),
     ("training", ("jaxnav.training",)),
     ("reporting", ("jaxnav.reporting",)),
     ("evaluation", ("jaxnav.evaluation",)),
+    ("robot", ("jaxnav.robot",)),  # the laser-scanner robot: its own world, scanner, data, trainer and report
     ("commands", ("jaxnav.train", "jaxnav.evaluate", "jaxnav.astar", "jaxnav.generate", "jaxnav.dataset",
                   "jaxnav.diagnose", "jaxnav.__main__")),
     ("reference", ("jaxnav.reference",)),  # the slow twins: may import anything

@@ -1,0 +1,246 @@
+"""The robot task's typed config: nested frozen dataclasses read from YAML at the entry point only.
+
+A preset names ``task: robot`` at the top (that is how ``python -m jaxnav.train`` and
+``python -m jaxnav.evaluate`` tell it from a grid preset); ``--set key.sub=value`` overrides a field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from jaxnav.errors import ConfigError
+from jaxnav.robot.traces import LabelSettings, TeacherSettings
+
+
+@dataclasses.dataclass(frozen=True)
+class MapConfig:
+    """The world: a seeded office floor, or a Moving AI map with a cell size."""
+
+    kind: str = "office"  # office | movingai
+    seed: int = 0
+    width_m: float = 10.0
+    height_m: float = 7.0
+    resolution: float = 0.05  # m per cell
+    rooms_per_side: int = 0  # 0: one open lab (the paper's set-up); >= 1: rooms on both sides of a corridor
+    furniture_per_room: int = 6
+    path: str | None = None  # movingai: the .map file
+
+
+@dataclasses.dataclass(frozen=True)
+class ScannerConfig:
+    """Scanner options (720 beams over [-90, +90) deg are fixed by the features)."""
+
+    max_range: float = 30.0
+    noise_std: float = 0.0
+    dropout: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+    """Dataset sizes and seeds (Table VII: 3,000 training and 1,000 validation samples)."""
+
+    train_samples: int = 3000
+    val_samples: int = 1000
+    train_seed: int = 1
+    val_seed: int = 2
+    cache_dir: str | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """The LSTM (Figure 6: one LSTM layer, a dense layer to the 5 classes) and its input scaling."""
+
+    hidden: int = 12
+    range_cap: float = 30.0  # m: sections scaled log1p(min(r, cap)) / log1p(cap)
+    distance_cap: float = 20.0  # m: distance scaled the same way
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings."""
+
+    seq_len: int = 30
+    batch_size: int = 16
+    epochs: int = 150
+    optimizer: str = "adam"  # adam | adadelta
+    learning_rate: float = 0.01
+    rho: float = 0.95  # adadelta's decay (the paper's "momentum")
+    l1: float = 0.0
+    keep: str = "best"  # best: the parameters of the best validation epoch (early stopping); final: the last
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """Online tests in the continuous simulator."""
+
+    seed: int = 3
+    bins: tuple[float, ...] = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0)  # straight start-goal distance edges (m)
+    problems_per_bin: int = 40
+    success_radius: float = 0.5  # m
+    budget_factor: float = 3.0  # step budget: factor * A* length / step length + min_budget
+    min_budget: int = 20
+    fixed_budget: int = 0  # > 0: this budget for every problem instead (the authors had no limit)
+    turn_sign: float = 1.0  # -1: the authors' deployment inverted the trained turn direction
+    pictures: int = 4
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotConfig:
+    """Everything one robot run needs."""
+
+    task: str = "robot"
+    name: str = "robot"
+    seed: int = 0
+    map: MapConfig = MapConfig()
+    scanner: ScannerConfig = ScannerConfig()
+    teacher: TeacherSettings = dataclasses.field(default_factory=TeacherSettings)
+    labels: LabelSettings = dataclasses.field(default_factory=LabelSettings)
+    data: DataConfig = DataConfig()
+    model: ModelConfig = ModelConfig()
+    train: TrainConfig = TrainConfig()
+    eval: EvalConfig = EvalConfig()
+
+
+def _coerce(value: Any, default: Any, where: str) -> Any:
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} = {value!r}: expected true or false")
+        return value
+    if isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} = {value!r}: expected an integer")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where} = {value!r}: expected a number")
+        return float(value)
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, (int, float)) for v in value):
+            raise ConfigError(f"{where} = {value!r}: expected a list of numbers")
+        return tuple(float(v) for v in value)
+    if isinstance(default, str) or default is None:
+        if value is not None and not isinstance(value, str):
+            raise ConfigError(f"{where} = {value!r}: expected a string")
+        return value
+    raise ConfigError(f"{where}: unsupported value {value!r}")
+
+
+def _from_dict(obj: Any, data: Any, where: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where or 'config'}: expected a mapping, got {data!r}")
+    names = {f.name for f in dataclasses.fields(obj)}
+    changes = {}
+    for key, value in data.items():
+        full = f"{where}.{key}" if where else str(key)
+        if key not in names:
+            raise ConfigError(f"unknown config key {full!r} (known: {', '.join(sorted(names))})")
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current):
+            changes[key] = _from_dict(current, value, full)
+        else:
+            changes[key] = _coerce(value, current, full)
+    return dataclasses.replace(obj, **changes)
+
+
+def validate(cfg: RobotConfig) -> RobotConfig:
+    """``cfg`` if its values make sense, else ConfigError naming the first bad one."""
+    checks = [
+        (cfg.task == "robot", "task must be 'robot'"),
+        (cfg.map.kind in ("office", "movingai"), f"map.kind = {cfg.map.kind!r}: expected office or movingai"),
+        (cfg.map.kind != "movingai" or cfg.map.path, "map.path: a movingai map needs a .map file"),
+        (cfg.map.resolution > 0, f"map.resolution = {cfg.map.resolution}: must be > 0"),
+        (cfg.labels.goal_angle in ("relative", "world"), f"labels.goal_angle = {cfg.labels.goal_angle!r}"),
+        (cfg.labels.lag >= 0, f"labels.lag = {cfg.labels.lag}: must be >= 0"),
+        (cfg.data.train_samples >= 1 and cfg.data.val_samples >= 1, "data.*_samples must be >= 1"),
+        (cfg.train.seq_len >= 1 and cfg.train.batch_size >= 1 and cfg.train.epochs >= 1,
+         "train.seq_len, batch_size and epochs must be >= 1"),
+        (cfg.train.optimizer in ("adam", "adadelta"), f"train.optimizer = {cfg.train.optimizer!r}: adam or adadelta"),
+        (cfg.train.keep in ("best", "final"), f"train.keep = {cfg.train.keep!r}: best or final"),
+        (cfg.model.hidden >= 1, f"model.hidden = {cfg.model.hidden}: must be >= 1"),
+        (cfg.eval.turn_sign in (1.0, -1.0), f"eval.turn_sign = {cfg.eval.turn_sign}: must be 1 or -1"),
+        (len(cfg.eval.bins) >= 2 and list(cfg.eval.bins) == sorted(cfg.eval.bins), "eval.bins: >= 2 increasing edges"),
+        (cfg.teacher.radius > 0, f"teacher.radius = {cfg.teacher.radius}: must be > 0"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise ConfigError(message)
+    return cfg
+
+
+def from_dict(data: dict, base: RobotConfig | None = None) -> RobotConfig:
+    """A validated config from a (YAML) dict over ``base`` (the defaults)."""
+    return validate(_from_dict(base or RobotConfig(), data, ""))
+
+
+def read_yaml(path: str | Path) -> dict:
+    """The mapping in a YAML file; ConfigError naming the file on any problem."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{path}: cannot read config: {err}") from None
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: unreadable YAML: {getattr(err, 'problem', None) or 'invalid YAML'}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top")
+    return data
+
+
+def is_robot_config(path: str | Path) -> bool:
+    """True where the YAML file at ``path`` has ``task: robot`` at the top (False if unreadable)."""
+    try:
+        return read_yaml(path).get("task") == "robot"
+    except ConfigError:
+        return False
+
+
+def apply_set(data: dict, assignment: str) -> dict:
+    """``data`` with one ``key.sub=value`` override (value parsed as YAML)."""
+    key, _, text = assignment.partition("=")
+    parts = [p for p in key.strip().split(".") if p]
+    if not parts or not _:
+        raise ConfigError(f"--set {assignment!r}: expected key=value, e.g. train.epochs=3")
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        raise ConfigError(f"--set {assignment!r}: unreadable value") from None
+    out = dict(data)
+    node = out
+    for p in parts[:-1]:
+        node[p] = dict(node.get(p) or {})
+        node = node[p]
+    node[parts[-1]] = value
+    return out
+
+
+def load(path: str | Path | None, sets: list[str] | tuple[str, ...] = ()) -> RobotConfig:
+    """The config of a preset file plus ``--set`` overrides; ConfigError naming the file or key."""
+    data = read_yaml(path) if path is not None else {}
+    for s in sets:
+        data = apply_set(data, s)
+    try:
+        return from_dict(data)
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}" if path is not None else str(err)) from None
+
+
+def to_dict(cfg: RobotConfig) -> dict:
+    """A YAML-ready dict (tuples as lists)."""
+    def plain(v):
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        if isinstance(v, tuple):
+            return [plain(x) for x in v]
+        return v
+    return plain(dataclasses.asdict(cfg))
+
+
+def to_yaml(cfg: RobotConfig) -> str:
+    """The config as YAML text (reads back with :func:`from_dict`)."""
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False)

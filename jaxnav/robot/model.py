@@ -1,0 +1,108 @@
+"""The robot's LSTM (Figure 6's shape: one LSTM layer of ``hidden`` cells, then a dense layer to 5 classes).
+
+Parameters are a plain dict pytree; the input is the 12-number state of :mod:`jaxnav.robot.features`,
+scaled by a fixed, parameter-free :func:`scale_inputs`. :func:`sequence_logits` runs whole
+sequences (training); :func:`step_logits` one step (online), tested equal.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav.robot import features as F
+
+
+class Scaling(NamedTuple):
+    """Static input-scaling settings."""
+
+    range_cap: float = 30.0
+    distance_cap: float = 20.0
+
+
+def scale_inputs(x, scaling: Scaling):
+    """f32[..., 12] -> f32[..., 12] roughly in [-1, 1]: log ranges and distance, angles / pi, class / 4."""
+    r = jnp.log1p(jnp.clip(x[..., F.SECTIONS], 0.0, scaling.range_cap)) / math.log1p(scaling.range_cap)
+    d = jnp.log1p(jnp.clip(x[..., F.DISTANCE:F.DISTANCE + 1], 0.0, scaling.distance_cap))
+    d = d / math.log1p(scaling.distance_cap)
+    ang = x[..., F.ANGLE:F.HEADING + 1] / math.pi
+    prev = x[..., F.PREV_ACTION:] / (F.NUM_ACTIONS - 1)
+    return jnp.concatenate([r, d, ang, prev], axis=-1)
+
+
+def init_params(key, hidden: int, inputs: int = F.NUM_FEATURES, classes: int = F.NUM_ACTIONS) -> dict:
+    """The parameter dict: ``lstm`` {wi f32[12, 4H], wh f32[H, 4H], b f32[4H]}, ``out`` {w f32[H, 5], b f32[5]}."""
+    k1, k2, k3 = jax.random.split(key, 3)
+    b = jnp.zeros(4 * hidden).at[hidden:2 * hidden].set(1.0)  # forget-gate bias 1
+    return {
+        "lstm": {"wi": jax.random.normal(k1, (inputs, 4 * hidden)) / math.sqrt(inputs),
+                 "wh": jax.nn.initializers.orthogonal()(k2, (hidden, 4 * hidden)), "b": b},
+        "out": {"w": jax.random.normal(k3, (hidden, classes)) / math.sqrt(hidden), "b": jnp.zeros(classes)},
+    }
+
+
+def init_carry(hidden: int, batch: tuple[int, ...] = ()):
+    """The zero carry ``(c, h)``, two f32[*batch, H]."""
+    return jnp.zeros(batch + (hidden,)), jnp.zeros(batch + (hidden,))
+
+
+def _cell(p, carry, x):
+    c, h = carry
+    z = x @ p["wi"] + h @ p["wh"] + p["b"]
+    i, f, g, o = jnp.split(z, 4, axis=-1)
+    c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(g)
+    h = jax.nn.sigmoid(o) * jnp.tanh(c)
+    return c, h
+
+
+def step_logits(params, scaling: Scaling, carry, x):
+    """(carry, f32[..., 5]): one step from raw states ``x`` f32[..., 12]."""
+    carry = _cell(params["lstm"], carry, scale_inputs(x, scaling))
+    return carry, carry[1] @ params["out"]["w"] + params["out"]["b"]
+
+
+def sequence_logits(params, scaling: Scaling, x, reset):
+    """f32[S, T, 5]: logits of sequences ``x`` f32[S, T, 12]; the carry restarts where ``reset`` bool[S, T]."""
+    hidden = params["lstm"]["wh"].shape[0]
+    carry = init_carry(hidden, (x.shape[0],))
+
+    def body(carry, xs):
+        xt, rt = xs
+        carry = jax.tree_util.tree_map(lambda a: jnp.where(rt[:, None], 0.0, a), carry)
+        return step_logits(params, scaling, carry, xt)
+
+    _, logits = jax.lax.scan(body, carry, (jnp.swapaxes(x, 0, 1), jnp.swapaxes(reset, 0, 1)))
+    return jnp.swapaxes(logits, 0, 1)
+
+
+def save_params(path, params) -> None:
+    """Write ``params`` as an .npz atomically (keys ``lstm/wi`` ...)."""
+    import io
+
+    from jaxnav.fileio import atomic_write_bytes
+
+    flat = {f"{a}/{b}": np.asarray(v) for a, d in params.items() for b, v in d.items()}
+    buf = io.BytesIO()
+    np.savez(buf, **flat)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_params(path) -> dict:
+    """The parameter dict saved by :func:`save_params`; JaxnavError naming the file when unreadable."""
+    from jaxnav.errors import JaxnavError
+
+    try:
+        with np.load(path) as z:
+            out: dict = {}
+            for k in z.files:
+                a, b = k.split("/")
+                out.setdefault(a, {})[b] = jnp.asarray(z[k])
+    except (OSError, ValueError, KeyError) as err:
+        raise JaxnavError(f"{path}: cannot read parameters: {err}") from None
+    if set(out) != {"lstm", "out"}:
+        raise JaxnavError(f"{path}: not robot LSTM parameters")
+    return out

@@ -1,0 +1,213 @@
+"""Training the robot's LSTM on trace datasets: sequences of 30 steps, seeded, one run folder.
+
+The run folder holds ``config.yaml`` (the resolved config, ``task: robot``), ``metrics.jsonl``
+(one line an epoch), ``summary.json`` (final and best accuracies, data sizes, seconds) and
+``params.npz`` (the parameters of the best validation epoch, or the final ones with
+``train.keep: final``; written atomically).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxnav.errors import JaxnavError
+from jaxnav.fileio import atomic_write_text
+from jaxnav.robot import config as C
+from jaxnav.robot import lidar
+from jaxnav.robot import model as M
+from jaxnav.robot.traces import Dataset, build_dataset, cached_dataset
+from jaxnav.robot.world import World, load_movingai, office_floor
+
+
+class Sequences(NamedTuple):
+    """A stream cut into ``S`` sequences of ``T`` steps."""
+
+    x: np.ndarray  # f32[S, T, 12]
+    y: np.ndarray  # i32[S, T]
+    reset: np.ndarray  # bool[S, T]
+    mask: np.ndarray  # bool[S, T] False on padding
+
+
+def make_sequences(ds: Dataset, seq_len: int) -> Sequences:
+    """Cut a dataset into sequences of ``seq_len`` (the last padded); each sequence starts a fresh carry."""
+    n = int(ds.labels.shape[0])
+    if n == 0:
+        raise JaxnavError("empty dataset: nothing to train on")
+    s = -(-n // seq_len)
+    pad = s * seq_len - n
+    x = np.concatenate([ds.states, np.zeros((pad, ds.states.shape[1]), np.float32)]).reshape(s, seq_len, -1)
+    y = np.concatenate([ds.labels, np.zeros(pad, np.int32)]).reshape(s, seq_len)
+    reset = np.concatenate([ds.trace_start, np.ones(pad, bool)]).reshape(s, seq_len).copy()
+    reset[:, 0] = True
+    mask = (np.arange(s * seq_len) < n).reshape(s, seq_len)
+    return Sequences(x.astype(np.float32), y.astype(np.int32), reset, mask)
+
+
+def world_of(cfg: C.MapConfig) -> World:
+    """The world a map config names."""
+    if cfg.kind == "movingai":
+        return load_movingai(cfg.path, cfg.resolution)
+    return office_floor(cfg.seed, cfg.width_m, cfg.height_m, cfg.resolution, cfg.rooms_per_side,
+                        furniture_per_room=cfg.furniture_per_room)
+
+
+def scan_settings(cfg: C.RobotConfig) -> lidar.ScanSettings:
+    """The scanner settings of a config."""
+    return lidar.ScanSettings(resolution=cfg.map.resolution, max_range=cfg.scanner.max_range,
+                              noise_std=cfg.scanner.noise_std, dropout=cfg.scanner.dropout)
+
+
+def datasets(cfg: C.RobotConfig) -> tuple[Dataset, Dataset]:
+    """(train, val) datasets of a config (cached under ``data.cache_dir`` when set)."""
+    world = world_of(cfg.map)
+    out = []
+    for samples, seed in ((cfg.data.train_samples, cfg.data.train_seed), (cfg.data.val_samples, cfg.data.val_seed)):
+        key = {"v": 1, "map": C.to_dict(cfg)["map"], "scanner": C.to_dict(cfg)["scanner"],
+               "teacher": C.to_dict(cfg)["teacher"], "labels": C.to_dict(cfg)["labels"], "n": samples, "seed": seed}
+        out.append(cached_dataset(cfg.data.cache_dir, key, lambda s=samples, z=seed: build_dataset(
+            world, cfg.teacher, cfg.labels, scan_settings(cfg), s, z)))
+    return out[0], out[1]
+
+
+def scaling_of(cfg: C.RobotConfig) -> M.Scaling:
+    """The model's input scaling."""
+    return M.Scaling(cfg.model.range_cap, cfg.model.distance_cap)
+
+
+def loss_and_stats(params, scaling: M.Scaling, l1: float, batch: Sequences):
+    """(loss f32[], (summed nll, correct, count)) of a batch, masked."""
+    logits = M.sequence_logits(params, scaling, batch.x, batch.reset)
+    nll = optax.softmax_cross_entropy_with_integer_labels(logits, batch.y)
+    m = batch.mask.astype(jnp.float32)
+    count = jnp.maximum(m.sum(), 1.0)
+    correct = ((jnp.argmax(logits, -1) == batch.y) * m).sum()
+    reg = sum(jnp.abs(v).sum() for k, v in jax.tree_util.tree_leaves_with_path(params) if "w" in str(k[-1]))
+    return (nll * m).sum() / count + l1 * reg, ((nll * m).sum(), correct, m.sum())
+
+
+def make_optimizer(cfg: C.TrainConfig):
+    """The optax optimizer a train config names."""
+    if cfg.optimizer == "adadelta":
+        return optax.adadelta(cfg.learning_rate, rho=cfg.rho)
+    return optax.adam(cfg.learning_rate)
+
+
+def train_programs(scaling: M.Scaling, optimizer, l1: float, batch_size: int):
+    """(epoch(params, opt_state, key, seqs) -> (params, opt_state, stats), evaluate(params, seqs) -> stats), jitted."""
+
+    def update(carry, batch):
+        params, opt_state = carry
+        (_, stats), grads = jax.value_and_grad(loss_and_stats, has_aux=True)(params, scaling, l1, batch)
+        upd, opt_state = optimizer.update(grads, opt_state, params)
+        return (optax.apply_updates(params, upd), opt_state), stats
+
+    def epoch(params, opt_state, key, seqs: Sequences):
+        s = seqs.y.shape[0]
+        nb = max(s // batch_size, 1)
+        bs = min(batch_size, s)
+        order = jax.random.permutation(key, s)[: nb * bs].reshape(nb, bs)
+        batches = jax.tree_util.tree_map(lambda a: a[order], seqs)
+        (params, opt_state), stats = jax.lax.scan(update, (params, opt_state), batches)
+        return params, opt_state, jax.tree_util.tree_map(jnp.sum, stats)
+
+    def evaluate(params, seqs: Sequences):
+        return loss_and_stats(params, scaling, 0.0, seqs)[1]
+
+    return jax.jit(epoch), jax.jit(evaluate)
+
+
+def _rates(stats) -> tuple[float, float]:
+    nll, correct, count = (float(v) for v in stats)
+    return nll / max(count, 1.0), correct / max(count, 1.0)
+
+
+def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print) -> dict:
+    """Build the data, train, and write the run folder ``out``; the summary dict."""
+    out = Path(out)
+    if (out / "summary.json").exists():
+        raise JaxnavError(f"{out}: already holds a finished run; choose another --out")
+    t0 = time.perf_counter()
+    atomic_write_text(out / "config.yaml", C.to_yaml(cfg))
+    train_ds, val_ds = datasets(cfg)
+    t_data = time.perf_counter() - t0
+    log(f"data: {len(train_ds.labels)} training and {len(val_ds.labels)} validation samples "
+        f"({t_data:.1f} s); label counts {np.bincount(train_ds.labels, minlength=5).tolist()}")
+    tr, va = make_sequences(train_ds, cfg.train.seq_len), make_sequences(val_ds, cfg.train.seq_len)
+    scaling = scaling_of(cfg)
+    optimizer = make_optimizer(cfg.train)
+    key = jax.random.key(cfg.seed)
+    k_init, k_epochs = jax.random.split(key)
+    params = M.init_params(k_init, cfg.model.hidden)
+    opt_state = optimizer.init(params)
+    epoch, evaluate = train_programs(scaling, optimizer, cfg.train.l1, cfg.train.batch_size)
+    tr_dev, va_dev = jax.tree_util.tree_map(jnp.asarray, tr), jax.tree_util.tree_map(jnp.asarray, va)
+    records, best = [], (-1.0, 0)
+    bar = _bar(cfg.train.epochs, progress)
+    t1 = time.perf_counter()
+    for e in range(cfg.train.epochs):
+        params, opt_state, st = epoch(params, opt_state, jax.random.fold_in(k_epochs, e), tr_dev)
+        tl, ta = _rates(st)
+        vl, vacc = _rates(evaluate(params, va_dev))
+        rec = {"epoch": e + 1, "train_loss": tl, "train_accuracy": ta, "val_loss": vl, "val_accuracy": vacc,
+               "seconds": time.perf_counter() - t0}
+        records.append(rec)
+        if vacc > best[0]:
+            best = (vacc, e + 1)
+            best_params = jax.device_get(params)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(val_acc=f"{vacc:.3f}")
+    if bar is not None:
+        bar.close()
+    atomic_write_text(out / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in records))
+    kept = best_params if cfg.train.keep == "best" else params
+    M.save_params(out / "params.npz", kept)
+    last = records[-1]
+    kept_rec = records[best[1] - 1] if cfg.train.keep == "best" else last
+    summary = {"task": "robot", "name": cfg.name, "train_samples": len(train_ds.labels),
+               "val_samples": len(val_ds.labels), "epochs": cfg.train.epochs,
+               "kept": cfg.train.keep, "kept_epoch": kept_rec["epoch"],
+               "train_accuracy": kept_rec["train_accuracy"], "val_accuracy": kept_rec["val_accuracy"],
+               "val_loss": kept_rec["val_loss"], "final_val_accuracy": last["val_accuracy"],
+               "final_train_accuracy": last["train_accuracy"], "best_val_accuracy": best[0], "best_epoch": best[1],
+               "data_seconds": t_data, "train_seconds": time.perf_counter() - t1,
+               "seconds": time.perf_counter() - t0,
+               "label_counts": np.bincount(train_ds.labels, minlength=5).tolist()}
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _bar(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="epochs", unit="epoch")
+
+
+def load_run(run_dir: str | Path) -> tuple[C.RobotConfig, dict]:
+    """(config, params) of a robot run folder; JaxnavError naming the missing file."""
+    run_dir = Path(run_dir)
+    for name in ("config.yaml", "params.npz"):
+        if not (run_dir / name).is_file():
+            raise JaxnavError(f"{run_dir}: no {name}: not a finished robot run")
+    cfg = C.load(run_dir / "config.yaml")
+    return cfg, M.load_params(run_dir / "params.npz")
+
+
+def accuracy_line(summary: dict) -> str:
+    """A one-line account of a run's accuracy."""
+    return (f"validation accuracy {summary['val_accuracy']:.4f} (kept: {summary['kept']}, "
+            f"epoch {summary['kept_epoch']}; "
+            f"final epoch {summary['final_val_accuracy']:.4f}), training {summary['train_accuracy']:.4f}, "
+            f"{summary['train_samples']} / "
+            f"{summary['val_samples']} samples, {summary['seconds']:.1f} s")
+

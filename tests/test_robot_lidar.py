@@ -1,0 +1,70 @@
+"""The scanner's exact traversal against the slow fixed-step NumPy reference, on random maps."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav.robot import lidar
+from jaxnav.robot.world import Pose
+
+STEP = 1e-3  # reference step, cells
+_CAST = jax.jit(jax.vmap(lambda sm, a, b, c: lidar.cast(sm, 40.0, 40, a, b, c), in_axes=(None, 0, 0, 0)))
+
+
+def _agree(blocked, fast, ref, ox, oy, ang):
+    """Fast and reference agree within the reference's step, except where a beam clips a cell corner."""
+    diff = ref - fast
+    assert (diff > -1e-3).all(), "the traversal went past a blocked cell the reference found"
+    bad = diff > STEP + 1e-3
+    hx, hy = ox + fast * np.cos(ang), oy + fast * np.sin(ang)
+    near_corner = (np.abs(hx - np.round(hx)) < 2 * STEP + 1e-3) & (np.abs(hy - np.round(hy)) < 2 * STEP + 1e-3)
+    assert (~bad | near_corner).all(), np.flatnonzero(bad & ~near_corner)[:5]
+    assert bad.mean() < 0.02
+
+
+@pytest.mark.parametrize("seed,density", [(0, 0.15), (1, 0.35), (2, 0.05)])
+def test_cast_matches_reference_on_random_maps(seed, density):
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((14, 17)) < density
+    sm = lidar.prepare(blocked, 1.0)
+    n = 300
+    ox, oy, ang = rng.uniform(0, 17, n), rng.uniform(0, 14, n), rng.uniform(-math.pi, math.pi, n)
+    fast = np.asarray(_CAST(sm, *(jnp.asarray(v, jnp.float32) for v in (ox, oy, ang))), np.float64)
+    ref = lidar.cast_reference_np(blocked, ox, oy, ang, 40.0, STEP)
+    _agree(blocked, fast, ref, ox, oy, ang)
+
+
+def test_axis_aligned_and_capped_beams():
+    blocked = np.zeros((10, 10), bool)
+    blocked[:, 7] = True
+    sm = lidar.prepare(blocked, 1.0)
+    angles = jnp.float32([0.0, math.pi, math.pi / 2, -math.pi / 2])
+    got = np.asarray(_CAST(sm, jnp.full(4, 2.5), jnp.full(4, 4.5), angles))
+    np.testing.assert_allclose(got, [4.5, 2.5, 5.5, 4.5], atol=1e-5)  # east to the wall at x = 7, then the edges
+    capped = jax.jit(jax.vmap(lambda a: lidar.cast(sm, 3.0, 30, jnp.float32(2.5), jnp.float32(4.5), a)))(angles)
+    np.testing.assert_allclose(np.asarray(capped), [3.0, 2.5, 3.0, 3.0], atol=1e-5)
+
+
+def test_scan_layout_noise_and_batches():
+    blocked = np.zeros((40, 40), bool)
+    blocked[:, 30] = True  # a wall 1.0 m ahead (0.05 m cells) of a robot at x = 0.5 facing +x
+    s = lidar.ScanSettings(resolution=0.05)
+    sm = lidar.prepare(blocked, 0.05)
+    pose = Pose(jnp.float32([0.5, 0.5]), jnp.float32([1.0, 1.0]), jnp.float32([0.0, math.pi / 2]))
+    r = np.asarray(lidar.make_scanner(sm, s)(pose))
+    assert r.shape == (2, 720)
+    angles = lidar.beam_angles(s)
+    assert angles[0] == pytest.approx(-math.pi / 2) and angles[360] == pytest.approx(0.0, abs=1e-6)
+    assert r[0, 360] == pytest.approx(1.0, abs=1e-4)  # straight ahead
+    assert r[0, 0] == pytest.approx(1.0, abs=1e-4)  # right (-y) to the grid's edge at y = 0
+    assert r[1, 0] == pytest.approx(1.0, abs=1e-4)  # facing +y its right is +x: the wall
+    single = np.asarray(jax.jit(lambda p: lidar.scan(sm, s, p))(Pose(*(a[1] for a in pose))))
+    np.testing.assert_allclose(single, r[1], atol=1e-5)
+    noisy = lidar.ScanSettings(resolution=0.05, noise_std=0.01, dropout=0.2)
+    rn = np.asarray(jax.jit(lambda p, k: lidar.scan(sm, noisy, p, k))(Pose(*(a[0] for a in pose)), jax.random.key(0)))
+    assert 0.1 < (rn == noisy.max_range).mean() < 0.3
+    kept = rn < noisy.max_range
+    assert 0.003 < np.std(rn[kept] - r[0][kept]) < 0.03

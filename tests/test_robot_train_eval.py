@@ -1,0 +1,101 @@
+"""The robot's LSTM, its trainer, the online evaluation and the command wiring, on a tiny config."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import yaml
+
+from jaxnav.errors import ConfigError
+from jaxnav.robot import config as C
+from jaxnav.robot import model as M
+
+TINY = {
+    "task": "robot", "name": "tiny-robot",
+    "map": {"width_m": 4.0, "height_m": 3.0, "resolution": 0.1, "furniture_per_room": 2},
+    "teacher": {"radius": 0.15, "margin": 0.05, "max_distance": 3.5},
+    "data": {"train_samples": 200, "val_samples": 60},
+    "train": {"seq_len": 10, "batch_size": 4, "epochs": 8, "learning_rate": 0.03},
+    "eval": {"bins": [0.5, 1.5, 3.0], "problems_per_bin": 3, "pictures": 2, "min_budget": 5, "budget_factor": 1.5},
+}
+
+
+def test_step_matches_sequence_logits():
+    params = M.init_params(jax.random.key(0), 6)
+    x = jax.random.normal(jax.random.key(1), (3, 7, 12)) * 2
+    reset = jnp.zeros((3, 7), bool).at[:, 0].set(True).at[1, 4].set(True)
+    seq = np.asarray(jax.jit(lambda p, a, r: M.sequence_logits(p, M.Scaling(), a, r))(params, x, reset))
+    step = jax.jit(lambda c, xt: M.step_logits(params, M.Scaling(), c, xt))
+    for s in range(3):
+        carry = M.init_carry(6)
+        for t in range(7):
+            if reset[s, t]:
+                carry = M.init_carry(6)
+            carry, logits = step(carry, x[s, t])
+            np.testing.assert_allclose(seq[s, t], logits, atol=1e-5)
+
+
+def test_config_errors_name_the_key(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("task: robot\ntrain:\n  epoks: 3\n")
+    with pytest.raises(ConfigError, match=r"bad.yaml: unknown config key 'train.epoks'"):
+        C.load(p)
+    with pytest.raises(ConfigError, match="train.epochs = 'x': expected an integer"):
+        C.load(None, ["train.epochs=x"])
+    assert C.load(None, ["eval.turn_sign=-1"]).eval.turn_sign == -1.0
+    for preset in ("configs/robot.yaml", "configs/robot-faithful.yaml", "configs/robot-large.yaml"):
+        assert C.load(preset).task == "robot" and C.is_robot_config(preset)
+    faithful = C.load("configs/robot-faithful.yaml")
+    assert (faithful.labels.lag, faithful.labels.wrap_yaw, faithful.labels.round_ranges, faithful.eval.turn_sign,
+            faithful.labels.goal_angle) == (1, False, True, -1.0, "world")
+    assert C.from_dict(yaml.safe_load(C.to_yaml(faithful))) == faithful
+
+
+def test_train_then_evaluate_through_the_commands(tmp_path, capsys):
+    import jaxnav.evaluate as grid_evaluate
+    import jaxnav.train as grid_train
+
+    cfg_path = tmp_path / "tiny.yaml"
+    cfg_path.write_text(yaml.safe_dump(TINY))
+    run = tmp_path / "run"
+    assert grid_train.main(["--config", str(cfg_path), "--out", str(run), "--quiet"]) == 0
+    assert "validation accuracy" in capsys.readouterr().out
+    records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert len(records) == 8
+    assert records[-1]["train_loss"] < 0.8 * records[0]["train_loss"]  # it learns
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["train_samples"] == 200 and summary["val_samples"] == 60
+    assert yaml.safe_load((run / "config.yaml").read_text())["task"] == "robot"
+    assert grid_train.main(["--config", str(cfg_path), "--out", str(run), "--quiet"]) == 2  # finished run kept
+
+    assert grid_evaluate.main(["--run", str(run), "--json"]) == 0
+    out = capsys.readouterr().out
+    line = json.loads(out.strip().splitlines()[-1])
+    assert line["task"] == "robot" and sum(b["problems"] for b in line["bins"]) == 6
+    payload = json.loads((run / "results.json").read_text())
+    assert payload["summary"]["all"]["problems"] == 6
+    assert (run / "results.md").read_text().startswith("# Robot run `tiny-robot`")
+    assert (run / "eval" / "robot-examples.png").stat().st_size > 0
+    assert (run / "eval" / "robot-success.png").stat().st_size > 0
+
+
+def test_evaluate_missing_run_is_one_line_error(tmp_path, capsys):
+    from jaxnav.robot.commands import evaluate_main
+
+    assert evaluate_main(["--run", str(tmp_path / "nope")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "config.yaml" in err and err.count("\n") == 1
+
+
+def test_dispatch_only_takes_robot_configs(tmp_path):
+    from jaxnav.robot.commands import wants_robot_evaluate, wants_robot_train
+
+    assert wants_robot_train(["--config", "configs/robot.yaml", "--quiet"])
+    assert wants_robot_train(["--config=configs/robot-faithful.yaml"])
+    assert not wants_robot_train(["--config", "configs/tiny.yaml"])
+    assert not wants_robot_train(["--set", "train.epochs=1"])
+    assert not wants_robot_evaluate(["--run", str(tmp_path)])
+    (tmp_path / "config.yaml").write_text("task: robot\n")
+    assert wants_robot_evaluate(["--run", str(tmp_path)]) and wants_robot_evaluate([f"--run={tmp_path}"])
