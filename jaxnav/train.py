@@ -18,6 +18,7 @@ from jaxnav.cli import ArgumentParser, existing_folder
 from jaxnav.errors import ConfigError, cli_main
 from jaxnav.robot import commands as robot_commands
 from jaxnav.training import config as config_lib
+from jaxnav.training import ppo_cli
 from jaxnav.training.config import Config
 from jaxnav.training.trainer import default_out, format_table, run
 
@@ -85,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m jaxnav.train``: see :func:`build_parser`."""
     if robot_commands.wants_robot_train(argv):  # a `task: robot` config: the laser-scanner robot (issue 12)
         return robot_commands.train_main(argv)
+    if ppo_cli.wants_ppo(argv):  # an `algo: ppo` config (or --resume of a PPO run): recurrent PPO (issue 11)
+        return ppo_cli.main(argv, post_eval=_post_eval)
     args = build_parser().parse_args(argv)
     if args.resume and args.out is None:
         raise ConfigError("--resume needs --out RUN, the run folder to continue")

@@ -1,0 +1,31 @@
+# Recurrent PPO (issue 11) after the paper's supervised recipe: `python -m jaxnav.train --config configs/ppo.yaml`
+# trains configs/paper-lstm.yaml into RUN/supervised first (about 2 minutes), then fine-tunes its LSTM
+# (1,256 weights; the critic is separate and not deployed) by acting on the generated training maps
+# under the strict protocol. Evaluate the run folder like any other: python -m jaxnav.evaluate --run RUN.
+algo: ppo
+name: ppo
+supervised: configs/paper-lstm.yaml
+init: null  # a supervised run folder to start from instead; 'scratch' = fresh parameters
+protocol: strict
+seed: 0
+chunk_updates: 10
+max_seconds: 900  # stop after 15 minutes of PPO (the run folder is still written)
+data:
+  goals_per_map: 8  # 5 maps x 8 goals x 1 MiB (f32 fields of 512x512) = 40 MiB
+  starts_per_goal: 512
+  max_length: 300
+ppo:
+  num_envs: 1024
+  num_steps: 64
+  num_updates: 400
+  update_epochs: 2
+  num_minibatches: 2
+  learning_rate: 0.0003
+  ent_coef: 0.0
+  num_devices: 1
+  goal_reward: 1.0
+  step_cost: 0.01
+  shaping: 0.1
+  shaping_gamma: 1.0  # phi(s') - phi(s); with 0.99 the shaping pays for staying far (measured: worse)
+  bc_coef: 0.0  # measured: BC to the field's optimal moves (0.2, fading over 150 updates) made it worse
+  curriculum_updates: 0

@@ -1,0 +1,339 @@
+"""Recurrent PPO (jaxnav.training): the environment, GAE, the update, the run folder, resume, devices."""
+
+from __future__ import annotations
+
+import functools
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav.agents.models import ModelConfig, init_carry_for, init_params
+from jaxnav.maps.generate import fill_unreachable
+from jaxnav.maps.mapio import GridMap
+from jaxnav.sim.env import Protocol
+from jaxnav.training import ppo, rl_env
+
+REPO = Path(__file__).resolve().parents[1]
+MODEL = ModelConfig()
+PROTOCOL = Protocol.strict()
+
+
+def tiny_grids():
+    rng = np.random.default_rng(3)
+    return [GridMap("tiny-a", fill_unreachable(rng.random((12, 12)) < 0.2)),
+            GridMap("tiny-b", np.zeros((9, 14), bool))]
+
+
+@pytest.fixture(scope="module")
+def data():
+    return rl_env.build_data(tiny_grids(), goals_per_map=3, starts_per_goal=32, max_length=12.0, seed=1)
+
+
+def small_settings(**kw):
+    base = dict(num_envs=32, num_steps=16, num_updates=2, update_epochs=1, num_minibatches=1, learning_rate=3e-3,
+                shaping=1.0, bc_coef=0.5)
+    return ppo.PPOSettings(**{**base, **kw})
+
+
+def fresh(data, s, key=0):
+    program = ppo.make_train(MODEL, s, PROTOCOL, data)
+    return program, jax.jit(program.init)(jax.random.PRNGKey(key))
+
+
+SHARED = None  # one settings object for the environment tests, so they share compiled programs
+
+
+def shared(data):
+    global SHARED
+    if SHARED is None:
+        s = small_settings(num_steps=32, num_minibatches=1, update_epochs=1, bc_coef=0.0, ent_coef=0.0,
+                           learning_rate=1e-3)
+        SHARED = (s, fresh(data, s)[1])
+    return SHARED
+
+
+@functools.cache
+def _rollout_fn(s):
+    def fn(data, params, agents, carry, key):
+        return ppo.rollout(MODEL, s, PROTOCOL, data, params, agents, carry, key, jnp.float32(1e9),
+                           jnp.zeros(agents.slot.shape, bool))
+    return jax.jit(fn)
+
+
+def test_octile_steps():
+    d = np.array([0.0, 1.0, np.sqrt(2), 3 + 4 * np.sqrt(2), np.inf])
+    assert rl_env.octile_steps(d).tolist() == [0, 1, 1, 7, -1]
+
+
+def test_expert_moves_on_an_open_map_point_at_the_goal(data):
+    from jaxnav.moves import DCOL, DROW
+
+    def octile(drow, dcol):
+        lo, hi = sorted((abs(drow), abs(dcol)))
+        return hi - lo + np.sqrt(2.0) * lo
+
+    pool = data.pool
+    open_map = data.bank.index_of("tiny-b")
+    rows = np.flatnonzero(np.asarray(pool.map_index) == open_map)[:20]
+    for index in rows:
+        agent = rl_env.start_agent(data, PROTOCOL, rl_env.RewardSettings(), jnp.int32(index))
+        _, legal = rl_env.observe_agent(data, PROTOCOL, agent)
+        got = np.asarray(rl_env.expert_moves(data, agent, legal))
+        pos, goal = np.asarray(agent.env.pos), np.asarray(agent.env.goal)
+        d0 = octile(goal[0] - pos[0], goal[1] - pos[1])
+        want = np.zeros(8, bool)
+        for k in range(8):
+            r, c = pos[0] + DROW[k], pos[1] + DCOL[k]
+            if 0 <= r < 9 and 0 <= c < 14:  # no walls: optimal = octile distance drops by the step cost
+                step = np.hypot(DROW[k], DCOL[k])
+                want[k] = abs(octile(goal[0] - r, goal[1] - c) + step - d0) < 1e-6
+        np.testing.assert_array_equal(got, want)
+
+
+def test_curriculum_draws_short_problems_first(data):
+    s = small_settings(curriculum_updates=10, curriculum_start=3.0)
+    limit0, bc0 = ppo.schedule(s, jnp.int32(0), 12.0)
+    limit_end, _ = ppo.schedule(s, jnp.int32(10), 12.0)
+    assert float(limit0) == 3.0 and float(limit_end) == s.max_distance and float(bc0) == s.bc_coef
+    keys = jax.random.split(jax.random.PRNGKey(0), 200)
+    drawn = jax.vmap(rl_env.draw_problem, in_axes=(None, 0, None))(data.pool, keys, limit0)
+    assert float(np.max(np.asarray(data.pool.distance)[np.asarray(drawn)])) <= 3.0
+
+
+def test_gae_matches_numpy():
+    rng = np.random.default_rng(0)
+    t, n, gamma, lam = 6, 3, 0.9, 0.8
+    reward = rng.normal(size=(t, n)).astype(np.float32)
+    value = rng.normal(size=(t, n)).astype(np.float32)
+    done = np.zeros((t, n), bool)
+    done[2, 0] = done[5, 1] = done[0, 2] = done[3, 2] = True
+    last = rng.normal(size=n).astype(np.float32)
+    adv_ref = np.zeros((t, n))
+    for j in range(n):
+        running = 0.0
+        for i in reversed(range(t)):
+            v_next = last[j] if i == t - 1 else value[i + 1, j]
+            nonterminal = 0.0 if done[i, j] else 1.0
+            delta = reward[i, j] + gamma * v_next * nonterminal - value[i, j]
+            running = delta + gamma * lam * nonterminal * running
+            adv_ref[i, j] = running
+    adv, targets = ppo.gae(jnp.asarray(reward), jnp.asarray(value), jnp.asarray(done), jnp.asarray(last), gamma, lam)
+    np.testing.assert_allclose(np.asarray(adv), adv_ref, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(targets), adv_ref + value, rtol=1e-5, atol=1e-5)
+
+
+def test_fused_replay_equals_stepping_the_policy():
+    key = jax.random.PRNGKey(4)
+    actor = init_params(MODEL, key)
+    t, n = 7, 5
+    obs = jax.random.uniform(key, (t, n, 11), minval=0.0, maxval=9.0)
+    reset = jax.random.bernoulli(jax.random.fold_in(key, 1), 0.3, (t, n))
+    carry0 = jax.tree_util.tree_map(lambda c: jax.random.normal(jax.random.fold_in(key, 2), (n,) + c.shape),
+                                    init_carry_for(MODEL))
+    fast = ppo._actor_scan(MODEL, actor, carry0, obs, reset, fused=True)
+    slow = ppo._actor_scan(MODEL, actor, carry0, obs, reset, fused=False)
+    for a, b in zip(fast, slow):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
+
+
+def test_masked_policy_never_picks_an_illegal_move(data):
+    s, runner = shared(data)
+    _, _, _, traj, _ = _rollout_fn(s)(data, runner.params, runner.agents, runner.carry, jax.random.PRNGKey(5))
+    legal = np.asarray(traj.legal)
+    action = np.asarray(traj.action)
+    picked = np.take_along_axis(legal, action[..., None], axis=-1)[..., 0]
+    assert legal.any(axis=-1).all()
+    assert picked.all()
+    # and the obvious check: a masked distribution puts (numerically) zero mass on illegal moves
+    logits = jnp.zeros(8).at[3].set(5.0)
+    legal_row = jnp.array([True, False, True, False, False, False, False, True])
+    probs = jax.nn.softmax(rl_env.masked_logits(logits, legal_row))
+    assert float(probs[~legal_row].sum()) == 0.0
+
+
+def test_auto_reset_draws_a_new_problem_and_resets_the_carry(data):
+    s, runner = shared(data)
+    agents, carry, reset, traj, infos = _rollout_fn(s)(data, runner.params, runner.agents, runner.carry,
+                                                       jax.random.PRNGKey(7))
+    done = np.asarray(infos.done)
+    assert done.sum() > 10  # tiny problems, budget 2x A*: episodes end inside 32 steps
+    # the step after an episode's end starts with the path-start carry and a fresh step count
+    np.testing.assert_array_equal(np.asarray(traj.reset)[1:], done[:-1])
+    last_done = done[-1]
+    for leaf in jax.tree_util.tree_leaves(carry):
+        assert np.all(np.asarray(leaf)[last_done] == 0)
+    # one agent by hand: at its budget it is put on a pool problem with steps 0
+    agent = rl_env.start_agent(data, PROTOCOL, s.rewards, jnp.int32(0))
+    agent = agent.replace(env=agent.env.replace(budget=jnp.int32(1)))
+    obs, legal = rl_env.observe_agent(data, PROTOCOL, agent)
+    action = jnp.argmax(legal & (jnp.arange(8) != -1)).astype(jnp.int32)
+    new, info = rl_env.step_agent(data, PROTOCOL, s.rewards, agent, action, legal, jax.random.PRNGKey(3), 1e9)
+    assert bool(info.done) and int(new.env.steps) == 0 and not bool(new.env.done)
+    pool = data.pool
+    match = (np.asarray(pool.start) == np.asarray(new.env.pos)).all(1) & (np.asarray(pool.goal) == np.asarray(new.env.goal)).all(1)
+    assert match.any()
+
+
+def test_shaping_sums_to_the_potential_difference(data):
+    gamma = 0.9
+    rewards = rl_env.RewardSettings(goal_reward=0.0, step_cost=0.0, shaping=1.0, gamma=gamma)
+    rng = np.random.default_rng(2)
+    for index in (5, 40, 150):
+        agent = rl_env.start_agent(data, PROTOCOL, rewards, jnp.int32(index))
+        agent = agent.replace(env=agent.env.replace(budget=jnp.int32(10_000)))
+        phi0 = -float(rl_env.goal_distance(data, agent))
+        total, t = 0.0, 0
+        for _ in range(15):  # a random legal walk (no goal check needed: phi is defined everywhere)
+            _, legal = rl_env.observe_agent(data, PROTOCOL, agent)
+            choices = np.flatnonzero(np.asarray(legal))
+            action = jnp.int32(rng.choice(choices))
+            new, info = rl_env.step_agent(data, PROTOCOL, rewards, agent, action, legal, jax.random.PRNGKey(0), 1e9)
+            if bool(info.done):
+                phi_t = 0.0  # reached the goal: phi = -0
+                total += gamma**t * float(info.reward)
+                t += 1
+                break
+            total += gamma**t * float(info.reward)
+            t += 1
+            agent = new
+            phi_t = -float(rl_env.goal_distance(data, agent))
+        np.testing.assert_allclose(total, gamma**t * phi_t - phi0, rtol=1e-5, atol=1e-5)
+
+
+def _fixed_batch(data, s, runner):
+    agents, carry, _, traj, _ = _rollout_fn(s)(data, runner.params, runner.agents, runner.carry,
+                                               jax.random.PRNGKey(11))
+    obs, _ = jax.vmap(functools.partial(rl_env.observe_agent, data, PROTOCOL))(agents)
+    last = ppo.critic_value(runner.params["critic"], ppo._features(MODEL, obs, carry))
+    adv, targets = ppo.gae(traj.reward, traj.value, traj.done, last, s.gamma, s.gae_lambda)
+    return runner.carry, traj, adv, targets
+
+
+def test_one_ppo_update_lowers_the_loss(data):
+    s, runner = shared(data)
+    carry0, traj, adv, targets = _fixed_batch(data, s, runner)
+    batch = ppo.Batch(carry0, traj, adv, targets)
+    loss = jax.jit(lambda p: ppo.ppo_loss(MODEL, s, p, batch, 0.0)[0])
+    update, optimizer = ppo.make_sharded_update(MODEL, s, 1)
+    params, _, _ = update(runner.params, optimizer.init(runner.params), carry0, traj, adv, targets,
+                          jax.random.PRNGKey(0))
+    before, after = float(loss(runner.params)), float(loss(params))
+    assert after < before - 1e-4, (before, after)
+
+
+@pytest.mark.slow
+def test_short_run_improves_success_and_vmaps_over_seeds(data):
+    s = small_settings(num_envs=64, num_updates=40, update_epochs=4, num_minibatches=2, learning_rate=1e-2,
+                       bc_coef=0.0)
+    program = ppo.make_train(MODEL, s, PROTOCOL, data)
+    runner, metrics = jax.jit(jax.vmap(program.train))(jax.random.split(jax.random.PRNGKey(0), 2))
+    rate = np.asarray(metrics.success_rate)  # f32[2 seeds, 40 updates]
+    assert rate.shape == (2, 40)
+    first, last = rate[:, :8].mean(), rate[:, -8:].mean()
+    assert last > first + 0.1, (first, last)
+    a, b = (jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda x, i=i: x[i], runner.params)) for i in (0, 1))
+    assert any(not np.array_equal(x, y) for x, y in zip(a, b))  # the seeds really differ
+
+
+def _tiny_maps_folder(folder: Path) -> Path:
+    from jaxnav.maps.generate import make_scenarios, write_pair
+
+    rng = np.random.default_rng(0)
+    for i in range(8):
+        blocked = fill_unreachable(rng.random((12, 12)) < 0.15)
+        scen = make_scenarios(blocked, f"tiny-{i}", rng, max_bucket=2)
+        write_pair(folder, GridMap(f"tiny-{i}", blocked), scen)
+    return folder
+
+
+def _cli(*args) -> list[str]:
+    return [sys.executable, "-m", "jaxnav.training.ppo_cli", *args]
+
+
+@pytest.mark.slow
+def test_sigkill_and_resume_give_the_same_params(tmp_path):
+    maps = _tiny_maps_folder(tmp_path / "maps")
+    common = ["--config", str(REPO / "configs/ppo-tiny.yaml"), "--init", "scratch", "--maps", str(maps), "--quiet",
+              "--no-eval", "--set", "chunk_updates=1", "--set", "ppo.num_updates=10"]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    whole = subprocess.Popen(_cli(*common, "--out", str(tmp_path / "whole")), env=env, cwd=REPO)
+    killed = subprocess.Popen(_cli(*common, "--out", str(tmp_path / "killed")), env=env, cwd=REPO,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while not (tmp_path / "killed/checkpoints/3").is_dir():
+        assert killed.poll() is None and time.time() < deadline
+        time.sleep(0.05)
+    killed.send_signal(signal.SIGKILL)
+    killed.wait()
+    assert not (tmp_path / "killed/summary.json").exists()
+    assert whole.wait(timeout=240) == 0
+    resumed = subprocess.run(_cli(*common, "--out", str(tmp_path / "killed"), "--resume"), env=env, cwd=REPO,
+                             capture_output=True, text=True, timeout=240)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "resuming" in resumed.stderr
+    a = (tmp_path / "whole/models/lstm.msgpack").read_bytes()
+    b = (tmp_path / "killed/models/lstm.msgpack").read_bytes()
+    assert a == b
+    # the run folder loads like a supervised one
+    from jaxnav.training.runs import load_run
+
+    run = load_run(tmp_path / "whole")
+    assert list(run.agents) == ["lstm"]
+    lines = (tmp_path / "killed/metrics.jsonl").read_text().splitlines()
+    assert len(lines) == 10
+
+
+DEVICES_SCRIPT = textwrap.dedent("""
+    import jax, jax.numpy as jnp, numpy as np
+    assert len(jax.devices()) == 2
+    import tests.test_ppo as t
+    data = t.rl_env.build_data(t.tiny_grids(), goals_per_map=3, starts_per_goal=32, max_length=12.0, seed=1)
+    s = t.small_settings(num_envs=32, update_epochs=2, num_minibatches=1)
+    _, runner = t.fresh(data, s)
+    carry0, traj, adv, targets = t._fixed_batch(data, s, runner)
+    out = []
+    for k in (1, 2):
+        update, optimizer = t.ppo.make_sharded_update(t.MODEL, s, k)
+        params, _, losses = update(runner.params, optimizer.init(runner.params), carry0, traj, adv, targets,
+                                   jax.random.PRNGKey(0))
+        out.append((params, losses))
+    for a, b in zip(jax.tree_util.tree_leaves(out[0]), jax.tree_util.tree_leaves(out[1])):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-4, atol=2e-5)
+    moved = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree_util.tree_leaves(out[0][0]),
+                                                               jax.tree_util.tree_leaves(runner.params)))
+    assert moved > 1e-4
+    print("OK")
+""")
+
+
+@pytest.mark.slow
+def test_two_devices_give_the_same_update_as_one():
+    env = {**os.environ, "PYTHONPATH": str(REPO), "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    res = subprocess.run([sys.executable, "-c", DEVICES_SCRIPT], env=env, cwd=REPO, capture_output=True, text=True,
+                         timeout=240)
+    assert res.returncode == 0 and "OK" in res.stdout, res.stderr[-3000:]
+
+
+def test_train_dispatches_ppo_presets_and_rejects_bad_keys(tmp_path):
+    from jaxnav.errors import ConfigError
+    from jaxnav.training import ppo_cli
+
+    assert ppo_cli.wants_ppo(["--config", str(REPO / "configs/ppo-tiny.yaml"), "--out", "x"])
+    assert ppo_cli.wants_ppo(["--config", str(REPO / "configs/ppo.yaml")])
+    assert not ppo_cli.wants_ppo(["--config", str(REPO / "configs/tiny.yaml")])
+    assert not ppo_cli.wants_ppo(["--out", str(tmp_path), "--resume"])
+    cfg = ppo_cli.resolve(REPO / "configs/ppo-tiny.yaml", ["ppo.num_updates=3"])
+    assert cfg["ppo"]["num_updates"] == 3 and ppo_cli.settings(cfg).num_envs == 64
+    with pytest.raises(ConfigError, match="ppo.no_such_key"):
+        ppo_cli.resolve(REPO / "configs/ppo-tiny.yaml", ["ppo.no_such_key=1"])
+    with pytest.raises(ConfigError, match="num_minibatches"):
+        ppo_cli.resolve(None, ["ppo.num_envs=30", "ppo.num_minibatches=4"])
