@@ -46,6 +46,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import json
 import math
 import re
 import sys
@@ -73,7 +74,8 @@ SPLIT_PLAN = {
     "train": (("maze", 4), ("maze", 4), ("maze", 2), ("random", 25), ("random", 40)),
     "val": (("maze", 4), ("maze", 2), ("random", 25)),
 }
-_NAME = re.compile(r"^(maze|random)\d+-(\d+)-\d+$")
+_NAME = re.compile(r"^(maze|random|rooms|caves|open)\d+-(\d+)-\d+$")  # generated kinds: jaxnav.maps.generate.KINDS
+SPLITS_FILE = "splits.json"  # in a maps folder: {"train": [names], "val": [names]} (jaxnav.maps.mixture writes it)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -151,8 +153,11 @@ def pick_split_maps(folder: str | Path) -> dict[str, list[Path]]:
     Each slot of :data:`SPLIT_PLAN` takes the next unused map of its category in name
     order (e.g. train: maze512-4-0, maze512-4-1, maze512-2-0, random512-25-0,
     random512-40-0). A folder without those categories gives its first 5 files (by name)
-    to training and the next 3 to validation.
+    to training and the next 3 to validation. A folder with a :data:`SPLITS_FILE` (a
+    generated mixture, :mod:`jaxnav.maps.mixture`) uses the maps it names instead.
     """
+    if (Path(folder) / SPLITS_FILE).is_file():
+        return _listed_splits(Path(folder))
     files = find_scenario_files(folder)
     by_cat: dict[tuple[str, int], list[Path]] = {}
     for f in sorted(files, key=lambda p: _natural(p.name)):
@@ -177,6 +182,25 @@ def pick_split_maps(folder: str | Path) -> dict[str, list[Path]]:
     ordered = sorted(files, key=lambda p: _natural(p.name))
     n_train = len(SPLIT_PLAN["train"])
     return {"train": ordered[:n_train], "val": ordered[n_train:need]}
+
+
+def _listed_splits(folder: Path) -> dict[str, list[Path]]:
+    """The train/val scenario files named by ``folder/splits.json``; JaxnavError naming the file."""
+    path = folder / SPLITS_FILE
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError) as err:
+        raise JaxnavError(f"{path}: unreadable split file: {err}") from None
+    out = {}
+    for split in SPLIT_PLAN:
+        names = doc.get(split) if isinstance(doc, dict) else None
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+            raise JaxnavError(f"{path}: {split!r} must be a non-empty list of map names")
+        out[split] = [folder / f"{name}.map.scen" for name in names]
+        missing = [p.name for p in out[split] if not p.is_file()]
+        if missing:
+            raise JaxnavError(f"{path}: names missing scenario files: {', '.join(missing)}")
+    return out
 
 
 def _natural(text: str):

@@ -962,10 +962,12 @@ def training_scenario_files(run) -> set[Path]:
     """The resolved ``.map.scen`` paths a run trained and validated on (without generating anything)."""
     data = run.config.data
     try:
-        if data.maps is not None:
+        if data.maps is not None or getattr(data, "mix", None) is not None:
             from jaxnav.data.dataset import pick_split_maps
+            from jaxnav.maps.mixture import mixture_folder
 
-            splits = pick_split_maps(data.maps)
+            folder = data.maps if data.maps is not None else mixture_folder(data.mix, data.mix_size, data.cache_dir)
+            splits = pick_split_maps(folder)
             return {Path(p).resolve() for paths in splits.values() for p in paths}
         from jaxnav.maps.generate import DEFAULT_SPLITS, default_maps_folder
 

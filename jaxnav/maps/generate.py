@@ -45,11 +45,13 @@ import numpy as np
 from jaxnav.errors import JaxnavError, cli_main
 from jaxnav.cli import ArgumentParser, nonneg_int, positive_int
 from jaxnav.fileio import atomic_write_text
+from jaxnav.maps import gamelike
 from jaxnav.maps.mapio import GridMap, Scenarios, read_map, read_scen, write_map, write_scen
 
 GENERATOR_VERSION = 1  # bump when any generator's output changes for the same seed
-KINDS = ("maze", "random")
-_KIND_ID = {"maze": 1, "random": 2}
+KINDS = ("maze", "random", *gamelike.GENERATORS)  # game-like kinds: jaxnav.maps.gamelike
+_KIND_ID = {"maze": 1, "random": 2, "rooms": 3, "caves": 4, "open": 5}
+DEFAULT_PARAMS = {"maze": 4, "random": 25, **gamelike.DEFAULT_PARAMS}
 BUCKET_WIDTH = 4.0  # bucket = floor(length / BUCKET_WIDTH), as in the benchmark
 PER_BUCKET = 10
 DEFAULT_MAX_BUCKET = 99  # lengths below 400: the paper's limit of 300 with room to spare
@@ -181,6 +183,10 @@ def random_grid(height: int, width: int, fill_percent: int, rng: np.random.Gener
     return fill_unreachable(random_obstacles(height, width, fill_percent, rng))
 
 
+# kind -> bool[H, W] generator ``(height, width, param, rng)``
+GENERATORS = {"maze": maze_grid, "random": random_grid, **gamelike.GENERATORS}
+
+
 # ---------------------------------------------------------------------------- scenarios
 
 
@@ -236,7 +242,11 @@ def make_scenarios(blocked: np.ndarray, name: str, rng: np.random.Generator,
 
 @dataclasses.dataclass(frozen=True)
 class MapSpec:
-    """One generated map: ``kind`` "maze" (``param`` = corridor width) or "random" (fill %)."""
+    """One generated map: ``kind`` "maze" (``param`` = corridor width), "random" (fill %) or a game-like kind.
+
+    Game-like kinds (:mod:`jaxnav.maps.gamelike`): "rooms" (widest usual door), "caves"
+    (initial fill %), "open" (obstacle density %).
+    """
 
     kind: str
     param: int
@@ -255,14 +265,10 @@ class MapSpec:
 
 def generate_grid(spec: MapSpec, seed: int) -> GridMap:
     """The map of ``spec`` from ``seed`` (deterministic)."""
-    rng = spec.rng(seed)
-    if spec.kind == "maze":
-        blocked = maze_grid(spec.size, spec.size, spec.param, rng)
-    elif spec.kind == "random":
-        blocked = random_grid(spec.size, spec.size, spec.param, rng)
-    else:
+    generator = GENERATORS.get(spec.kind)
+    if generator is None:
         raise JaxnavError(f"unknown map kind {spec.kind!r} (choose from {', '.join(KINDS)})")
-    return GridMap(name=spec.name, blocked=blocked)
+    return GridMap(name=spec.name, blocked=generator(spec.size, spec.size, spec.param, spec.rng(seed)))
 
 
 def generate_pair(spec: MapSpec, seed: int, max_bucket: int = DEFAULT_MAX_BUCKET) -> tuple[GridMap, Scenarios]:
@@ -384,10 +390,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="python -m jaxnav.generate",
                 description="Write seeded Moving AI-style maps and .map.scen files.")
     p.add_argument("out_dir", type=Path, help="folder to write NAME.map and NAME.map.scen into")
-    p.add_argument("--kind", choices=KINDS, default="maze", help="maze or random (default maze)")
+    p.add_argument("--kind", choices=KINDS, default="maze", help=f"{' | '.join(KINDS)} (default maze)")
+    p.add_argument("--param", type=nonneg_int, default=None,
+                   help="the kind's parameter (maze: --width, random: --fill; rooms: door width, caves: "
+                        "initial fill %%, open: obstacle %%; defaults "
+                        + ", ".join(f"{k} {v}" for k, v in DEFAULT_PARAMS.items()) + ")")
+    p.add_argument("--mix", default=None, metavar="KIND[-P]:N,...",
+                   help="write a training folder mixing kinds (jaxnav.maps.mixture), e.g. maze:2,caves:2,open-10:1")
     p.add_argument("--width", type=positive_int, default=4, help="maze corridor width W (default 4)")
     p.add_argument("--fill", type=_percent, default=25, help="random map blocked percentage P (default 25)")
-    p.add_argument("--size", type=positive_int, default=512, help="map height and width (default 512)")
+    p.add_argument("--size", type=positive_int, default=None,
+                   help="map height and width (default 512; with --mix 256)")
     p.add_argument("--count", type=positive_int, default=1, help="number of maps, indices 0..N-1 (default 1)")
     p.add_argument("--first-index", type=nonneg_int, default=0, help="index N of the first map (default 0)")
     p.add_argument("--seed", type=nonneg_int, default=DEFAULT_SEED, help=f"seed (default {DEFAULT_SEED})")
@@ -402,9 +415,16 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.out_dir.exists() and not args.out_dir.is_dir():
         raise JaxnavError(f"{args.out_dir}: exists and is not a folder")
-    param = args.width if args.kind == "maze" else args.fill
+    if args.mix is not None:
+        from jaxnav.maps.mixture import MIX_SIZE, write_mixture
+
+        write_mixture(args.out_dir, args.mix, args.seed, args.size or MIX_SIZE, max_bucket=args.max_bucket,
+                      verbose=True)
+        return 0
+    param = {"maze": args.width, "random": args.fill}.get(args.kind, DEFAULT_PARAMS[args.kind])
+    param = param if args.param is None else args.param
     for index in range(args.first_index, args.first_index + args.count):
-        spec = MapSpec(args.kind, param, index, args.size)
+        spec = MapSpec(args.kind, param, index, args.size or 512)
         t0 = time.perf_counter()
         grid, scen = generate_pair(spec, args.seed, max_bucket=args.max_bucket)
         path = write_pair(args.out_dir, grid, scen)

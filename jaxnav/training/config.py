@@ -29,6 +29,8 @@ class DataConfig:
     """Where the Table I datasets come from (see :mod:`jaxnav.data.dataset`)."""
 
     maps: str | None = None  # Moving AI folder to train on; None = the embedded generated maps
+    mix: str | None = None  # generated mixture "KIND[-PARAM]:COUNT,..." (jaxnav.maps.mixture), built into the cache
+    mix_size: int = 256  # side of the mixture's maps
     cache_dir: str | None = None  # dataset cache; None = the dataset module's default
     label: str = "wastar"  # action label source: field (distance-field tie-break) | astar (the A* path) | wastar (weighted A* x25, the authors' teacher)
     train_steps: int = 102400  # Table I: training set size (steps)
@@ -100,6 +102,16 @@ def validate(cfg: Config) -> Config:
     for key, ok, rule in checks:
         if not ok:
             raise ConfigError(f"{key} = {_get(cfg, key)!r}: {rule}")
+    if d.mix is not None:
+        from jaxnav.errors import JaxnavError
+        from jaxnav.maps.mixture import mixture_specs
+
+        if d.maps is not None:
+            raise ConfigError(f"data.mix = {d.mix!r}: set data.maps or data.mix, not both")
+        try:
+            mixture_specs(d.mix, d.mix_size)
+        except JaxnavError as err:
+            raise ConfigError(f"data.mix: {err}") from None
     if not cfg.models:
         raise ConfigError("models: the list of models is empty")
     seen = set()

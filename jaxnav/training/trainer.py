@@ -294,7 +294,12 @@ def load_streams(data, progress: bool = True) -> Streams:
 
     if data.maps is not None and not Path(data.maps).is_dir():
         raise ConfigError(f"data.maps = {data.maps!r}: no such folder")
-    built = dataset.build_datasets(maps=data.maps, cache_dir=data.cache_dir, label=data.label,
+    maps = data.maps
+    if data.mix is not None:
+        from jaxnav.maps.mixture import mixture_maps
+
+        maps = mixture_maps(data.mix, data.mix_size, data.cache_dir, progress=progress)
+    built = dataset.build_datasets(maps=maps, cache_dir=data.cache_dir, label=data.label,
                                    train_steps=data.train_steps, val_steps=data.val_steps,
                                    max_path_length=data.max_path_length, seed=data.seed, progress=progress)
     return Streams(built.train, built.val)
