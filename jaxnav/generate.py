@@ -1,4 +1,4 @@
-"""``python -m jaxnav.generate``: write seeded Moving AI-style maze and random maps with scenario files (see :mod:`jaxnav.maps.generate`)."""
+"""``python -m jaxnav.generate``: write seeded Moving AI-style maze, random and game-like maps with scenario files (see :mod:`jaxnav.maps.generate`)."""
 
 from __future__ import annotations
 

@@ -12,7 +12,14 @@ import pytest
 from jaxnav.data.dataset import SPLITS_FILE, map_category, pick_split_maps
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.maps import gamelike, mixture
-from jaxnav.maps.generate import GENERATORS, KINDS, MapSpec, generate_grid, generate_pair, main
+from jaxnav.maps.generate import (
+    GENERATORS,
+    KINDS,
+    MapSpec,
+    generate_grid,
+    generate_pair,
+    main,
+)
 from jaxnav.maps.mapio import load_pair
 from jaxnav.planning.astar import astar, distance_field
 from jaxnav.reference import astar_python

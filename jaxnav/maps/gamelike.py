@@ -87,9 +87,12 @@ def bsp_leaves(height: int, width: int, rng: np.random.Generator,
 
     grow(1, 1, height - 1, width - 1)
     n = len(leaves)
-    ids = lambda ref: ref[1] if ref[0] == "leaf" else n + ref[1]  # noqa: E731
+
+    def node_id(ref: tuple[str, int]) -> int:
+        return ref[1] if ref[0] == "leaf" else n + ref[1]
+
     for i, (a, b) in enumerate(pending):
-        cuts.append((n + i, ids(a), ids(b)))
+        cuts.append((n + i, node_id(a), node_id(b)))
     return leaves, cuts
 
 
@@ -146,7 +149,8 @@ def rooms_grid(height: int, width: int, door: int, rng: np.random.Generator) -> 
         if (rb - ra) * (cb - ca) >= 200 and rng.random() < 0.5:  # pillars in big rooms
             for _ in range(int(rng.integers(1, 6))):
                 ph, pw = int(rng.integers(1, 4)), int(rng.integers(1, 4))
-                pr, pc = int(rng.integers(ra + 2, max(ra + 3, rb - 2 - ph))), int(rng.integers(ca + 2, max(ca + 3, cb - 2 - pw)))
+                pr = int(rng.integers(ra + 2, max(ra + 3, rb - 2 - ph)))
+                pc = int(rng.integers(ca + 2, max(ca + 3, cb - 2 - pw)))
                 free[pr:pr + ph, pc:pc + pw] = False
         rooms.append(rects)
     members: list[list[int]] = [[i] if rooms[i] is not None else [] for i in range(len(leaves))]
@@ -237,7 +241,8 @@ def scatter_obstacles(height: int, width: int, density_percent: int, rng: np.ran
             c = clusters[int(rng.integers(len(clusters)))]
             centre = np.clip(np.round(c + rng.normal(0, spread, 2)).astype(np.int64), 0, [height - 1, width - 1])
         half = np.exp(rng.uniform(0, np.log(max_half + 1), 2)).astype(np.int64) - 1  # log-uniform 0..max_half
-        covered += _stamp(blocked, (int(centre[0]), int(centre[1])), int(half[0]), int(half[1]), bool(rng.random() < 0.5))
+        round_ = bool(rng.random() < 0.5)
+        covered += _stamp(blocked, (int(centre[0]), int(centre[1])), int(half[0]), int(half[1]), round_)
     return blocked
 
 

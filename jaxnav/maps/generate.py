@@ -25,6 +25,9 @@ goal distance fields (:func:`jaxnav.planning.astar.distance_field`). Buckets ``0
 (default 99, lengths below 400) are filled; a bucket no pair of cells can reach stays
 short after a bounded number of goals.
 
+**Game-like maps** (``rooms``, ``caves``, ``open``) come from :mod:`jaxnav.maps.gamelike`;
+:data:`GENERATORS` maps every kind to its ``(height, width, param, rng)`` generator.
+
 Every map draws from its own ``numpy.random.default_rng((seed, kind, param, index))``
 stream, so a map is a function of its name and the seed alone.
 """

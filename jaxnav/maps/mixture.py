@@ -23,7 +23,13 @@ from pathlib import Path
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_text
 from jaxnav.maps import generate
-from jaxnav.maps.generate import DEFAULT_MAX_BUCKET, DEFAULT_SEED, GENERATOR_VERSION, KINDS, MapSpec
+from jaxnav.maps.generate import (
+    DEFAULT_MAX_BUCKET,
+    DEFAULT_SEED,
+    GENERATOR_VERSION,
+    KINDS,
+    MapSpec,
+)
 
 MIX_SIZE = 256  # side of the mixture maps (the Dragon Age maps are 21 to 939 cells a side)
 MIX_PARAMS: dict[str, tuple[int, ...]] = {
