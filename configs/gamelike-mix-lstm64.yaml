@@ -3,7 +3,7 @@
 # (jaxnav.maps.gamelike: rooms and doors, cellular-automaton caves, open areas with
 # scattered obstacles), two 256x256 training maps of each kind and one validation map per
 # kind, built once into the cache from the seed alone (nothing to download).
-# This preset trains one 64-cell LSTM (17,928 weights) instead of the paper's 12-cell one.
+# This preset trains one 64-cell LSTM (19,976 weights) instead of the paper's 12-cell one.
 name: gamelike-mix-lstm64
 data:
   mix: maze:2,random:2,rooms:2,caves:2,open:2
