@@ -213,3 +213,15 @@ def test_config_mix_builds_the_cache_and_evaluation_drops_it(tmp_path):
     assert {p.name for p in trained} == {"caves40-45-0.map.scen", "open40-10-0.map.scen",
                                          "caves40-45-1.map.scen", "open40-10-1.map.scen"}
     assert isinstance(cfg.data, DataConfig)
+
+
+@pytest.mark.parametrize("preset", ("gamelike-mix", "gamelike-heavy", "gamelike-mix-lstm64"))
+def test_presets_load(preset):
+    from pathlib import Path
+
+    from jaxnav.training.config import load_yaml
+
+    cfg = load_yaml(Path(__file__).resolve().parents[1] / "configs" / f"{preset}.yaml")
+    assert cfg.data.maps is None and cfg.data.mix_size == 256
+    kinds = {s.kind for s in mixture.mixture_specs(cfg.data.mix, cfg.data.mix_size)["train"]}
+    assert kinds == set(KINDS)
