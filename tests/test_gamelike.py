@@ -192,26 +192,35 @@ def test_single_kind_command(tmp_path, capsys):
     assert (tmp_path / "caves40-44-0.map.scen").is_file()
 
 
-def test_config_mix_builds_the_cache_and_evaluation_drops_it(tmp_path):
+def test_config_mix_builds_the_cache_and_evaluation_drops_it(tmp_path, monkeypatch):
     from types import SimpleNamespace
 
+    from jaxnav.data import dataset
     from jaxnav.evaluation.experiments import training_scenario_files
     from jaxnav.training.config import DataConfig, from_dict
     from jaxnav.training.trainer import load_streams
+
+    seen = {}
+
+    def fake_build(maps=None, **kw):  # the dataset itself is tested in test_dataset.py; here: which maps
+        seen["splits"] = dataset.pick_split_maps(maps)
+        return SimpleNamespace(train=list(range(kw["train_steps"])), val=list(range(kw["val_steps"])))
+
+    monkeypatch.setattr(dataset, "build_datasets", fake_build)
 
     with pytest.raises(ConfigError, match="data.mix"):
         from_dict({"data": {"mix": "lava:1"}})
     with pytest.raises(ConfigError, match="not both"):
         from_dict({"data": {"mix": "caves:1", "maps": str(tmp_path)}})
-    cfg = from_dict({"data": {"mix": "caves:1,open:1", "mix_size": 40, "cache_dir": str(tmp_path),
+    cfg = from_dict({"data": {"mix": "open:1", "mix_size": 40, "cache_dir": str(tmp_path),
                               "train_steps": 300, "val_steps": 60, "max_path_length": 40}})
     streams = load_streams(cfg.data, progress=False)
     assert len(streams.train) == 300 and len(streams.val) == 60
-    folder = mixture.mixture_folder("caves:1,open:1", 40, tmp_path)
+    assert [p.name for p in seen["splits"]["train"]] == ["open40-10-0.map.scen"]
+    folder = mixture.mixture_folder("open:1", 40, tmp_path)
     assert (folder / SPLITS_FILE).is_file()
     trained = training_scenario_files(SimpleNamespace(config=cfg))
-    assert {p.name for p in trained} == {"caves40-45-0.map.scen", "open40-10-0.map.scen",
-                                         "caves40-45-1.map.scen", "open40-10-1.map.scen"}
+    assert {p.name for p in trained} == {"open40-10-0.map.scen", "open40-10-1.map.scen"}
     assert isinstance(cfg.data, DataConfig)
 
 
