@@ -224,7 +224,7 @@ def test_config_mix_builds_the_cache_and_evaluation_drops_it(tmp_path, monkeypat
     assert isinstance(cfg.data, DataConfig)
 
 
-@pytest.mark.parametrize("preset", ("gamelike-mix", "gamelike-heavy", "gamelike-mix-lstm64"))
+@pytest.mark.parametrize("preset", ("gamelike-mix", "gamelike-heavy", "gamelike-mix-lstm64", "gamelike-heavy-lstm64"))
 def test_presets_load(preset):
     from pathlib import Path
 

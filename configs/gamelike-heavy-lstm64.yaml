@@ -1,0 +1,25 @@
+# Lever 2 of issue 10: train on maps like the test maps. The paper's recipe (paper-lstm.yaml)
+# on a generated mixture of the paper's maze/random kinds and three game-like kinds
+# (jaxnav.maps.gamelike: rooms and doors, cellular-automaton caves, open areas with
+# scattered obstacles), two 256x256 training maps of each kind and one validation map per
+# kind, built once into the cache from the seed alone (nothing to download).
+name: gamelike-heavy-lstm64
+data:
+  mix: maze:2,random:2,rooms:4,caves:4,open:4
+  mix_size: 256
+  label: wastar
+  train_steps: 102400
+  val_steps: 10240
+  max_path_length: 300
+train:
+  seq_len: 512
+  batch_size: 4
+  epochs: 150
+  optimizer: adam
+  learning_rate: 0.05
+  schedule: cosine
+  l1: 1.0e-5
+models:
+  - kind: lstm
+    name: lstm64
+    hidden: 64
