@@ -1,8 +1,9 @@
 # Lever 2 of issue 10: train on maps like the test maps. The paper's recipe (paper-lstm.yaml)
 # on a generated mixture of the paper's maze/random kinds and three game-like kinds
 # (jaxnav.maps.gamelike: rooms and doors, cellular-automaton caves, open areas with
-# scattered obstacles), two 256x256 training maps of each kind and one validation map per
-# kind, built once into the cache from the seed alone (nothing to download).
+# scattered obstacles), built once into the cache from the seed alone (nothing to download).
+# This mix weights the game-like kinds 3:1 over maze/random: 16 training maps of 256x256
+# (2 maze, 2 random, 4 of each game-like kind) and one validation map per kind.
 name: gamelike-heavy
 data:
   mix: maze:2,random:2,rooms:4,caves:4,open:4
