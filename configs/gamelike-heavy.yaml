@@ -4,6 +4,8 @@
 # scattered obstacles), built once into the cache from the seed alone (nothing to download).
 # This mix weights the game-like kinds 3:1 over maze/random: 16 training maps of 256x256
 # (2 maze, 2 random, 4 of each game-like kind) and one validation map per kind.
+# Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems):
+# LSTM 34 / 17 / 31 %, MLP 61 / 18 / 29 % (default data: LSTM 16 / 8 / 25 %, MLP 16 / 12 / 31 %).
 name: gamelike-heavy
 data:
   mix: maze:2,random:2,rooms:4,caves:4,open:4

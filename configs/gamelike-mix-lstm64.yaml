@@ -4,6 +4,8 @@
 # scattered obstacles), two 256x256 training maps of each kind and one validation map per
 # kind, built once into the cache from the seed alone (nothing to download).
 # This preset trains one 64-cell LSTM (19,976 weights) instead of the paper's 12-cell one.
+# Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems):
+# LSTM-64 51 / 17 / 26 % (on the default data: 16 / 10 / 31 %).
 name: gamelike-mix-lstm64
 data:
   mix: maze:2,random:2,rooms:2,caves:2,open:2
