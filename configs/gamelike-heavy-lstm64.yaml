@@ -5,22 +5,22 @@
 # This mix weights the game-like kinds 3:1 over maze/random: 16 training maps of 256x256
 # (2 maze, 2 random, 4 of each game-like kind) and one validation map per kind.
 # This preset trains one 64-cell LSTM (19,976 weights) instead of the paper's 12-cell one.
-# Twice Table I's training steps (204,800) and half the epochs (75), so the same number of updates.
-# Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems):
-# LSTM-64 71 / 30 / 43 %; with Table I's 102,400 steps and 150 epochs 61 / 24 / 29 %; the same
-# LSTM-64 on the default data 16 / 10 / 31 %.
+# Four times Table I's training steps (409,600) and a quarter of the epochs (38): about the same
+# number of updates. Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 /
+# 350 random-25 problems): LSTM-64 76 / 31 / 54 %; with 2x steps and 75 epochs 71 / 30 / 43 %;
+# with Table I's 102,400 steps and 150 epochs 61 / 24 / 29 %; on the default data 16 / 10 / 31 %.
 name: gamelike-heavy-lstm64
 data:
   mix: maze:2,random:2,rooms:4,caves:4,open:4
   mix_size: 256
   label: wastar
-  train_steps: 204800  # 2x Table I
+  train_steps: 409600  # 4x Table I
   val_steps: 10240
   max_path_length: 300
 train:
   seq_len: 512
   batch_size: 4
-  epochs: 75
+  epochs: 38
   optimizer: adam
   learning_rate: 0.05
   schedule: cosine
