@@ -5,22 +5,23 @@
 # This mix weights the game-like kinds 3:1 over maze/random: 16 training maps of 256x256
 # (2 maze, 2 random, 4 of each game-like kind) and one validation map per kind.
 # This preset trains one 64-cell LSTM (19,976 weights) instead of the paper's 12-cell one.
-# Four times Table I's training steps (409,600) and a quarter of the epochs (38): about the same
-# number of updates. Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 /
-# 350 random-25 problems): LSTM-64 76 / 31 / 54 %; with 2x steps and 75 epochs 71 / 30 / 43 %;
-# with Table I's 102,400 steps and 150 epochs 61 / 24 / 29 %; on the default data 16 / 10 / 31 %.
+# Eight times Table I's training steps (819,200) and 19 epochs: about the same number of updates
+# as Table I's 150. Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 /
+# 350 random-25 problems): LSTM-64 82 / 32 / 51 %; with 4x steps and 38 epochs 76 / 31 / 54 %;
+# 2x and 75: 71 / 30 / 43 %; Table I's 102,400 steps and 150 epochs 61 / 24 / 29 %; on the
+# default data 16 / 10 / 31 %. 409 s to train here (2 loaded cores), maps and datasets included.
 name: gamelike-heavy-lstm64
 data:
   mix: maze:2,random:2,rooms:4,caves:4,open:4
   mix_size: 256
   label: wastar
-  train_steps: 409600  # 4x Table I
+  train_steps: 819200  # 8x Table I
   val_steps: 10240
   max_path_length: 300
 train:
   seq_len: 512
   batch_size: 4
-  epochs: 38
+  epochs: 19
   optimizer: adam
   learning_rate: 0.05
   schedule: cosine
