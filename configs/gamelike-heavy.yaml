@@ -6,8 +6,9 @@
 # (2 maze, 2 random, 4 of each game-like kind) and one validation map per kind.
 # Twice Table I's training steps (204,800) and half the epochs (75), so the same number of updates.
 # Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems):
-# LSTM 32 / 17 / 29 %, MLP 73 / 21 / 33 % (4x steps, 38 epochs: LSTM 40 / 12 / 27 %, MLP 74 / 21 / 35 %); with Table I's 102,400 steps and 150 epochs
-# LSTM 34 / 17 / 31 %, MLP 61 / 18 / 29 %; on the default data LSTM 16 / 8 / 25 %, MLP 16 / 12 / 31 %.
+# LSTM 32 / 17 / 29 %, MLP 73 / 21 / 33 %. With 4x steps and 38 epochs: LSTM 40 / 12 / 27 %,
+# MLP 74 / 21 / 35 %. With Table I's 102,400 steps and 150 epochs: LSTM 34 / 17 / 31 %,
+# MLP 61 / 18 / 29 %. On the default data: LSTM 16 / 8 / 25 %, MLP 16 / 12 / 31 %.
 name: gamelike-heavy
 data:
   mix: maze:2,random:2,rooms:4,caves:4,open:4
