@@ -1,5 +1,5 @@
-"""``python -m jaxnav.generate OUT_DIR``: write seeded Moving AI-style maze and random maps with scenario files
-(the library: :mod:`jaxnav.maps.generate`)."""
+"""``python -m jaxnav.generate OUT_DIR``: write seeded Moving AI-style maze, random and game-like maps with
+scenario files, or a training mixture of them (the library: :mod:`jaxnav.maps.generate`, :mod:`jaxnav.maps.mixture`)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from jaxnav.cli import ArgumentParser, nonneg_int, positive_int
 from jaxnav.errors import JaxnavError, cli_main
 from jaxnav.maps.generate import (
     DEFAULT_MAX_BUCKET,
+    DEFAULT_PARAMS,
     DEFAULT_SEED,
     MAP_KINDS,
     PER_BUCKET,
@@ -36,10 +37,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="python -m jaxnav.generate",
                 description="Write seeded Moving AI-style maps and .map.scen files.")
     p.add_argument("out_dir", type=Path, help="folder to write NAME.map and NAME.map.scen into")
-    p.add_argument("--kind", choices=MAP_KINDS, default="maze", help="maze or random (default maze)")
+    p.add_argument("--kind", choices=MAP_KINDS, default="maze", help=f"{' | '.join(MAP_KINDS)} (default maze)")
+    p.add_argument("--param", type=nonneg_int, default=None,
+                   help="the kind's parameter (maze: --width, random: --fill; rooms: door width, caves: "
+                        "initial fill %%, open: obstacle %%; defaults "
+                        + ", ".join(f"{k} {v}" for k, v in DEFAULT_PARAMS.items()) + ")")
+    p.add_argument("--mix", default=None, metavar="KIND[-P]:N,...",
+                   help="write a training folder mixing kinds (jaxnav.maps.mixture), e.g. maze:2,caves:2,open-10:1")
     p.add_argument("--width", type=positive_int, default=4, help="maze corridor width W (default 4)")
     p.add_argument("--fill", type=_percent, default=25, help="random map blocked percentage P (default 25)")
-    p.add_argument("--size", type=positive_int, default=512, help="map height and width (default 512)")
+    p.add_argument("--size", type=positive_int, default=None,
+                   help="map height and width (default 512; with --mix 256)")
     p.add_argument("--count", type=positive_int, default=1, help="number of maps, indices 0..N-1 (default 1)")
     p.add_argument("--first-index", type=nonneg_int, default=0, help="index N of the first map (default 0)")
     p.add_argument("--seed", type=nonneg_int, default=DEFAULT_SEED, help=f"seed (default {DEFAULT_SEED})")
@@ -54,9 +62,16 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.out_dir.exists() and not args.out_dir.is_dir():
         raise JaxnavError(f"{args.out_dir}: exists and is not a folder")
-    param = args.width if args.kind == "maze" else args.fill
+    if args.mix is not None:
+        from jaxnav.maps.mixture import MIX_SIZE, write_mixture
+
+        write_mixture(args.out_dir, args.mix, args.seed, args.size or MIX_SIZE, max_bucket=args.max_bucket,
+                      verbose=True)
+        return 0
+    param = {"maze": args.width, "random": args.fill}.get(args.kind, DEFAULT_PARAMS[args.kind])
+    param = param if args.param is None else args.param
     for index in range(args.first_index, args.first_index + args.count):
-        spec = MapSpec(args.kind, param, index, args.size)
+        spec = MapSpec(args.kind, param, index, args.size or 512)
         t0 = time.perf_counter()
         grid, scen = generate_pair(spec, args.seed, max_bucket=args.max_bucket)
         path = write_pair(args.out_dir, grid, scen)

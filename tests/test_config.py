@@ -13,7 +13,10 @@ from jaxnav.errors import ConfigError
 from jaxnav.training import config as C
 
 REPO = Path(__file__).resolve().parents[1]
-PRESETS = sorted((REPO / "configs").glob("*.yaml"))
+ALL_PRESETS = sorted((REPO / "configs").glob("*.yaml"))
+ROBOT_PRESETS = [p for p in ALL_PRESETS if p.stem.startswith("robot")]  # task: robot (jaxnav.robot.config)
+PPO_PRESETS = [p for p in ALL_PRESETS if p.stem.startswith("ppo")]  # algo: ppo (jaxnav.training.ppo_cli)
+PRESETS = [p for p in ALL_PRESETS if p not in ROBOT_PRESETS and p not in PPO_PRESETS]  # supervised grid runs
 EXPECTED_PRESETS = {"paper-lstm", "paper-adadelta", "mlp", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "tiny"}
 
 
@@ -60,6 +63,19 @@ def test_every_preset_loads_and_has_the_right_parameter_counts(path):
             assert count == 1256
         if m.kind == "mlp" and m.mlp_hidden == (110, 80, 40):
             assert count == 13768
+
+
+@pytest.mark.parametrize("path", ROBOT_PRESETS + PPO_PRESETS, ids=lambda p: p.stem)
+def test_robot_and_ppo_presets_load_with_their_own_readers(path):
+    from jaxnav.robot import config as robot_config
+    from jaxnav.training import ppo_cli
+
+    assert robot_config.is_robot_config(path) == (path in ROBOT_PRESETS)
+    assert ppo_cli.wants_ppo(["--config", str(path)]) == (path in PPO_PRESETS)
+    if path in ROBOT_PRESETS:
+        assert robot_config.load(path).name == path.stem
+    else:
+        assert ppo_cli.resolve(path)["name"] == path.stem
 
 
 def test_paper_presets_hold_tables_i_and_ii():

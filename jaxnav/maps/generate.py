@@ -25,6 +25,9 @@ goal distance fields (:func:`jaxnav.planning.astar.distance_field`). Buckets ``0
 (default 99, lengths below 400) are filled; a bucket no pair of cells can reach stays
 short after a bounded number of goals.
 
+**Game-like maps** (``rooms``, ``caves``, ``open``) come from :mod:`jaxnav.maps.gamelike`;
+:data:`GENERATORS` maps every kind to its ``(height, width, param, rng)`` generator.
+
 Every map draws from its own ``numpy.random.default_rng((seed, kind, param, index))``
 stream, so a map is a function of its name and the seed alone.
 """
@@ -41,12 +44,15 @@ import numpy as np
 
 from jaxnav.errors import CacheWarning, JaxnavError
 from jaxnav.fileio import atomic_write_text, cache_dir
+from jaxnav.maps import gamelike
 from jaxnav.maps.mapio import GridMap, Scenarios, write_map, write_scen
+from jaxnav.maps.regions import fill_unreachable, largest_region  # noqa: F401  (part of this module's API)
 from jaxnav.progress import progress_bar
 
 GENERATOR_VERSION = 1  # bump when any generator's output changes for the same seed
-MAP_KINDS = ("maze", "random")
-_KIND_ID = {"maze": 1, "random": 2}
+MAP_KINDS = ("maze", "random", *gamelike.GENERATORS)  # game-like kinds: jaxnav.maps.gamelike
+_KIND_ID = {"maze": 1, "random": 2, "rooms": 3, "caves": 4, "open": 5}
+DEFAULT_PARAMS = {"maze": 4, "random": 25, **gamelike.DEFAULT_PARAMS}
 BUCKET_WIDTH = 4.0  # bucket = floor(length / BUCKET_WIDTH), as in the benchmark
 PER_BUCKET = 10
 DEFAULT_MAX_BUCKET = 99  # lengths below 400: the paper's limit of 300 with room to spare
@@ -156,26 +162,13 @@ def random_obstacles(height: int, width: int, fill_percent: int, rng: np.random.
     return blocked.reshape(height, width)
 
 
-def largest_region(blocked: np.ndarray) -> np.ndarray:
-    """bool[H, W]: the largest 4-connected region of free cells (where agents can go)."""
-    from scipy import ndimage
-
-    labels, count = ndimage.label(~blocked)
-    if count == 0:
-        return np.zeros_like(blocked)
-    sizes = np.bincount(labels.ravel())
-    sizes[0] = 0
-    return labels == int(np.argmax(sizes))
-
-
-def fill_unreachable(blocked: np.ndarray) -> np.ndarray:
-    """bool[H, W]: ``blocked`` with every free cell outside the largest free region blocked too."""
-    return ~largest_region(blocked)
-
-
 def random_grid(height: int, width: int, fill_percent: int, rng: np.random.Generator) -> np.ndarray:
     """bool[H, W]: a random map, P% obstacles plus the free cells cut off from the main region."""
     return fill_unreachable(random_obstacles(height, width, fill_percent, rng))
+
+
+# kind -> bool[H, W] generator ``(height, width, param, rng)``
+GENERATORS = {"maze": maze_grid, "random": random_grid, **gamelike.GENERATORS}
 
 
 # ---------------------------------------------------------------------------- scenarios
@@ -233,7 +226,11 @@ def make_scenarios(blocked: np.ndarray, name: str, rng: np.random.Generator,
 
 @dataclasses.dataclass(frozen=True)
 class MapSpec:
-    """One generated map: ``kind`` "maze" (``param`` = corridor width) or "random" (fill %)."""
+    """One generated map: ``kind`` "maze" (``param`` = corridor width), "random" (fill %) or a game-like kind.
+
+    Game-like kinds (:mod:`jaxnav.maps.gamelike`): "rooms" (widest usual door), "caves"
+    (initial fill %), "open" (obstacle density %).
+    """
 
     kind: str
     param: int
@@ -252,14 +249,10 @@ class MapSpec:
 
 def generate_grid(spec: MapSpec, seed: int) -> GridMap:
     """The map of ``spec`` from ``seed`` (deterministic)."""
-    rng = spec.rng(seed)
-    if spec.kind == "maze":
-        blocked = maze_grid(spec.size, spec.size, spec.param, rng)
-    elif spec.kind == "random":
-        blocked = random_grid(spec.size, spec.size, spec.param, rng)
-    else:
+    generator = GENERATORS.get(spec.kind)
+    if generator is None:
         raise JaxnavError(f"unknown map kind {spec.kind!r} (choose from {', '.join(MAP_KINDS)})")
-    return GridMap(name=spec.name, blocked=blocked)
+    return GridMap(name=spec.name, blocked=generator(spec.size, spec.size, spec.param, spec.rng(seed)))
 
 
 def generate_pair(spec: MapSpec, seed: int, max_bucket: int = DEFAULT_MAX_BUCKET) -> tuple[GridMap, Scenarios]:
