@@ -31,9 +31,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from jaxnav.planning import astar as A
-from jaxnav.sim.env import Protocol
 from jaxnav.maps.mapio import load_pair
+from jaxnav.planning import astar as A
 from jaxnav.planning.online import (
     MODES,
     map_steps,
@@ -41,6 +40,7 @@ from jaxnav.planning.online import (
     run_planner,
     run_problems,
 )
+from jaxnav.sim.env import Protocol
 
 
 def default_movingai() -> Path:

@@ -24,7 +24,10 @@ def reference_knowledge(shape, observations):
     """(cell u8[H, W], illegal u8[H, W]) implied by ``observations`` [(r, c, steps i32[8])], straight from
     the module docstring's rules, in plain Python."""
     height, width = shape
-    inside = lambda r, c: 0 <= r < height and 0 <= c < width
+
+    def inside(r, c):
+        return 0 <= r < height and 0 <= c < width
+
     free, stops, clauses = set(), set(), set()
     for r, c, steps in observations:
         free.add((r, c))
@@ -44,7 +47,10 @@ def reference_knowledge(shape, observations):
                 sr, sc = min(pr, qr), min(pc, qc)
                 if inside(sr, sc) and inside(sr + 1, sc + 1):
                     clauses.add((sr, sc))
-    square = lambda sr, sc: {(sr + a, sc + b) for a in range(2) for b in range(2)}
+
+    def square(sr, sc):
+        return {(sr + a, sc + b) for a in range(2) for b in range(2)}
+
     blocked = set(stops)
     for sr, sc in clauses:
         rest = square(sr, sc) - free
@@ -91,7 +97,7 @@ def test_reference_is_exactly_what_is_implied_by_brute_force():
     legal = np.array([legal_moves_map(m) for m in maps])  # [M, 8, H, W]
     rng = np.random.default_rng(0)
     checked = 0
-    for trial in range(60):
+    for _trial in range(60):
         truth = int(rng.integers(len(maps)))
         free_cells = np.argwhere(~maps[truth])
         if len(free_cells) == 0:

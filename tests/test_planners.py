@@ -6,11 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from jaxnav.planning.astar import astar, distance_field
-from jaxnav.sim.env import Protocol
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import DCOL, DROW
+from jaxnav.planning.astar import astar, distance_field
 from jaxnav.planning.knowledge import new_knowledge, sense
 from jaxnav.planning.online import (
     PLANNERS,
@@ -20,6 +19,7 @@ from jaxnav.planning.online import (
     run_problems,
 )
 from jaxnav.planning.planners import lrta_table
+from jaxnav.sim.env import Protocol
 from jaxnav.sim.sensing import legal_moves_map, range_maps, range_steps
 
 

@@ -78,7 +78,10 @@ def new_knowledge(height: int, width: int, queue: int = QUEUE) -> Knowledge:
     """An empty knowledge map for an H x W grid (everything unknown)."""
     if height < 1 or width < 1:
         raise JaxnavError(f"knowledge map needs a positive size, got {height}x{width}")
-    zeros = lambda: np.zeros((height, width), np.uint8)
+
+    def zeros():
+        return np.zeros((height, width), np.uint8)
+
     know = Knowledge(zeros(), zeros(), zeros(), zeros(), np.zeros(queue, np.int32), np.zeros(queue, np.int32),
                      np.zeros(queue, np.uint8), np.zeros(2, np.int64))
     reset_knowledge(*know)

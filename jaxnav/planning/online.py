@@ -32,7 +32,6 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from jaxnav.sim.env import Protocol, step_budget
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.planning.dstar import (
@@ -50,6 +49,7 @@ from jaxnav.planning.planners import (
     greedy_kernel,
     lrta_kernel,
 )
+from jaxnav.sim.env import Protocol, step_budget
 from jaxnav.sim.rollout import STEP_BUCKET, RolloutResult
 from jaxnav.sim.sensing import range_steps
 
