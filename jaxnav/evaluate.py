@@ -18,6 +18,7 @@ from jaxnav.evaluation.experiments import (
     drop_training_maps,
     evaluate,
     load_agents,
+    select_agents,
     training_scenario_files,
     write_curves_csv,
     write_pictures,
@@ -33,6 +34,20 @@ def _lengths(text: str) -> tuple[float, ...]:
     return tuple(sorted({positive_float(p) for p in parts}))
 
 
+def _names(text: str) -> tuple[str, ...]:
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    if not parts:
+        raise argparse.ArgumentTypeError(f"{text!r}: give comma-separated agent names, e.g. lstm,greedy,dstar-lite")
+    return tuple(dict.fromkeys(parts))
+
+
+def _factor(text: str) -> float:
+    value = float(text) if text.replace(".", "", 1).isdigit() else -1.0
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a factor >= 0 (0: no generous budget)")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m jaxnav.evaluate``."""
     p = ArgumentParser(
@@ -43,6 +58,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run", required=True, type=Path, help="the training run folder (python -m jaxnav.train)")
     p.add_argument("--maps", nargs="+", type=Path, metavar="DIR",
                    help="Moving AI folders or .map.scen files (default: freshly generated test maps maze-8, random-25)")
+    p.add_argument("--agents", type=_names, metavar="A1,A2,...",
+                   help="agents to run beside A* (always the reference): the run's models (lstm, mlp) and the "
+                        "classic online planners greedy, bug2, lrta, dstar-lite, replan-astar "
+                        "(default: the run's models,greedy,bug2,lrta,dstar-lite)")
+    p.add_argument("--generous-factor", type=_factor, default=EvalSettings.generous_factor, metavar="F",
+                   help="also the strict protocol's success with F x the A* steps as the budget (default 10; 0: no)")
     p.add_argument("--paths-per-map", type=positive_int, default=5, metavar="N", help="problems per map (default 5)")
     p.add_argument("--maps-per-family", type=positive_int, default=10, metavar="M", help="maps per family (default 10)")
     p.add_argument("--max-length", type=positive_float, default=300.0, metavar="L",
@@ -87,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m jaxnav.evaluate``: tables, curves, pictures and report into the run folder."""
     args = build_parser().parse_args(argv)
     command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
-    run, agents = load_agents(args.run)
+    run, models = load_agents(args.run)
+    agents = select_agents(models, args.agents)
     sources = args.maps if args.maps else default_test_maps()
     families, dropped = drop_training_maps(discover_families(sources), training_scenario_files(run))
     if dropped:
@@ -99,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         paths_per_map=args.paths_per_map, maps_per_family=args.maps_per_family, max_length=args.max_length,
         seed=args.seed, time_paths=max(args.time_paths, 1), timing_batch=args.timing_batch,
         curve_lengths=tuple(args.curve_lengths), curve_paths=args.curve_paths, piece_paths=args.piece_paths,
+        generous_factor=args.generous_factor,
     )
     protocols = PROTOCOL_NAMES if args.protocol == "both" else (args.protocol,)
     ev = evaluate(agents, families, protocols, settings, curves=args.curves, pieces=args.pieces,

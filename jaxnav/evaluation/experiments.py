@@ -40,15 +40,20 @@ from jaxnav.evaluation.solvers import (
     MapCache,
     Outcomes,
     Packed,
+    PlannerAgent,
     astar_steps,
+    is_planner,
     pack_families,
+    planner_cells,
+    rollout_success,
     run_agent,
     run_astar,
+    run_planner_agent,
     timed_rollout,
 )
 from jaxnav.maps.mapio import GridMap
 from jaxnav.progress import progress_bar
-from jaxnav.reporting.stats import AgentStats, outcome_stats, wilson_interval
+from jaxnav.reporting.stats import AgentStats, outcome_stats, solved_length_stats, wilson_interval
 from jaxnav.sim.env import describe_protocol, short_protocol
 
 # --------------------------------------------------------------------------------------
@@ -109,6 +114,7 @@ class EvalSettings:
     curve_lengths: tuple[float, ...] = tuple(float(x) for x in range(25, 301, 25))
     curve_paths: int = 2000  # problems per curve point (at most)
     piece_paths: int = 1000  # problems per protocol-piece measurement (at most)
+    generous_factor: float = 10.0  # the second, generous budget (times the A* steps; strict protocol; 0: none)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -121,15 +127,67 @@ class FamilyResult:
     outcomes: dict[str, Outcomes]  # "astar" and every agent
     stats: dict[str, AgentStats]  # the table rows (and the JSON), same keys
     astar_on_solved: dict[str, AgentStats]  # A* averaged over each agent's solved problems
+    lead: str | None = None  # the agent whose successes and failures the pictures show (the others beside it)
 
 
-def _stats(out: Outcomes, average_over: str, mask=None):
-
+def _stats(out: Outcomes, average_over: str, mask=None, reference=None):
+    """The table row of ``out``; ``reference``: f64[N] A*'s lengths on the same problems (the solved ratio)."""
     if average_over == "solved" and mask is None:
         mask = out.success
     return outcome_stats(out.agent, out.success, out.collision, out.timeout, out.length, out.effort,
-                     out.seconds_alone, out.seconds_batched, average_over=mask,
-                     averaged_over="all" if mask is None else "solved")
+                         out.seconds_alone, out.seconds_batched, average_over=mask,
+                         averaged_over="all" if mask is None else "solved", reference_length=reference,
+                         generous=out.generous, generous_factor=out.generous_factor,
+                         seconds_per_step=out.seconds_per_step, memory_bytes=out.memory_bytes)
+
+
+DEFAULT_PLANNERS = ("greedy", "bug2", "lrta", "dstar-lite")  # in the default agent set, beside the run's models
+
+
+def agent_names() -> tuple[str, ...]:
+    """The planner names ``--agents`` accepts (beside a run's models and ``astar``)."""
+    from jaxnav.planning.online import PLANNERS
+
+    return tuple(PLANNERS)
+
+
+def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = None) -> dict[str, object]:
+    """``{name: (Policy, params) or PlannerAgent}``: the run's ``models`` and planners named in ``names``
+    (default: every model plus :data:`DEFAULT_PLANNERS`); ``astar`` is always the reference and may be named;
+    an unknown name is a one-line :class:`ConfigError`."""
+    planners = agent_names()
+    if names is None:
+        names = list(models) + list(DEFAULT_PLANNERS)
+    out: dict[str, object] = {}
+    for name in names:
+        if name == "astar":
+            continue
+        if name in models:
+            out[name] = models[name]
+        elif name in planners:
+            out[name] = PlannerAgent(name)
+        else:
+            known = ", ".join(["astar", *models, *planners])
+            raise ConfigError(f"unknown agent {name!r} in --agents: choose from {known}")
+    return out
+
+
+def models_only(agents: Mapping[str, object]) -> dict[str, tuple]:
+    """The trained models among ``agents`` (the protocol pieces measure only those)."""
+    return {k: v for k, v in agents.items() if not is_planner(v)}
+
+
+def example_rows(out: Outcomes, successes: int = 2, failures: int = 4) -> list[int]:
+    """The problems drawn as pictures for ``out``: its first ``successes`` solved and ``failures`` failed ones."""
+    return [int(i) for i in np.flatnonzero(out.success)[:successes]] + \
+        [int(i) for i in np.flatnonzero(~out.success)[:failures]]
+
+
+def _generous(spec: ProtocolSpec, factor: float):
+    """The strict protocol with a ``factor`` x A* steps budget, or None (another protocol, or no factor)."""
+    if spec.name != "strict" or not factor or spec.protocol.budget_factor is None:
+        return None
+    return dataclasses.replace(spec.protocol, name=f"{spec.protocol.name}-{factor:g}x", budget_factor=float(factor))
 
 
 def evaluate_protocol(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], agents: Mapping[str, tuple],
@@ -150,20 +208,42 @@ def evaluate_protocol(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]]
         parts.append(problems)
         astar_outs.append(astar_out)
         budget_steps.append(found_steps if optimal_astar else astar_steps(problems, grids))
-    packed = pack_families(parts, budget_steps, banks)
+    models = models_only(agents)
+    packed = pack_families(parts, budget_steps, banks) if models else None
+    generous = _generous(spec, settings.generous_factor)
     per_agent = {}
     bar = progress_bar(list(agents.items()), desc=f"{spec.name}: agents", enabled=None, leave=False)
-    for name, (policy, params) in bar:
-        per_agent[name] = run_agent(name, policy, params, packed, spec.protocol,
-                                    timing=(settings.time_paths, settings.timing_batch)
-                                    if timing and settings.time_paths else None)
+    for name, agent in bar:
+        if is_planner(agent):
+            outs = run_planner_agent(name, parts, cache, budget_steps, spec.protocol)
+            more = (None if generous is None else
+                    [o.success for o in run_planner_agent(name, parts, cache, budget_steps, generous)])
+        else:
+            policy, params = agent
+            outs = run_agent(name, policy, params, packed, spec.protocol,
+                             timing=(settings.time_paths, settings.timing_batch)
+                             if timing and settings.time_paths else None)
+            more = None if generous is None else rollout_success(policy, params, packed, generous)
+        if more is not None:
+            outs = [dataclasses.replace(o, generous=g, generous_factor=float(settings.generous_factor))
+                    for o, g in zip(outs, more)]
+        per_agent[name] = outs
+    # the pictures' problems (the first model's picks): planners' cells recorded on those only
+    lead = "lstm" if "lstm" in models else next(iter(models), next(iter(agents), None))
+    for i in range(len(parts)):
+        rows = example_rows(per_agent[lead][i] if lead is not None else astar_outs[i])
+        for name, agent in agents.items():
+            if is_planner(agent):
+                cells = planner_cells(name, parts[i], cache, budget_steps[i], spec.protocol, rows)
+                per_agent[name][i] = dataclasses.replace(per_agent[name][i], cells=cells)
     results = []
     for i, family in enumerate(families):
         outcomes = {"astar": astar_outs[i], **{name: outs[i] for name, outs in per_agent.items()}}
-        stats = {"astar": _stats(astar_outs[i], "all")}
-        stats.update({name: _stats(outcomes[name], spec.average_over) for name in agents})
-        on_solved = {name: _stats(astar_outs[i], "solved", outcomes[name].success) for name in agents}
-        results.append(FamilyResult(family, parts[i], selected[i], outcomes, stats, on_solved))
+        ref = astar_outs[i].length
+        stats = {"astar": _stats(astar_outs[i], "all", reference=ref)}
+        stats.update({name: _stats(outcomes[name], spec.average_over, reference=ref) for name in agents})
+        on_solved = {name: _stats(astar_outs[i], "solved", outcomes[name].success, reference=ref) for name in agents}
+        results.append(FamilyResult(family, parts[i], selected[i], outcomes, stats, on_solved, lead))
     return results
 
 
@@ -205,6 +285,7 @@ def protocol_pieces(families: Mapping[str, Sequence[Path]], maps: Mapping[str, S
     ``piece_paths`` per family from its ``maps``). Rows: family, agent, variant, stats,
     settings, timings."""
     cache = banks.cache
+    agents = models_only(agents)
     variants = piece_variants(settings.max_length) if variants is None else variants
     scens = _family_scens(cache, families, maps)
     pools: dict[SamplingRule, Packed | None] = {}
@@ -262,19 +343,33 @@ def success_curves(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], m
         return [], []
     absolute = spec.protocol.budget_steps is not None
     steps = [np.zeros(len(p), np.int32) if absolute else astar_steps(p, cache.grids(p)) for p in parts]
-    packed = pack_families(parts, steps, banks)
+    packed = pack_families(parts, steps, banks) if models_only(agents) else None
     points, timings = [], []
-    for name, (policy, params) in agents.items():
-        res, compile_s, run_s = timed_rollout(policy, params, packed.bank, packed.batch, spec.protocol)
-        timings.append({"agent": name, "problems": len(packed.batch), "compile_s": compile_s, "run_s": run_s,
+    for name, agent in agents.items():
+        if is_planner(agent):
+            import time
+
+            t0 = time.perf_counter()
+            outs = run_planner_agent(name, parts, cache, steps, spec.protocol)
+            run_s, compile_s = time.perf_counter() - t0, 0.0
+            per_part = [(o.success, o.length) for o in outs]
+            n_all = sum(len(p) for p in parts)
+        else:
+            policy, params = agent
+            res, compile_s, run_s = timed_rollout(policy, params, packed.bank, packed.batch, spec.protocol)
+            per_part = [(res.success[sl], np.asarray(res.length[sl], np.float64)) for sl in packed.slices]
+            n_all = len(packed.batch)
+        timings.append({"agent": name, "problems": n_all, "compile_s": compile_s, "run_s": run_s,
                         "families": [p.family for p in parts]})
-        for part, sl, index in zip(parts, packed.slices, indices):
-            success = res.success[sl]
+        for part, (success, length), index in zip(parts, per_part, indices):
+            success = np.asarray(success, bool)
             for limit in limits:
                 idx = index[limit]
                 if idx.size:
                     k, n = int(success[idx].sum()), int(idx.size)
-                    points.append(CurvePoint(part.family, name, limit, n, k, *wilson_interval(k, n)))
+                    _, _, r_mean, r_median = solved_length_stats(success[idx], length[idx], part.optimal[idx])
+                    points.append(CurvePoint(part.family, name, limit, n, k, *wilson_interval(k, n),
+                                             solved_ratio_mean=r_mean, solved_ratio_median=r_median))
     return points, timings
 
 
@@ -290,10 +385,8 @@ def pick_examples(result: FamilyResult, agent: str, grids: Sequence[GridMap], su
     astar_out = result.outcomes["astar"]
     if out.cells is None:
         return []
-    solved = np.flatnonzero(out.success)[:successes]
-    failed = np.flatnonzero(~out.success)[:failures]
     examples = []
-    for i in list(solved) + list(failed):
+    for i in example_rows(out, successes, failures):
         kind = "success" if out.success[i] else "collision" if out.collision[i] else "timeout"
         p = result.problems
         name = p.map_names[int(p.map_index[i])]
@@ -304,8 +397,14 @@ def pick_examples(result: FamilyResult, agent: str, grids: Sequence[GridMap], su
             start=tuple(int(v) for v in p.start[i]), goal=tuple(int(v) for v in p.goal[i]),
             astar_cells=astar_out.cells[i] if astar_out.cells is not None else np.zeros((0, 2), np.int32),
             agent_cells=out.cells[i], outcome=kind, agent=agent,
+            others=tuple((name, o.cells[i], _kind(o, i)) for name, o in result.outcomes.items()
+                         if name not in ("astar", agent) and o.cells is not None and o.cells[i] is not None),
         ))
     return examples
+
+
+def _kind(out: Outcomes, i: int) -> str:
+    return "success" if out.success[i] else "collision" if out.collision[i] else "timeout"
 
 
 def default_test_maps() -> list[Path]:
@@ -426,13 +525,15 @@ def write_pictures(ev: Evaluation, run, out_dir: Path, cache_grids) -> dict[str,
     files = write_curves_csv(ev, out_dir)
     for spec in ev.specs:
         for res in ev.tables[spec.name]:
-            agent = "lstm" if "lstm" in res.outcomes else next((k for k in res.outcomes if k != "astar"), None)
+            agent = res.lead
             if agent is None:
                 continue
             examples = pick_examples(res, agent, cache_grids(res.problems))
             if examples:
                 path = out_dir / f"examples-{spec.name}-{res.family}.png"
-                plots.plot_examples(path, examples, f"{res.family}: A* (blue) and {agent} paths\n{spec.describe()}")
+                others = sorted({name for e in examples for name, _, _ in e.others})
+                who = ", ".join([agent] + others)
+                plots.plot_examples(path, examples, f"{res.family}: A* (blue) and {who} paths\n{spec.describe()}")
                 files[f"examples-{spec.name}-{res.family}"] = str(path)
         points = ev.curves.get(spec.name)
         if points:

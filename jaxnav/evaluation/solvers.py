@@ -3,7 +3,9 @@ per-problem :class:`Outcomes`, and the timers (one path alone, and amortized ove
 
 :func:`run_astar` solves the problems on the host with :func:`jaxnav.planning.astar.solve_each`;
 :func:`run_agent` rolls a trained agent out on the same problems in one batch through
-:func:`jaxnav.sim.rollout.rollout` and times it.
+:func:`jaxnav.sim.rollout.rollout` and times it; :func:`run_planner_agent` runs a classic online planner
+(:data:`jaxnav.planning.online.PLANNERS`, a :class:`PlannerAgent`) on them through
+:func:`jaxnav.planning.online.run_problems` (Numba on the host, threads across the cores) into the same record.
 """
 
 from __future__ import annotations
@@ -50,7 +52,23 @@ class Outcomes:
     effort: np.ndarray  # f64[N]: A* nodes expanded, or an online agent's steps
     seconds_alone: float  # per path, run alone
     seconds_batched: float  # per path, amortized over a big batch
-    cells: list | None = None
+    cells: list | None = None  # (planners: None except on the problems picked for pictures)
+    seconds_per_step: float = math.nan  # compute time per move (online agents)
+    memory_bytes: float = math.nan  # what one agent holds while solving one problem
+    generous: np.ndarray | None = None  # bool[N]: success under the generous budget (strict protocol only)
+    generous_factor: float = math.nan
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerAgent:
+    """A classic online planner of :data:`jaxnav.planning.online.PLANNERS` as an agent of the evaluation."""
+
+    name: str
+
+
+def is_planner(agent) -> bool:
+    """Whether an agent of the evaluation is a :class:`PlannerAgent` (else a ``(Policy, params)`` pair)."""
+    return isinstance(agent, PlannerAgent)
 
 
 class MapCache:
@@ -80,6 +98,18 @@ class MapCache:
     def grids(self, problems: Problems) -> list[GridMap]:
         """The maps of ``problems``, in map-index order."""
         return [self.grid(p) for p in problems.map_paths]
+
+    def sensed(self, problems: Problems) -> list[np.ndarray]:
+        """The sensed moves i32[8, H, W] of the maps of ``problems`` (:func:`jaxnav.planning.online.map_steps`),
+        computed once per map."""
+        from jaxnav.planning.online import map_steps
+
+        if not hasattr(self, "_sensed"):
+            self._sensed: dict[str, np.ndarray] = {}
+        for p in problems.map_paths:
+            if p not in self._sensed:
+                self._sensed[p] = map_steps([self.grid(p)])[0]
+        return [self._sensed[p] for p in problems.map_paths]
 
 
 def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSettings,
@@ -261,6 +291,69 @@ def timed_rollout(policy, params, bank, batch, protocol):
     return res, t1 - t0, t2 - t1
 
 
+def carry_bytes(policy) -> int:
+    """Bytes of a policy's recurrent state (what one agent carries from step to step)."""
+    import jax
+
+    return int(sum(np.asarray(x).nbytes for x in jax.tree_util.tree_leaves(policy.init_carry())))
+
+
+def rollout_success(policy, params, packed: Packed, protocol) -> list[np.ndarray]:
+    """bool[N_i] per family of ``packed``: the successes of one rollout under ``protocol`` (no cells, no timing)."""
+    from jaxnav.sim.rollout import rollout
+
+    res = rollout(policy, params, packed.bank, packed.batch, protocol, record_cells=False)
+    return [np.asarray(res.success[rows], bool) for rows in packed.slices]
+
+
+def run_planner_agent(name: str, parts: Sequence[Problems], cache: MapCache, budget_steps: Sequence[np.ndarray],
+                      protocol, workers: int | None = None) -> list[Outcomes]:
+    """Planner ``name`` on every family of ``parts`` (``budget_steps[i]``: i32[N_i] A* step counts, the budget's
+    base), on a thread pool; one :class:`Outcomes` per family. Time alone: the mean wall time of one problem on
+    its thread; batched: the family's wall time over its problems; per step: all problems' time over all
+    their moves; memory: :func:`jaxnav.planning.online.memory_per_agent` on the family's largest map."""
+    from jaxnav.planning.online import as_rollout_result, memory_per_agent, run_problems
+
+    out = []
+    for part, steps in zip(parts, budget_steps):
+        grids = cache.grids(part)
+        t0 = time.perf_counter()
+        raw = run_problems(name, grids, part.map_index, part.start, part.goal, steps, protocol,
+                           workers=workers, steps_list=cache.sensed(part))
+        wall = time.perf_counter() - t0
+        res = as_rollout_result(raw)
+        n = len(part)
+        moves = int(raw.steps.sum())
+        out.append(Outcomes(
+            agent=name, success=np.asarray(res.success, bool), collision=np.asarray(res.collision, bool),
+            timeout=np.asarray(res.timeout, bool), length=np.asarray(raw.length, np.float64),
+            effort=np.asarray(raw.steps, np.float64),
+            seconds_alone=float(np.nanmean(raw.seconds)) if n else math.nan,
+            seconds_batched=wall / n if n else math.nan,
+            seconds_per_step=float(np.nansum(raw.seconds)) / moves if moves else math.nan,
+            memory_bytes=float(max((memory_per_agent(name, *g.blocked.shape) for g in grids), default=0)),
+        ))
+    return out
+
+
+def planner_cells(name: str, part: Problems, cache: MapCache, budget_steps: np.ndarray, protocol,
+                  rows: Sequence[int]) -> list:
+    """A list of N entries: planner ``name``'s visited cells i32[L, 2] on the problems ``rows`` of ``part``
+    (rerun with cells recorded, only those), None elsewhere."""
+    from jaxnav.planning.online import run_problems
+
+    cells: list = [None] * len(part)
+    rows = np.asarray(sorted(set(int(r) for r in rows)), np.int64)
+    if rows.size == 0:
+        return cells
+    sub = part.take(rows)
+    raw = run_problems(name, cache.grids(sub), sub.map_index, sub.start, sub.goal, np.asarray(budget_steps)[rows],
+                       protocol, record_cells=True, steps_list=cache.sensed(sub))
+    for k, r in enumerate(rows):
+        cells[int(r)] = _trim_path(raw.cells[k], int(raw.steps[k]))
+    return cells
+
+
 def run_agent(name: str, policy, params, packed: Packed, protocol, timing: tuple[int, int] | None = (50, 2048),
               record_cells: bool = True) -> list[Outcomes]:
     """Roll ``policy`` out on every family of ``packed`` in one batch (cells recorded), and
@@ -275,6 +368,7 @@ def run_agent(name: str, policy, params, packed: Packed, protocol, timing: tuple
     if timing is not None:
         timer = AgentTimer(policy, params, packed.bank, protocol, loop_length(protocol, packed.batch), timing[1])
     out = []
+    memory = carry_bytes(policy)
     for i, rows in enumerate(packed.slices):
         cells = None
         if res.cells is not None:
@@ -293,5 +387,8 @@ def run_agent(name: str, policy, params, packed: Packed, protocol, timing: tuple
             seconds_alone=alone,
             seconds_batched=batched,
             cells=cells,
+            seconds_per_step=alone / max(float(np.mean(res.steps[rows])), 1.0) if rows.stop > rows.start
+            else math.nan,
+            memory_bytes=float(memory),
         ))
     return out

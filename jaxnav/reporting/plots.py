@@ -72,12 +72,13 @@ class PathExample:
     agent_cells: np.ndarray
     outcome: str  # "success", "collision" or "timeout"
     agent: str = "lstm"
+    others: tuple = ()  # more agents on the same problem: (name, cells i32[L, 2], outcome) each
 
 
 def _crop(example: PathExample, margin: int = 8) -> tuple[int, int, int, int]:
     """Row and column bounds ``(r0, r1, c0, c1)`` around both paths, at least 24 cells wide."""
     cells = [np.asarray(example.start)[None], np.asarray(example.goal)[None]]
-    for arr in (example.astar_cells, example.agent_cells):
+    for arr in (example.astar_cells, example.agent_cells, *(cells for _, cells, _ in example.others)):
         arr = np.asarray(arr).reshape(-1, 2)
         if arr.size:
             cells.append(arr)
@@ -106,6 +107,13 @@ def draw_example(ax, example: PathExample) -> None:
         ax.plot(agent[:, 1], agent[:, 0], "-", color=color, lw=1.4, label=example.agent.upper())
         if example.outcome != "success":
             ax.plot(agent[-1, 1], agent[-1, 0], "x", color=color, ms=10, mew=2.5, label=example.outcome)
+    for k, (name, cells, outcome) in enumerate(example.others):
+        cells = np.asarray(cells).reshape(-1, 2)
+        if cells.size:
+            color = agent_color(name, k)
+            ax.plot(cells[:, 1], cells[:, 0], "--", color=color, lw=1.1, alpha=0.9, label=name)
+            if outcome != "success":
+                ax.plot(cells[-1, 1], cells[-1, 0], "x", color=color, ms=8, mew=2)
     ax.plot(example.start[1], example.start[0], "o", color="#2ca02c", ms=8, mec="k", label="start")
     ax.plot(example.goal[1], example.goal[0], "*", color="#ffbf00", ms=15, mec="k", label="goal")
     ax.set_xlim(c0 - 0.5, c1 - 0.5)
@@ -152,6 +160,8 @@ class CurvePoint:
     successes: int
     low: float
     high: float
+    solved_ratio_mean: float = float("nan")  # length over the optimal length, on the solved problems
+    solved_ratio_median: float = float("nan")
 
     @property
     def rate(self) -> float:
@@ -159,7 +169,11 @@ class CurvePoint:
 
 
 CURVE_COLUMNS = ("protocol", "family", "agent", "max_length", "paths", "successes", "success_rate", "success_low",
-                 "success_high")
+                 "success_high", "solved_length_ratio_mean", "solved_length_ratio_median")
+
+
+def _csv_num(x: float) -> str:
+    return f"{x:.6f}" if math.isfinite(x) else ""
 
 
 def curves_csv(points: Sequence[CurvePoint], protocol: str) -> str:
@@ -167,7 +181,8 @@ def curves_csv(points: Sequence[CurvePoint], protocol: str) -> str:
     lines = [",".join(CURVE_COLUMNS)]
     for p in points:
         lines.append(f"{protocol},{p.family},{p.agent},{p.max_length:g},{p.paths},{p.successes},"
-                     f"{p.rate:.6f},{p.low:.6f},{p.high:.6f}")
+                     f"{p.rate:.6f},{p.low:.6f},{p.high:.6f},{_csv_num(p.solved_ratio_mean)},"
+                     f"{_csv_num(p.solved_ratio_median)}")
     return "\n".join(lines) + "\n"
 
 

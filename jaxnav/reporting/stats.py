@@ -59,6 +59,18 @@ class AgentStats:
     seconds_per_path_batched: float  # amortized over the whole batch (A*: same as alone)
     averaged_over: str  # "all" or "solved" (the problems the averages cover)
     averaged_paths: int  # how many problems the averages cover
+    solved_length_mean: float = math.nan  # length travelled over the solved problems (mean, median)
+    solved_length_median: float = math.nan
+    solved_ratio_mean: float = math.nan  # that length over A*'s on the same problems, per problem (mean, median)
+    solved_ratio_median: float = math.nan
+    generous_successes: int = -1  # successes under the generous budget (-1: not measured)
+    generous_factor: float = math.nan  # the generous budget, times the A* steps
+    seconds_per_step: float = math.nan  # compute time per move (online agents)
+    memory_bytes: float = math.nan  # what one agent holds while solving one problem
+
+    @property
+    def generous_rate(self) -> float:
+        return self.generous_successes / self.paths if self.paths and self.generous_successes >= 0 else math.nan
 
     @property
     def success_rate(self) -> float:
@@ -91,6 +103,15 @@ class AgentStats:
             seconds_per_path_batched=_finite(self.seconds_per_path_batched),
             averaged_over=self.averaged_over,
             averaged_paths=int(self.averaged_paths),
+            solved_length_mean=_finite(self.solved_length_mean),
+            solved_length_median=_finite(self.solved_length_median),
+            solved_length_ratio_mean=_finite(self.solved_ratio_mean),
+            solved_length_ratio_median=_finite(self.solved_ratio_median),
+            generous_factor=_finite(self.generous_factor),
+            generous_successes=None if self.generous_successes < 0 else int(self.generous_successes),
+            generous_success_rate=_finite(self.generous_rate),
+            seconds_per_step=_finite(self.seconds_per_step),
+            memory_bytes=_finite(self.memory_bytes),
         )
         return out
 
@@ -99,6 +120,25 @@ def _finite(x: float) -> float | None:
     """``x`` as a float, or None (JSON null) when it is nan or infinite."""
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def solved_length_stats(success, length, reference) -> tuple[float, float, float, float]:
+    """``(mean, median)`` of the length travelled over the solved problems and ``(mean, median)`` of its ratio
+    to ``reference`` (A*'s length, f64[N]) on the same problems; problems with no finite positive reference are
+    left out of the ratio. NaN where nothing is solved."""
+    success = np.asarray(success, bool)
+    length = np.asarray(length, np.float64)
+    solved = length[success]
+    nan = math.nan
+    mean_len = float(solved.mean()) if solved.size else nan
+    median_len = float(np.median(solved)) if solved.size else nan
+    if reference is None:
+        return mean_len, median_len, nan, nan
+    reference = np.asarray(reference, np.float64)
+    ok = success & np.isfinite(reference) & (reference > 0)
+    ratio = length[ok] / reference[ok]
+    return mean_len, median_len, (float(ratio.mean()) if ratio.size else nan), \
+        (float(np.median(ratio)) if ratio.size else nan)
 
 
 def outcome_stats(
@@ -112,10 +152,18 @@ def outcome_stats(
     seconds_per_path_batched: float | None = None,
     average_over=None,
     averaged_over: str = "all",
+    *,
+    reference_length=None,
+    generous=None,
+    generous_factor: float = math.nan,
+    seconds_per_step: float = math.nan,
+    memory_bytes: float = math.nan,
 ) -> AgentStats:
     """Per-problem outcomes (bool[N] success/collision/timeout, f64[N] length/expanded) to a row.
 
-    ``average_over``: optional bool[N], the problems the means cover (default: all of them).
+    ``average_over``: optional bool[N], the problems the means cover (default: all of them);
+    ``reference_length``: f64[N], A*'s lengths (for the solved-length ratio); ``generous``: bool[N], the
+    successes under a ``generous_factor`` budget.
     """
     success = np.asarray(success, bool)
     n = int(success.shape[0])
@@ -138,4 +186,10 @@ def outcome_stats(
                                        else seconds_per_path_batched),
         averaged_over=averaged_over,
         averaged_paths=k,
+        **dict(zip(("solved_length_mean", "solved_length_median", "solved_ratio_mean", "solved_ratio_median"),
+                   solved_length_stats(success, length, reference_length))),
+        generous_successes=-1 if generous is None else int(np.asarray(generous, bool).sum()),
+        generous_factor=float(generous_factor) if generous is not None else math.nan,
+        seconds_per_step=float(seconds_per_step),
+        memory_bytes=float(memory_bytes),
     )

@@ -75,12 +75,28 @@ def agent_label(agent: str) -> str:
     return {"astar": "A*", "lstm": "LSTM", "mlp": "MLP"}.get(agent, agent)
 
 
-TABLE_HEADER = (
-    "| Agent | Success Rate | 95% interval | Average time (s), alone | Average time (s), batched "
-    "| Average length | Average nodes expanded | Collisions | Timeouts | Paths | Averages over "
-    "| Paper: success | Paper: time (s) | Paper: length | Paper: expanded |"
-)
-TABLE_RULE = "|" + "---|" * 15
+def _bytes(x: float | None) -> str:
+    if x is None or not math.isfinite(x):
+        return "-"
+    for unit, size in (("MB", 1 << 20), ("kB", 1 << 10)):
+        if x >= size:
+            return f"{x / size:.1f} {unit}"
+    return f"{int(x)} B"
+
+
+def table_header(generous_factor: float = 10.0) -> str:
+    """The header row of a results table (the generous budget's factor named in its column)."""
+    generous = f"Success @{generous_factor:g}x" if math.isfinite(generous_factor) else "Success, generous budget"
+    return (
+        f"| Agent | Success Rate | 95% interval | {generous} | Average time (s), alone | Average time (s), batched "
+        "| Time per step (s) | Average length | Solved length (mean / median) "
+        "| Ratio to A* on solved (mean / median) | Average nodes expanded | Collisions | Timeouts | Paths "
+        "| Averages over | Memory per agent | Paper: success | Paper: time (s) | Paper: length | Paper: expanded |"
+    )
+
+
+TABLE_HEADER = table_header()
+TABLE_RULE = "|" + "---|" * 20
 
 
 def table_row(stats: AgentStats, label: str | None = None, paper: PaperRow | None = None) -> str:
@@ -90,14 +106,19 @@ def table_row(stats: AgentStats, label: str | None = None, paper: PaperRow | Non
         label or agent_label(stats.agent),
         _pct(stats.success_rate),
         f"{_pct(low)} - {_pct(high)}",
+        _pct(stats.generous_rate),
         _sec(stats.seconds_per_path),
         _sec(stats.seconds_per_path_batched),
+        _sec(stats.seconds_per_step),
         _num(stats.mean_length),
+        f"{_num(stats.solved_length_mean)} / {_num(stats.solved_length_median)}",
+        f"{_num(stats.solved_ratio_mean, 3)} / {_num(stats.solved_ratio_median, 3)}",
         _num(stats.mean_expanded),
         str(stats.collisions),
         str(stats.timeouts),
         str(stats.paths),
         f"{stats.averaged_over} ({stats.averaged_paths})",
+        _bytes(stats.memory_bytes),
     ]
     if paper is None:
         cells += ["", "", "", ""]
@@ -115,7 +136,8 @@ def family_table(
     """A Markdown table for one family: ``rows`` of (paper agent key or '', stats, label)."""
     title = PAPER_TABLES.get(family, (None,))[0]
     head = f"#### {family}" + (f" (paper: {title})" if title else "")
-    lines = [head, "", settings, "", TABLE_HEADER, TABLE_RULE]
+    factor = next((st.generous_factor for _, st, _ in rows if math.isfinite(st.generous_factor)), math.nan)
+    lines = [head, "", settings, "", table_header(factor), TABLE_RULE]
     for paper_key, stats, label in rows:
         lines.append(table_row(stats, label, paper_row(family, paper_key) if paper_key else None))
     return "\n".join(lines)
@@ -213,8 +235,17 @@ def results_markdown(ev, settings, command: str, run_dir: Path) -> str:
         "",
         f"Run `{run_dir}`; made by `{command}`.",
         "",
-        "Agents: A* on the host (wall time per problem) and every trained model of the run through the batched "
-        "simulator. *Average nodes expanded* is A*'s expansions and, for an online agent, the steps it took. "
+        "Agents: A* on the host (wall time per problem), every trained model of the run through the batched "
+        "simulator, and the classic online planners (greedy, Bug2, LRTA*, D* Lite: they see what the LSTM sees, "
+        "the eight ranges, the goal's direction and distance and their own past) on the host, Numba, threads "
+        "across the cores. *Average nodes expanded* is A*'s expansions and, for an online agent, the steps it "
+        "took. *Solved length*: length travelled over the agent's solved problems; its *ratio to A\\**: per "
+        "problem, over A*'s length on the same problem. *Success @Nx*: the strict protocol again with N times "
+        "the A* steps as the budget (never gets there vs too slow). *Time per step*: a model's time alone over "
+        "its mean steps; a planner's time over its moves. *Memory per agent*: a model's recurrent state; a "
+        "planner's knowledge map, h table and search buffers on the family's largest map. A planner's time "
+        "*alone* is one problem on one thread (the others running beside it), *batched* the family's wall time "
+        "over its problems. "
         "Time *alone*: one path rolled out by itself (a batch of 1, compiled apart, median of 3 runs, mean over "
         f"{settings.time_paths} problems); *batched*: amortized over one batch of at least {settings.timing_batch} "
         "paths. The 95% interval is Wilson's. The paper's columns repeat Tables IV-VI (50 paths, 5 from each of "
@@ -287,8 +318,9 @@ def results_payload(ev, settings, command: str, run_dir: Path) -> dict:
             "families": fams,
         }
         if spec.name in ev.curves:
-            protocols[spec.name]["curves"] = [dataclasses.asdict(p) | {"success_rate": p.rate}
-                                              for p in ev.curves[spec.name]]
+            protocols[spec.name]["curves"] = [
+                {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                 for k, v in dataclasses.asdict(p).items()} | {"success_rate": p.rate} for p in ev.curves[spec.name]]
             protocols[spec.name]["curve_timings"] = ev.curve_timings[spec.name]
     pieces = [{"family": r["family"], "agent": r["agent"], "variant": r["variant"], "settings": r["settings"],
                "compile_s": r["compile_s"], "run_s": r["run_s"], "batch": r["batch"],
