@@ -335,7 +335,8 @@ def test_direction_breakdown():
 def test_cli_json_schema_and_report(tiny_maps, tiny_run, capsys):
     argv = ["--run", str(tiny_run), "--maps", str(tiny_maps), "--paths-per-map", "4", "--maps-per-family", "2",
             "--seed", "1", "--protocol", "both", "--curves", "--curve-lengths", "5,10,20", "--curve-paths", "30",
-            "--time-paths", "0", "--json"]
+            "--time-paths", "0", "--agents", "lstm,greedy,bug2,lrta,dstar-lite", "--json"]
+    names = {"astar", "lstm", "greedy", "bug2", "lrta", "dstar-lite"}
     assert evaluate_cmd.main(argv) == 0
     out = capsys.readouterr().out.strip().splitlines()
     both = json.loads(out[-1])
@@ -344,7 +345,7 @@ def test_cli_json_schema_and_report(tiny_maps, tiny_run, capsys):
         assert set(obj) == {"protocol", "families"} and obj["protocol"] == name
         assert set(obj["families"]) == {"tiny"}
         agents = obj["families"]["tiny"]
-        assert set(agents) == {"astar", "lstm"}
+        assert set(agents) == names
         for entry in agents.values():
             assert tuple(entry) == JSON_AGENT_KEYS
             assert entry["paths"] == 8
@@ -352,17 +353,37 @@ def test_cli_json_schema_and_report(tiny_maps, tiny_run, capsys):
         assert agents["astar"]["success_rate"] == 1.0
     results = json.loads((tiny_run / "results.json").read_text())
     assert set(results["protocols"]) == {"strict", "paper"}
+    for name, proto in results["protocols"].items():
+        rows = proto["families"]["tiny"]["agents"]
+        assert set(rows) == names
+        for agent, row in rows.items():
+            if row["successes"] and name == "strict":  # (paper: goal radius 1, corner cutting: can beat A*)
+                assert row["solved_length_ratio_mean"] >= 1 - 1e-6 and row["solved_length_ratio_median"] >= 1 - 1e-6
+                assert row["solved_length_mean"] > 0
+            if agent != "astar":
+                assert row["seconds_per_step"] is None or row["seconds_per_step"] > 0
+                assert row["memory_bytes"] is not None
+            if name == "strict" and agent != "astar":  # the generous budget never solves fewer problems
+                assert row["generous_factor"] == 10 and row["generous_successes"] >= row["successes"]
+            else:
+                assert row["generous_successes"] is None
+        assert rows["astar"]["solved_length_ratio_mean"] == pytest.approx(1.0)
+        assert rows["dstar-lite"]["memory_bytes"] > rows["lrta"]["memory_bytes"] > rows["greedy"]["memory_bytes"] == 0
     assert results["protocols"]["paper"]["simulator"]["cut_corners"] is True
     md = (tiny_run / "results.md").read_text()
     assert "### Protocol `strict`" in md and "### Protocol `paper`" in md
+    assert "Success @10x" in md and "Ratio to A* on solved (mean / median)" in md and "Memory per agent" in md
+    for agent in ("greedy", "bug2", "lrta", "dstar-lite"):
+        assert sum(line.startswith(f"| {agent} | ") for line in md.splitlines()) == 2, agent  # one per protocol
     assert md.count("move rule") >= 4  # stated on every table
     eval_dir = tiny_run / "eval"
     for name in ("curves-strict.csv", "curves-strict.png", "curves-paper.png", "examples-strict-tiny.png",
                  "training.png"):
         assert (eval_dir / name).is_file(), name
     csv = (eval_dir / "curves-strict.csv").read_text().splitlines()
-    assert csv[0].startswith("protocol,family,agent,max_length")
+    assert csv[0].startswith("protocol,family,agent,max_length") and csv[0].endswith("solved_length_ratio_median")
     assert {line.split(",")[3] for line in csv[1:]} == {"5", "10", "20"}
+    assert {line.split(",")[2] for line in csv[1:]} == names - {"astar"}
 
     # a single protocol keeps the exact issue-5 shape
     assert evaluate_cmd.main(argv[:argv.index("--protocol")] + ["--protocol", "paper", "--time-paths", "0", "--no-plots",
@@ -394,6 +415,72 @@ def test_cli_bad_values(tiny_run, flag, value, capsys):
     assert evaluate_cmd.main(["--run", str(tiny_run), flag, value]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and value.split(",")[-1] in err[0]
+
+
+def test_cli_unknown_agent(tiny_run, tiny_maps, capsys):
+    assert evaluate_cmd.main(["--run", str(tiny_run), "--maps", str(tiny_maps), "--agents", "lstm,dijkstra"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "'dijkstra'" in err[0] and "dstar-lite" in err[0]
+
+
+def test_select_agents():
+    models = {"lstm": ("policy", "params"), "mlp": ("p2", "q2")}
+    default = ev.select_agents(models)
+    assert list(default) == ["lstm", "mlp", "greedy", "bug2", "lrta", "dstar-lite"]
+    assert default["lstm"] == models["lstm"] and default["bug2"] == solvers.PlannerAgent("bug2")
+    chosen = ev.select_agents(models, ["astar", "replan-astar", "mlp"])
+    assert list(chosen) == ["replan-astar", "mlp"] and solvers.is_planner(chosen["replan-astar"])
+    with pytest.raises(JaxnavError, match="unknown agent 'gpt'"):
+        ev.select_agents(models, ["gpt"])
+
+
+def test_solved_length_ratio_by_hand():
+    from jaxnav.reporting.stats import solved_length_stats
+
+    success = [True, False, True, True, True]
+    length = [12.0, 99.0, 10.0, 30.0, 7.0]
+    astar = [10.0, 50.0, 10.0, 20.0, math.inf]  # the last has no reference: out of the ratio, not of the length
+    mean_len, median_len, mean_ratio, median_ratio = solved_length_stats(success, length, astar)
+    assert mean_len == pytest.approx((12 + 10 + 30 + 7) / 4) and median_len == pytest.approx(11.0)
+    assert mean_ratio == pytest.approx((1.2 + 1.0 + 1.5) / 3) and median_ratio == pytest.approx(1.2)
+    assert all(math.isnan(x) for x in solved_length_stats([False, False], [1.0, 2.0], [1.0, 1.0]))
+    st = outcome_stats("x", success, [False] * 5, [False] * 5, length, length, 1.0, reference_length=astar,
+                       generous=[True] * 5, generous_factor=10.0)
+    assert st.solved_ratio_median == pytest.approx(1.2) and st.generous_rate == 1.0
+    assert st.full_entry()["solved_length_ratio_mean"] == pytest.approx(mean_ratio)
+
+
+def test_planners_through_the_harness_equal_run_problems(tiny_maps):
+    """The harness's planner outcomes are run_problems' on the same problems and budgets, and their pictures'
+    cells are recorded on the lead agent's picked problems only."""
+    from jaxnav.planning.online import as_rollout_result, run_problems
+
+    families = probs.discover_families([tiny_maps])
+    agents = {"lrta": solvers.PlannerAgent("lrta"), "dstar-lite": solvers.PlannerAgent("dstar-lite")}
+    settings = ev.EvalSettings(paths_per_map=6, maps_per_family=2, max_length=300, time_paths=1, timing_batch=8)
+    cache = solvers.MapCache()
+    for protocol in ("strict", "paper"):
+        spec = ev.protocol_spec(protocol)
+        [res] = ev.evaluate_protocol(spec, families, agents, settings, solvers.BankCache(cache))
+        p = res.problems
+        grids = cache.grids(p)
+        steps = solvers.astar_steps(p, grids) if protocol == "paper" else solvers.run_astar(p, grids, spec.astar)[1]
+        for name in agents:
+            direct = as_rollout_result(run_problems(name, grids, p.map_index, p.start, p.goal, steps, spec.protocol))
+            out = res.outcomes[name]
+            np.testing.assert_array_equal(out.success, direct.success)
+            np.testing.assert_array_equal(out.timeout, direct.timeout)
+            np.testing.assert_array_equal(out.effort, direct.steps)
+            np.testing.assert_allclose(out.length, direct.length, rtol=1e-6)
+            assert res.stats[name].successes == int(direct.success.sum())
+            drawn = [i for i, c in enumerate(out.cells) if c is not None]
+            assert drawn == ev.example_rows(res.outcomes[res.lead])
+            for i in drawn:
+                assert tuple(out.cells[i][0]) == tuple(p.start[i])
+            if protocol == "strict":
+                assert out.generous is not None and (out.generous >= out.success).all()
+        examples = ev.pick_examples(res, res.lead, grids)
+        assert examples and all(len(e.others) == 1 for e in examples)
 
 
 def test_quick_evaluate_after_training(tiny_maps, tiny_run):
