@@ -306,6 +306,18 @@ def rollout_success(policy, params, packed: Packed, protocol) -> list[np.ndarray
     return [np.asarray(res.success[rows], bool) for rows in packed.slices]
 
 
+_WARM: set[str] = set()
+
+
+def _warm_planner(name: str) -> None:
+    """Load (or compile) planner ``name``'s Numba kernel once, outside every clock."""
+    if name not in _WARM:
+        from jaxnav.planning.online import run_planner
+
+        run_planner(name, np.zeros((3, 3), bool), [[0, 0]], [[2, 2]], [4], mode="serial")
+        _WARM.add(name)
+
+
 def run_planner_agent(name: str, parts: Sequence[Problems], cache: MapCache, budget_steps: Sequence[np.ndarray],
                       protocol, workers: int | None = None) -> list[Outcomes]:
     """Planner ``name`` on every family of ``parts`` (``budget_steps[i]``: i32[N_i] A* step counts, the budget's
@@ -314,12 +326,14 @@ def run_planner_agent(name: str, parts: Sequence[Problems], cache: MapCache, bud
     their moves; memory: :func:`jaxnav.planning.online.memory_per_agent` on the family's largest map."""
     from jaxnav.planning.online import as_rollout_result, memory_per_agent, run_problems
 
+    _warm_planner(name)
     out = []
     for part, steps in zip(parts, budget_steps):
         grids = cache.grids(part)
+        sensed = cache.sensed(part)  # the maps' ranges, computed once, outside the clock
         t0 = time.perf_counter()
         raw = run_problems(name, grids, part.map_index, part.start, part.goal, steps, protocol,
-                           workers=workers, steps_list=cache.sensed(part))
+                           workers=workers, steps_list=sensed)
         wall = time.perf_counter() - t0
         res = as_rollout_result(raw)
         n = len(part)
