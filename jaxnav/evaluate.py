@@ -76,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="length limits of the curves (default 25,50,...,300)")
     p.add_argument("--curve-paths", type=positive_int, default=2000, metavar="N",
                    help="problems per curve point, at most (default 2000)")
+    p.add_argument("--planner-curve-paths", type=positive_int, default=200, metavar="N",
+                   help="problems per curve point for the classic planners, at most (default 200; D* Lite takes "
+                        "about 0.1 s a path)")
     p.add_argument("--pieces", action="store_true",
                    help="also measure the protocol pieces one at a time (corner cutting, goal radius, budget, "
                         "move rule, sampling)")
@@ -121,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         paths_per_map=args.paths_per_map, maps_per_family=args.maps_per_family, max_length=args.max_length,
         seed=args.seed, time_paths=max(args.time_paths, 1), timing_batch=args.timing_batch,
         curve_lengths=tuple(args.curve_lengths), curve_paths=args.curve_paths, piece_paths=args.piece_paths,
+        planner_curve_paths=args.planner_curve_paths,
         generous_factor=args.generous_factor,
     )
     protocols = PROTOCOL_NAMES if args.protocol == "both" else (args.protocol,)

@@ -483,6 +483,19 @@ def test_planners_through_the_harness_equal_run_problems(tiny_maps):
         assert examples and all(len(e.others) == 1 for e in examples)
 
 
+def test_planner_curves_use_fewer_problems(tiny_maps):
+    families = probs.discover_families([tiny_maps])
+    agents = {"lstm_like": (greedy_policy(), {"gain": jnp.float32(1.0)}), "greedy": solvers.PlannerAgent("greedy")}
+    settings = ev.EvalSettings(curve_lengths=(5.0, 20.0), curve_paths=30, planner_curve_paths=4)
+    points, timings = ev.success_curves(ev.protocol_spec("strict"), families, {"tiny": (0, 1)}, agents, settings,
+                                        solvers.BankCache(solvers.MapCache()))
+    by = {(p.agent, p.max_length): p for p in points}
+    assert by[("greedy", 20.0)].paths == 4 and by[("lstm_like", 20.0)].paths == 30
+    assert by[("greedy", 20.0)].successes == 4  # open maps: greedy reaches every goal
+    assert by[("greedy", 20.0)].solved_ratio_median == pytest.approx(1.0)
+    assert [t["agent"] for t in timings] == ["lstm_like", "greedy"] and timings[1]["problems"] <= 8
+
+
 def test_quick_evaluate_after_training(tiny_maps, tiny_run):
     text = ev.quick_evaluate(tiny_run, maps=[tiny_maps])
     assert "tiny (10 problems): astar 100%" in text and "lstm" in text

@@ -113,6 +113,7 @@ class EvalSettings:
     timing_batch: int = 2048  # batch size of the amortized time
     curve_lengths: tuple[float, ...] = tuple(float(x) for x in range(25, 301, 25))
     curve_paths: int = 2000  # problems per curve point (at most)
+    planner_curve_paths: int = 200  # problems per curve point of a classic planner (at most; D* Lite: ~0.1 s each)
     piece_paths: int = 1000  # problems per protocol-piece measurement (at most)
     generous_factor: float = 10.0  # the second, generous budget (times the A* steps; strict protocol; 0: none)
 
@@ -326,34 +327,43 @@ def direction_breakdown(problems: Problems, success) -> list[list[int]]:
 def success_curves(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], maps: Mapping[str, Sequence[int]],
                    agents: Mapping[str, tuple], settings: EvalSettings, banks: BankCache) -> tuple[list, list[dict]]:
     """Success rate vs maximum optimal path length (Figures 8, 9) for every agent and family:
-    ``(curve points, timings)``; each point from up to ``curve_paths`` problems, all
-    families and limits in one batch per agent."""
+    ``(curve points, timings)``; each point from up to ``curve_paths`` problems (a planner: up to
+    ``planner_curve_paths``, the first ones of the same nested draw), all families and limits in one batch per
+    agent."""
     from jaxnav.reporting.plots import CurvePoint
 
     cache = banks.cache
     scens = _family_scens(cache, families, maps)
     limits = [float(x) for x in settings.curve_lengths]
-    parts, indices = [], []
-    for f in families:
-        problems, index = sample_nested(f, scens[f], spec.sampling, limits, settings.curve_paths, settings.seed)
-        if len(problems):
-            parts.append(problems)
-            indices.append(index)
+    absolute = spec.protocol.budget_steps is not None
+
+    def draw(count: int):
+        parts, indices = [], []
+        for f in families:
+            problems, index = sample_nested(f, scens[f], spec.sampling, limits, count, settings.seed)
+            if len(problems):
+                parts.append(problems)
+                indices.append(index)
+        steps = [np.zeros(len(p), np.int32) if absolute else astar_steps(p, cache.grids(p)) for p in parts]
+        return parts, indices, steps
+
+    parts, indices, steps = draw(settings.curve_paths)
     if not parts:
         return [], []
-    absolute = spec.protocol.budget_steps is not None
-    steps = [np.zeros(len(p), np.int32) if absolute else astar_steps(p, cache.grids(p)) for p in parts]
+    few = settings.planner_curve_paths
+    planner_draw = (parts, indices, steps) if few >= settings.curve_paths else None
     packed = pack_families(parts, steps, banks) if models_only(agents) else None
     points, timings = [], []
     for name, agent in agents.items():
         if is_planner(agent):
             import time
 
+            planner_draw = planner_draw or draw(few)
             t0 = time.perf_counter()
-            outs = run_planner_agent(name, parts, cache, steps, spec.protocol)
+            outs = run_planner_agent(name, planner_draw[0], cache, planner_draw[2], spec.protocol)
             run_s, compile_s = time.perf_counter() - t0, 0.0
             per_part = [(o.success, o.length) for o in outs]
-            n_all = sum(len(p) for p in parts)
+            n_all = sum(len(p) for p in planner_draw[0])
         else:
             policy, params = agent
             res, compile_s, run_s = timed_rollout(policy, params, packed.bank, packed.batch, spec.protocol)
@@ -361,7 +371,8 @@ def success_curves(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], m
             n_all = len(packed.batch)
         timings.append({"agent": name, "problems": n_all, "compile_s": compile_s, "run_s": run_s,
                         "families": [p.family for p in parts]})
-        for part, (success, length), index in zip(parts, per_part, indices):
+        mine = zip(planner_draw[0], per_part, planner_draw[1]) if is_planner(agent) else zip(parts, per_part, indices)
+        for part, (success, length), index in mine:
             success = np.asarray(success, bool)
             for limit in limits:
                 idx = index[limit]
