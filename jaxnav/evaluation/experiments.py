@@ -17,6 +17,7 @@ The protocols are a registry (:data:`PROTOCOLS`, name -> factory); see ``docs/pr
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -356,8 +357,6 @@ def success_curves(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], m
     points, timings = [], []
     for name, agent in agents.items():
         if is_planner(agent):
-            import time
-
             planner_draw = planner_draw or draw(few)
             t0 = time.perf_counter()
             outs = run_planner_agent(name, planner_draw[0], cache, planner_draw[2], spec.protocol)
