@@ -256,7 +256,7 @@ def _tiny_maps_folder(folder: Path) -> Path:
 
 
 def _cli(*args) -> list[str]:
-    return [sys.executable, "-m", "jaxnav.training.ppo_cli", *args]
+    return [sys.executable, "-m", "jaxnav.train", *args]  # the train command dispatches `algo: ppo` presets
 
 
 @pytest.mark.slow
