@@ -183,6 +183,20 @@ def _record(illegal, changed, changed_old, meta, r, c, bits, width):
 
 
 @numba.njit(cache=True, nogil=True)
+def _refresh_all(cell, illegal, clause, mark, queue, changed, changed_old, meta):
+    """Recompute every square's clause and every cell's illegal bits (after a change-queue overflow)."""
+    height, width = cell.shape
+    for sr in range(height - 1):
+        for sc in range(width - 1):
+            _close_square(cell, clause, mark, queue, queue.shape[0] + 1, sr, sc)
+    for rr in range(height):
+        for cc in range(width):
+            mark[rr, cc] = 0
+            _record(illegal, changed, changed_old, meta, rr, cc, illegal_bits(cell, clause, rr, cc), width)
+    meta[1] = 1
+
+
+@numba.njit(cache=True, nogil=True)
 def sense_steps(cell, illegal, clause, mark, queue, changed, changed_old, meta, steps8, r, c):
     """Add the observation ``steps8`` (i32[8], the n_k) at (r, c) to the knowledge, in place."""
     height, width = cell.shape
@@ -210,14 +224,7 @@ def sense_steps(cell, illegal, clause, mark, queue, changed, changed_old, meta, 
                 for b in range(2):
                     n = _push(mark, queue, n, sr + a, sc + b, width)
     if n > queue.shape[0]:  # overflow: refresh the whole map
-        for sr in range(height - 1):
-            for sc in range(width - 1):
-                _close_square(cell, clause, mark, queue, queue.shape[0] + 1, sr, sc)
-        for rr in range(height):
-            for cc in range(width):
-                mark[rr, cc] = 0
-                _record(illegal, changed, changed_old, meta, rr, cc, illegal_bits(cell, clause, rr, cc), width)
-        meta[1] = 1
+        _refresh_all(cell, illegal, clause, mark, queue, changed, changed_old, meta)
         return
     i = 0
     while i < n <= queue.shape[0]:  # the clause deduction on every square touching a changed cell
@@ -227,18 +234,8 @@ def sense_steps(cell, illegal, clause, mark, queue, changed, changed_old, meta, 
             for b in range(2):
                 n = _close_square(cell, clause, mark, queue, n, xr - a, xc - b)
         i += 1
-    if n > queue.shape[0]:
-        for q in range(queue.shape[0]):
-            mark[queue[q] // width, queue[q] % width] = 0
-        # redo as an overflow: recompute every square and cell
-        for sr in range(height - 1):
-            for sc in range(width - 1):
-                _close_square(cell, clause, mark, queue, queue.shape[0] + 1, sr, sc)
-        for rr in range(height):
-            for cc in range(width):
-                mark[rr, cc] = 0
-                _record(illegal, changed, changed_old, meta, rr, cc, illegal_bits(cell, clause, rr, cc), width)
-        meta[1] = 1
+    if n > queue.shape[0]:  # overflow during the deduction: redo it as a whole-map refresh
+        _refresh_all(cell, illegal, clause, mark, queue, changed, changed_old, meta)
         return
     # the illegal bits of every cell within Chebyshev distance 2 of a changed cell, each once
     for i in range(n):
