@@ -37,8 +37,8 @@ import numba
 import numpy as np
 
 from jaxnav.moves import DCOL, DROW, STEP_COST
-from jaxnav.planning.knowledge import QUEUE, reset_knowledge, sense_steps
-from jaxnav.planning.planners import GAVE_UP, SUCCESS, TIMEOUT, at_goal, octile
+from jaxnav.planning.knowledge import knowledge_buffers, sense_steps
+from jaxnav.planning.planners import GAVE_UP, SUCCESS, TIMEOUT, advance, at_goal, octile
 
 TIE = 1e-9
 # The default variants scale the heuristic by this: among cells of equal f they expand those nearer the agent
@@ -234,15 +234,7 @@ def dstar_run(steps, sr, sc, gr, gc, budget, goal_r2, cells, trial_lengths, sett
     hscale = 1.0  # HSCALE makes h inconsistent, and D* Lite's neighbour g values then go wrong (tested)
     height, width = steps.shape[1], steps.shape[2]
     cells_n = height * width
-    cell = np.empty((height, width), np.uint8)
-    illegal = np.empty((height, width), np.uint8)
-    clause = np.empty((height, width), np.uint8)
-    mark = np.empty((height, width), np.uint8)
-    queue = np.empty(QUEUE, np.int32)
-    changed = np.empty(QUEUE, np.int32)
-    changed_old = np.empty(QUEUE, np.uint8)
-    meta = np.zeros(2, np.int64)
-    reset_knowledge(cell, illegal, clause, mark, queue, changed, changed_old, meta)
+    cell, illegal, clause, mark, queue, changed, changed_old, meta = knowledge_buffers(height, width)
     g = np.empty(cells_n)
     rhs = np.empty(cells_n)
     hk1 = np.empty(cells_n)
@@ -268,10 +260,7 @@ def dstar_run(steps, sr, sc, gr, gc, budget, goal_r2, cells, trial_lengths, sett
         if k < 0:
             status = GAVE_UP
             break
-        r, c = r + _DR[k], c + _DC[k]
-        n += 1
-        length += _COST[k]
-        cells[n, 0], cells[n, 1] = r, c
+        r, c, n, length = advance(r, c, k, n, length, cells)
         if at_goal(r, c, gr, gc, goal_r2):
             status = SUCCESS
             break
@@ -377,15 +366,7 @@ def replan_astar_run(steps, sr, sc, gr, gc, budget, goal_r2, cells, trial_length
     """Full backward A* on the knowledge map after every move (see the module docstring)."""
     height, width = steps.shape[1], steps.shape[2]
     cells_n = height * width
-    cell = np.empty((height, width), np.uint8)
-    illegal = np.empty((height, width), np.uint8)
-    clause = np.empty((height, width), np.uint8)
-    mark = np.empty((height, width), np.uint8)
-    queue = np.empty(QUEUE, np.int32)
-    changed = np.empty(QUEUE, np.int32)
-    changed_old = np.empty(QUEUE, np.uint8)
-    meta = np.zeros(2, np.int64)
-    reset_knowledge(cell, illegal, clause, mark, queue, changed, changed_old, meta)
+    cell, illegal, clause, mark, queue, changed, changed_old, meta = knowledge_buffers(height, width)
     g = np.empty(cells_n)
     gv = np.empty(cells_n)
     pmove = np.zeros(cells_n, np.int8)
@@ -411,10 +392,7 @@ def replan_astar_run(steps, sr, sc, gr, gc, budget, goal_r2, cells, trial_length
         if k < 0:
             status = GAVE_UP
             break
-        r, c = r + _DR[k], c + _DC[k]
-        n += 1
-        length += _COST[k]
-        cells[n, 0], cells[n, 1] = r, c
+        r, c, n, length = advance(r, c, k, n, length, cells)
         if at_goal(r, c, gr, gc, goal_r2):
             status = SUCCESS
             break

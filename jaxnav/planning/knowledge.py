@@ -183,6 +183,21 @@ def _record(illegal, changed, changed_old, meta, r, c, bits, width):
 
 
 @numba.njit(cache=True, nogil=True)
+def knowledge_buffers(height, width):
+    """A fresh knowledge map of an H x W map and its work buffers, in :func:`sense_steps`' argument order."""
+    cell = np.empty((height, width), np.uint8)
+    illegal = np.empty((height, width), np.uint8)
+    clause = np.empty((height, width), np.uint8)
+    mark = np.empty((height, width), np.uint8)
+    queue = np.empty(QUEUE, np.int32)
+    changed = np.empty(QUEUE, np.int32)
+    changed_old = np.empty(QUEUE, np.uint8)
+    meta = np.zeros(2, np.int64)
+    reset_knowledge(cell, illegal, clause, mark, queue, changed, changed_old, meta)
+    return cell, illegal, clause, mark, queue, changed, changed_old, meta
+
+
+@numba.njit(cache=True, nogil=True)
 def _refresh_all(cell, illegal, clause, mark, queue, changed, changed_old, meta):
     """Recompute every square's clause and every cell's illegal bits (after a change-queue overflow)."""
     height, width = cell.shape

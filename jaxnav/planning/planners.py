@@ -41,6 +41,16 @@ def at_goal(r, c, gr, gc, goal_r2):
 
 
 @numba.njit(cache=True, nogil=True)
+def advance(r, c, k, n, length, cells):
+    """Take move ``k`` from (r, c): the new cell, step count and length, the cell recorded in ``cells[n]``."""
+    r, c = r + _DR[k], c + _DC[k]
+    n += 1
+    length += _COST[k]
+    cells[n, 0], cells[n, 1] = r, c
+    return r, c, n, length
+
+
+@numba.njit(cache=True, nogil=True)
 def octile(r, c, gr, gc):
     """The octile distance between two cells."""
     adr, adc = abs(r - gr), abs(c - gc)
@@ -67,10 +77,7 @@ def greedy_kernel(steps, sr, sc, gr, gc, budget, goal_r2, trials, cells, trial_l
         if best < 0:
             status = GAVE_UP
             break
-        r, c = r + _DR[best], c + _DC[best]
-        n += 1
-        length += _COST[best]
-        cells[n, 0], cells[n, 1] = r, c
+        r, c, n, length = advance(r, c, best, n, length, cells)
         if at_goal(r, c, gr, gc, goal_r2):
             status = SUCCESS
     trial_lengths[:] = np.nan
@@ -146,10 +153,7 @@ def bug2_kernel(steps, sr, sc, gr, gc, budget, goal_r2, trials, cells, trial_len
                     break
             heading = k
             since_hit += 1
-        r, c = r + _DR[k], c + _DC[k]
-        n += 1
-        length += _COST[k]
-        cells[n, 0], cells[n, 1] = r, c
+        r, c, n, length = advance(r, c, k, n, length, cells)
         if at_goal(r, c, gr, gc, goal_r2):
             status = SUCCESS
         elif following and on_mline(r, c, sr, sc, gr, gc):
