@@ -3,7 +3,8 @@
 Maps: ``lab`` (configs/robot.yaml's open 10 x 7 m lab, 0.05 m cells) and ``office`` (a 16 x 10 m
 floor with rooms along a corridor). Poses: ``--robots`` random free cell centres, random headings.
 ``ours`` is :func:`jaxnav.robot.lidar.make_scanner` (jitted; one robot's 720 beams vmapped at a
-time, ``--chunk``); ``ours_one_batch`` vmaps every beam of every robot at once (shown because it is
+time, ``--chunk``); ``two_lookups`` is the same on the earlier :func:`jaxnav.robot.lidar.cast` (four gathers a step
+instead of one); ``ours_one_batch`` vmaps every beam of every robot at once (shown because it is
 the obvious way and is slower: a vmapped traversal runs as long as its longest beam).
 ``reference`` is :func:`jaxnav.robot.lidar.cast_reference_np` (the tested NumPy reference: each beam
 stepped by 0.001 cells) on the first ``--reference-beams`` beams. Compile time is measured apart
@@ -92,6 +93,8 @@ def bench_map(name: str, world, robots: int, chunk: int, repeats: int, ref_beams
     else:
         ours, placed = lidar.make_scanner(sm, s, chunk), poses
     comp, run = time_compiled(ours, (placed,), repeats)
+    s2 = s._replace(method="two_lookups")
+    comp2, run2 = time_compiled(lidar.make_scanner(sm, s2, chunk), (poses,), repeats)
     one = jax.jit(jax.vmap(lambda p: lidar.scan(sm, s, p)))
     comp1, run1 = time_compiled(one, (poses,), max(repeats // 2, 1))
     ranges = np.asarray(lidar.make_scanner(sm, s, chunk)(poses))
@@ -107,6 +110,7 @@ def bench_map(name: str, world, robots: int, chunk: int, repeats: int, ref_beams
         "map": name, "devices": len(devices), "shape": list(world.blocked.shape), "robots": robots, "beams": beams,
         "chunk": chunk,
         "compile_s": comp, "run_s": run, "beams_per_s": beams / run,
+        "two_lookups_compile_s": comp2, "two_lookups_run_s": run2, "two_lookups_beams_per_s": beams / run2,
         "one_batch_compile_s": comp1, "one_batch_run_s": run1, "one_batch_beams_per_s": beams / run1,
         "reference_beams": len(pick), "reference_s": ref_s, "reference_beams_per_s": len(pick) / ref_s,
         "speedup": (beams / run) / (len(pick) / ref_s),
@@ -135,6 +139,7 @@ def main(argv=None) -> int:
     for r in rows:
         print(f"{r['map']:7s} {r['shape'][0]}x{r['shape'][1]}: ours {r['beams_per_s'] / 1e6:.2f} M beams/s "
               f"({r['robots']} robots x 720 beams in {r['run_s'] * 1e3:.1f} ms, compile {r['compile_s']:.2f} s); "
+              f"earlier two-look-up cast {r['two_lookups_beams_per_s'] / 1e6:.2f} M beams/s; "
               f"one batch {r['one_batch_beams_per_s'] / 1e6:.2f} M beams/s; reference "
               f"{r['reference_beams_per_s']:.0f} beams/s -> x{r['speedup']:.0f}; "
               f"max |diff| {r['max_abs_diff_m']:.2e} m, "
@@ -142,6 +147,7 @@ def main(argv=None) -> int:
     if args.json:
         lab = rows[0]
         print(json.dumps({"beams_per_s": lab["beams_per_s"], "reference_beams_per_s": lab["reference_beams_per_s"],
+                          "two_lookups_beams_per_s": lab["two_lookups_beams_per_s"],
                           "speedup": lab["speedup"], "load": os.getloadavg()[0], "maps": rows}))
     return 0
 

@@ -12,6 +12,7 @@ from jaxnav.robot.world import Pose
 
 STEP = 1e-3  # reference step, cells
 _CAST = jax.jit(jax.vmap(lambda sm, a, b, c: lidar.cast(sm, 40.0, 40, a, b, c), in_axes=(None, 0, 0, 0)))
+_FAST = jax.jit(jax.vmap(lambda sm, a, b, c: lidar.cast_fast(sm, 40.0, 40, a, b, c), in_axes=(None, 0, 0, 0)))
 
 
 def _agree(blocked, fast, ref, ox, oy, ang):
@@ -26,15 +27,33 @@ def _agree(blocked, fast, ref, ox, oy, ang):
 
 
 @pytest.mark.parametrize("seed,density", [(0, 0.15), (1, 0.35), (2, 0.05)])
-def test_cast_matches_reference_on_random_maps(seed, density):
+@pytest.mark.parametrize("which", ["cast", "cast_fast"])
+def test_cast_matches_reference_on_random_maps(seed, density, which):
     rng = np.random.default_rng(seed)
     blocked = rng.random((14, 17)) < density
     sm = lidar.prepare(blocked, 1.0)
     n = 300
-    ox, oy, ang = rng.uniform(0, 17, n), rng.uniform(0, 14, n), rng.uniform(-math.pi, math.pi, n)
-    fast = np.asarray(_CAST(sm, *(jnp.asarray(v, jnp.float32) for v in (ox, oy, ang))), np.float64)
+    ox, oy, ang = rng.uniform(-1, 18, n), rng.uniform(-1, 15, n), rng.uniform(-math.pi, math.pi, n)  # some outside
+    fn = _CAST if which == "cast" else _FAST
+    fast = np.asarray(fn(sm, *(jnp.asarray(v, jnp.float32) for v in (ox, oy, ang))), np.float64)
     ref = lidar.cast_reference_np(blocked, ox, oy, ang, 40.0, STEP)
     _agree(blocked, fast, ref, ox, oy, ang)
+
+
+def test_fast_cast_equals_the_two_lookup_cast_on_an_office_floor():
+    from jaxnav.robot.world import office_floor
+
+    world = office_floor(1, 8.0, 6.0, 0.05, rooms_per_side=2, furniture_per_room=2)
+    sm = lidar.prepare(world.blocked, world.resolution)
+    rng = np.random.default_rng(0)
+    free = np.argwhere(~world.blocked)[rng.integers(int((~world.blocked).sum()), size=400)]
+    ox, oy = free[:, 1] + rng.uniform(0, 1, 400), free[:, 0] + rng.uniform(0, 1, 400)
+    ang = rng.uniform(-math.pi, math.pi, 400)
+    args = [jnp.asarray(v, jnp.float32) for v in (ox, oy, ang)]
+    one = jax.jit(jax.vmap(lambda a, b, c, f=lidar.cast: f(sm, 600.0, 500, a, b, c)))(*args)
+    two = jax.jit(jax.vmap(lambda a, b, c, f=lidar.cast_fast: f(sm, 600.0, 500, a, b, c)))(*args)
+    np.testing.assert_allclose(np.asarray(two), np.asarray(one), atol=1e-3)
+    assert np.asarray(one).max() > 20  # some long beams
 
 
 def test_axis_aligned_and_capped_beams():
@@ -45,6 +64,10 @@ def test_axis_aligned_and_capped_beams():
     got = np.asarray(_CAST(sm, jnp.full(4, 2.5), jnp.full(4, 4.5), angles))
     np.testing.assert_allclose(got, [4.5, 2.5, 5.5, 4.5], atol=1e-5)  # east to the wall at x = 7, then the edges
     capped = jax.jit(jax.vmap(lambda a: lidar.cast(sm, 3.0, 30, jnp.float32(2.5), jnp.float32(4.5), a)))(angles)
+    np.testing.assert_allclose(np.asarray(capped), [3.0, 2.5, 3.0, 3.0], atol=1e-5)
+    got = np.asarray(_FAST(sm, jnp.full(4, 2.5), jnp.full(4, 4.5), angles))
+    np.testing.assert_allclose(got, [4.5, 2.5, 5.5, 4.5], atol=1e-5)
+    capped = jax.jit(jax.vmap(lambda a: lidar.cast_fast(sm, 3.0, 30, jnp.float32(2.5), jnp.float32(4.5), a)))(angles)
     np.testing.assert_allclose(np.asarray(capped), [3.0, 2.5, 3.0, 3.0], atol=1e-5)
 
 

@@ -70,6 +70,9 @@ class TrainConfig:
     learning_rate: float = 0.01
     rho: float = 0.95  # adadelta's decay (the paper's "momentum")
     l1: float = 0.0
+    schedule: str = "constant"  # constant | cosine (learning rate decayed to 0 over the epochs)
+    weight_decay: float = 0.0  # adam only: decoupled weight decay (AdamW) on the weight matrices
+    augment: str = "none"  # none | mirror: add every training trace reflected left-right (see train.mirror)
     keep: str = "best"  # best: the parameters of the best validation epoch (early stopping); final: the last
 
 
@@ -159,6 +162,9 @@ def validate(cfg: RobotConfig) -> RobotConfig:
         (cfg.train.seq_len >= 1 and cfg.train.batch_size >= 1 and cfg.train.epochs >= 1,
          "train.seq_len, batch_size and epochs must be >= 1"),
         (cfg.train.optimizer in ("adam", "adadelta"), f"train.optimizer = {cfg.train.optimizer!r}: adam or adadelta"),
+        (cfg.train.schedule in ("constant", "cosine"), f"train.schedule = {cfg.train.schedule!r}: constant or cosine"),
+        (cfg.train.weight_decay >= 0, f"train.weight_decay = {cfg.train.weight_decay}: must be >= 0"),
+        (cfg.train.augment in ("none", "mirror"), f"train.augment = {cfg.train.augment!r}: none or mirror"),
         (cfg.train.keep in ("best", "final"), f"train.keep = {cfg.train.keep!r}: best or final"),
         (cfg.model.hidden >= 1, f"model.hidden = {cfg.model.hidden}: must be >= 1"),
         (cfg.eval.turn_sign in (1.0, -1.0), f"eval.turn_sign = {cfg.eval.turn_sign}: must be 1 or -1"),

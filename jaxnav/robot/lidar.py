@@ -33,10 +33,16 @@ ANGLE_INCREMENT = math.pi / NUM_BEAMS
 
 
 class ScanMap(NamedTuple):
-    """A grid prepared for casting: ``blocked`` bool[H, W], ``clear`` f32[H, W] (cells, safe jump from the cell)."""
+    """A grid prepared for casting: ``blocked`` bool[H, W], ``clear`` f32[H, W] (cells, safe jump from the cell).
+
+    ``code`` f32[H + 2, W + 2] is both in one array with a one-cell border: -1 where blocked (the
+    border too: outside the grid counts as blocked), else ``clear`` (what :func:`cast_fast` reads,
+    one look-up a step).
+    """
 
     blocked: jnp.ndarray  # bool[H, W]
     clear: jnp.ndarray  # f32[H, W] in cells
+    code: jnp.ndarray  # f32[H + 2, W + 2]
 
 
 class ScanSettings(NamedTuple):
@@ -50,13 +56,16 @@ class ScanSettings(NamedTuple):
     noise_std: float = 0.0  # m, Gaussian range noise
     dropout: float = 0.0  # probability a beam returns nothing (reported as max_range)
     max_steps: int = 0  # traversal iterations; 0: H + W + 4 (enough for any beam)
+    method: str = "fast"  # fast: cast_fast (one look-up a step); two_lookups: cast (the earlier form)
 
 
 def prepare(blocked: np.ndarray, resolution: float) -> ScanMap:
     """The :class:`ScanMap` of a grid (host NumPy, once per map)."""
     blocked = np.asarray(blocked, bool)
     c = clearance_np(blocked, resolution) / np.float32(resolution) - np.float32(math.sqrt(0.5))
-    return ScanMap(jnp.asarray(blocked), jnp.asarray(np.maximum(c, 0.0) * (~blocked), jnp.float32))
+    clear = (np.maximum(c, 0.0) * (~blocked)).astype(np.float32)
+    code = np.pad(np.where(blocked, np.float32(-1.0), clear), 1, constant_values=-1.0).astype(np.float32)
+    return ScanMap(jnp.asarray(blocked), jnp.asarray(clear), jnp.asarray(code))
 
 
 def beam_angles(settings: ScanSettings) -> np.ndarray:
@@ -115,14 +124,67 @@ def cast(scan_map: ScanMap, max_cells: float, max_steps: int, ox, oy, angle):
     return jnp.minimum(t, max_cells)
 
 
+def cast_fast(scan_map: ScanMap, max_cells: float, max_steps: int, ox, oy, angle):
+    """:func:`cast` with one look-up a step: f32[] distance (cells) to the first blocked cell (<= max_cells).
+
+    The same traversal and skip rule as :func:`cast` (so the same result up to float rounding), but the
+    current cell's safe jump is carried in the loop state and read, with the blocked flag, from the
+    bordered ``code`` array in one gather (indices clipped into the border, which is blocked).
+    """
+    hp, wp = scan_map.code.shape
+    dx, dy = jnp.cos(angle), jnp.sin(angle)
+    tiny = jnp.float32(1e-12)
+    flat_x = jnp.abs(dx) < tiny
+    flat_y = jnp.abs(dy) < tiny
+    inv_x = 1.0 / jnp.where(flat_x, tiny, dx)
+    inv_y = 1.0 / jnp.where(flat_y, tiny, dy)
+    step_x = jnp.where(dx > 0, 1, -1).astype(jnp.int32)
+    step_y = jnp.where(dy > 0, 1, -1).astype(jnp.int32)
+    edge_x = jnp.where(dx > 0, 1.0, 0.0) - ox
+    edge_y = jnp.where(dy > 0, 1.0, 0.0) - oy
+    margin = jnp.float32(1e-3)
+    code = scan_map.code.reshape(-1)
+
+    def look(ix, iy):  # the code of grid cell (ix, iy); anything outside reads the blocked border
+        return code[jnp.clip(iy + 1, 0, hp - 1) * wp + jnp.clip(ix + 1, 0, wp - 1)]
+
+    zero = jnp.zeros_like(ox + oy + angle, jnp.float32)
+    ix0, iy0 = jnp.floor(ox).astype(jnp.int32), jnp.floor(oy).astype(jnp.int32)
+    v0 = look(ix0, iy0)
+
+    def cond(s):
+        t, _, _, v, k = s
+        return (v >= 0) & (t < max_cells) & (k < max_steps)
+
+    def body(s):
+        t, ix, iy, jump, k = s
+        tx = jnp.where(flat_x, jnp.inf, (ix + edge_x) * inv_x)
+        ty = jnp.where(flat_y, jnp.inf, (iy + edge_y) * inv_y)
+        t_exit = jnp.maximum(jnp.minimum(tx, ty), t)
+        t_skip = t + jump - margin
+        skip = t_skip > t_exit
+        by_x = tx <= ty
+        sx = jnp.floor(ox + t_skip * dx).astype(jnp.int32)
+        sy = jnp.floor(oy + t_skip * dy).astype(jnp.int32)
+        nx = jnp.where(skip, sx, jnp.where(by_x, ix + step_x, ix))
+        ny = jnp.where(skip, sy, jnp.where(by_x, iy, iy + step_y))
+        nt = jnp.where(skip, t_skip, t_exit)
+        return nt, nx, ny, look(nx, ny), k + 1
+
+    t, *_ = jax.lax.while_loop(cond, body, (zero, ix0, iy0, v0, zero.astype(jnp.int32)))
+    return jnp.minimum(t, max_cells)
+
+
 def scan(scan_map: ScanMap, settings: ScanSettings, pose: Pose, key=None):
     """f32[B]: the ranges (m) of one scan from ``pose`` (one robot; vmap for many); ``key`` for noise/dropout."""
     res = settings.resolution
     h, w = scan_map.blocked.shape
     max_steps = settings.max_steps or (h + w + 4)
     angles = pose.heading + jnp.asarray(beam_angles(settings))
+    fn = cast_fast if settings.method == "fast" else cast
+
     def ray(a):
-        return cast(scan_map, settings.max_range / res, max_steps, pose.x / res, pose.y / res, a)
+        return fn(scan_map, settings.max_range / res, max_steps, pose.x / res, pose.y / res, a)
 
     ranges = jax.vmap(ray)(angles) * res
     if key is not None and (settings.noise_std > 0 or settings.dropout > 0):

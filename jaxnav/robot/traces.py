@@ -50,6 +50,7 @@ class TeacherSettings:
     goal_radius: float = 0.5  # m, a trace ends inside this distance of the goal
     max_steps: int = 200  # per trace
     stall_steps: int = 8  # a trace whose path progress stalls this long is cut after its last advance
+    goal_commit: float = 0.0  # m: > 0: aim at the goal while the first this-many metres towards it are free
     speed: float = SPEED
     dt: float = DT
 
@@ -169,7 +170,14 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float)
             poses, actions = poses[:best_step + 1], actions[:best_step]
             break
         tx, ty = path[min(progress + ahead, len(path) - 1)]
-        for k in (len(path), *range(8, 1, -1)):  # the goal itself first, then nearer path points
+        gd = math.hypot(goal[0] - x, goal[1] - y)
+        reach = min(t.goal_commit, gd) / max(gd, 1e-9)
+        if t.goal_commit > 0 and planner.in_sight(x, y, x + reach * (goal[0] - x), y + reach * (goal[1] - y)):
+            ks = ()  # the way towards the goal is open for goal_commit metres: aim at the goal
+            tx, ty = goal[0], goal[1]
+        else:
+            ks = (len(path), *range(8, 1, -1))
+        for k in ks:  # the goal itself first, then nearer path points
             cx, cy = path[min(progress + k * ahead, len(path) - 1)]
             if planner.in_sight(x, y, float(cx), float(cy)):
                 tx, ty = cx, cy

@@ -21,6 +21,7 @@ import optax
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_text
 from jaxnav.robot import config as C
+from jaxnav.robot import features as F
 from jaxnav.robot import lidar
 from jaxnav.robot import model as M
 from jaxnav.robot.traces import Dataset, build_dataset, cached_dataset
@@ -49,6 +50,19 @@ def make_sequences(ds: Dataset, seq_len: int) -> Sequences:
     reset[:, 0] = True
     mask = (np.arange(s * seq_len) < n).reshape(s, seq_len)
     return Sequences(x.astype(np.float32), y.astype(np.int32), reset, mask)
+
+
+MIRROR_CLASS = np.array([0, 3, 4, 1, 2], np.int32)  # 0 deg, +45 <-> -45, +90 <-> -90
+
+
+def mirror(ds: Dataset) -> Dataset:
+    """``ds`` reflected left-right (a mirrored world): sections reversed, angles and heading negated, turns swapped."""
+    x = ds.states.copy()
+    x[:, F.SECTIONS] = ds.states[:, F.SECTIONS][:, ::-1]
+    x[:, F.ANGLE] = -ds.states[:, F.ANGLE]
+    x[:, F.HEADING] = -ds.states[:, F.HEADING]
+    x[:, F.PREV_ACTION] = MIRROR_CLASS[ds.states[:, F.PREV_ACTION].astype(np.int32)]
+    return Dataset(x, MIRROR_CLASS[ds.labels], ds.trace_start.copy())
 
 
 def world_of(cfg: C.MapConfig) -> World:
@@ -93,11 +107,17 @@ def loss_and_stats(params, scaling: M.Scaling, l1: float, batch: Sequences):
     return (nll * m).sum() / count + l1 * reg, ((nll * m).sum(), correct, m.sum())
 
 
-def make_optimizer(cfg: C.TrainConfig):
-    """The optax optimizer a train config names."""
+def make_optimizer(cfg: C.TrainConfig, steps: int = 1):
+    """The optax optimizer a train config names (``steps`` updates in all, for the cosine schedule)."""
+    lr = cfg.learning_rate
+    if cfg.schedule == "cosine":
+        lr = optax.cosine_decay_schedule(cfg.learning_rate, max(steps, 1))
     if cfg.optimizer == "adadelta":
-        return optax.adadelta(cfg.learning_rate, rho=cfg.rho)
-    return optax.adam(cfg.learning_rate)
+        return optax.adadelta(lr, rho=cfg.rho)
+    if cfg.weight_decay > 0:
+        return optax.adamw(lr, weight_decay=cfg.weight_decay,
+                           mask=lambda p: jax.tree_util.tree_map_with_path(lambda k, _: "w" in str(k[-1]), p))
+    return optax.adam(lr)
 
 
 def train_programs(scaling: M.Scaling, optimizer, l1: float, batch_size: int):
@@ -141,8 +161,11 @@ def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print) -
     log(f"data: {len(train_ds.labels)} training and {len(val_ds.labels)} validation samples "
         f"({t_data:.1f} s); label counts {np.bincount(train_ds.labels, minlength=5).tolist()}")
     tr, va = make_sequences(train_ds, cfg.train.seq_len), make_sequences(val_ds, cfg.train.seq_len)
+    if cfg.train.augment == "mirror":
+        flipped = make_sequences(mirror(train_ds), cfg.train.seq_len)
+        tr = Sequences(*(np.concatenate([a, b]) for a, b in zip(tr, flipped)))
     scaling = scaling_of(cfg)
-    optimizer = make_optimizer(cfg.train)
+    optimizer = make_optimizer(cfg.train, cfg.train.epochs * max(tr.y.shape[0] // cfg.train.batch_size, 1))
     key = jax.random.key(cfg.seed)
     k_init, k_epochs = jax.random.split(key)
     params = M.init_params(k_init, cfg.model.hidden)
