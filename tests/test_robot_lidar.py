@@ -91,3 +91,29 @@ def test_scan_layout_noise_and_batches():
     assert 0.1 < (rn == noisy.max_range).mean() < 0.3
     kept = rn < noisy.max_range
     assert 0.003 < np.std(rn[kept] - r[0][kept]) < 0.03
+
+
+@pytest.mark.parametrize("lanes", [1, 7, 64])
+def test_pool_equals_the_fast_cast_beam_by_beam(lanes):
+    rng = np.random.default_rng(lanes)
+    blocked = rng.random((20, 23)) < 0.12
+    sm = lidar.prepare(blocked, 1.0)
+    n = 250
+    ox, oy, ang = (jnp.asarray(v, jnp.float32) for v in (rng.uniform(-1, 24, n), rng.uniform(-1, 21, n),
+                                                          rng.uniform(-math.pi, math.pi, n)))
+    pool = np.asarray(jax.jit(lambda a, b, c: lidar.cast_pool(sm, 30.0, 60, a, b, c, lanes))(ox, oy, ang))
+    np.testing.assert_array_equal(pool, np.asarray(_FAST(sm, ox, oy, ang)))
+    ref = lidar.cast_reference_np(blocked, np.asarray(ox), np.asarray(oy), np.asarray(ang), 30.0, STEP)
+    _agree(blocked, pool.astype(np.float64), ref, *(np.asarray(v, np.float64) for v in (ox, oy, ang)))
+
+
+def test_scan_pool_equals_scan_many():
+    blocked = np.zeros((60, 80), bool)
+    blocked[20:25, 30:50] = True
+    blocked[40, :] = True
+    s = lidar.ScanSettings(resolution=0.05)
+    sm = lidar.prepare(blocked, 0.05)
+    pose = Pose(jnp.float32([0.5, 1.2, 3.9]), jnp.float32([0.6, 1.8, 0.3]), jnp.float32([0.0, 2.0, -2.5]))
+    many = np.asarray(lidar.make_scanner(sm, s)(pose))
+    pooled = np.asarray(jax.jit(lambda p: lidar.scan_pool(sm, s, p, 300))(pose))
+    np.testing.assert_allclose(pooled, many, atol=1e-5)

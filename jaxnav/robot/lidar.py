@@ -175,6 +175,88 @@ def cast_fast(scan_map: ScanMap, max_cells: float, max_steps: int, ox, oy, angle
     return jnp.minimum(t, max_cells)
 
 
+def cast_pool(scan_map: ScanMap, max_cells: float, max_steps: int, ox, oy, angle, lanes: int = 2048,
+              refill_every: int = 4):
+    """f32[N]: :func:`cast_fast` of N beams (``ox``, ``oy`` in cells, ``angle``: f32[N]) through a pool of lanes.
+
+    A vmapped traversal runs every lane until the batch's longest beam ends (per robot ~5x the mean
+    step count on the lab map). Here ``lanes`` lanes step together and a lane whose beam has ended writes
+    its range and takes the next beam (checked every ``refill_every`` steps), so the loop runs about
+    ``sum(steps) / lanes`` times plus one longest beam. Each beam's steps are exactly :func:`cast_fast`'s.
+    """
+    n = ox.shape[0]
+    lanes = max(min(lanes, n), 1)
+    hp, wp = scan_map.code.shape
+    code = scan_map.code.reshape(-1)
+    tiny = jnp.float32(1e-12)
+    margin = jnp.float32(1e-3)
+    cos_a, sin_a = jnp.cos(angle), jnp.sin(angle)
+
+    def look(ix, iy):
+        return code[jnp.clip(iy + 1, 0, hp - 1) * wp + jnp.clip(ix + 1, 0, wp - 1)]
+
+    def fresh(b):  # the state of beams b i32[L] at their start: (x0, y0, dx, dy, t, ix, iy, v, k)
+        x0, y0, dx, dy = ox[b], oy[b], cos_a[b], sin_a[b]
+        ix, iy = jnp.floor(x0).astype(jnp.int32), jnp.floor(y0).astype(jnp.int32)
+        zero = jnp.zeros_like(x0)
+        return x0, y0, dx, dy, zero, ix, iy, look(ix, iy), zero.astype(jnp.int32)
+
+    def going(t, v, k):
+        return (v >= 0) & (t < max_cells) & (k < max_steps)
+
+    def advance(x0, y0, dx, dy, t, ix, iy, jump, k):
+        flat_x, flat_y = jnp.abs(dx) < tiny, jnp.abs(dy) < tiny
+        inv_x = 1.0 / jnp.where(flat_x, tiny, dx)
+        inv_y = 1.0 / jnp.where(flat_y, tiny, dy)
+        tx = jnp.where(flat_x, jnp.inf, (ix + jnp.where(dx > 0, 1.0, 0.0) - x0) * inv_x)
+        ty = jnp.where(flat_y, jnp.inf, (iy + jnp.where(dy > 0, 1.0, 0.0) - y0) * inv_y)
+        t_exit = jnp.maximum(jnp.minimum(tx, ty), t)
+        t_skip = t + jump - margin
+        skip = t_skip > t_exit
+        by_x = tx <= ty
+        sx = jnp.floor(x0 + t_skip * dx).astype(jnp.int32)
+        sy = jnp.floor(y0 + t_skip * dy).astype(jnp.int32)
+        nx = jnp.where(skip, sx, jnp.where(by_x, ix + jnp.where(dx > 0, 1, -1), ix))
+        ny = jnp.where(skip, sy, jnp.where(by_x, iy, iy + jnp.where(dy > 0, 1, -1)))
+        return jnp.where(skip, t_skip, t_exit), nx, ny, look(nx, ny), k + 1
+
+    def cond(s):
+        return s[1].any()
+
+    def body(s):
+        beam, live, nxt, out, st = s
+        x0, y0, dx, dy, t, ix, iy, v, k = st
+        for _ in range(refill_every):
+            act = live & going(t, v, k)
+            moved = advance(x0, y0, dx, dy, t, ix, iy, v, k)
+            t, ix, iy, v, k = (jnp.where(act, a, b) for a, b in zip(moved, (t, ix, iy, v, k)))
+        fin = live & ~going(t, v, k)
+        out = out.at[jnp.where(fin, beam, n)].set(jnp.minimum(t, max_cells))
+        nb = nxt + jnp.cumsum(fin.astype(jnp.int32)) - 1
+        take = fin & (nb < n)
+        new = fresh(jnp.clip(nb, 0, n - 1))
+        st = tuple(jnp.where(take, a, b) for a, b in zip(new, (x0, y0, dx, dy, t, ix, iy, v, k)))
+        beam = jnp.where(fin, jnp.where(take, nb, n), beam)
+        return beam, jnp.where(fin, take, live), nxt + fin.sum(dtype=jnp.int32), out, st
+
+    first = jnp.arange(lanes, dtype=jnp.int32)
+    init = (first, jnp.ones(lanes, bool), jnp.int32(lanes), jnp.zeros(n + 1, jnp.float32), fresh(first))
+    return jax.lax.while_loop(cond, body, init)[3][:n]
+
+
+def scan_pool(scan_map: ScanMap, settings: ScanSettings, poses: Pose, lanes: int = 2048):
+    """f32[N, B]: noise-free scans of a batch of poses (f32[N] each) through :func:`cast_pool` (one pool of beams)."""
+    res = settings.resolution
+    h, w = scan_map.blocked.shape
+    max_steps = settings.max_steps or (h + w + 4)
+    angles = poses.heading[:, None] + jnp.asarray(beam_angles(settings))[None]
+    shape = angles.shape
+    ox = jnp.broadcast_to(poses.x[:, None] / res, shape).reshape(-1)
+    oy = jnp.broadcast_to(poses.y[:, None] / res, shape).reshape(-1)
+    r = cast_pool(scan_map, settings.max_range / res, max_steps, ox, oy, angles.reshape(-1), lanes)
+    return (r * res).reshape(shape)
+
+
 def scan(scan_map: ScanMap, settings: ScanSettings, pose: Pose, key=None):
     """f32[B]: the ranges (m) of one scan from ``pose`` (one robot; vmap for many); ``key`` for noise/dropout."""
     res = settings.resolution
