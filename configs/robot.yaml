@@ -42,10 +42,12 @@ model:
   hidden: 12            # Figure 6: LSTMCell(12), Dense(5)
 train:
   seq_len: 30
-  batch_size: 16
+  batch_size: 8         # 2 x 100 sequences of 30 / 8 = 25 updates an epoch (was 16 without the mirror: 6)
   epochs: 150
   optimizer: adam
   learning_rate: 0.01
+  schedule: cosine      # the rate decays to 0 over the epochs: the last epochs settle instead of jumping
+  augment: mirror       # every training trace also reflected left-right (a mirrored lab): twice the data
   keep: best            # the parameters of the best validation epoch (early stopping); or final
 eval:
   seed: 3

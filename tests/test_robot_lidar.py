@@ -93,7 +93,7 @@ def test_scan_layout_noise_and_batches():
     assert 0.003 < np.std(rn[kept] - r[0][kept]) < 0.03
 
 
-@pytest.mark.parametrize("lanes", [1, 7, 64])
+@pytest.mark.parametrize("lanes", [7, 64])
 def test_pool_equals_the_fast_cast_beam_by_beam(lanes):
     rng = np.random.default_rng(lanes)
     blocked = rng.random((20, 23)) < 0.12

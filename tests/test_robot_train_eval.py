@@ -17,7 +17,8 @@ TINY = {
     "map": {"width_m": 4.0, "height_m": 3.0, "resolution": 0.1, "furniture_per_room": 2},
     "teacher": {"radius": 0.15, "margin": 0.05, "max_distance": 3.5},
     "data": {"train_samples": 200, "val_samples": 60},
-    "train": {"seq_len": 10, "batch_size": 4, "epochs": 8, "learning_rate": 0.03},
+    "train": {"seq_len": 10, "batch_size": 4, "epochs": 8, "learning_rate": 0.03, "schedule": "cosine",
+              "augment": "mirror"},
     "eval": {"bins": [0.5, 1.5, 3.0], "problems_per_bin": 3, "pictures": 2, "min_budget": 5, "budget_factor": 1.5},
 }
 
@@ -37,6 +38,25 @@ def test_step_matches_sequence_logits():
             np.testing.assert_allclose(seq[s, t], logits, atol=1e-5)
 
 
+def test_mirror_reflects_sections_angles_and_turns():
+    from jaxnav.robot.traces import Dataset
+    from jaxnav.robot.train import mirror
+
+    x = np.zeros((3, 12), np.float32)
+    x[:, :8] = np.arange(24).reshape(3, 8)
+    x[:, 8:11] = [[2.0, 0.5, -3.0], [1.0, -1.2, 0.1], [4.0, 0.0, 2.0]]
+    x[:, 11] = [1, 4, 0]
+    ds = Dataset(x, np.int32([2, 3, 0]), np.array([True, False, False]))
+    m = mirror(ds)
+    np.testing.assert_array_equal(m.states[0, :8], np.arange(8)[::-1])
+    np.testing.assert_array_equal(m.states[:, 8:11], x[:, 8:11] * [1, -1, -1])
+    np.testing.assert_array_equal(m.states[:, 11], [3, 2, 0])  # +45 -> -45, -90 -> +90, straight stays
+    np.testing.assert_array_equal(m.labels, [4, 1, 0])
+    back = mirror(m)
+    np.testing.assert_array_equal(back.states, x)
+    np.testing.assert_array_equal(back.labels, ds.labels)
+
+
 def test_config_errors_name_the_key(tmp_path):
     p = tmp_path / "bad.yaml"
     p.write_text("task: robot\ntrain:\n  epoks: 3\n")
@@ -45,6 +65,10 @@ def test_config_errors_name_the_key(tmp_path):
     with pytest.raises(ConfigError, match="train.epochs = 'x': expected an integer"):
         C.load(None, ["train.epochs=x"])
     assert C.load(None, ["eval.turn_sign=-1"]).eval.turn_sign == -1.0
+    with pytest.raises(ConfigError, match="train.augment = 'flip'"):
+        C.load(None, ["train.augment=flip"])
+    assert C.load("configs/robot.yaml").train.augment == "mirror"
+    assert C.load("configs/robot-faithful.yaml").train.augment == "none"
     for preset in ("configs/robot.yaml", "configs/robot-faithful.yaml", "configs/robot-large.yaml"):
         assert C.load(preset).task == "robot" and C.is_robot_config(preset)
     faithful = C.load("configs/robot-faithful.yaml")

@@ -169,6 +169,7 @@ def validate(cfg: RobotConfig) -> RobotConfig:
         (cfg.model.hidden >= 1, f"model.hidden = {cfg.model.hidden}: must be >= 1"),
         (cfg.eval.turn_sign in (1.0, -1.0), f"eval.turn_sign = {cfg.eval.turn_sign}: must be 1 or -1"),
         (len(cfg.eval.bins) >= 2 and list(cfg.eval.bins) == sorted(cfg.eval.bins), "eval.bins: >= 2 increasing edges"),
+        (cfg.teacher.hidden_aim in ("farthest", "pursuit"), f"teacher.hidden_aim = {cfg.teacher.hidden_aim!r}"),
         (cfg.teacher.radius > 0, f"teacher.radius = {cfg.teacher.radius}: must be > 0"),
     ]
     for ok, message in checks:

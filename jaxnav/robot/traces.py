@@ -50,6 +50,7 @@ class TeacherSettings:
     goal_radius: float = 0.5  # m, a trace ends inside this distance of the goal
     max_steps: int = 200  # per trace
     stall_steps: int = 8  # a trace whose path progress stalls this long is cut after its last advance
+    hidden_aim: str = "farthest"  # goal hidden: farthest in-sight path point, or pursuit (the point lookahead m on)
     goal_commit: float = 0.0  # m: > 0: aim at the goal while the first this-many metres towards it are free
     speed: float = SPEED
     dt: float = DT
@@ -175,6 +176,8 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float)
         if t.goal_commit > 0 and planner.in_sight(x, y, x + reach * (goal[0] - x), y + reach * (goal[1] - y)):
             ks = ()  # the way towards the goal is open for goal_commit metres: aim at the goal
             tx, ty = goal[0], goal[1]
+        elif t.hidden_aim == "pursuit":
+            ks = (len(path),)  # the goal if in sight, else the path point lookahead metres on
         else:
             ks = (len(path), *range(8, 1, -1))
         for k in ks:  # the goal itself first, then nearer path points
