@@ -1,5 +1,6 @@
 """Trace datasets: labels consistent with the motion, replay reproduces the path, the authors' switches."""
 
+import dataclasses
 import math
 
 import jax
@@ -106,3 +107,18 @@ def test_problems_on_a_large_map_fall_back_to_a_local_goal():
     for _ in range(5):  # uniform pairs 1-3 cells apart in 22,500 cells are rare: the fallback finds them
         start, goal, _, length = planner.sample_problem(rng, 1.0, 3.0, tries=20)
         assert 1.0 <= np.hypot(*(goal - start)) < 3.0 and length >= np.hypot(*(goal - start)) - 1e-6
+
+
+def test_perturbed_traces_label_the_teachers_choice(small):
+    world, teacher, _, _ = small
+    noisy = dataclasses.replace(teacher, perturb=0.4)
+    traces = T.make_traces(T.Planner(world, noisy), 120, seed=5)
+    executed = np.concatenate([tr.actions for tr in traces])
+    taught = np.concatenate([tr.taught for tr in traces])
+    assert 0.1 < (executed != taught).mean() < 0.5  # some steps were perturbed, most not
+    tr = max(traces, key=lambda t: int((t.actions != t.taught).sum()))
+    np.testing.assert_array_equal(T.labels_of(tr, T.LabelSettings()), tr.taught)
+    turns = np.asarray(F.ACTION_ANGLES)[tr.actions]  # the poses follow the executed actions
+    np.testing.assert_allclose(np.cos(tr.poses[1:, 2]), np.cos(tr.poses[:-1, 2] + turns), atol=1e-4)
+    states = T.trace_states(np.zeros((len(tr.actions), 8), np.float32), tr, tr.taught, T.LabelSettings())
+    np.testing.assert_array_equal(states[1:, 11], tr.actions[:-1])  # the previous input: what the robot did

@@ -51,6 +51,7 @@ class TeacherSettings:
     max_steps: int = 200  # per trace
     stall_steps: int = 8  # a trace whose path progress stalls this long is cut after its last advance
     hidden_aim: str = "farthest"  # goal hidden: farthest in-sight path point, or pursuit (the point lookahead m on)
+    perturb: float = 0.0  # probability a step executes a random other safe action (the label stays the teacher's)
     goal_commit: float = 0.0  # m: > 0: aim at the goal while the first this-many metres towards it are free
     speed: float = SPEED
     dt: float = DT
@@ -68,12 +69,13 @@ class LabelSettings:
 
 
 class Trace(NamedTuple):
-    """One driven trace: poses f32[T+1, 3] (x, y, heading) and commanded actions i32[T]."""
+    """One driven trace: poses f32[T+1, 3] (x, y, heading), executed actions i32[T], the teacher's i32[T]."""
 
     poses: np.ndarray
     actions: np.ndarray
     goal: np.ndarray  # f32[2] (x, y)
     path: np.ndarray  # f32[L, 2] (x, y) of the A* cells' centres
+    taught: np.ndarray | None = None  # i32[T] the teacher's choices (differ from actions where perturbed)
 
 
 class Dataset(NamedTuple):
@@ -152,12 +154,17 @@ class Planner:
         return None
 
 
-def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float) -> Trace:
-    """The teacher's trace from ``start`` (x, y) with ``heading`` along ``path`` f32[L, 2] to ``goal``."""
+def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float,
+                rng: np.random.Generator | None = None) -> Trace:
+    """The teacher's trace from ``start`` (x, y) with ``heading`` along ``path`` f32[L, 2] to ``goal``.
+
+    With ``teacher.perturb`` > 0 (and ``rng``), a step executes a random other safe action with that
+    probability while its label stays the teacher's choice, so the data shows how to recover.
+    """
     t = planner.teacher
     step = t.speed * t.dt
     x, y, h = float(start[0]), float(start[1]), float(wrap_angle(heading, np))
-    poses, actions = [(x, y, h)], []
+    poses, actions, taught = [(x, y, h)], [], []
     progress, best, best_step = 0, 0, 0
     ahead = max(round(t.lookahead / planner.world.resolution), 1)
     for _ in range(t.max_steps):
@@ -168,7 +175,7 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float)
         if progress > best:
             best, best_step = progress, len(actions)
         elif len(actions) - best_step >= t.stall_steps:  # circling: keep the trace up to its last advance
-            poses, actions = poses[:best_step + 1], actions[:best_step]
+            poses, actions, taught = poses[:best_step + 1], actions[:best_step], taught[:best_step]
             break
         tx, ty = path[min(progress + ahead, len(path) - 1)]
         gd = math.hypot(goal[0] - x, goal[1] - y)
@@ -196,11 +203,19 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float)
                 break
         else:
             break  # boxed in: end the trace here
+        done = int(a)
+        if t.perturb > 0 and rng is not None and rng.random() < t.perturb:
+            others = [b for b in range(F.NUM_ACTIONS) if b != a and planner.segment_safe(
+                x, y, float(wrap_angle(h + F.ACTION_ANGLES[b], np)), step)]
+            if others:
+                done = int(others[rng.integers(len(others))])
+                nh = float(wrap_angle(h + F.ACTION_ANGLES[done], np))
         x, y, h = x + step * math.cos(nh), y + step * math.sin(nh), nh
         poses.append((x, y, h))
-        actions.append(int(a))
+        actions.append(done)
+        taught.append(int(a))
     return Trace(np.asarray(poses, np.float32), np.asarray(actions, np.int32), np.asarray(goal, np.float32),
-                 np.asarray(path, np.float32))
+                 np.asarray(path, np.float32), np.asarray(taught, np.int32))
 
 
 def make_traces(planner: Planner, count_samples: int, seed: int) -> list[Trace]:
@@ -216,7 +231,7 @@ def make_traces(planner: Planner, count_samples: int, seed: int) -> list[Trace]:
                 raise JaxnavError(f"no reachable start/goal pair {t.min_distance}-{t.max_distance} m apart on this map")
             continue
         start, goal, path, _ = problem
-        tr = drive_trace(planner, start, goal, path, float(rng.uniform(-math.pi, math.pi)))
+        tr = drive_trace(planner, start, goal, path, float(rng.uniform(-math.pi, math.pi)), rng)
         if len(tr.actions) == 0:
             continue
         traces.append(tr)
@@ -232,7 +247,7 @@ def labels_of(trace: Trace, labels: LabelSettings) -> np.ndarray:
             dyaw = wrap_angle(dyaw, np)
         out = np.asarray(F.nearest_action(dyaw, np), np.int32)
     else:
-        out = trace.actions.astype(np.int32)
+        out = (trace.actions if trace.taught is None else trace.taught).astype(np.int32)
     if labels.lag:
         out = np.concatenate([np.zeros(labels.lag, np.int32), out[:-labels.lag]])[: len(out)]
     return out
@@ -242,7 +257,8 @@ def trace_states(sections: np.ndarray, trace: Trace, labels_seq: np.ndarray, lab
     """f32[T, 12]: the states of a trace's samples from their section averages f32[T, 8]."""
     p = trace.poses[:-1]
     dist, ang = F.goal_terms(p[:, 0], p[:, 1], p[:, 2], trace.goal[0], trace.goal[1], labels.goal_angle, np)
-    prev = np.concatenate([[0], labels_seq[:-1]])
+    executed = labels.lag == 0 and not labels.from_yaw  # the previous input is the action the robot made
+    prev = np.concatenate([[0], (trace.actions if executed else labels_seq)[:-1]])
     if labels.round_ranges:
         sections = np.round(sections)
     return np.asarray(F.assemble(sections, dist, ang, p[:, 2], prev, np), np.float32)
