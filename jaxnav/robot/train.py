@@ -79,13 +79,18 @@ def scan_settings(cfg: C.RobotConfig) -> lidar.ScanSettings:
                               noise_std=cfg.scanner.noise_std, dropout=cfg.scanner.dropout)
 
 
+_LATER_TEACHER = {"hidden_aim": "farthest", "perturb": 0.0, "goal_commit": 0.0}  # teacher fields added later
+
+
 def datasets(cfg: C.RobotConfig) -> tuple[Dataset, Dataset]:
     """(train, val) datasets of a config (cached under ``data.cache_dir`` when set)."""
     world = world_of(cfg.map)
     out = []
     for samples, seed in ((cfg.data.train_samples, cfg.data.train_seed), (cfg.data.val_samples, cfg.data.val_seed)):
+        teacher = {k: v for k, v in C.to_dict(cfg)["teacher"].items()
+                   if not (k in _LATER_TEACHER and v == _LATER_TEACHER[k])}  # caches made before them still match
         key = {"v": 1, "map": C.to_dict(cfg)["map"], "scanner": C.to_dict(cfg)["scanner"],
-               "teacher": C.to_dict(cfg)["teacher"], "labels": C.to_dict(cfg)["labels"], "n": samples, "seed": seed}
+               "teacher": teacher, "labels": C.to_dict(cfg)["labels"], "n": samples, "seed": seed}
         out.append(cached_dataset(cfg.data.cache_dir, key, lambda s=samples, z=seed: build_dataset(
             world, cfg.teacher, cfg.labels, scan_settings(cfg), s, z)))
     return out[0], out[1]
