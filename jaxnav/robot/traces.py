@@ -271,6 +271,9 @@ def scan_sections(scan_map, settings: lidar.ScanSettings, poses: np.ndarray, see
 
     @jax.jit
     def sections(p, keys):
+        if not noisy:  # every beam of the batch through one pool of lanes (equal to the per-scan cast)
+            return F.section_means(lidar.scan_pool(scan_map, settings, Pose(p[:, 0], p[:, 1], p[:, 2])))
+
         def one(qk):
             q, k = qk
             return F.section_means(lidar.scan(scan_map, settings, Pose(q[0], q[1], q[2]), k if noisy else None))
