@@ -239,8 +239,9 @@ def cast_pool(scan_map: ScanMap, max_cells: float, max_steps: int, ox, oy, angle
         beam = jnp.where(fin, jnp.where(take, nb, n), beam)
         return beam, jnp.where(fin, take, live), nxt + fin.sum(dtype=jnp.int32), out, st
 
-    first = jnp.arange(lanes, dtype=jnp.int32)
-    init = (first, jnp.ones(lanes, bool), jnp.int32(lanes), jnp.zeros(n + 1, jnp.float32), fresh(first))
+    vz = jnp.zeros_like(ox[0], jnp.int32)  # varies like the inputs (shard_map)
+    first = jnp.arange(lanes, dtype=jnp.int32) + vz
+    init = (first, jnp.ones(lanes, bool) & (vz == 0), lanes + vz, jnp.zeros(n + 1, jnp.float32) + vz, fresh(first))
     return jax.lax.while_loop(cond, body, init)[3][:n]
 
 
