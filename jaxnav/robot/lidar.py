@@ -9,7 +9,9 @@ cell the beam enters, capped at ``max_range``; outside the grid counts as blocke
 ahead through open space: in a free cell whose centre is ``c`` metres from anything blocked
 (:func:`jaxnav.robot.world.clearance_np`), no blocked cell lies within ``c - res / sqrt(2)`` of any
 point of that cell, so the beam may jump that far and resume the exact traversal. The jump never
-passes a blocked cell, so the result is the exact traversal's. Library functions are undecorated;
+passes a blocked cell, so the result is the exact traversal's. :func:`cast_fast` (the default) is
+the same traversal with one look-up a step; :func:`cast_pool` / :func:`scan_pool` run a whole batch
+of beams through a pool of lanes refilled as beams end. Library functions are undecorated;
 callers apply ``jax.jit(jax.vmap(...))`` (see :func:`make_scanner`). :func:`cast_reference_np` is the
 slow obvious NumPy reference (fixed tiny steps), used by the tests and the benchmark.
 """
