@@ -43,6 +43,10 @@ from jaxnav.sim.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLI
 ACTIVATIONS = ("relu", "tanh")
 RANGE_TRANSFORMS = ("linear", "log")
 PREV_ENCODINGS = ("index", "angle", "none")
+# Optional inputs appended after the 11 scaled ones (ModelConfig.extra_inputs), name -> width:
+# goal-sincos: sin, cos of the goal angle; goal-rel-prev: sin, cos of (goal angle - previous move's angle);
+# distance-bounded: d / (d + distance_scale) in [0, 1) (no cap); prev-onehot: the previous move one-hot (8).
+EXTRA_INPUTS = {"goal-sincos": 2, "goal-rel-prev": 2, "distance-bounded": 1, "prev-onehot": NUM_MOVES}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +67,8 @@ class ModelConfig:
     distance_transform: str = "linear"  # linear: min(d, cap) / cap; log: log1p(min(d, cap)) / log1p(cap)
     # index: k / 7; angle: k * 45 deg wrapped to (-180, 180] / 180; none: always 0 (ablation)
     prev_encoding: str = "angle"
+    extra_inputs: tuple[str, ...] = ()  # names of EXTRA_INPUTS appended to the 11 inputs (default: none)
+    distance_scale: float = 20.0  # the c of the distance-bounded input d / (d + c)
 
     @property
     def model_key(self) -> str:
@@ -82,6 +88,15 @@ class ModelConfig:
                              f"{', '.join(RANGE_TRANSFORMS)}")
         if self.prev_encoding not in PREV_ENCODINGS:
             raise InputError(f"prev_encoding {self.prev_encoding!r} is not one of {', '.join(PREV_ENCODINGS)}")
+        for name in self.extra_inputs:
+            if name not in EXTRA_INPUTS:
+                raise InputError(f"extra_inputs: {name!r} is not one of {', '.join(EXTRA_INPUTS)}")
+        if len(set(self.extra_inputs)) != len(self.extra_inputs):
+            raise InputError(f"extra_inputs names an input twice: {list(self.extra_inputs)}")
+        if self.extra_inputs and not self.scale_inputs:
+            raise InputError("extra_inputs need scale_inputs: true")
+        if not (self.distance_scale > 0 and math.isfinite(self.distance_scale)):
+            raise InputError(f"distance_scale must be positive and finite, got {self.distance_scale}")
         if self.activation not in ACTIVATIONS:
             raise InputError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
         if self.hidden < 1:
@@ -166,11 +181,31 @@ def _scale_obs(cfg: ModelConfig, obs, xp):
         prev = prev * f32(0)
     else:
         prev = prev / f32(NUM_MOVES - 1)
-    return xp.concatenate([ranges, angle, distance, prev], axis=-1)
+    parts = [ranges, angle, distance, prev]
+    raw_angle = obs[..., ANGLE : ANGLE + 1]
+    raw_prev = obs[..., PREV_ACTION : PREV_ACTION + 1]
+    for name in cfg.extra_inputs:
+        if name == "goal-sincos":
+            parts.append(xp.concatenate([xp.sin(raw_angle), xp.cos(raw_angle)], axis=-1))
+        elif name == "goal-rel-prev":  # move k points at angle k * 45 deg in the (row, col) = (y, x) frame
+            rel = raw_angle - raw_prev * f32(math.pi / 4)
+            parts.append(xp.concatenate([xp.sin(rel), xp.cos(rel)], axis=-1))
+        elif name == "distance-bounded":
+            d = obs[..., DISTANCE : DISTANCE + 1]
+            parts.append(d / (d + f32(cfg.distance_scale)))
+        else:  # prev-onehot
+            k = xp.arange(NUM_MOVES, dtype=f32)
+            parts.append((raw_prev == k).astype(f32))
+    return xp.concatenate(parts, axis=-1)
+
+
+def input_size(cfg: ModelConfig) -> int:
+    """The width of the model's input after :func:`scale_obs`: 11 plus the extra inputs."""
+    return OBS_SIZE + sum(EXTRA_INPUTS[name] for name in cfg.extra_inputs)
 
 
 def scale_obs(cfg: ModelConfig, obs):
-    """f32[..., 11] -> f32[..., 11]: the fixed, parameter-free input scaling of ``cfg`` (JAX)."""
+    """f32[..., 11] -> f32[..., input_size(cfg)]: the fixed, parameter-free input scaling of ``cfg`` (JAX)."""
     if not cfg.scale_inputs:
         return obs
     return _scale_obs(cfg, jnp.asarray(obs, jnp.float32), jnp)
@@ -245,7 +280,7 @@ def flax_policy(cfg: ModelConfig) -> Policy:
 def init_params(cfg: ModelConfig, key: jax.Array):
     """Fresh parameters of ``cfg`` (the Flax ``params`` collection) from PRNG ``key``."""
     module = build_module(cfg)
-    obs = jnp.zeros((OBS_SIZE,), jnp.float32)
+    obs = jnp.zeros((input_size(cfg),), jnp.float32)  # the scaled input the module sees
     # one compile instead of one per initializer op
     return jax.jit(module.init)(key, init_carry_for(cfg), obs)["params"]
 

@@ -22,6 +22,7 @@ from jaxnav.errors import ConfigError
 
 OPTIMIZERS = ("adadelta", "adam")
 SCHEDULES = ("constant", "cosine")
+LOSSES = ("full", "masked")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +59,25 @@ class TrainConfig:
     checkpoint_every: int = 10  # epochs between checkpoints (and after the last epoch of each model)
     keep_checkpoints: int = 3  # how many checkpoints to keep
     target_accuracy: float = 0.886  # the paper's validation accuracy: the run logs when it is reached
+    loss: str = "full"  # full: cross-entropy over all 8 moves; masked: over the legal moves only (ranges > 0)
+
+
+DAGGER_TEACHERS = ("field", "dstar-lite")  # jaxnav.planning.teacher.TEACHERS
+
+
+@dataclasses.dataclass(frozen=True)
+class DaggerConfig:
+    """DAgger rounds after the supervised epochs (:mod:`jaxnav.training.dagger`); ``rounds: 0`` = none."""
+
+    rounds: int = 0  # DAgger rounds after the supervised epochs (0: plain supervised training)
+    problems: int = 2000  # training-map problems rolled out per round
+    beta: float = 0.5  # round 1's teacher probability: a problem is executed by the teacher with probability beta
+    beta_decay: float = 0.5  # beta of round i (1-based) = beta * beta_decay ** (i - 1)
+    teacher: str = "dstar-lite"  # field (full-map distance field) | dstar-lite (the agent's own knowledge map)
+    epochs: int = 10  # training epochs over the aggregated data per round
+    learning_rate: float = 0.01  # each round's Adam rate (cosine-decayed over the round)
+    max_steps: int = 0  # keep at most this many aggregated DAgger steps (newest kept; 0: no limit)
+    seed: int = 0  # problem draws and beta coin flips
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +87,7 @@ class Config:
     name: str = "paper-lstm"
     data: DataConfig = DataConfig()
     train: TrainConfig = TrainConfig()
+    dagger: DaggerConfig = DaggerConfig()
     models: tuple[ModelConfig, ...] = (ModelConfig(kind="lstm"), ModelConfig(kind="mlp"))
 
     def model(self, key: str) -> ModelConfig:
@@ -100,6 +121,17 @@ def validate(cfg: Config) -> Config:
         ("train.checkpoint_every", t.checkpoint_every >= 1, "must be >= 1"),
         ("train.keep_checkpoints", t.keep_checkpoints >= 1, "must be >= 1"),
         ("train.target_accuracy", 0 <= t.target_accuracy <= 1, "must be in [0, 1]"),
+        ("train.loss", t.loss in LOSSES, f"must be one of {', '.join(LOSSES)}"),
+        ("dagger.rounds", cfg.dagger.rounds >= 0, "must be >= 0"),
+        ("dagger.problems", cfg.dagger.problems >= 1, "must be >= 1"),
+        ("dagger.beta", 0 <= cfg.dagger.beta <= 1, "must be in [0, 1]"),
+        ("dagger.beta_decay", 0 <= cfg.dagger.beta_decay <= 1, "must be in [0, 1]"),
+        ("dagger.teacher", cfg.dagger.teacher in DAGGER_TEACHERS, f"must be one of {', '.join(DAGGER_TEACHERS)}"),
+        ("dagger.epochs", cfg.dagger.epochs >= 1, "must be >= 1"),
+        ("dagger.learning_rate", cfg.dagger.learning_rate > 0 and math.isfinite(cfg.dagger.learning_rate),
+         "must be > 0"),
+        ("dagger.max_steps", cfg.dagger.max_steps >= 0, "must be >= 0"),
+        ("dagger.seed", cfg.dagger.seed >= 0, "must be >= 0"),
     ]
     for key, ok, rule in checks:
         if not ok:

@@ -130,6 +130,24 @@ def model_forward(model_cfg: ModelConfig) -> Callable:
     return functools.partial(sequence_logits, model_cfg)
 
 
+ILLEGAL_LOGIT = -1e9  # what the masked loss puts in place of an illegal move's logit
+
+
+def mask_logits(logits, obs):
+    """f32[..., 8]: ``logits`` with every illegal move (range 0 in the raw ``obs`` f32[..., 11]) set to -1e9."""
+    return jnp.where(obs[..., :8] > 0, logits, jnp.float32(ILLEGAL_LOGIT))
+
+
+def masked_forward(forward: Callable) -> Callable:
+    """``forward`` whose logits are :func:`mask_logits`-ed: the loss and accuracy of ``train.loss: masked``
+    (cross-entropy over the legal moves only; an illegal move's logit has no effect and gets no gradient)."""
+
+    def masked(params, obs, reset):
+        return mask_logits(forward(params, obs, reset), obs)
+
+    return masked
+
+
 class Stats(NamedTuple):
     """Sums over the valid steps of a batch: cross-entropy, correct predictions, steps."""
 
@@ -247,12 +265,16 @@ class OptimizerSettings(NamedTuple):
 
 @functools.lru_cache(maxsize=32)
 def programs_for(model_cfg: ModelConfig, opt: OptimizerSettings, l1: float,
-                 batch_size: int) -> tuple[Programs, Callable]:
+                 batch_size: int, loss: str = "full") -> tuple[Programs, Callable]:
     """``(programs, init)`` of one model, cached on plain settings so repeated runs in one process
-    (tests, notebooks, resume) reuse the compiled code; ``init(key) -> TrainState`` is jitted."""
+    (tests, notebooks, resume) reuse the compiled code; ``init(key) -> TrainState`` is jitted.
+    ``loss``: ``full`` (cross-entropy over all 8 moves) or ``masked`` (:func:`masked_forward`)."""
     optimizer = opt.build()
     init = jax.jit(functools.partial(init_state, model_cfg, optimizer))
-    return make_programs(model_forward(model_cfg), optimizer, l1, batch_size), init
+    forward = model_forward(model_cfg)
+    if loss == "masked":
+        forward = masked_forward(forward)
+    return make_programs(forward, optimizer, l1, batch_size), init
 
 
 def init_state(model_cfg: ModelConfig, optimizer, key) -> TrainState:
@@ -375,7 +397,7 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
 
     key_init, key_shuffle = jax.random.split(jax.random.key(t.seed))
     models = list(cfg.models)
-    compiled = {m.model_key: programs_for(m, opt, t.l1, t.batch_size) for m in models}
+    compiled = {m.model_key: programs_for(m, opt, t.l1, t.batch_size, t.loss) for m in models}
     programs = {k: p for k, (p, _) in compiled.items()}
     states = {m.model_key: compiled[m.model_key][1](jax.random.fold_in(key_init, i)) for i, m in enumerate(models)}
     # per model: its own training seconds, and the run's wall seconds when val accuracy first reached the target
@@ -434,11 +456,61 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
     finally:
         bar.close()
         manager.close()
-    return finish(cfg, out, states, programs, train_seqs, val_seqs, seconds, reached, wall())
+    dagger_info = None
+    if cfg.dagger.rounds > 0:
+        dagger_info = run_dagger(cfg, states, streams, val_seqs, seconds, metrics, out, wall, log)
+    return finish(cfg, out, states, programs, train_seqs, val_seqs, seconds, reached, wall(), dagger_info)
+
+
+def run_dagger(cfg: Config, states: dict[str, TrainState], streams: Streams, val_seqs: Sequences, seconds: dict,
+               metrics: list[dict], out: Path, wall: Callable[[], float], log: Callable[[str], None]) -> dict:
+    """The DAgger rounds of ``cfg.dagger`` for every model after its supervised epochs (:mod:`jaxnav.training.dagger`);
+    updates ``states``, ``seconds`` and ``metrics`` in place; returns per model the list of round records.
+
+    Not checkpointed: a resumed run repeats the rounds from the supervised end."""
+    from jaxnav.training import dagger
+
+    t, d = cfg.train, cfg.dagger
+    pairs = dagger.training_pairs(cfg.data)
+    base = dagger.Steps(np.asarray(streams.train.obs), np.asarray(streams.train.action),
+                        np.asarray(streams.train.path_start))
+    cache: dict = {}
+    result = {}
+    key_shuffle = jax.random.fold_in(jax.random.key(t.seed), 7919)
+    for i, m in enumerate(cfg.models):
+        name = m.model_key
+
+        def train_epochs(state, steps, round_number, m=m, name=name, i=i):
+            seqs = jax.device_put(make_sequences(steps.obs, steps.action, steps.path_start, t.seq_len))
+            nb = int(seqs.action.shape[0]) // t.batch_size
+            opt = OptimizerSettings("adam", d.learning_rate, t.rho, "cosine", nb * d.epochs, t.adadelta_eps)
+            programs, _ = programs_for(m, opt, t.l1, t.batch_size, t.loss)
+            state = TrainState(state.params, opt.build().init(state.params))
+            for epoch in range(d.epochs):
+                tic = time.perf_counter()
+                key = jax.random.fold_in(jax.random.fold_in(key_shuffle, i), round_number * 10_000 + epoch)
+                state, train_stats = programs.epoch(state, key, seqs)
+                val_loss, val_acc = loss_accuracy(programs.eval_stats(state.params, val_seqs))
+                train_loss, train_acc = loss_accuracy(train_stats)
+                seconds[name] += time.perf_counter() - tic
+                metrics.append({"model": name, "dagger_round": round_number, "epoch": epoch + 1,
+                                "step": (metrics[-1]["step"] + 1) if metrics else 1, "train_loss": train_loss,
+                                "train_accuracy": train_acc, "val_loss": val_loss, "val_accuracy": val_acc,
+                                "seconds": seconds[name], "wall_seconds": wall()})
+            _write_metrics(out / "metrics.jsonl", metrics)
+            return state, {"train_accuracy": train_acc, "val_accuracy": val_acc}
+
+        tic = time.perf_counter()
+        states[name], _, infos = dagger.run_rounds(cfg, m, states[name], base, pairs, train_epochs,
+                                                   lambda msg, name=name: log(f"{name}: {msg}"), cache)
+        seconds[name] += sum(r["collect_seconds"] for r in infos)
+        result[name] = {"rounds": infos, "seconds": time.perf_counter() - tic}
+    return result
 
 
 def finish(cfg: Config, out: Path, states: dict[str, TrainState], programs: dict[str, Programs],
-           train_seqs: Sequences, val_seqs: Sequences, seconds: dict, reached: dict, wall: float) -> dict:
+           train_seqs: Sequences, val_seqs: Sequences, seconds: dict, reached: dict, wall: float,
+           dagger_info: dict | None = None) -> dict:
     """Final full-pass numbers of every model, its parameters on disk, and ``summary.json``."""
     per_model = {}
     for m in cfg.models:
@@ -472,6 +544,8 @@ def finish(cfg: Config, out: Path, states: dict[str, TrainState], programs: dict
         "models": per_model,
         "paper": PAPER_TABLE_III,
     }
+    if dagger_info is not None:
+        summary["dagger"] = dagger_info
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary
 

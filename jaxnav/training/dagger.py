@@ -1,0 +1,267 @@
+"""DAgger (Ross, Gordon & Bagnell 2011) after the supervised epochs: roll out, label with a teacher, aggregate.
+
+Each round ``i`` (1-based) of ``cfg.dagger``:
+
+1. draws ``problems`` problems (optimal length <= ``data.max_path_length``) from the TRAINING maps;
+2. executes each one either by the teacher (with probability ``beta_i = beta * beta_decay ** (i - 1)``: a coin
+   per PROBLEM, not per step, so the batched JAX rollout needs no teacher inside it) or by the current agent
+   (:func:`jaxnav.sim.rollout.rollout` with ``record_cells``, strict protocol, budget 2x the A* steps);
+3. labels every visited cell with the teacher (:func:`jaxnav.planning.teacher.teacher_labels_many`: ``field``
+   = the full map's optimal move; ``dstar-lite`` = the online planner on the knowledge sensed along that very
+   trajectory) and recomputes the observations along it (:func:`jaxnav.sim.sensing.observe`; the previous-move
+   input is the executor's own previous move);
+4. appends those steps to the aggregate (the supervised stream plus every round's steps) and trains
+   ``epochs`` more epochs on it, Adam at ``learning_rate`` with a cosine decay over the round.
+
+Teacher-executed problems use the planner's own walk (``dstar-lite``: its replanning-A* twin,
+:data:`jaxnav.planning.online.PLANNERS` ``replan-astar``; ``field``: the A* path).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from jaxnav.errors import JaxnavError
+from jaxnav.maps.mapio import GridMap, Scenarios
+from jaxnav.moves import DCOL, DROW, NUM_MOVES
+
+# (drow + 1) * 3 + (dcol + 1) -> move index; -1 for "no move"
+_MOVE_OF_DELTA = np.full(9, -1, np.int32)
+for _k in range(NUM_MOVES):
+    _MOVE_OF_DELTA[(int(DROW[_k]) + 1) * 3 + int(DCOL[_k]) + 1] = _k
+
+
+class Steps(NamedTuple):
+    """An aggregate of labelled steps (the fields :func:`jaxnav.training.trainer.make_sequences` reads)."""
+
+    obs: np.ndarray  # f32[N, 11]
+    action: np.ndarray  # i32[N]
+    path_start: np.ndarray  # bool[N]
+
+
+def moves_of(cells: np.ndarray) -> np.ndarray:
+    """i32[T]: the move index of each step of a walk ``cells`` i32[T + 1, 2] (king moves only)."""
+    d = np.diff(np.asarray(cells, np.int64), axis=0)
+    if d.size and np.abs(d).max() > 1:
+        raise JaxnavError("moves_of: a step of the walk is not a king move")
+    k = _MOVE_OF_DELTA[(d[:, 0] + 1) * 3 + d[:, 1] + 1]
+    if (k < 0).any():
+        raise JaxnavError("moves_of: the walk stands still")
+    return k
+
+
+def training_pairs(data, progress: bool = False) -> list[tuple[GridMap, Scenarios]]:
+    """The (map, scenarios) pairs of the training split of ``data`` (a DataConfig), as the datasets use them."""
+    from jaxnav.data.dataset import pick_split_maps
+    from jaxnav.maps.generate import default_maps
+    from jaxnav.maps.mapio import load_pair
+
+    if data.mix is not None:
+        from jaxnav.maps.mixture import mixture_maps
+
+        files = pick_split_maps(mixture_maps(data.mix, data.mix_size, data.cache_dir, progress=progress))
+    elif data.maps is None:
+        files = default_maps(data.cache_dir, splits=("train", "val"), progress=progress)
+    else:
+        files = pick_split_maps(data.maps)
+    return [load_pair(f) for f in files["train"]]
+
+
+class Problems(NamedTuple):
+    """N problems on the training maps."""
+
+    map_index: np.ndarray  # i64[N] into the pairs
+    start: np.ndarray  # i32[N, 2]
+    goal: np.ndarray  # i32[N, 2]
+    optimal: np.ndarray  # f32[N]
+    astar_steps: np.ndarray  # i32[N]
+
+
+def draw_problems(pairs, count: int, max_path_length: float, rng: np.random.Generator) -> Problems:
+    """``count`` problems drawn uniformly (with replacement) from the pairs' problems of optimal length in
+    (0, max_path_length], each with its A* step count."""
+    from jaxnav.planning.astar import step_counts
+
+    pool = [(m, j) for m, (_, scen) in enumerate(pairs)
+            for j in np.flatnonzero((scen.optimal > 0) & (scen.optimal <= max_path_length))]
+    if not pool:
+        raise JaxnavError(f"no training problem of optimal length <= {max_path_length}")
+    pick = [pool[i] for i in rng.integers(0, len(pool), count)]
+    index = np.array([m for m, _ in pick], np.int64)
+    start = np.array([pairs[m][1].start[j] for m, j in pick], np.int32).reshape(-1, 2)
+    goal = np.array([pairs[m][1].goal[j] for m, j in pick], np.int32).reshape(-1, 2)
+    optimal = np.array([pairs[m][1].optimal[j] for m, j in pick], np.float32)
+    steps = step_counts([g.blocked for g, _ in pairs], index, start, goal)
+    return Problems(index, start, goal, optimal, steps)
+
+
+def walks(cells: np.ndarray, steps: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+    """The visited cells to label of each walk: ``cells[i, : steps[i] + 1]`` without a final goal cell."""
+    out = []
+    for i in range(len(steps)):
+        c = cells[i, : int(steps[i]) + 1]
+        if len(c) and (c[-1] == goal[i]).all():
+            c = c[:-1]
+        out.append(np.asarray(c, np.int32))
+    return out
+
+
+def agent_walks(model_cfg, params, pairs, problems: Problems, bank=None) -> tuple[list[np.ndarray], np.ndarray]:
+    """``(walks, success bool[N])`` of the agent on ``problems`` (batched JAX rollout, strict protocol)."""
+    from jaxnav.agents.models import make_policy
+    from jaxnav.sim.bank import batch_of, build_bank
+    from jaxnav.sim.env import Protocol
+    from jaxnav.sim.rollout import rollout
+
+    grids = [g for g, _ in pairs]
+    bank = bank if bank is not None else build_bank(grids)
+    batch = batch_of(bank, [g.name for g in grids], problems.map_index, problems.start, problems.goal,
+                     problems.optimal, problems.astar_steps)
+    res = rollout(make_policy(model_cfg), params, bank, batch, Protocol.strict(), record_cells=True)
+    return walks(res.cells, res.steps, problems.goal), np.asarray(res.success)
+
+
+def teacher_walks(teacher: str, pairs, problems: Problems, steps_list=None) -> list[np.ndarray]:
+    """The teacher's own walks on ``problems`` (``dstar-lite``: replanning A* on its knowledge; ``field``: A*)."""
+    from jaxnav.planning.astar import solve_each
+    from jaxnav.planning.online import run_problems
+    from jaxnav.sim.env import Protocol
+
+    grids = [g for g, _ in pairs]
+    if teacher == "dstar-lite":
+        res = run_problems("replan-astar", grids, problems.map_index, problems.start, problems.goal,
+                           problems.astar_steps, Protocol.strict(), record_cells=True, steps_list=steps_list)
+        return walks(res.cells, res.steps, problems.goal)
+    out = []
+    for res, _ in solve_each([g.blocked for g in grids], problems.map_index, problems.start, problems.goal):
+        out.append(np.asarray(res.cells[:-1], np.int32))
+    return out
+
+
+def label_walks(teacher: str, pairs, problems: Problems, cells: list[np.ndarray], range_maps: dict,
+                steps_list=None) -> Steps:
+    """The labelled steps of ``cells`` (one walk per problem): observations along each walk, the teacher's labels.
+
+    A walk is cut before its first cell without a teacher move (none happen on connected maps). ``range_maps``:
+    map index -> f32[8, H, W] (filled on demand).
+    """
+    from jaxnav.data.dataset import observe_steps
+    from jaxnav.planning.teacher import teacher_labels_many
+    from jaxnav.sim.sensing import initial_prev_action
+    from jaxnav.sim.sensing import range_maps as ranges_of
+
+    labels = teacher_labels_many(teacher, [g.blocked for g, _ in pairs], cells, problems.goal, problems.map_index,
+                                 steps=steps_list)
+    obs_parts, act_parts, start_parts, ranges_parts, pos_parts, goal_parts, prev_parts = [], [], [], [], [], [], []
+    for i, (c, lab) in enumerate(zip(cells, labels)):
+        bad = np.flatnonzero(lab < 0)
+        n = int(bad[0]) if len(bad) else len(c)
+        if n == 0:
+            continue
+        c, lab = c[:n], lab[:n]
+        m = int(problems.map_index[i])
+        if m not in range_maps:
+            range_maps[m] = ranges_of(pairs[m][0].blocked)
+        prev = np.empty(n, np.int32)
+        prev[0] = initial_prev_action(c[0], problems.goal[i])
+        prev[1:] = moves_of(c)
+        ranges_parts.append(range_maps[m][:, c[:, 0], c[:, 1]].T)
+        pos_parts.append(c)
+        goal_parts.append(np.repeat(problems.goal[i][None], n, axis=0))
+        prev_parts.append(prev)
+        act_parts.append(lab.astype(np.int32))
+        s = np.zeros(n, bool)
+        s[0] = True
+        start_parts.append(s)
+    if not act_parts:
+        return Steps(np.zeros((0, 11), np.float32), np.zeros(0, np.int32), np.zeros(0, bool))
+    obs = observe_steps(np.concatenate(ranges_parts).astype(np.float32), np.concatenate(pos_parts),
+                        np.concatenate(goal_parts).astype(np.int32), np.concatenate(prev_parts))
+    del obs_parts
+    return Steps(obs, np.concatenate(act_parts), np.concatenate(start_parts))
+
+
+def concat(a: Steps, b: Steps) -> Steps:
+    """The steps of ``a`` then ``b``."""
+    return Steps(*(np.concatenate([x, y]) for x, y in zip(a, b)))
+
+
+def last_paths(steps: Steps, limit: int) -> Steps:
+    """The newest whole paths of ``steps`` holding at most ``limit`` steps (all of them if ``limit`` is 0)."""
+    if limit <= 0 or len(steps.action) <= limit:
+        return steps
+    begins = np.flatnonzero(steps.path_start)
+    ok = begins[begins >= len(steps.action) - limit]
+    cut = int(ok[0]) if len(ok) else len(steps.action)
+    return Steps(*(x[cut:] for x in steps))
+
+
+def round_beta(dagger, round_number: int) -> float:
+    """beta of round ``round_number`` (1-based)."""
+    return float(dagger.beta) * float(dagger.beta_decay) ** (round_number - 1)
+
+
+def collect(cfg, model_cfg, params, pairs, round_number: int, cache: dict) -> tuple[Steps, dict]:
+    """One round's labelled steps and its numbers (agent success on the problems it executed, steps, seconds)."""
+    d = cfg.dagger
+    rng = np.random.default_rng((int(d.seed), int(round_number)))
+    t0 = time.perf_counter()
+    problems = draw_problems(pairs, d.problems, cfg.data.max_path_length, rng)
+    by_teacher = rng.random(d.problems) < round_beta(d, round_number)
+    if "steps_list" not in cache:
+        from jaxnav.planning.online import map_steps
+        from jaxnav.sim.bank import build_bank
+
+        cache["steps_list"] = map_steps([g for g, _ in pairs])
+        cache["bank"] = build_bank([g for g, _ in pairs])
+        cache["range_maps"] = {}
+    cells: list[np.ndarray] = [np.zeros((0, 2), np.int32)] * d.problems
+    agent_success = float("nan")
+    learner = np.flatnonzero(~by_teacher)
+    if len(learner):
+        sub = Problems(*(x[learner] for x in problems))
+        agent_cells, success = agent_walks(model_cfg, params, pairs, sub, cache["bank"])
+        agent_success = float(np.mean(success))
+        for j, i in enumerate(learner):
+            cells[i] = agent_cells[j]
+    t_roll = time.perf_counter() - t0
+    teach = np.flatnonzero(by_teacher)
+    if len(teach):
+        sub = Problems(*(x[teach] for x in problems))
+        for j, w in zip(teach, teacher_walks(d.teacher, pairs, sub, cache["steps_list"])):
+            cells[j] = w
+    steps = label_walks(d.teacher, pairs, problems, cells, cache["range_maps"], cache["steps_list"])
+    info = {"round": round_number, "beta": round_beta(d, round_number), "teacher_problems": int(len(teach)),
+            "agent_problems": int(len(learner)), "agent_success": agent_success, "new_steps": int(len(steps.action)),
+            "rollout_seconds": t_roll, "collect_seconds": time.perf_counter() - t0}
+    return steps, info
+
+
+def run_rounds(cfg, model_cfg, state, base: Steps, pairs, train_epochs: Callable, log: Callable[[str], None],
+               cache: dict | None = None):
+    """Run every DAgger round of ``cfg.dagger`` for one model: ``(state, aggregate Steps, per-round info)``.
+
+    ``train_epochs(state, steps, round_number) -> (state, info dict)`` trains on the aggregate (the trainer's).
+    """
+    cache = {} if cache is None else cache
+    extra = Steps(np.zeros((0, 11), np.float32), np.zeros(0, np.int32), np.zeros(0, bool))
+    infos = []
+    for r in range(1, cfg.dagger.rounds + 1):
+        new, info = collect(cfg, model_cfg, jax.device_get(state.params), pairs, r, cache)
+        extra = last_paths(concat(extra, new), cfg.dagger.max_steps)
+        state, train_info = train_epochs(state, concat(base, extra), r)
+        info.update(train_info, aggregate_steps=int(len(base.action) + len(extra.action)))
+        infos.append(info)
+        log(f"dagger round {r}: beta {info['beta']:.3f}, agent success {info['agent_success']:.3f} on "
+            f"{info['agent_problems']} problems, +{info['new_steps']} steps ({info['collect_seconds']:.1f} s), "
+            f"aggregate {info['aggregate_steps']}")
+    return state, concat(base, extra), infos
+
+
+__all__ = ["Problems", "Steps", "agent_walks", "collect", "concat", "draw_problems", "label_walks", "last_paths",
+           "moves_of", "round_beta", "run_rounds", "teacher_walks", "training_pairs", "walks"]
