@@ -324,7 +324,8 @@ def default_out(cfg: Config) -> Path:
 # ---------------------------------------------------------------------------- the training run
 
 # Fields that may differ between a checkpoint and the config resuming it (they change no parameter).
-RESUME_IGNORES = ("data.cache_dir", "train.checkpoint_every", "train.keep_checkpoints", "train.target_accuracy")
+RESUME_IGNORES = ("data.cache_dir", "train.checkpoint_every", "train.keep_checkpoints", "train.target_accuracy",
+                  "dagger")  # the DAgger rounds run after the checkpointed epochs: a finished run can take them on
 
 
 def check_compatible(saved: Config, current: Config, where: str) -> None:
