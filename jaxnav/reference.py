@@ -197,6 +197,18 @@ def _lstm_np(p, carry, x: np.ndarray):
 
 
 
+def _gru_np(p, h, x):
+    """One Flax ``GRUCell`` step in NumPy: h'."""
+
+    def sig(v):
+        return 1.0 / (1.0 + np.exp(-v))
+
+    r = sig(_dense_np(p["ir"], x) + h @ p["hr"]["kernel"])
+    z = sig(_dense_np(p["iz"], x) + h @ p["hz"]["kernel"])
+    n = np.tanh(_dense_np(p["in"], x) + r * _dense_np(p["hn"], h))
+    return ((1.0 - z) * n + z * h).astype(np.float32)
+
+
 def numpy_policy(cfg, params):
     """``(init_carry, apply_np)``: a plain-NumPy forward pass of ``cfg`` (a ModelConfig) with ``params``.
 
@@ -215,7 +227,8 @@ def numpy_policy(cfg, params):
 
     def init_carry():
         zeros = np.zeros((cfg.hidden,), np.float32)
-        return tuple((zeros, zeros) for layer in plan if layer.kind == "lstm")
+        return tuple((zeros, zeros) if layer.kind == "lstm" else zeros
+                     for layer in plan if layer.kind in ("lstm", "gru"))
 
     def apply_np(carry, obs):
         x = scale_obs_np(cfg, obs)
@@ -224,6 +237,9 @@ def numpy_policy(cfg, params):
             if layer.kind == "lstm":
                 layer_carry, x = _lstm_np(p[layer.name], carry[len(new_carry)], x)
                 new_carry.append(layer_carry)
+            elif layer.kind == "gru":
+                x = _gru_np(p[layer.name], carry[len(new_carry)], x)
+                new_carry.append(x)
             else:
                 x = _dense_np(p[layer.name], x)
                 x = act(x) if layer.activate else x

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import jaxnav.train as train
-from jaxnav.agents.models import ModelConfig, param_count, param_shapes
+from jaxnav.agents.models import ModelConfig, input_size, param_count, param_shapes
 from jaxnav.errors import ConfigError
 from jaxnav.training import config as C
 
@@ -29,19 +29,20 @@ def _dense(n_in, n_out):
 
 
 def expected_count(m: ModelConfig) -> int:
-    """Parameter count from the layer sizes, by hand."""
+    """Parameter count from the layer sizes, by hand (11 inputs plus the extra ones)."""
+    n_in = input_size(m)
     if m.kind == "mlp":
-        sizes = (11, *m.mlp_hidden, 8)
+        sizes = (n_in, *m.mlp_hidden, 8)
         return sum(_dense(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
     if m.kind == "lstm":
-        return _lstm(11, m.hidden) + _dense(m.hidden, 8)
+        return _lstm(n_in, m.hidden) + _dense(m.hidden, 8)
     if m.kind == "lstm-stack":
-        return _lstm(11, m.hidden) + (m.stack_layers - 1) * _lstm(m.hidden, m.hidden) + _dense(m.hidden, 8)
+        return _lstm(n_in, m.hidden) + (m.stack_layers - 1) * _lstm(m.hidden, m.hidden) + _dense(m.hidden, 8)
     if m.kind == "lstm-deep-in":
-        sizes = (11, *m.deep_dense)
+        sizes = (n_in, *m.deep_dense)
         return sum(_dense(a, b) for a, b in zip(sizes[:-1], sizes[1:])) + _lstm(sizes[-1], m.hidden) + _dense(m.hidden, 8)
     sizes = (m.hidden, *m.deep_dense, 8)
-    return _lstm(11, m.hidden) + sum(_dense(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+    return _lstm(n_in, m.hidden) + sum(_dense(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
 
 
 def test_all_presets_exist():
@@ -60,8 +61,8 @@ def test_every_preset_loads_and_has_the_right_parameter_counts(path):
         count = param_count(param_shapes(m))
         assert count == expected_count(m)
         if m.kind == "lstm" and m.hidden == 12:
-            assert count == 1256
-        if m.kind == "mlp" and m.mlp_hidden == (110, 80, 40):
+            assert count == 1256 if not m.extra_inputs else count <= 1640  # issue 10: paper size with new inputs
+        if m.kind == "mlp" and m.mlp_hidden == (110, 80, 40) and not m.extra_inputs:
             assert count == 13768
 
 

@@ -106,17 +106,18 @@ def _random_map(seed=0, size=40):
     return blocked, free, rng
 
 
-def test_teacher_labels_equal_the_planner_on_its_own_walk():
+@pytest.mark.parametrize("name", ["dstar-lite", "replan-astar"])
+def test_teacher_labels_equal_the_planner_on_its_own_walk(name):
     blocked, free, rng = _random_map()
     starts, goals = free[rng.choice(len(free), 12)], free[rng.choice(len(free), 12)]
-    res = run_planner("replan-astar", blocked, starts, goals, 400, record_cells=True)
+    res = run_planner(name, blocked, starts, goals, 400, record_cells=True)
     checked = 0
     for i in range(12):
         n = int(res.steps[i])
         cells = res.cells[i, : n + 1]
         if n == 0:
             continue
-        labels = teacher_labels("dstar-lite", blocked, cells[:n], goals[i])
+        labels = teacher_labels(name, blocked, cells[:n], goals[i])
         np.testing.assert_array_equal(labels, dagger.moves_of(cells))
         checked += 1
     assert checked >= 8
@@ -172,3 +173,36 @@ def test_last_paths_keeps_whole_newest_paths():
     kept = dagger.last_paths(steps, 3)
     np.testing.assert_array_equal(kept.action, [3, 4, 5])
     assert dagger.last_paths(steps, 0) is steps
+
+
+# ---------------------------------------------------------------------------- GRU (lever 4: capacity)
+
+
+@pytest.mark.parametrize("kind", ["gru", "gru-stack"])
+def test_gru_fast_paths_equal_flax_and_numpy(kind):
+    from jaxnav.agents.models import flax_policy, init_params, make_policy, sequence_logits
+    from jaxnav.reference import numpy_policy
+    from jaxnav.training.trainer import policy_sequence_logits
+
+    cfg = ModelConfig(kind=kind, hidden=5, extra_inputs=("goal-sincos",))
+    params = init_params(cfg, jax.random.key(1))
+    h, n_in = 5, 13
+    per_layer = 3 * (n_in * h + h) + 2 * h * h + h * h + h
+    assert param_count(params) == per_layer + (cfg.stack_layers - 1) * (per_layer + 3 * (h - n_in) * h) * (
+        kind == "gru-stack") + 8 * h + 8
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(0, 5, (7, 11)).astype(np.float32)
+    obs[:, 10] = rng.integers(0, 8, 7)
+    reset = np.zeros(7, bool)
+    reset[[0, 4]] = True
+    fast = policy_sequence_logits(make_policy(cfg), params, obs, reset)
+    ref = policy_sequence_logits(flax_policy(cfg), params, obs, reset)
+    seq = sequence_logits(cfg, params, obs[None], reset[None])[0]
+    np.testing.assert_allclose(fast, ref, atol=1e-5)
+    np.testing.assert_allclose(seq, ref, atol=1e-5)
+    init, apply_np = numpy_policy(cfg, params)
+    carry = init()
+    for t in range(7):
+        carry = init() if reset[t] else carry
+        carry, logits = apply_np(carry, obs[t])
+        np.testing.assert_allclose(logits, np.asarray(ref[t]), atol=1e-5)

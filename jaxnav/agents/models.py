@@ -101,7 +101,7 @@ class ModelConfig:
             raise InputError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
         if self.hidden < 1:
             raise InputError(f"hidden must be >= 1, got {self.hidden}")
-        if self.stack_layers < 2 and self.kind == "lstm-stack":
+        if self.stack_layers < 2 and self.kind in ("lstm-stack", "gru-stack"):
             raise InputError(f"stack_layers must be >= 2 for lstm-stack, got {self.stack_layers}")
         for label, widths in (("deep_dense", self.deep_dense), ("mlp_hidden", self.mlp_hidden)):
             if any(int(w) < 1 for w in widths):
@@ -138,6 +138,10 @@ def _lstms(cfg: ModelConfig, count: int = 1) -> tuple[Layer, ...]:
     return tuple(Layer("lstm", f"lstm_{i}", cfg.hidden) for i in range(count))
 
 
+def _grus(cfg: ModelConfig, count: int = 1) -> tuple[Layer, ...]:
+    return tuple(Layer("gru", f"gru_{i}", cfg.hidden) for i in range(count))
+
+
 # The model kinds: name -> the layers of a config of that kind (the one description every forward pass reads).
 MODEL_PLANS: dict[str, Callable[[ModelConfig], tuple[Layer, ...]]] = {
     "lstm": lambda cfg: _lstms(cfg) + (_HEAD,),
@@ -145,7 +149,10 @@ MODEL_PLANS: dict[str, Callable[[ModelConfig], tuple[Layer, ...]]] = {
     "lstm-deep-out": lambda cfg: _lstms(cfg) + _dense("out", cfg.deep_dense) + (_HEAD,),
     "lstm-stack": lambda cfg: _lstms(cfg, int(cfg.stack_layers)) + (_HEAD,),
     "mlp": lambda cfg: _dense("dense", cfg.mlp_hidden) + (_HEAD,),
+    "gru": lambda cfg: _grus(cfg) + (_HEAD,),  # a GRUCell of ``hidden`` cells (carry: h alone)
+    "gru-stack": lambda cfg: _grus(cfg, int(cfg.stack_layers)) + (_HEAD,),
 }
+RECURRENT = ("lstm", "gru")  # the layer kinds with a carry
 MODEL_KINDS = tuple(MODEL_PLANS)
 
 
@@ -155,7 +162,7 @@ def layer_plan(cfg: ModelConfig) -> tuple[Layer, ...]:
 
 
 def _num_layers(cfg: ModelConfig) -> int:
-    return sum(layer.kind == "lstm" for layer in layer_plan(cfg))
+    return sum(layer.kind in RECURRENT for layer in layer_plan(cfg))
 
 
 # ---------------------------------------------------------------------------- input scaling
@@ -240,6 +247,9 @@ class PlanNet(nn.Module):
             if layer.kind == "lstm":
                 layer_carry, x = nn.LSTMCell(layer.width, name=layer.name)(carry[len(new_carry)], x)
                 new_carry.append(layer_carry)
+            elif layer.kind == "gru":
+                layer_carry, x = nn.GRUCell(layer.width, name=layer.name)(carry[len(new_carry)], x)
+                new_carry.append(layer_carry)
             else:
                 x = nn.Dense(layer.width, name=layer.name)(x)
                 x = act(x) if layer.activate else x
@@ -253,9 +263,11 @@ def build_module(cfg: ModelConfig) -> nn.Module:
 
 
 def init_carry_for(cfg: ModelConfig):
-    """One agent's carry at a path start: ``()`` for the MLP, else a tuple of ``(c, h)``, f32[hidden] each."""
+    """One agent's carry at a path start: ``()`` for the MLP, else per recurrent layer ``(c, h)`` (LSTM) or
+    ``h`` (GRU), f32[hidden] each."""
     zeros = jnp.zeros((cfg.hidden,), jnp.float32)
-    return tuple((zeros, zeros) for _ in range(_num_layers(cfg)))
+    return tuple((zeros, zeros) if layer.kind == "lstm" else zeros
+                 for layer in layer_plan(cfg) if layer.kind in RECURRENT)
 
 
 @functools.cache
@@ -352,6 +364,27 @@ def _dense_seq(p, x):
     return x @ p["kernel"] + p["bias"]
 
 
+def _gru_update(p, x, h):
+    """h' of a Flax ``GRUCell`` (gates r, z, candidate n; the hidden projections of r, z have no bias)."""
+    r = jax.nn.sigmoid(_dense_seq(p["ir"], x) + h @ p["hr"]["kernel"])
+    z = jax.nn.sigmoid(_dense_seq(p["iz"], x) + h @ p["hz"]["kernel"])
+    n = jnp.tanh(_dense_seq(p["in"], x) + r * _dense_seq(p["hn"], h))
+    return (1.0 - z) * n + z * h
+
+
+def _gru_layer_sequence(p, x, reset, hidden: int):
+    """One GRUCell layer over a batch of sequences (``x`` f32[B, T, I], ``reset`` bool[B, T]) -> f32[B, T, hidden]."""
+    zeros = jnp.zeros((x.shape[0], hidden), x.dtype)
+
+    def step(h, inp):
+        xt, r = inp
+        h = _gru_update(p, xt, jnp.where(r[:, None], 0.0, h))
+        return h, h
+
+    _, hs = jax.lax.scan(step, zeros, (jnp.swapaxes(x, 0, 1), reset.T))
+    return jnp.swapaxes(hs, 0, 1)
+
+
 # ---------------------------------------------------------------------------- NumPy forward pass
 
 
@@ -372,6 +405,9 @@ def step_logits(cfg: ModelConfig, params, carry, obs):
             c, h = _lstm_update(x @ w_in + h @ w_h + bias, c, layer.width)
             new_carry.append((c, h))
             x = h
+        elif layer.kind == "gru":
+            x = _gru_update(p, x, carry[len(new_carry)])
+            new_carry.append(x)
         else:
             x = _dense_seq(p, x)
             x = act(x) if layer.activate else x
@@ -392,6 +428,8 @@ def sequence_logits(cfg: ModelConfig, params, obs, reset):
         p = params[layer.name]
         if layer.kind == "lstm":
             x = _lstm_layer_sequence(p, x, reset, layer.width)
+        elif layer.kind == "gru":
+            x = _gru_layer_sequence(p, x, reset, layer.width)
         else:
             x = _dense_seq(p, x)
             x = act(x) if layer.activate else x

@@ -2,11 +2,11 @@
 
 :func:`teacher_labels` replays a trajectory (the agent's cells, in order) through the sensing of
 :mod:`jaxnav.planning.knowledge`: at step ``t`` it senses at cell ``t`` (so the knowledge holds what was
-sensed at cells ``0..t``), plans on that knowledge and records the planner's next move from cell ``t``. The
-planner is the replanning-A* twin of D* Lite (:func:`jaxnav.planning.dstar.replan_astar_run`: a full backward
-A* on the knowledge map at every step, the first move of its path): it walks the same shortest paths of the
-knowledge graph as D* Lite (ties may be broken differently) and needs no incremental repair along a
-trajectory it did not choose. When the trajectory is the planner's own, the labels are its own moves (tested).
+sensed at cells ``0..t``), plans on that knowledge and records the planner's next move from cell ``t``.
+Teachers: ``dstar-lite`` (D* Lite, :func:`dstar_labels_kernel`: its incremental repair with the start moved
+along the given walk), ``replan-astar`` (its twin, a full backward A* every step; slower) and ``field`` (the
+full map's distance field: it knows walls never sensed). When the walk is the planner's own, the labels are
+its own moves (tested).
 """
 
 from __future__ import annotations
@@ -19,11 +19,69 @@ import numba
 import numpy as np
 
 from jaxnav.errors import JaxnavError
-from jaxnav.planning.dstar import _astar_move, astar_back
+from jaxnav.moves import DCOL, DROW, STEP_COST
+from jaxnav.planning.dstar import _astar_move, _best_rhs, _compute, _dstar_init, _update_vertex, astar_back, choose_move
+from jaxnav.planning.dstar import heap_set as _heap_set
 from jaxnav.planning.knowledge import QUEUE, reset_knowledge, sense_steps
+from jaxnav.planning.planners import octile
 from jaxnav.sim.sensing import range_steps
 
-TEACHERS = ("field", "dstar-lite")  # dstar-lite: labelled by its replanning-A* twin (see the module docstring)
+TEACHERS = ("field", "dstar-lite", "replan-astar")
+
+_DR = DROW.astype(np.int64)
+_DC = DCOL.astype(np.int64)
+_COST = STEP_COST.astype(np.float64)
+
+
+@numba.njit(cache=True, nogil=True)
+def dstar_labels_kernel(steps, cells, count, gr, gc, out):
+    """Write into ``out`` i32[count] D* Lite's move at each of ``cells[:count]`` (i32[T, 2]), the walk being
+    given (not chosen): the loop of :func:`jaxnav.planning.dstar.dstar_run` with its start moved along ``cells``
+    (``km`` grows by the octile distance since the last change, as in the paper), -1 where it has no move."""
+    hscale = 1.0
+    height, width = steps.shape[1], steps.shape[2]
+    cells_n = height * width
+    cell = np.empty((height, width), np.uint8)
+    illegal = np.empty((height, width), np.uint8)
+    clause = np.empty((height, width), np.uint8)
+    mark = np.empty((height, width), np.uint8)
+    queue = np.empty(QUEUE, np.int32)
+    changed = np.empty(QUEUE, np.int32)
+    changed_old = np.empty(QUEUE, np.uint8)
+    meta = np.zeros(2, np.int64)
+    reset_knowledge(cell, illegal, clause, mark, queue, changed, changed_old, meta)
+    g = np.empty(cells_n)
+    rhs = np.empty(cells_n)
+    hk1 = np.empty(cells_n)
+    hk2 = np.empty(cells_n)
+    hn = np.empty(cells_n, np.int32)
+    pos = np.empty(cells_n, np.int32)
+    goal = gr * width + gc
+    km = 0.0
+    size = 0
+    last_r, last_c = -1, -1
+    for t in range(count):
+        r, c = cells[t, 0], cells[t, 1]
+        sense_steps(cell, illegal, clause, mark, queue, changed, changed_old, meta, steps[:, r, c], r, c)
+        if t == 0 or meta[1]:  # first step, or the change list overflowed: plan from scratch
+            km = 0.0
+            size = _dstar_init(g, rhs, pos, goal, width, r, c)
+            size = _heap_set(hk1, hk2, hn, pos, size, goal, hscale * octile(gr, gc, r, c), 0.0)
+            last_r, last_c = r, c
+        elif meta[0] > 0:
+            km += hscale * octile(last_r, last_c, r, c)
+            last_r, last_c = r, c
+            for i in range(meta[0]):
+                u = changed[i]
+                removed = illegal.flat[u] & ~changed_old[i]
+                for kk in range(8):
+                    if (removed >> kk) & 1 and u != goal:
+                        v = u + _DR[kk] * width + _DC[kk]
+                        if rhs[u] == _COST[kk] + g[v]:
+                            rhs[u] = _best_rhs(illegal, g, u, width)
+                size = _update_vertex(g, rhs, hk1, hk2, hn, pos, size, u, width, r, c, km, hscale)
+        size, _ = _compute(illegal, g, rhs, hk1, hk2, hn, pos, size, goal, width, r, c, km, False, hscale)
+        out[t] = choose_move(steps, g, r, c, width) if r * width + c != goal else -1
 
 
 @numba.njit(cache=True, nogil=True)
@@ -102,8 +160,10 @@ def teacher_labels_many(name: str, maps: Sequence[np.ndarray], cells: Sequence[n
         steps = [np.ascontiguousarray(range_steps(m)) for m in maps]
     out = [np.full(len(c), -1, np.int32) for c in cells]
 
+    kernel = dstar_labels_kernel if name == "dstar-lite" else replan_astar_labels_kernel
+
     def one(i):
-        replan_astar_labels_kernel(steps[map_index[i]], cells[i], len(cells[i]), int(goals[i, 0]),
+        kernel(steps[map_index[i]], cells[i], len(cells[i]), int(goals[i, 0]),
                                    int(goals[i, 1]), out[i])
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
@@ -111,4 +171,4 @@ def teacher_labels_many(name: str, maps: Sequence[np.ndarray], cells: Sequence[n
     return out
 
 
-__all__ = ["TEACHERS", "replan_astar_labels_kernel", "teacher_labels", "teacher_labels_many"]
+__all__ = ["TEACHERS", "dstar_labels_kernel", "replan_astar_labels_kernel", "teacher_labels", "teacher_labels_many"]

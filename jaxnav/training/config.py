@@ -62,7 +62,7 @@ class TrainConfig:
     loss: str = "full"  # full: cross-entropy over all 8 moves; masked: over the legal moves only (ranges > 0)
 
 
-DAGGER_TEACHERS = ("field", "dstar-lite")  # jaxnav.planning.teacher.TEACHERS
+DAGGER_TEACHERS = ("field", "dstar-lite", "replan-astar")  # jaxnav.planning.teacher.TEACHERS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,7 +73,7 @@ class DaggerConfig:
     problems: int = 2000  # training-map problems rolled out per round
     beta: float = 0.5  # round 1's teacher probability: a problem is executed by the teacher with probability beta
     beta_decay: float = 0.5  # beta of round i (1-based) = beta * beta_decay ** (i - 1)
-    teacher: str = "dstar-lite"  # field (full-map distance field) | dstar-lite (the agent's own knowledge map)
+    teacher: str = "dstar-lite"  # field (full map) | dstar-lite | replan-astar (on the agent's own knowledge map)
     epochs: int = 10  # training epochs over the aggregated data per round
     learning_rate: float = 0.01  # each round's Adam rate (cosine-decayed over the round)
     max_steps: int = 0  # keep at most this many aggregated DAgger steps (newest kept; 0: no limit)

@@ -13,8 +13,8 @@ Each round ``i`` (1-based) of ``cfg.dagger``:
 4. appends those steps to the aggregate (the supervised stream plus every round's steps) and trains
    ``epochs`` more epochs on it, Adam at ``learning_rate`` with a cosine decay over the round.
 
-Teacher-executed problems use the planner's own walk (``dstar-lite``: its replanning-A* twin,
-:data:`jaxnav.planning.online.PLANNERS` ``replan-astar``; ``field``: the A* path).
+Teacher-executed problems use the planner's own walk (:data:`jaxnav.planning.online.PLANNERS`; ``field``: the
+A* path).
 """
 
 from __future__ import annotations
@@ -127,14 +127,14 @@ def agent_walks(model_cfg, params, pairs, problems: Problems, bank=None) -> tupl
 
 
 def teacher_walks(teacher: str, pairs, problems: Problems, steps_list=None) -> list[np.ndarray]:
-    """The teacher's own walks on ``problems`` (``dstar-lite``: replanning A* on its knowledge; ``field``: A*)."""
+    """The teacher's own walks on ``problems`` (the online planner on its knowledge; ``field``: the A* path)."""
     from jaxnav.planning.astar import solve_each
     from jaxnav.planning.online import run_problems
     from jaxnav.sim.env import Protocol
 
     grids = [g for g, _ in pairs]
-    if teacher == "dstar-lite":
-        res = run_problems("replan-astar", grids, problems.map_index, problems.start, problems.goal,
+    if teacher != "field":
+        res = run_problems(teacher, grids, problems.map_index, problems.start, problems.goal,
                            problems.astar_steps, Protocol.strict(), record_cells=True, steps_list=steps_list)
         return walks(res.cells, res.steps, problems.goal)
     out = []
