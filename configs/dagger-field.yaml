@@ -1,9 +1,7 @@
-# Lever 3 of issue 10: DAgger on top of inputs-masked.yaml (levers 1 and 2). The paper's 12-cell LSTM
-# on mixture B of gamelike-heavy.yaml (maze:2,random:2,rooms:4,caves:4,open:4; Table I's 102,400 steps, 150 epochs) with five more inputs
-# (sin/cos of the goal angle, sin/cos of the goal angle relative to the previous move, d / (d + 20))
-# and the cross-entropy over the legal moves only (train.loss: masked). 1,496 weights.
-# Then 4 DAgger rounds (jaxnav.training.dagger): 1000 training-map problems a round, the teacher D* Lite's
-# replanning-A* twin on the agent's own knowledge map, beta 0.5 halving each round, 10 epochs a round.
+# Lever 3's counterexample: dagger.yaml with the teacher `field` (the optimal move of the full map's distance
+# field, which knows walls the agent never sensed). Measured (strict, held-apart Moving AI maps, 500 dao /
+# 350 maze-8 / 350 random-25 problems): 73 / 14 / 7 % (before DAgger: 79 / 27 / 25 %). Agent success on the
+# round's training problems fell 49.7, 42.1, 37.6, 35.5 %. 586 s here (load about 10).
 name: dagger-field
 data:
   mix: maze:2,random:2,rooms:4,caves:4,open:4

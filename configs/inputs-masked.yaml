@@ -2,6 +2,8 @@
 # (maze:2,random:2,rooms:4,caves:4,open:4; Table I's 102,400 steps, 150 epochs) with five more inputs
 # (sin/cos of the goal angle, sin/cos of the goal angle relative to the previous move, d / (d + 20))
 # and the cross-entropy over the legal moves only (train.loss: masked). 1,496 weights.
+# Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems): 79 / 27 / 25 %
+# (the same data without lever 1: 34 / 17 / 31 %). Val accuracy 94.8 % (masked). 80 s here (load about 5).
 name: inputs-masked
 data:
   mix: maze:2,random:2,rooms:4,caves:4,open:4
