@@ -1,7 +1,10 @@
 # Issue 10, target (b): the best learned agent of any size measured here (see README "What each lever adds").
 # A 64-cell LSTM (21,256 weights with the extra inputs) on mixture B with 8x Table I's steps
-# (gamelike-heavy-lstm64.yaml), the extra inputs and the masked loss (lever 1), then DAgger with the
-# online teacher (lever 3).
+# (gamelike-heavy-lstm64.yaml), the five extra inputs and the masked loss (lever 1), then 2 DAgger rounds of
+# 1000 problems with the D* Lite teacher on the agent's own knowledge (lever 3), 3 epochs a round.
+# Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems): 90 / 32 / 71 %
+# (before DAgger 89 / 32 / 57 %; D* Lite on the same problems 96 / 39 / 99 %): target (b) is missed on every
+# family. Val accuracy 95.8 %. 938 s to train here (2 cores, load about 10; 702 s of it supervised).
 name: best
 data:
   mix: maze:2,random:2,rooms:4,caves:4,open:4
@@ -25,4 +28,10 @@ models:
     hidden: 64
     extra_inputs: [goal-sincos, goal-rel-prev, distance-bounded]
 dagger:
-  rounds: 0
+  rounds: 2
+  problems: 1000
+  beta: 0.5
+  beta_decay: 0.5
+  teacher: dstar-lite
+  epochs: 3
+  learning_rate: 0.005
