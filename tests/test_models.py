@@ -193,7 +193,7 @@ def test_policy_vmaps_over_agents():
 @pytest.mark.parametrize(
     "change, word",
     [
-        ({"kind": "gru"}, "kind"),
+        ({"kind": "transformer"}, "kind"),  # (gru is a kind since issue 10)
         ({"activation": "gelu"}, "activation"),
         ({"hidden": 0}, "hidden"),
         ({"kind": "lstm-stack", "stack_layers": 1}, "stack_layers"),
