@@ -36,6 +36,10 @@ def expected_count(m: ModelConfig) -> int:
         return sum(_dense(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
     if m.kind == "lstm":
         return _lstm(n_in, m.hidden) + _dense(m.hidden, 8)
+    if m.kind in ("gru", "gru-stack"):  # GRUCell: three input Dense (bias), three hidden (only hn has a bias)
+        layers = m.stack_layers if m.kind == "gru-stack" else 1
+        sizes = (n_in,) + (m.hidden,) * (layers - 1)
+        return sum(3 * _dense(a, m.hidden) + 3 * m.hidden * m.hidden + m.hidden for a in sizes) + _dense(m.hidden, 8)
     if m.kind == "lstm-stack":
         return _lstm(n_in, m.hidden) + (m.stack_layers - 1) * _lstm(m.hidden, m.hidden) + _dense(m.hidden, 8)
     if m.kind == "lstm-deep-in":
@@ -129,7 +133,7 @@ def test_preset_then_set(tmp_path):
         (["train.optimizer=sgd"], "train.optimizer = 'sgd': must be one of"),
         (["data.label=guess"], "data.label = 'guess'"),
         (["models.0.scale_inputs=maybe"], "expected true or false"),
-        (["models.0.kind=gru"], "models.0: kind 'gru'"),
+        (["models.0.kind=transformer"], "models.0: kind 'transformer'"),
         (["models.9.hidden=3"], "only 2 models"),
         (["models.rnn.hidden=3"], "no model 'rnn'"),
         (["models=lstm,transformer"], "'transformer' is not one of"),
