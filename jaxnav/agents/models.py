@@ -43,6 +43,10 @@ from jaxnav.sim.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLI
 ACTIVATIONS = ("relu", "tanh")
 RANGE_TRANSFORMS = ("linear", "log")
 PREV_ENCODINGS = ("index", "angle", "none")
+# Optional inputs appended after the 11 scaled ones (ModelConfig.extra_inputs), name -> width:
+# goal-sincos: sin, cos of the goal angle; goal-rel-prev: sin, cos of (goal angle - previous move's angle);
+# distance-bounded: d / (d + distance_scale) in [0, 1) (no cap); prev-onehot: the previous move one-hot (8).
+EXTRA_INPUTS = {"goal-sincos": 2, "goal-rel-prev": 2, "distance-bounded": 1, "prev-onehot": NUM_MOVES}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +67,8 @@ class ModelConfig:
     distance_transform: str = "linear"  # linear: min(d, cap) / cap; log: log1p(min(d, cap)) / log1p(cap)
     # index: k / 7; angle: k * 45 deg wrapped to (-180, 180] / 180; none: always 0 (ablation)
     prev_encoding: str = "angle"
+    extra_inputs: tuple[str, ...] = ()  # names of EXTRA_INPUTS appended to the 11 inputs (default: none)
+    distance_scale: float = 20.0  # the c of the distance-bounded input d / (d + c)
 
     @property
     def model_key(self) -> str:
@@ -82,11 +88,20 @@ class ModelConfig:
                              f"{', '.join(RANGE_TRANSFORMS)}")
         if self.prev_encoding not in PREV_ENCODINGS:
             raise InputError(f"prev_encoding {self.prev_encoding!r} is not one of {', '.join(PREV_ENCODINGS)}")
+        for name in self.extra_inputs:
+            if name not in EXTRA_INPUTS:
+                raise InputError(f"extra_inputs: {name!r} is not one of {', '.join(EXTRA_INPUTS)}")
+        if len(set(self.extra_inputs)) != len(self.extra_inputs):
+            raise InputError(f"extra_inputs names an input twice: {list(self.extra_inputs)}")
+        if self.extra_inputs and not self.scale_inputs:
+            raise InputError("extra_inputs need scale_inputs: true")
+        if not (self.distance_scale > 0 and math.isfinite(self.distance_scale)):
+            raise InputError(f"distance_scale must be positive and finite, got {self.distance_scale}")
         if self.activation not in ACTIVATIONS:
             raise InputError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
         if self.hidden < 1:
             raise InputError(f"hidden must be >= 1, got {self.hidden}")
-        if self.stack_layers < 2 and self.kind == "lstm-stack":
+        if self.stack_layers < 2 and self.kind in ("lstm-stack", "gru-stack"):
             raise InputError(f"stack_layers must be >= 2 for lstm-stack, got {self.stack_layers}")
         for label, widths in (("deep_dense", self.deep_dense), ("mlp_hidden", self.mlp_hidden)):
             if any(int(w) < 1 for w in widths):
@@ -123,6 +138,10 @@ def _lstms(cfg: ModelConfig, count: int = 1) -> tuple[Layer, ...]:
     return tuple(Layer("lstm", f"lstm_{i}", cfg.hidden) for i in range(count))
 
 
+def _grus(cfg: ModelConfig, count: int = 1) -> tuple[Layer, ...]:
+    return tuple(Layer("gru", f"gru_{i}", cfg.hidden) for i in range(count))
+
+
 # The model kinds: name -> the layers of a config of that kind (the one description every forward pass reads).
 MODEL_PLANS: dict[str, Callable[[ModelConfig], tuple[Layer, ...]]] = {
     "lstm": lambda cfg: _lstms(cfg) + (_HEAD,),
@@ -130,7 +149,10 @@ MODEL_PLANS: dict[str, Callable[[ModelConfig], tuple[Layer, ...]]] = {
     "lstm-deep-out": lambda cfg: _lstms(cfg) + _dense("out", cfg.deep_dense) + (_HEAD,),
     "lstm-stack": lambda cfg: _lstms(cfg, int(cfg.stack_layers)) + (_HEAD,),
     "mlp": lambda cfg: _dense("dense", cfg.mlp_hidden) + (_HEAD,),
+    "gru": lambda cfg: _grus(cfg) + (_HEAD,),  # a GRUCell of ``hidden`` cells (carry: h alone)
+    "gru-stack": lambda cfg: _grus(cfg, int(cfg.stack_layers)) + (_HEAD,),
 }
+RECURRENT = ("lstm", "gru")  # the layer kinds with a carry
 MODEL_KINDS = tuple(MODEL_PLANS)
 
 
@@ -140,7 +162,7 @@ def layer_plan(cfg: ModelConfig) -> tuple[Layer, ...]:
 
 
 def _num_layers(cfg: ModelConfig) -> int:
-    return sum(layer.kind == "lstm" for layer in layer_plan(cfg))
+    return sum(layer.kind in RECURRENT for layer in layer_plan(cfg))
 
 
 # ---------------------------------------------------------------------------- input scaling
@@ -166,11 +188,31 @@ def _scale_obs(cfg: ModelConfig, obs, xp):
         prev = prev * f32(0)
     else:
         prev = prev / f32(NUM_MOVES - 1)
-    return xp.concatenate([ranges, angle, distance, prev], axis=-1)
+    parts = [ranges, angle, distance, prev]
+    raw_angle = obs[..., ANGLE : ANGLE + 1]
+    raw_prev = obs[..., PREV_ACTION : PREV_ACTION + 1]
+    for name in cfg.extra_inputs:
+        if name == "goal-sincos":
+            parts.append(xp.concatenate([xp.sin(raw_angle), xp.cos(raw_angle)], axis=-1))
+        elif name == "goal-rel-prev":  # move k points at angle k * 45 deg in the (row, col) = (y, x) frame
+            rel = raw_angle - raw_prev * f32(math.pi / 4)
+            parts.append(xp.concatenate([xp.sin(rel), xp.cos(rel)], axis=-1))
+        elif name == "distance-bounded":
+            d = obs[..., DISTANCE : DISTANCE + 1]
+            parts.append(d / (d + f32(cfg.distance_scale)))
+        else:  # prev-onehot
+            k = xp.arange(NUM_MOVES, dtype=f32)
+            parts.append((raw_prev == k).astype(f32))
+    return xp.concatenate(parts, axis=-1)
+
+
+def input_size(cfg: ModelConfig) -> int:
+    """The width of the model's input after :func:`scale_obs`: 11 plus the extra inputs."""
+    return OBS_SIZE + sum(EXTRA_INPUTS[name] for name in cfg.extra_inputs)
 
 
 def scale_obs(cfg: ModelConfig, obs):
-    """f32[..., 11] -> f32[..., 11]: the fixed, parameter-free input scaling of ``cfg`` (JAX)."""
+    """f32[..., 11] -> f32[..., input_size(cfg)]: the fixed, parameter-free input scaling of ``cfg`` (JAX)."""
     if not cfg.scale_inputs:
         return obs
     return _scale_obs(cfg, jnp.asarray(obs, jnp.float32), jnp)
@@ -205,6 +247,9 @@ class PlanNet(nn.Module):
             if layer.kind == "lstm":
                 layer_carry, x = nn.LSTMCell(layer.width, name=layer.name)(carry[len(new_carry)], x)
                 new_carry.append(layer_carry)
+            elif layer.kind == "gru":
+                layer_carry, x = nn.GRUCell(layer.width, name=layer.name)(carry[len(new_carry)], x)
+                new_carry.append(layer_carry)
             else:
                 x = nn.Dense(layer.width, name=layer.name)(x)
                 x = act(x) if layer.activate else x
@@ -218,9 +263,11 @@ def build_module(cfg: ModelConfig) -> nn.Module:
 
 
 def init_carry_for(cfg: ModelConfig):
-    """One agent's carry at a path start: ``()`` for the MLP, else a tuple of ``(c, h)``, f32[hidden] each."""
+    """One agent's carry at a path start: ``()`` for the MLP, else per recurrent layer ``(c, h)`` (LSTM) or
+    ``h`` (GRU), f32[hidden] each."""
     zeros = jnp.zeros((cfg.hidden,), jnp.float32)
-    return tuple((zeros, zeros) for _ in range(_num_layers(cfg)))
+    return tuple((zeros, zeros) if layer.kind == "lstm" else zeros
+                 for layer in layer_plan(cfg) if layer.kind in RECURRENT)
 
 
 @functools.cache
@@ -245,7 +292,7 @@ def flax_policy(cfg: ModelConfig) -> Policy:
 def init_params(cfg: ModelConfig, key: jax.Array):
     """Fresh parameters of ``cfg`` (the Flax ``params`` collection) from PRNG ``key``."""
     module = build_module(cfg)
-    obs = jnp.zeros((OBS_SIZE,), jnp.float32)
+    obs = jnp.zeros((input_size(cfg),), jnp.float32)  # the scaled input the module sees
     # one compile instead of one per initializer op
     return jax.jit(module.init)(key, init_carry_for(cfg), obs)["params"]
 
@@ -317,6 +364,27 @@ def _dense_seq(p, x):
     return x @ p["kernel"] + p["bias"]
 
 
+def _gru_update(p, x, h):
+    """h' of a Flax ``GRUCell`` (gates r, z, candidate n; the hidden projections of r, z have no bias)."""
+    r = jax.nn.sigmoid(_dense_seq(p["ir"], x) + h @ p["hr"]["kernel"])
+    z = jax.nn.sigmoid(_dense_seq(p["iz"], x) + h @ p["hz"]["kernel"])
+    n = jnp.tanh(_dense_seq(p["in"], x) + r * _dense_seq(p["hn"], h))
+    return (1.0 - z) * n + z * h
+
+
+def _gru_layer_sequence(p, x, reset, hidden: int):
+    """One GRUCell layer over a batch of sequences (``x`` f32[B, T, I], ``reset`` bool[B, T]) -> f32[B, T, hidden]."""
+    zeros = jnp.zeros((x.shape[0], hidden), x.dtype)
+
+    def step(h, inp):
+        xt, r = inp
+        h = _gru_update(p, xt, jnp.where(r[:, None], 0.0, h))
+        return h, h
+
+    _, hs = jax.lax.scan(step, zeros, (jnp.swapaxes(x, 0, 1), reset.T))
+    return jnp.swapaxes(hs, 0, 1)
+
+
 # ---------------------------------------------------------------------------- NumPy forward pass
 
 
@@ -337,6 +405,9 @@ def step_logits(cfg: ModelConfig, params, carry, obs):
             c, h = _lstm_update(x @ w_in + h @ w_h + bias, c, layer.width)
             new_carry.append((c, h))
             x = h
+        elif layer.kind == "gru":
+            x = _gru_update(p, x, carry[len(new_carry)])
+            new_carry.append(x)
         else:
             x = _dense_seq(p, x)
             x = act(x) if layer.activate else x
@@ -357,6 +428,8 @@ def sequence_logits(cfg: ModelConfig, params, obs, reset):
         p = params[layer.name]
         if layer.kind == "lstm":
             x = _lstm_layer_sequence(p, x, reset, layer.width)
+        elif layer.kind == "gru":
+            x = _gru_layer_sequence(p, x, reset, layer.width)
         else:
             x = _dense_seq(p, x)
             x = act(x) if layer.activate else x
