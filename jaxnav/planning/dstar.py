@@ -217,6 +217,32 @@ def _dstar_init(g, rhs, pos, goal, width, sr, sc):
 
 
 @numba.njit(cache=True, nogil=True)
+def replan_after_sensing(restart, illegal, changed, changed_old, meta, g, rhs, hk1, hk2, hn, pos, size, goal, width,
+                         r, c, km, last_r, last_c, hscale):
+    """D* Lite's step after sensing at the start (r, c): with ``restart`` (the first cell, or the change list
+    overflowed) plan from scratch; else, when edges changed, add the start's move to ``km`` and repair the
+    vertices whose edges became illegal. Returns ``(size, km, last_r, last_c)``; the caller runs :func:`_compute`."""
+    gr, gc = goal // width, goal % width
+    if restart:
+        size = _dstar_init(g, rhs, pos, goal, width, r, c)
+        size = heap_set(hk1, hk2, hn, pos, size, goal, hscale * octile(gr, gc, r, c), 0.0)
+        return size, 0.0, r, c
+    if meta[0] > 0:
+        km += hscale * octile(last_r, last_c, r, c)
+        last_r, last_c = r, c
+        for i in range(meta[0]):
+            u = changed[i]
+            removed = illegal.flat[u] & ~changed_old[i]
+            for kk in range(8):
+                if (removed >> kk) & 1 and u != goal:
+                    v = u + _DR[kk] * width + _DC[kk]
+                    if rhs[u] == _COST[kk] + g[v]:
+                        rhs[u] = _best_rhs(illegal, g, u, width)
+            size = _update_vertex(g, rhs, hk1, hk2, hn, pos, size, u, width, r, c, km, hscale)
+    return size, km, last_r, last_c
+
+
+@numba.njit(cache=True, nogil=True)
 def dstar_kernel(steps, sr, sc, gr, gc, budget, goal_r2, trials, cells, trial_lengths):
     """D* Lite with the free-space assumption over the knowledge map (the paper's termination)."""
     return dstar_run(steps, sr, sc, gr, gc, budget, goal_r2, cells, trial_lengths, False)
@@ -249,10 +275,8 @@ def dstar_run(steps, sr, sc, gr, gc, budget, goal_r2, cells, trial_lengths, sett
         trial_lengths[0] = 0.0
         return SUCCESS, 0, 0.0
     sense_steps(cell, illegal, clause, mark, queue, changed, changed_old, meta, steps[:, r, c], r, c)
-    km = 0.0
-    last_r, last_c = r, c
-    size = _dstar_init(g, rhs, pos, goal, width, r, c)
-    size = heap_set(hk1, hk2, hn, pos, size, goal, hscale * octile(gr, gc, r, c), 0.0)
+    size, km, last_r, last_c = replan_after_sensing(True, illegal, changed, changed_old, meta, g, rhs, hk1, hk2, hn,
+                                                    pos, 0, goal, width, r, c, 0.0, r, c, hscale)
     size, _ = _compute(illegal, g, rhs, hk1, hk2, hn, pos, size, goal, width, r, c, km, settle, hscale)
     status = TIMEOUT
     while n < budget:
@@ -265,23 +289,9 @@ def dstar_run(steps, sr, sc, gr, gc, budget, goal_r2, cells, trial_lengths, sett
             status = SUCCESS
             break
         sense_steps(cell, illegal, clause, mark, queue, changed, changed_old, meta, steps[:, r, c], r, c)
-        if meta[1]:  # the change list overflowed: plan from scratch on the current knowledge
-            km = 0.0
-            size = _dstar_init(g, rhs, pos, goal, width, r, c)
-            size = heap_set(hk1, hk2, hn, pos, size, goal, hscale * octile(gr, gc, r, c), 0.0)
-            last_r, last_c = r, c
-        elif meta[0] > 0:
-            km += hscale * octile(last_r, last_c, r, c)
-            last_r, last_c = r, c
-            for i in range(meta[0]):
-                u = changed[i]
-                removed = illegal.flat[u] & ~changed_old[i]
-                for kk in range(8):
-                    if (removed >> kk) & 1 and u != goal:
-                        v = u + _DR[kk] * width + _DC[kk]
-                        if rhs[u] == _COST[kk] + g[v]:
-                            rhs[u] = _best_rhs(illegal, g, u, width)
-                size = _update_vertex(g, rhs, hk1, hk2, hn, pos, size, u, width, r, c, km, hscale)
+        size, km, last_r, last_c = replan_after_sensing(meta[1] != 0, illegal, changed, changed_old, meta, g, rhs, hk1,
+                                                        hk2, hn, pos, size, goal, width, r, c, km, last_r, last_c,
+                                                        hscale)
         size, _ = _compute(illegal, g, rhs, hk1, hk2, hn, pos, size, goal, width, r, c, km, settle, hscale)
     if status == SUCCESS:
         trial_lengths[0] = length
@@ -402,4 +412,4 @@ def replan_astar_run(steps, sr, sc, gr, gc, budget, goal_r2, cells, trial_length
 
 
 __all__ = ["TIE", "astar_back", "choose_move", "dstar_kernel", "dstar_run", "dstar_ties_kernel", "heap_remove",
-           "heap_set", "replan_astar_kernel", "replan_astar_run", "replan_astar_ties_kernel"]
+           "heap_set", "replan_after_sensing", "replan_astar_kernel", "replan_astar_run", "replan_astar_ties_kernel"]

@@ -19,18 +19,12 @@ import numba
 import numpy as np
 
 from jaxnav.errors import JaxnavError
-from jaxnav.moves import DCOL, DROW, STEP_COST
-from jaxnav.planning.dstar import _astar_move, _best_rhs, _compute, _dstar_init, _update_vertex, astar_back, choose_move
-from jaxnav.planning.dstar import heap_set as _heap_set
-from jaxnav.planning.knowledge import QUEUE, reset_knowledge, sense_steps
-from jaxnav.planning.planners import octile
+from jaxnav.planning.dstar import _astar_move, _compute, astar_back, choose_move, replan_after_sensing
+from jaxnav.planning.knowledge import knowledge_buffers, sense_steps
 from jaxnav.sim.sensing import range_steps
 
 TEACHERS = ("field", "dstar-lite", "replan-astar")
 
-_DR = DROW.astype(np.int64)
-_DC = DCOL.astype(np.int64)
-_COST = STEP_COST.astype(np.float64)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -41,15 +35,7 @@ def dstar_labels_kernel(steps, cells, count, gr, gc, out):
     hscale = 1.0
     height, width = steps.shape[1], steps.shape[2]
     cells_n = height * width
-    cell = np.empty((height, width), np.uint8)
-    illegal = np.empty((height, width), np.uint8)
-    clause = np.empty((height, width), np.uint8)
-    mark = np.empty((height, width), np.uint8)
-    queue = np.empty(QUEUE, np.int32)
-    changed = np.empty(QUEUE, np.int32)
-    changed_old = np.empty(QUEUE, np.uint8)
-    meta = np.zeros(2, np.int64)
-    reset_knowledge(cell, illegal, clause, mark, queue, changed, changed_old, meta)
+    cell, illegal, clause, mark, queue, changed, changed_old, meta = knowledge_buffers(height, width)
     g = np.empty(cells_n)
     rhs = np.empty(cells_n)
     hk1 = np.empty(cells_n)
@@ -63,23 +49,9 @@ def dstar_labels_kernel(steps, cells, count, gr, gc, out):
     for t in range(count):
         r, c = cells[t, 0], cells[t, 1]
         sense_steps(cell, illegal, clause, mark, queue, changed, changed_old, meta, steps[:, r, c], r, c)
-        if t == 0 or meta[1]:  # first step, or the change list overflowed: plan from scratch
-            km = 0.0
-            size = _dstar_init(g, rhs, pos, goal, width, r, c)
-            size = _heap_set(hk1, hk2, hn, pos, size, goal, hscale * octile(gr, gc, r, c), 0.0)
-            last_r, last_c = r, c
-        elif meta[0] > 0:
-            km += hscale * octile(last_r, last_c, r, c)
-            last_r, last_c = r, c
-            for i in range(meta[0]):
-                u = changed[i]
-                removed = illegal.flat[u] & ~changed_old[i]
-                for kk in range(8):
-                    if (removed >> kk) & 1 and u != goal:
-                        v = u + _DR[kk] * width + _DC[kk]
-                        if rhs[u] == _COST[kk] + g[v]:
-                            rhs[u] = _best_rhs(illegal, g, u, width)
-                size = _update_vertex(g, rhs, hk1, hk2, hn, pos, size, u, width, r, c, km, hscale)
+        restart = t == 0 or meta[1] != 0  # first step, or the change list overflowed: plan from scratch
+        size, km, last_r, last_c = replan_after_sensing(restart, illegal, changed, changed_old, meta, g, rhs, hk1, hk2,
+                                                        hn, pos, size, goal, width, r, c, km, last_r, last_c, hscale)
         size, _ = _compute(illegal, g, rhs, hk1, hk2, hn, pos, size, goal, width, r, c, km, False, hscale)
         out[t] = choose_move(steps, g, r, c, width) if r * width + c != goal else -1
 
@@ -90,15 +62,7 @@ def replan_astar_labels_kernel(steps, cells, count, gr, gc, out):
     sensing at cells 0..t; -1 where the goal is unreachable on what is known or the cell is the goal."""
     height, width = steps.shape[1], steps.shape[2]
     cells_n = height * width
-    cell = np.empty((height, width), np.uint8)
-    illegal = np.empty((height, width), np.uint8)
-    clause = np.empty((height, width), np.uint8)
-    mark = np.empty((height, width), np.uint8)
-    queue = np.empty(QUEUE, np.int32)
-    changed = np.empty(QUEUE, np.int32)
-    changed_old = np.empty(QUEUE, np.uint8)
-    meta = np.zeros(2, np.int64)
-    reset_knowledge(cell, illegal, clause, mark, queue, changed, changed_old, meta)
+    cell, illegal, clause, mark, queue, changed, changed_old, meta = knowledge_buffers(height, width)
     g = np.empty(cells_n)
     gv = np.empty(cells_n)
     pmove = np.zeros(cells_n, np.int8)
