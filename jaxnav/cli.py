@@ -11,7 +11,7 @@ import argparse
 import math
 from pathlib import Path
 
-from jaxnav.errors import JaxnavError
+from jaxnav.errors import ConfigError, JaxnavError
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -21,6 +21,19 @@ class ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message):
         raise self.error_type(message)
+
+
+class ConfigArgumentParser(ArgumentParser):
+    """The parser of a command whose flags make a config: a bad command line is a :class:`ConfigError`."""
+
+    error_type = ConfigError
+
+
+def assignment(text: str) -> str:
+    """A ``--set KEY=VALUE`` argument, checked to have a key (the value is parsed by the config reader)."""
+    if "=" not in text or not text.split("=", 1)[0].strip():
+        raise argparse.ArgumentTypeError(f"{text!r}: expected key=value, e.g. train.epochs=3")
+    return text
 
 
 def _checked(text: str, convert, ok, what: str):

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from jaxnav.cli import ArgumentParser, existing_folder
+from jaxnav.cli import ConfigArgumentParser, assignment, existing_folder
 from jaxnav.errors import ConfigError, cli_main
 from jaxnav.robot import commands as robot_commands
 from jaxnav.training import config as config_lib
@@ -30,21 +30,12 @@ def _existing_file(text: str) -> Path:
     return path
 
 
-def _assignment(text: str) -> str:
-    if "=" not in text or not text.split("=", 1)[0].strip():
-        raise argparse.ArgumentTypeError(f"{text!r}: expected key=value, e.g. train.epochs=3")
-    return text
-
-
-class _Parser(ArgumentParser):
-    error_type = ConfigError  # a bad command line is a bad config: one line, exit status 2
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m jaxnav.train`` argument parser."""
-    p = _Parser(prog="python -m jaxnav.train", description="Train the paper's LSTM (and the MLP) on A* step streams.")
+    p = ConfigArgumentParser(prog="python -m jaxnav.train",
+                             description="Train the paper's LSTM (and the MLP) on A* step streams.")
     p.add_argument("--config", type=_existing_file, help="a preset YAML (default: configs/paper-lstm.yaml's settings)")
-    p.add_argument("--set", dest="sets", action="append", default=[], type=_assignment, metavar="KEY=VALUE",
+    p.add_argument("--set", dest="sets", action="append", default=[], type=assignment, metavar="KEY=VALUE",
                    help="override a config field, e.g. train.epochs=3 or models.lstm.hidden=16 (repeatable)")
     p.add_argument("--out", type=Path, help="run folder (default: runs/<name>-<timestamp>)")
     maps_folder = functools.partial(existing_folder, what="maps folder")

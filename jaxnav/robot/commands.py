@@ -9,25 +9,16 @@ import sys
 import time
 from pathlib import Path
 
-from jaxnav.cli import ArgumentParser, positive_int
+from jaxnav.cli import ConfigArgumentParser, assignment, positive_int
 from jaxnav.errors import ConfigError, cli_main
-
-
-class _Parser(ArgumentParser):
-    error_type = ConfigError
-
-
-def _assignment(text: str) -> str:
-    if "=" not in text or not text.split("=", 1)[0].strip():
-        raise argparse.ArgumentTypeError(f"{text!r}: expected key=value, e.g. train.epochs=3")
-    return text
 
 
 def build_train_parser() -> argparse.ArgumentParser:
     """The robot ``python -m jaxnav.train`` parser (same flags as the grid one where they apply)."""
-    p = _Parser(prog="python -m jaxnav.train", description="Train the laser-scanner robot's LSTM on A* traces.")
+    p = ConfigArgumentParser(prog="python -m jaxnav.train",
+                             description="Train the laser-scanner robot's LSTM on A* traces.")
     p.add_argument("--config", type=Path, required=True, help="a robot preset YAML (task: robot)")
-    p.add_argument("--set", dest="sets", action="append", default=[], type=_assignment, metavar="KEY=VALUE",
+    p.add_argument("--set", dest="sets", action="append", default=[], type=assignment, metavar="KEY=VALUE",
                    help="override a config field, e.g. train.epochs=3 (repeatable)")
     p.add_argument("--out", type=Path, help="run folder (default: runs/<name>-<timestamp>)")
     p.add_argument("--cache-dir", type=Path, help="dataset cache folder")
@@ -56,7 +47,8 @@ def train_main(argv: list[str] | None = None) -> int:
 
 def build_evaluate_parser() -> argparse.ArgumentParser:
     """The robot ``python -m jaxnav.evaluate`` parser."""
-    p = _Parser(prog="python -m jaxnav.evaluate", description="Online tests of a trained robot run.")
+    p = ConfigArgumentParser(prog="python -m jaxnav.evaluate",
+                             description="Online tests of a trained robot run.")
     p.add_argument("--run", type=Path, required=True, help="the run folder")
     p.add_argument("--problems-per-bin", type=positive_int, help="problems per distance bin (default: the config's)")
     p.add_argument("--seed", type=int, help="problem seed (default: the config's eval.seed)")

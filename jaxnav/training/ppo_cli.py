@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from jaxnav.agents.models import ModelConfig, param_count
-from jaxnav.cli import ArgumentParser
+from jaxnav.cli import ConfigArgumentParser
 from jaxnav.errors import ConfigError, JaxnavError, cli_main
 from jaxnav.fileio import atomic_write_text
 from jaxnav.sim.env import Protocol
@@ -345,13 +345,10 @@ def run(cfg: dict, out: str | Path, resume: bool = False, quiet: bool = False, l
     return summary
 
 
-class _Parser(ArgumentParser):
-    error_type = ConfigError
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The PPO command's argument parser (the same flags as ``python -m jaxnav.train``, plus ``--init``)."""
-    p = _Parser(prog="python -m jaxnav.train --config PPO_PRESET", description="Recurrent PPO from a supervised start.")
+    p = ConfigArgumentParser(prog="python -m jaxnav.train --config PPO_PRESET",
+                             description="Recurrent PPO from a supervised start.")
     p.add_argument("--config", type=Path, help="a PPO preset YAML (algo: ppo)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a preset field, e.g. ppo.num_updates=50 (repeatable)")
