@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -246,3 +247,23 @@ def numpy_policy(cfg, params):
         return tuple(new_carry), x.astype(np.float32)
 
     return init_carry, apply_np
+
+
+def bfs_component_count(free: np.ndarray) -> int:
+    """4-connected components of ``free`` by plain BFS (the twin of the generators' region labelling)."""
+    seen = np.zeros_like(free)
+    count = 0
+    for r0, c0 in zip(*np.nonzero(free)):
+        if seen[r0, c0]:
+            continue
+        count += 1
+        seen[r0, c0] = True
+        queue = deque([(r0, c0)])
+        while queue:
+            r, c = queue.popleft()
+            for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+                nr, nc = r + dr, c + dc
+                if 0 <= nr < free.shape[0] and 0 <= nc < free.shape[1] and free[nr, nc] and not seen[nr, nc]:
+                    seen[nr, nc] = True
+                    queue.append((nr, nc))
+    return count

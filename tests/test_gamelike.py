@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections import deque
 
 import numpy as np
 import pytest
@@ -22,30 +21,10 @@ from jaxnav.maps.generate import (
 )
 from jaxnav.maps.mapio import load_pair
 from jaxnav.planning.astar import astar, distance_field
-from jaxnav.reference import astar_python
+from jaxnav.reference import astar_python, bfs_component_count
 
 GAME_KINDS = ("rooms", "caves", "open")
 PARAMS = {"rooms": (1, 4), "caves": (42, 48), "open": (5, 30)}
-
-
-def components(free: np.ndarray) -> int:
-    """4-connected components of ``free`` by plain BFS (the slow reference)."""
-    seen = np.zeros_like(free)
-    count = 0
-    for r0, c0 in zip(*np.nonzero(free)):
-        if seen[r0, c0]:
-            continue
-        count += 1
-        seen[r0, c0] = True
-        queue = deque([(r0, c0)])
-        while queue:
-            r, c = queue.popleft()
-            for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-                nr, nc = r + dr, c + dc
-                if 0 <= nr < free.shape[0] and 0 <= nc < free.shape[1] and free[nr, nc] and not seen[nr, nc]:
-                    seen[nr, nc] = True
-                    queue.append((nr, nc))
-    return count
 
 
 def test_registry_names_every_kind():
@@ -71,7 +50,7 @@ def test_one_region_under_the_move_rule(kind, seed):
     assert blocked.shape == (64 + 8 * seed, 80) and blocked.dtype == bool
     free = ~blocked
     assert free.sum() >= 0.15 * free.size
-    assert components(free) == 1
+    assert bfs_component_count(free) == 1
     r, c = np.argwhere(free)[0]
     field = distance_field(blocked, (int(r), int(c)))  # 8 moves, no corner cutting
     assert np.isfinite(field[free]).all()
@@ -177,7 +156,7 @@ def test_write_mixture_and_pick_split_maps(tmp_path, capsys):
     assert [p.name for p in splits["val"]] == ["rooms48-4-1.map.scen", "caves48-45-1.map.scen", "open48-10-1.map.scen"]
     for path in splits["train"] + splits["val"]:
         grid, scen = load_pair(path)
-        assert components(~grid.blocked) == 1 and len(scen) > 0
+        assert bfs_component_count(~grid.blocked) == 1 and len(scen) > 0
     assert map_category("rooms48-4-0") == ("rooms", 4) and map_category("open512-10-3") == ("open", 10)
     (tmp_path / "open48-10-1.map.scen").unlink()
     with pytest.raises(JaxnavError, match="open48-10-1"):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import warnings
-from collections import deque
 
 import numpy as np
 import pytest
@@ -27,7 +26,7 @@ from jaxnav.maps.generate import (
     write_pair,
 )
 from jaxnav.maps.mapio import load_pair, read_map
-from jaxnav.reference import astar_python
+from jaxnav.reference import astar_python, bfs_component_count
 
 
 def rng(seed):
@@ -59,26 +58,6 @@ def box_graph(blocked: np.ndarray, corridor: int):
                 if not seg.any():
                     edges.append(((i, j), (i + 1, j)))
     return rows, cols, edges
-
-
-def bfs_component_count(free: np.ndarray) -> int:
-    """4-connected components of ``free`` by plain BFS."""
-    seen = np.zeros_like(free)
-    count = 0
-    for r0, c0 in zip(*np.nonzero(free)):
-        if seen[r0, c0]:
-            continue
-        count += 1
-        seen[r0, c0] = True
-        queue = deque([(r0, c0)])
-        while queue:
-            r, c = queue.popleft()
-            for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-                nr, nc = r + dr, c + dc
-                if 0 <= nr < free.shape[0] and 0 <= nc < free.shape[1] and free[nr, nc] and not seen[nr, nc]:
-                    seen[nr, nc] = True
-                    queue.append((nr, nc))
-    return count
 
 
 @pytest.mark.parametrize("corridor,size", [(1, 23), (2, 40), (4, 64), (8, 70)])
