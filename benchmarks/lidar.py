@@ -28,26 +28,15 @@ import sys
 import time
 from pathlib import Path
 
+import host_devices  # noqa: E402,F401  (--host-devices sets XLA_FLAGS: before jax is imported)
+
+# isort: split
+
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-
-def _host_devices_from_argv(argv: list[str]) -> int | None:
-    """``--host-devices N`` must act before jax is imported: read it from the raw argv."""
-    for i, arg in enumerate(argv):
-        value = arg.split("=", 1)[1] if arg.startswith("--host-devices=") else (
-            argv[i + 1] if arg == "--host-devices" and i + 1 < len(argv) else None)
-        if value is not None:
-            return int(value)
-    return None
-
-
-_HOST_DEVICES = _host_devices_from_argv(sys.argv[1:])
-if _HOST_DEVICES:
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
-                               + f" --xla_force_host_platform_device_count={_HOST_DEVICES}").strip()
 
 import jax
 import jax.numpy as jnp

@@ -26,21 +26,9 @@ import sys
 import time
 from pathlib import Path
 
+import host_devices  # noqa: E402,F401  (--host-devices sets XLA_FLAGS: before jax is imported)
 
-def _host_devices_from_argv(argv: list[str]) -> int | None:
-    """``--host-devices N`` must act before jax is imported: read it from the raw argv."""
-    for i, arg in enumerate(argv):
-        value = arg.split("=", 1)[1] if arg.startswith("--host-devices=") else (
-            argv[i + 1] if arg == "--host-devices" and i + 1 < len(argv) else None)
-        if value is not None:
-            return int(value) if value.isdigit() and int(value) >= 1 else None
-    return None
-
-
-_HOST_DEVICES = _host_devices_from_argv(sys.argv[1:])
-if _HOST_DEVICES is not None and "jax" not in sys.modules:
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                               f" --xla_force_host_platform_device_count={_HOST_DEVICES}").strip()
+# isort: split
 
 import jax
 import jax.numpy as jnp
