@@ -506,7 +506,8 @@ def quick_evaluate(run_dir: str | Path, maps: Sequence[str | Path] | None = None
     tables on the generated test maps (or ``maps``), no timing, nothing written; returns text."""
     _, agents = load_agents(run_dir)
     families = discover_families(maps if maps else default_test_maps())
-    ev = evaluate(agents, families, ["strict"], EvalSettings(time_paths=0), timing=False)
+    # no timing and no 10x rerun: this check prints only the 2x strict success
+    ev = evaluate(agents, families, ["strict"], EvalSettings(time_paths=0, generous_factor=0), timing=False)
     lines = ["online check (strict protocol, 5 paths from each of up to 10 test maps per family):"]
     for res in ev.tables["strict"]:
         parts = [f"{name} {100 * st.success_rate:.0f}% [{100 * st.interval[0]:.0f}-{100 * st.interval[1]:.0f}]"
