@@ -65,11 +65,11 @@ def resolve_cli(args) -> Config:
     return cfg
 
 
-def _post_eval(out: Path, log: Callable[[str], None]) -> None:
+def _post_eval(out: Path, log: Callable[[str], None], progress: bool = True) -> None:
     """A short online evaluation of the new run (:func:`jaxnav.evaluation.experiments.quick_evaluate`)."""
     from jaxnav.evaluation.experiments import quick_evaluate  # jax and the evaluator load only when needed
 
-    log(quick_evaluate(out))
+    log(quick_evaluate(out, progress=progress))
 
 
 @cli_main
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(summary))
     print(f"run folder: {out}  ({summary['seconds']:.1f} s)")
     if not args.no_eval:
-        _post_eval(Path(out), lambda msg: print(msg))
+        _post_eval(Path(out), lambda msg: print(msg), progress=not args.quiet)
     return 0
 
 

@@ -417,11 +417,11 @@ def _kind(out: Outcomes, i: int) -> str:
     return "success" if out.success[i] else "collision" if out.collision[i] else "timeout"
 
 
-def default_test_maps() -> list[Path]:
+def default_test_maps(progress: bool = True) -> list[Path]:
     """The scenario files of the generated test maps (maze-8, random-25), never the training maps."""
     from jaxnav.maps.generate import default_maps
 
-    return list(default_maps(splits=("test",), progress=True)["test"])
+    return list(default_maps(splits=("test",), progress=progress)["test"])
 
 
 def load_agents(run_dir: str | Path):
@@ -501,11 +501,12 @@ def evaluate(agents: Mapping[str, tuple], families: Mapping[str, Sequence[Path]]
     return Evaluation(specs, tables, piece_rows, curve_points, curve_timings, {}, cache)
 
 
-def quick_evaluate(run_dir: str | Path, maps: Sequence[str | Path] | None = None) -> str:
+def quick_evaluate(run_dir: str | Path, maps: Sequence[str | Path] | None = None, progress: bool = True) -> str:
     """A short online check after training (``python -m jaxnav.train`` calls it): the strict
-    tables on the generated test maps (or ``maps``), no timing, nothing written; returns text."""
+    tables on the generated test maps (or ``maps``), no timing, nothing written; returns text.
+    ``progress=False`` hides the bar of a first-time test-map generation (``--quiet``)."""
     _, agents = load_agents(run_dir)
-    families = discover_families(maps if maps else default_test_maps())
+    families = discover_families(maps if maps else default_test_maps(progress=progress))
     # no timing and no 10x rerun: this check prints only the 2x strict success
     ev = evaluate(agents, families, ["strict"], EvalSettings(time_paths=0, generous_factor=0), timing=False)
     lines = ["online check (strict protocol, 5 paths from each of up to 10 test maps per family):"]
