@@ -73,6 +73,9 @@ class TrainConfig:
     schedule: str = "constant"  # constant | cosine (learning rate decayed to 0 over the epochs)
     weight_decay: float = 0.0  # adam only: decoupled weight decay (AdamW) on the weight matrices
     augment: str = "none"  # none | mirror: add every training trace reflected left-right (see train.mirror)
+    label_smoothing: float = 0.0  # > 0: the loss's targets mix this much of the uniform distribution
+    input_noise: float = 0.0  # > 0: training inputs' sections and goal distance scaled by exp(this x N(0, 1))
+    ensemble: int = 1  # > 1: this many networks (seeds) trained side by side, their logits averaged
     keep: str = "best"  # best: the parameters of the best validation epoch (early stopping); final: the last
 
 
@@ -165,11 +168,17 @@ def validate(cfg: RobotConfig) -> RobotConfig:
         (cfg.train.schedule in ("constant", "cosine"), f"train.schedule = {cfg.train.schedule!r}: constant or cosine"),
         (cfg.train.weight_decay >= 0, f"train.weight_decay = {cfg.train.weight_decay}: must be >= 0"),
         (cfg.train.augment in ("none", "mirror"), f"train.augment = {cfg.train.augment!r}: none or mirror"),
+        (0 <= cfg.train.label_smoothing < 1, f"train.label_smoothing = {cfg.train.label_smoothing}: must be in [0, 1)"),
+        (cfg.train.input_noise >= 0, f"train.input_noise = {cfg.train.input_noise}: must be >= 0"),
+        (cfg.train.ensemble >= 1, f"train.ensemble = {cfg.train.ensemble}: must be >= 1"),
         (cfg.train.keep in ("best", "final"), f"train.keep = {cfg.train.keep!r}: best or final"),
         (cfg.model.hidden >= 1, f"model.hidden = {cfg.model.hidden}: must be >= 1"),
         (cfg.eval.turn_sign in (1.0, -1.0), f"eval.turn_sign = {cfg.eval.turn_sign}: must be 1 or -1"),
         (len(cfg.eval.bins) >= 2 and list(cfg.eval.bins) == sorted(cfg.eval.bins), "eval.bins: >= 2 increasing edges"),
-        (cfg.teacher.hidden_aim in ("farthest", "pursuit"), f"teacher.hidden_aim = {cfg.teacher.hidden_aim!r}"),
+        (cfg.teacher.hidden_aim in ("farthest", "pursuit", "tangent"),
+         f"teacher.hidden_aim = {cfg.teacher.hidden_aim!r}: farthest, pursuit or tangent"),
+        (cfg.teacher.hidden_band >= 0, f"teacher.hidden_band = {cfg.teacher.hidden_band}: must be >= 0"),
+        (cfg.teacher.tangent_clear > 0, f"teacher.tangent_clear = {cfg.teacher.tangent_clear}: must be > 0"),
         (cfg.teacher.radius > 0, f"teacher.radius = {cfg.teacher.radius}: must be > 0"),
     ]
     for ok, message in checks:

@@ -108,8 +108,7 @@ def make_rollout(scan_map: lidar.ScanMap, scan: lidar.ScanSettings, radius: floa
 
     def rollout(params, starts, goals, budgets):
         n = starts.shape[0]
-        hidden = params["lstm"]["wh"].shape[0]
-        s0 = _State(Pose(starts[:, 0], starts[:, 1], starts[:, 2]), M.init_carry(hidden, (n,)),
+        s0 = _State(Pose(starts[:, 0], starts[:, 1], starts[:, 2]), M.carry_for(params, (n,)),
                     jnp.zeros(n, jnp.int32), jnp.zeros(n, bool), jnp.zeros(n, bool), jnp.zeros(n, bool),
                     jnp.zeros(n, jnp.int32))
         s, (poses, sections) = jax.lax.scan(lambda c, t: step(params, goals, budgets, c, t), s0, None, length=max_steps)

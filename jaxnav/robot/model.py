@@ -50,6 +50,17 @@ def init_carry(hidden: int, batch: tuple[int, ...] = ()):
     return jnp.zeros(batch + (hidden,)), jnp.zeros(batch + (hidden,))
 
 
+def members(params) -> int:
+    """0 for one network; K for an ensemble (every leaf stacked on a leading axis of K)."""
+    return int(params["lstm"]["wh"].shape[0]) if params["lstm"]["wh"].ndim == 3 else 0
+
+
+def carry_for(params, batch: tuple[int, ...] = ()):
+    """The zero carry for ``params``: two f32[*batch, H], or f32[K, *batch, H] for an ensemble of K."""
+    k, hidden = members(params), params["lstm"]["wh"].shape[-2]
+    return init_carry(hidden, ((k,) if k else ()) + batch)
+
+
 def _cell(p, carry, x):
     c, h = carry
     z = x @ p["wi"] + h @ p["wh"] + p["b"]
@@ -60,13 +71,18 @@ def _cell(p, carry, x):
 
 
 def step_logits(params, scaling: Scaling, carry, x):
-    """(carry, f32[..., 5]): one step from raw states ``x`` f32[..., 12]."""
+    """(carry, f32[..., 5]): one step from raw states ``x`` f32[..., 12]; an ensemble averages its logits."""
+    if members(params):
+        carry, logits = jax.vmap(lambda p, c: step_logits(p, scaling, c, x))(params, carry)
+        return carry, logits.mean(0)
     carry = _cell(params["lstm"], carry, scale_inputs(x, scaling))
     return carry, carry[1] @ params["out"]["w"] + params["out"]["b"]
 
 
 def sequence_logits(params, scaling: Scaling, x, reset):
     """f32[S, T, 5]: logits of sequences ``x`` f32[S, T, 12]; the carry restarts where ``reset`` bool[S, T]."""
+    if members(params):
+        return jax.vmap(lambda p: sequence_logits(p, scaling, x, reset))(params).mean(0)
     hidden = params["lstm"]["wh"].shape[0]
     carry = init_carry(hidden, (x.shape[0],))
 

@@ -50,7 +50,9 @@ class TeacherSettings:
     goal_radius: float = 0.5  # m, a trace ends inside this distance of the goal
     max_steps: int = 200  # per trace
     stall_steps: int = 8  # a trace whose path progress stalls this long is cut after its last advance
-    hidden_aim: str = "farthest"  # goal hidden: farthest in-sight path point, or pursuit (the point lookahead m on)
+    hidden_aim: str = "farthest"  # goal hidden: farthest in-sight path point | pursuit (lookahead m on) | tangent
+    hidden_band: float = 0.0  # rad: > 0: the straight band while the goal is hidden (else straight_band)
+    tangent_clear: float = 1.0  # m: tangent: an action is open when its sections' mean range reaches this
     perturb: float = 0.0  # probability a step executes a random other safe action (the label stays the teacher's)
     goal_commit: float = 0.0  # m: > 0: aim at the goal while the first this-many metres towards it are free
     speed: float = SPEED
@@ -104,6 +106,15 @@ class Planner:
             raise JaxnavError("the map has no room for the robot: fewer than 2 free cells after inflation")
         self.workspace = make_workspace(self.inflated)
         self.clear = clearance_np(world.blocked, world.resolution)
+        self._sections = None
+
+    def sections(self, x: float, y: float, heading: float) -> np.ndarray:
+        """f32[8]: the noise-free section averages (m) the robot senses at this pose (one jitted scan)."""
+        if self._sections is None:
+            scan_map = lidar.prepare(self.world.blocked, self.world.resolution)
+            settings = lidar.ScanSettings(resolution=self.world.resolution)
+            self._sections = jax.jit(lambda p: F.section_means(lidar.scan(scan_map, settings, Pose(p[0], p[1], p[2]))))
+        return np.asarray(self._sections(jnp.asarray([x, y, heading], jnp.float32)))
 
     def safe(self, x: float, y: float) -> bool:
         """Conservatively True where the disc at (x, y) touches nothing (clearance of the containing cell)."""
@@ -154,6 +165,36 @@ class Planner:
         return None
 
 
+ACTION_SECTIONS = ((3, 4), (5, 6), (7,), (1, 2), (0,))  # per action class: the sections its direction borders
+_BY_ANGLE = (4, 3, 0, 1, 2)  # action classes from -90 deg (right) to +90 deg (left)
+
+
+def tangent_order(sections: np.ndarray, goal_angle: float, side: int, straight_band: float,
+                  clear: float) -> list[int]:
+    """The tangent rule's action classes, best first, from what the robot senses (sections f32[8], goal angle rad).
+
+    Start at the action nearest the goal direction (straight while it is within ``straight_band``),
+    then sweep towards ``side`` (+1 left, -1 right), then the other way; the open actions (the mean
+    range of the sections an action's direction borders >= ``clear`` m) come first in that order.
+    """
+    g = float(np.clip(goal_angle, -math.pi / 2, math.pi / 2))
+    if abs(goal_angle) < straight_band:
+        start = 2
+    else:
+        start = int(np.argmin([abs(F.ACTION_ANGLES[a] - g) for a in _BY_ANGLE]))
+    sweep = list(range(start, 5)) + list(range(start - 1, -1, -1)) if side >= 0 else \
+        list(range(start, -1, -1)) + list(range(start + 1, 5))
+    order = [_BY_ANGLE[i] for i in sweep]
+    open_ = [min(float(sections[k]) for k in ACTION_SECTIONS[a]) >= clear for a in order]
+    return [a for a, o in zip(order, open_) if o] + [a for a, o in zip(order, open_) if not o]
+
+
+def path_side(x: float, y: float, goal, aim) -> int:
+    """+1 where the aim point (x, y) lies left of the straight line to ``goal`` seen from (x, y), else -1."""
+    cross = (goal[0] - x) * (aim[1] - y) - (goal[1] - y) * (aim[0] - x)
+    return 1 if cross >= 0 else -1
+
+
 def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float,
                 rng: np.random.Generator | None = None) -> Trace:
     """The teacher's trace from ``start`` (x, y) with ``heading`` along ``path`` f32[L, 2] to ``goal``.
@@ -165,7 +206,7 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float,
     step = t.speed * t.dt
     x, y, h = float(start[0]), float(start[1]), float(wrap_angle(heading, np))
     poses, actions, taught = [(x, y, h)], [], []
-    progress, best, best_step = 0, 0, 0
+    progress, best, best_step, side = 0, 0, 0, 0
     ahead = max(round(t.lookahead / planner.world.resolution), 1)
     for _ in range(t.max_steps):
         if math.hypot(goal[0] - x, goal[1] - y) < t.goal_radius:
@@ -187,16 +228,24 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float,
             ks = (len(path),)  # the goal if in sight, else the path point lookahead metres on
         else:
             ks = (len(path), *range(8, 1, -1))
+        seen = not ks  # the aim is the goal itself
         for k in ks:  # the goal itself first, then nearer path points
             cx, cy = path[min(progress + k * ahead, len(path) - 1)]
             if planner.in_sight(x, y, float(cx), float(cy)):
-                tx, ty = cx, cy
+                tx, ty, seen = cx, cy, k == ks[0]
                 break
         want = float(wrap_angle(math.atan2(ty - y, tx - x) - h, np))
         cost = np.abs(np.asarray(F.ACTION_ANGLES) - np.clip(want, -math.pi / 2, math.pi / 2))
-        if abs(want) < t.straight_band:
+        if abs(want) < (t.straight_band if seen or t.hidden_band <= 0 else t.hidden_band):
             cost[0] = -1.0
         order = np.argsort(cost, kind="stable")
+        if t.hidden_aim == "tangent":
+            if seen:  # the goal is in sight: aim at it, forget the side
+                side = 0
+            else:  # hidden: the sensed tangent rule, on the side the A* path goes round (chosen once)
+                side = side or path_side(x, y, goal, (tx, ty))
+                gang = float(wrap_angle(math.atan2(goal[1] - y, goal[0] - x) - h, np))
+                order = tangent_order(planner.sections(x, y, h), gang, side, t.straight_band, t.tangent_clear)
         for a in order:
             nh = float(wrap_angle(h + F.ACTION_ANGLES[a], np))
             if planner.segment_safe(x, y, nh, step):

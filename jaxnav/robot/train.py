@@ -79,7 +79,8 @@ def scan_settings(cfg: C.RobotConfig) -> lidar.ScanSettings:
                               noise_std=cfg.scanner.noise_std, dropout=cfg.scanner.dropout)
 
 
-_LATER_TEACHER = {"hidden_aim": "farthest", "perturb": 0.0, "goal_commit": 0.0}  # teacher fields added later
+_LATER_TEACHER = {"hidden_aim": "farthest", "perturb": 0.0, "goal_commit": 0.0,  # teacher fields added later
+                  "tangent_clear": 1.0, "hidden_band": 0.0}
 
 
 def datasets(cfg: C.RobotConfig) -> tuple[Dataset, Dataset]:
@@ -101,15 +102,25 @@ def scaling_of(cfg: C.RobotConfig) -> M.Scaling:
     return M.Scaling(cfg.model.range_cap, cfg.model.distance_cap)
 
 
-def loss_and_stats(params, scaling: M.Scaling, l1: float, batch: Sequences):
-    """(loss f32[], (summed nll, correct, count)) of a batch, masked."""
+def loss_and_stats(params, scaling: M.Scaling, l1: float, batch: Sequences, smoothing: float = 0.0):
+    """(loss f32[], (summed nll, correct, count)) of a batch, masked; ``smoothing`` > 0: label smoothing in the loss."""
     logits = M.sequence_logits(params, scaling, batch.x, batch.reset)
     nll = optax.softmax_cross_entropy_with_integer_labels(logits, batch.y)
     m = batch.mask.astype(jnp.float32)
     count = jnp.maximum(m.sum(), 1.0)
     correct = ((jnp.argmax(logits, -1) == batch.y) * m).sum()
     reg = sum(jnp.abs(v).sum() for k, v in jax.tree_util.tree_leaves_with_path(params) if "w" in str(k[-1]))
-    return (nll * m).sum() / count + l1 * reg, ((nll * m).sum(), correct, m.sum())
+    fit = nll
+    if smoothing > 0:
+        target = optax.smooth_labels(jax.nn.one_hot(batch.y, F.NUM_ACTIONS), smoothing)
+        fit = optax.softmax_cross_entropy(logits, target)
+    return (fit * m).sum() / count + l1 * reg, ((nll * m).sum(), correct, m.sum())
+
+
+def noisy_inputs(key, x, noise: float):
+    """f32[..., 12]: ``x`` with the section averages and the goal distance scaled by exp(``noise`` x N(0, 1)) each."""
+    scale = jnp.exp(noise * jax.random.normal(key, x.shape[:-1] + (F.DISTANCE + 1,)))
+    return x.at[..., :F.DISTANCE + 1].multiply(scale)
 
 
 def make_optimizer(cfg: C.TrainConfig, steps: int = 1):
@@ -125,12 +136,19 @@ def make_optimizer(cfg: C.TrainConfig, steps: int = 1):
     return optax.adam(lr)
 
 
-def train_programs(scaling: M.Scaling, optimizer, l1: float, batch_size: int):
-    """(epoch(params, opt_state, key, seqs) -> (params, opt_state, stats), evaluate(params, seqs) -> stats), jitted."""
+def train_programs(scaling: M.Scaling, optimizer, l1: float, batch_size: int, smoothing: float = 0.0,
+                   noise: float = 0.0, members: int = 0):
+    """(epoch(params, opt_state, key, seqs) -> (params, opt_state, stats), evaluate(params, seqs) -> stats), jitted.
 
-    def update(carry, batch):
-        params, opt_state = carry
-        (_, stats), grads = jax.value_and_grad(loss_and_stats, has_aux=True)(params, scaling, l1, batch)
+    ``members`` K > 0: params and opt_state are K stacked networks trained side by side (each its own
+    shuffle and noise); ``evaluate`` then scores their logit average.
+    """
+
+    def update(carry, batch_key):
+        (params, opt_state), (batch, key) = carry, batch_key
+        if noise > 0:
+            batch = batch._replace(x=noisy_inputs(key, batch.x, noise))
+        (_, stats), grads = jax.value_and_grad(loss_and_stats, has_aux=True)(params, scaling, l1, batch, smoothing)
         upd, opt_state = optimizer.update(grads, opt_state, params)
         return (optax.apply_updates(params, upd), opt_state), stats
 
@@ -138,14 +156,22 @@ def train_programs(scaling: M.Scaling, optimizer, l1: float, batch_size: int):
         s = seqs.y.shape[0]
         nb = max(s // batch_size, 1)
         bs = min(batch_size, s)
-        order = jax.random.permutation(key, s)[: nb * bs].reshape(nb, bs)
+        k_order, k_noise = jax.random.split(key)
+        order = jax.random.permutation(k_order, s)[: nb * bs].reshape(nb, bs)
         batches = jax.tree_util.tree_map(lambda a: a[order], seqs)
-        (params, opt_state), stats = jax.lax.scan(update, (params, opt_state), batches)
+        (params, opt_state), stats = jax.lax.scan(update, (params, opt_state),
+                                                  (batches, jax.random.split(k_noise, nb)))
         return params, opt_state, jax.tree_util.tree_map(jnp.sum, stats)
 
     def evaluate(params, seqs: Sequences):
         return loss_and_stats(params, scaling, 0.0, seqs)[1]
 
+    if members:
+        def stacked(params, opt_state, key, seqs):
+            p, o, st = jax.vmap(epoch, in_axes=(0, 0, 0, None))(params, opt_state, jax.random.split(key, members),
+                                                                 seqs)
+            return p, o, jax.tree_util.tree_map(jnp.mean, st)
+        return jax.jit(stacked), jax.jit(evaluate)
     return jax.jit(epoch), jax.jit(evaluate)
 
 
@@ -173,9 +199,15 @@ def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print) -
     optimizer = make_optimizer(cfg.train, cfg.train.epochs * max(tr.y.shape[0] // cfg.train.batch_size, 1))
     key = jax.random.key(cfg.seed)
     k_init, k_epochs = jax.random.split(key)
-    params = M.init_params(k_init, cfg.model.hidden)
-    opt_state = optimizer.init(params)
-    epoch, evaluate = train_programs(scaling, optimizer, cfg.train.l1, cfg.train.batch_size)
+    k = cfg.train.ensemble if cfg.train.ensemble > 1 else 0
+    if k:
+        params = jax.vmap(lambda kk: M.init_params(kk, cfg.model.hidden))(jax.random.split(k_init, k))
+        opt_state = jax.vmap(optimizer.init)(params)
+    else:
+        params = M.init_params(k_init, cfg.model.hidden)
+        opt_state = optimizer.init(params)
+    epoch, evaluate = train_programs(scaling, optimizer, cfg.train.l1, cfg.train.batch_size,
+                                     cfg.train.label_smoothing, cfg.train.input_noise, k)
     tr_dev, va_dev = jax.tree_util.tree_map(jnp.asarray, tr), jax.tree_util.tree_map(jnp.asarray, va)
     records, best = [], (-1.0, 0)
     bar = _bar(cfg.train.epochs, progress)
