@@ -57,6 +57,7 @@ class ModelConfig:
     hidden: int = 12
     range_cap: float = 30.0  # m: sections scaled log1p(min(r, cap)) / log1p(cap)
     distance_cap: float = 20.0  # m: distance scaled the same way
+    angle_gain: float = 1.0  # the goal angle and heading enter the LSTM as angle_gain x angle / pi
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +76,8 @@ class TrainConfig:
     augment: str = "none"  # none | mirror: add every training trace reflected left-right (see train.mirror)
     label_smoothing: float = 0.0  # > 0: the loss's targets mix this much of the uniform distribution
     input_noise: float = 0.0  # > 0: training inputs' sections and goal distance scaled by exp(this x N(0, 1))
+    windows: int = 1  # > 1: the training stream also cut into sequences shifted by seq_len / windows steps
+    heading_jitter: bool = False  # true: every training sequence's absolute heading turned by a random angle
     ensemble: int = 1  # > 1: this many networks (seeds) trained side by side, their logits averaged
     keep: str = "best"  # best: the parameters of the best validation epoch (early stopping); final: the last
 
@@ -170,13 +173,17 @@ def validate(cfg: RobotConfig) -> RobotConfig:
         (cfg.train.augment in ("none", "mirror"), f"train.augment = {cfg.train.augment!r}: none or mirror"),
         (0 <= cfg.train.label_smoothing < 1, f"train.label_smoothing = {cfg.train.label_smoothing}: must be in [0, 1)"),
         (cfg.train.input_noise >= 0, f"train.input_noise = {cfg.train.input_noise}: must be >= 0"),
+        (1 <= cfg.train.windows <= cfg.train.seq_len,
+         f"train.windows = {cfg.train.windows}: must be in 1..train.seq_len ({cfg.train.seq_len})"),
         (cfg.train.ensemble >= 1, f"train.ensemble = {cfg.train.ensemble}: must be >= 1"),
         (cfg.train.keep in ("best", "final"), f"train.keep = {cfg.train.keep!r}: best or final"),
+        (cfg.model.angle_gain > 0, f"model.angle_gain = {cfg.model.angle_gain}: must be > 0"),
         (cfg.model.hidden >= 1, f"model.hidden = {cfg.model.hidden}: must be >= 1"),
         (cfg.eval.turn_sign in (1.0, -1.0), f"eval.turn_sign = {cfg.eval.turn_sign}: must be 1 or -1"),
         (len(cfg.eval.bins) >= 2 and list(cfg.eval.bins) == sorted(cfg.eval.bins), "eval.bins: >= 2 increasing edges"),
-        (cfg.teacher.hidden_aim in ("farthest", "pursuit", "tangent"),
-         f"teacher.hidden_aim = {cfg.teacher.hidden_aim!r}: farthest, pursuit or tangent"),
+        (cfg.teacher.hidden_aim in ("farthest", "pursuit", "tangent", "bug", "goal", "sensed"),
+         f"teacher.hidden_aim = {cfg.teacher.hidden_aim!r}: farthest, pursuit, tangent or bug"),
+        (cfg.teacher.no_reversal >= 0, f"teacher.no_reversal = {cfg.teacher.no_reversal}: must be >= 0"),
         (cfg.teacher.hidden_band >= 0, f"teacher.hidden_band = {cfg.teacher.hidden_band}: must be >= 0"),
         (cfg.teacher.tangent_clear > 0, f"teacher.tangent_clear = {cfg.teacher.tangent_clear}: must be > 0"),
         (cfg.teacher.radius > 0, f"teacher.radius = {cfg.teacher.radius}: must be > 0"),

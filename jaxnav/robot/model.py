@@ -22,14 +22,15 @@ class Scaling(NamedTuple):
 
     range_cap: float = 30.0
     distance_cap: float = 20.0
+    angle_gain: float = 1.0  # the goal angle and the heading enter as gain x angle / pi
 
 
 def scale_inputs(x, scaling: Scaling):
-    """f32[..., 12] -> f32[..., 12] roughly in [-1, 1]: log ranges and distance, angles / pi, class / 4."""
+    """f32[..., 12] -> f32[..., 12]: log ranges and distance in [0, 1], angle_gain x angles / pi, class / 4."""
     r = jnp.log1p(jnp.clip(x[..., F.SECTIONS], 0.0, scaling.range_cap)) / math.log1p(scaling.range_cap)
     d = jnp.log1p(jnp.clip(x[..., F.DISTANCE:F.DISTANCE + 1], 0.0, scaling.distance_cap))
     d = d / math.log1p(scaling.distance_cap)
-    ang = x[..., F.ANGLE:F.HEADING + 1] / math.pi
+    ang = x[..., F.ANGLE:F.HEADING + 1] * (scaling.angle_gain / math.pi)
     prev = x[..., F.PREV_ACTION:] / (F.NUM_ACTIONS - 1)
     return jnp.concatenate([r, d, ang, prev], axis=-1)
 

@@ -52,6 +52,7 @@ class TeacherSettings:
     stall_steps: int = 8  # a trace whose path progress stalls this long is cut after its last advance
     hidden_aim: str = "farthest"  # goal hidden: farthest in-sight path point | pursuit (lookahead m on) | tangent
     hidden_band: float = 0.0  # rad: > 0: the straight band while the goal is hidden (else straight_band)
+    no_reversal: int = 0  # > 0: within this many steps of a turn, a turn the other way becomes straight (if safe)
     tangent_clear: float = 1.0  # m: tangent: an action is open when its sections' mean range reaches this
     perturb: float = 0.0  # probability a step executes a random other safe action (the label stays the teacher's)
     goal_commit: float = 0.0  # m: > 0: aim at the goal while the first this-many metres towards it are free
@@ -189,6 +190,21 @@ def tangent_order(sections: np.ndarray, goal_angle: float, side: int, straight_b
     return [a for a, o in zip(order, open_) if o] + [a for a, o in zip(order, open_) if not o]
 
 
+def bug_order(sections: np.ndarray, goal_angle: float, side: int, clear: float) -> list[int]:
+    """The bug rule's action classes, best first, from what the robot senses (sections f32[8], goal angle rad).
+
+    Goal behind (beyond +-90 deg): turn towards it (+-90). Else straight while straight ahead is
+    open (the mean range of sections 3 and 4 >= ``clear`` m), else the open turn nearest straight on
+    ``side`` (+1 left, -1 right), then on the other side; closed actions last.
+    """
+    if abs(goal_angle) > math.pi / 2:
+        cost = np.abs(np.asarray(F.ACTION_ANGLES) - math.copysign(math.pi / 2, goal_angle))
+        return [int(a) for a in np.argsort(cost, kind="stable")]
+    order = [0, 1, 2, 3, 4] if side >= 0 else [0, 3, 4, 1, 2]
+    open_ = [min(float(sections[k]) for k in ACTION_SECTIONS[a]) >= clear for a in order]
+    return [a for a, o in zip(order, open_) if o] + [a for a, o in zip(order, open_) if not o]
+
+
 def path_side(x: float, y: float, goal, aim) -> int:
     """+1 where the aim point (x, y) lies left of the straight line to ``goal`` seen from (x, y), else -1."""
     cross = (goal[0] - x) * (aim[1] - y) - (goal[1] - y) * (aim[0] - x)
@@ -207,6 +223,7 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float,
     x, y, h = float(start[0]), float(start[1]), float(wrap_angle(heading, np))
     poses, actions, taught = [(x, y, h)], [], []
     progress, best, best_step, side = 0, 0, 0, 0
+    last_turn, last_turn_step = 0.0, 0  # the sign of the last turn made and its step
     ahead = max(round(t.lookahead / planner.world.resolution), 1)
     for _ in range(t.max_steps):
         if math.hypot(goal[0] - x, goal[1] - y) < t.goal_radius:
@@ -221,7 +238,10 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float,
         tx, ty = path[min(progress + ahead, len(path) - 1)]
         gd = math.hypot(goal[0] - x, goal[1] - y)
         reach = min(t.goal_commit, gd) / max(gd, 1e-9)
-        if t.goal_commit > 0 and planner.in_sight(x, y, x + reach * (goal[0] - x), y + reach * (goal[1] - y)):
+        if t.hidden_aim == "goal":
+            ks = ()  # always aim at the goal, seen or not (the nearest safe action near walls)
+            tx, ty = goal[0], goal[1]
+        elif t.goal_commit > 0 and planner.in_sight(x, y, x + reach * (goal[0] - x), y + reach * (goal[1] - y)):
             ks = ()  # the way towards the goal is open for goal_commit metres: aim at the goal
             tx, ty = goal[0], goal[1]
         elif t.hidden_aim == "pursuit":
@@ -239,13 +259,28 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float,
         if abs(want) < (t.straight_band if seen or t.hidden_band <= 0 else t.hidden_band):
             cost[0] = -1.0
         order = np.argsort(cost, kind="stable")
-        if t.hidden_aim == "tangent":
+        if t.hidden_aim == "sensed":  # the tangent rule at every step; the side from the A* path while hidden
+            gang = float(wrap_angle(math.atan2(goal[1] - y, goal[0] - x) - h, np))
+            side = 1 if gang >= 0 else -1
+            if not planner.in_sight(x, y, float(goal[0]), float(goal[1])):
+                k_aim = next((k for k in range(8, 1, -1) if planner.in_sight(
+                    x, y, *(float(v) for v in path[min(progress + k * ahead, len(path) - 1)]))), 1)
+                side = path_side(x, y, goal, path[min(progress + k_aim * ahead, len(path) - 1)])
+            order = tangent_order(planner.sections(x, y, h), gang, side, t.straight_band, t.tangent_clear)
+        elif t.hidden_aim in ("tangent", "bug"):
             if seen:  # the goal is in sight: aim at it, forget the side
                 side = 0
             else:  # hidden: the sensed tangent rule, on the side the A* path goes round (chosen once)
                 side = side or path_side(x, y, goal, (tx, ty))
                 gang = float(wrap_angle(math.atan2(goal[1] - y, goal[0] - x) - h, np))
-                order = tangent_order(planner.sections(x, y, h), gang, side, t.straight_band, t.tangent_clear)
+                sensed = planner.sections(x, y, h)
+                order = (tangent_order(sensed, gang, side, t.straight_band, t.tangent_clear) if t.hidden_aim == "tangent"
+                         else bug_order(sensed, gang, side, t.tangent_clear))
+        order = [int(a) for a in order]
+        if t.no_reversal > 0 and order[0] != 0 and last_turn and len(actions) - last_turn_step <= t.no_reversal \
+                and math.copysign(1, F.ACTION_ANGLES[order[0]]) != last_turn:
+            order.remove(0)  # a turn back within no_reversal steps of a turn: go straight instead (if safe)
+            order.insert(0, 0)
         for a in order:
             nh = float(wrap_angle(h + F.ACTION_ANGLES[a], np))
             if planner.segment_safe(x, y, nh, step):
@@ -253,6 +288,8 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float,
         else:
             break  # boxed in: end the trace here
         done = int(a)
+        if done != 0:
+            last_turn, last_turn_step = math.copysign(1, F.ACTION_ANGLES[done]), len(actions)
         if t.perturb > 0 and rng is not None and rng.random() < t.perturb:
             others = [b for b in range(F.NUM_ACTIONS) if b != a and planner.segment_safe(
                 x, y, float(wrap_angle(h + F.ACTION_ANGLES[b], np)), step)]

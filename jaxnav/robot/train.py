@@ -65,6 +65,17 @@ def mirror(ds: Dataset) -> Dataset:
     return Dataset(x, MIRROR_CLASS[ds.labels], ds.trace_start.copy())
 
 
+def training_sequences(ds: Dataset, seq_len: int, windows: int = 1, mirrored: bool = False) -> Sequences:
+    """The training sequences: ``ds`` cut ``windows`` times (each cut shifted by ``seq_len / windows`` steps), and mirrored."""
+    cuts = []
+    for d in (ds, mirror(ds)) if mirrored else (ds,):
+        for w in range(windows):
+            o = w * seq_len // windows
+            if o < len(d.labels):
+                cuts.append(make_sequences(Dataset(d.states[o:], d.labels[o:], d.trace_start[o:]), seq_len))
+    return Sequences(*(np.concatenate(parts) for parts in zip(*cuts)))
+
+
 def world_of(cfg: C.MapConfig) -> World:
     """The world a map config names."""
     if cfg.kind == "movingai":
@@ -80,7 +91,7 @@ def scan_settings(cfg: C.RobotConfig) -> lidar.ScanSettings:
 
 
 _LATER_TEACHER = {"hidden_aim": "farthest", "perturb": 0.0, "goal_commit": 0.0,  # teacher fields added later
-                  "tangent_clear": 1.0, "hidden_band": 0.0}
+                  "tangent_clear": 1.0, "hidden_band": 0.0, "no_reversal": 0}
 
 
 def datasets(cfg: C.RobotConfig) -> tuple[Dataset, Dataset]:
@@ -99,7 +110,7 @@ def datasets(cfg: C.RobotConfig) -> tuple[Dataset, Dataset]:
 
 def scaling_of(cfg: C.RobotConfig) -> M.Scaling:
     """The model's input scaling."""
-    return M.Scaling(cfg.model.range_cap, cfg.model.distance_cap)
+    return M.Scaling(cfg.model.range_cap, cfg.model.distance_cap, cfg.model.angle_gain)
 
 
 def loss_and_stats(params, scaling: M.Scaling, l1: float, batch: Sequences, smoothing: float = 0.0):
@@ -136,8 +147,14 @@ def make_optimizer(cfg: C.TrainConfig, steps: int = 1):
     return optax.adam(lr)
 
 
+def turned_headings(key, x):
+    """f32[S, T, 12]: ``x`` with each sequence's absolute heading turned by one random angle (the lab seen rotated)."""
+    turn = jax.random.uniform(key, (x.shape[0], 1), minval=-jnp.pi, maxval=jnp.pi)
+    return x.at[..., F.HEADING].set((x[..., F.HEADING] + turn + jnp.pi) % (2 * jnp.pi) - jnp.pi)
+
+
 def train_programs(scaling: M.Scaling, optimizer, l1: float, batch_size: int, smoothing: float = 0.0,
-                   noise: float = 0.0, members: int = 0):
+                   noise: float = 0.0, members: int = 0, heading: bool = False):
     """(epoch(params, opt_state, key, seqs) -> (params, opt_state, stats), evaluate(params, seqs) -> stats), jitted.
 
     ``members`` K > 0: params and opt_state are K stacked networks trained side by side (each its own
@@ -146,8 +163,11 @@ def train_programs(scaling: M.Scaling, optimizer, l1: float, batch_size: int, sm
 
     def update(carry, batch_key):
         (params, opt_state), (batch, key) = carry, batch_key
+        k_noise, k_turn = jax.random.split(key)
         if noise > 0:
-            batch = batch._replace(x=noisy_inputs(key, batch.x, noise))
+            batch = batch._replace(x=noisy_inputs(k_noise, batch.x, noise))
+        if heading:
+            batch = batch._replace(x=turned_headings(k_turn, batch.x))
         (_, stats), grads = jax.value_and_grad(loss_and_stats, has_aux=True)(params, scaling, l1, batch, smoothing)
         upd, opt_state = optimizer.update(grads, opt_state, params)
         return (optax.apply_updates(params, upd), opt_state), stats
@@ -191,10 +211,8 @@ def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print) -
     t_data = time.perf_counter() - t0
     log(f"data: {len(train_ds.labels)} training and {len(val_ds.labels)} validation samples "
         f"({t_data:.1f} s); label counts {np.bincount(train_ds.labels, minlength=5).tolist()}")
-    tr, va = make_sequences(train_ds, cfg.train.seq_len), make_sequences(val_ds, cfg.train.seq_len)
-    if cfg.train.augment == "mirror":
-        flipped = make_sequences(mirror(train_ds), cfg.train.seq_len)
-        tr = Sequences(*(np.concatenate([a, b]) for a, b in zip(tr, flipped)))
+    tr = training_sequences(train_ds, cfg.train.seq_len, cfg.train.windows, cfg.train.augment == "mirror")
+    va = make_sequences(val_ds, cfg.train.seq_len)
     scaling = scaling_of(cfg)
     optimizer = make_optimizer(cfg.train, cfg.train.epochs * max(tr.y.shape[0] // cfg.train.batch_size, 1))
     key = jax.random.key(cfg.seed)
@@ -207,7 +225,7 @@ def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print) -
         params = M.init_params(k_init, cfg.model.hidden)
         opt_state = optimizer.init(params)
     epoch, evaluate = train_programs(scaling, optimizer, cfg.train.l1, cfg.train.batch_size,
-                                     cfg.train.label_smoothing, cfg.train.input_noise, k)
+                                     cfg.train.label_smoothing, cfg.train.input_noise, k, cfg.train.heading_jitter)
     tr_dev, va_dev = jax.tree_util.tree_map(jnp.asarray, tr), jax.tree_util.tree_map(jnp.asarray, va)
     records, best = [], (-1.0, 0)
     bar = _bar(cfg.train.epochs, progress)
