@@ -219,7 +219,8 @@ def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print) -
     k_init, k_epochs = jax.random.split(key)
     k = cfg.train.ensemble if cfg.train.ensemble > 1 else 0
     if k:
-        params = jax.vmap(lambda kk: M.init_params(kk, cfg.model.hidden))(jax.random.split(k_init, k))
+        params = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *[M.init_params(kk, cfg.model.hidden)
+                                                                   for kk in jax.random.split(k_init, k)])
         opt_state = jax.vmap(optimizer.init)(params)
     else:
         params = M.init_params(k_init, cfg.model.hidden)
