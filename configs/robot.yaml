@@ -48,6 +48,8 @@ train:
   learning_rate: 0.01
   schedule: cosine      # the rate decays to 0 over the epochs: the last epochs settle instead of jumping
   augment: mirror       # every training trace also reflected left-right (a mirrored lab): twice the data
+  windows: 3            # the training stream also cut 10 and 20 steps later: 3 x the sequences (overlapping)
+  heading_jitter: true  # each training sequence's absolute heading turned by one random angle (the label ignores it)
   keep: best            # the parameters of the best validation epoch (early stopping); or final
 eval:
   seed: 3

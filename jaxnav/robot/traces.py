@@ -8,6 +8,12 @@ when that one would come too close to a wall) and moves (:mod:`jaxnav.robot.worl
 A sample is taken at every step (every 0.5 s of driving): the state before the step and the
 action's label. The motion is computed on the host; all scans are cast at once in JAX.
 
+Measured alternatives for a hidden goal (``TeacherSettings.hidden_aim``; the README's "What was
+tried" table): ``tangent`` (:func:`tangent_order` on the sections the robot senses, on the side the
+A* path goes round, :func:`path_side`), ``bug`` (:func:`bug_order`), ``sensed`` (the tangent rule at
+every step), ``goal`` (always aim at the goal) and ``pursuit``; ``no_reversal`` forbids turning
+back within k steps of a turn where straight is safe. None beat the default ``farthest``.
+
 Labels (:class:`LabelSettings`): by default the commanded action itself. The authors' choices
 are switches: ``from_yaw`` (label from the odometry yaw change), ``wrap_yaw=False`` (yaw
 differences not wrapped: a +-pi crossing becomes a +-90 deg label), ``lag=1`` (the label of
@@ -274,8 +280,10 @@ def drive_trace(planner: Planner, start, goal, path: np.ndarray, heading: float,
                 side = side or path_side(x, y, goal, (tx, ty))
                 gang = float(wrap_angle(math.atan2(goal[1] - y, goal[0] - x) - h, np))
                 sensed = planner.sections(x, y, h)
-                order = (tangent_order(sensed, gang, side, t.straight_band, t.tangent_clear) if t.hidden_aim == "tangent"
-                         else bug_order(sensed, gang, side, t.tangent_clear))
+                if t.hidden_aim == "tangent":
+                    order = tangent_order(sensed, gang, side, t.straight_band, t.tangent_clear)
+                else:
+                    order = bug_order(sensed, gang, side, t.tangent_clear)
         order = [int(a) for a in order]
         if t.no_reversal > 0 and order[0] != 0 and last_turn and len(actions) - last_turn_step <= t.no_reversal \
                 and math.copysign(1, F.ACTION_ANGLES[order[0]]) != last_turn:

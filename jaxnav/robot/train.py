@@ -66,7 +66,7 @@ def mirror(ds: Dataset) -> Dataset:
 
 
 def training_sequences(ds: Dataset, seq_len: int, windows: int = 1, mirrored: bool = False) -> Sequences:
-    """The training sequences: ``ds`` cut ``windows`` times (each cut shifted by ``seq_len / windows`` steps), and mirrored."""
+    """Training sequences: ``ds`` cut ``windows`` times (cut w shifted by w x seq_len / windows steps), and mirrored."""
     cuts = []
     for d in (ds, mirror(ds)) if mirrored else (ds,):
         for w in range(windows):
@@ -176,8 +176,8 @@ def train_programs(scaling: M.Scaling, optimizer, l1: float, batch_size: int, sm
         s = seqs.y.shape[0]
         nb = max(s // batch_size, 1)
         bs = min(batch_size, s)
-        k_order, k_noise = jax.random.split(key)
-        order = jax.random.permutation(k_order, s)[: nb * bs].reshape(nb, bs)
+        k_noise = jax.random.fold_in(key, 1)  # the shuffle keeps ``key`` itself, as before the augments
+        order = jax.random.permutation(key, s)[: nb * bs].reshape(nb, bs)
         batches = jax.tree_util.tree_map(lambda a: a[order], seqs)
         (params, opt_state), stats = jax.lax.scan(update, (params, opt_state),
                                                   (batches, jax.random.split(k_noise, nb)))
