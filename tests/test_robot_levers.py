@@ -147,3 +147,24 @@ def test_training_augments_touch_only_their_inputs():
     noisy = np.asarray(jax.jit(TR.noisy_inputs, static_argnums=2)(jax.random.key(4), x, 0.1))
     np.testing.assert_array_equal(noisy[..., F.ANGLE:], x[..., F.ANGLE:])
     assert not np.allclose(noisy[..., :F.DISTANCE + 1], x[..., :F.DISTANCE + 1])
+
+
+def test_an_ensemble_run_trains_saves_and_drives(tmp_path):
+    from jaxnav.robot.evaluate import evaluate_run
+
+    data = {"map": {"width_m": 4.0, "height_m": 3.0, "resolution": 0.1, "furniture_per_room": 2},
+            "teacher": {"radius": 0.15, "margin": 0.05, "max_distance": 3.5},
+            "data": {"train_samples": 80, "val_samples": 30},
+            "train": {"seq_len": 10, "batch_size": 4, "epochs": 2, "augment": "mirror", "ensemble": 2, "windows": 2,
+                      "heading_jitter": True, "input_noise": 0.05, "label_smoothing": 0.1},
+            "eval": {"bins": [0.5, 1.5, 3.0], "problems_per_bin": 1, "min_budget": 5, "budget_factor": 1.5}}
+    cfg = C.from_dict(data)
+    summary = TR.run(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
+    _, params = TR.load_run(tmp_path / "run")
+    assert M.members(params) == 2 and params["lstm"]["wh"].shape == (2, 12, 48)
+    _, va = TR.datasets(cfg)
+    seqs = TR.make_sequences(va, cfg.train.seq_len)
+    nll, correct, count = (float(v) for v in TR.loss_and_stats(params, TR.scaling_of(cfg), 0.0, seqs)[1])
+    assert correct / count == pytest.approx(summary["val_accuracy"])  # the kept score is the averaged logits'
+    payload = evaluate_run(tmp_path / "run", plots=False)
+    assert payload["summary"]["all"]["problems"] == 2
