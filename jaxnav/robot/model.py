@@ -22,14 +22,15 @@ class Scaling(NamedTuple):
 
     range_cap: float = 30.0
     distance_cap: float = 20.0
+    angle_gain: float = 1.0  # the goal angle and the heading enter as gain x angle / pi
 
 
 def scale_inputs(x, scaling: Scaling):
-    """f32[..., 12] -> f32[..., 12] roughly in [-1, 1]: log ranges and distance, angles / pi, class / 4."""
+    """f32[..., 12] -> f32[..., 12]: log ranges and distance in [0, 1], angle_gain x angles / pi, class / 4."""
     r = jnp.log1p(jnp.clip(x[..., F.SECTIONS], 0.0, scaling.range_cap)) / math.log1p(scaling.range_cap)
     d = jnp.log1p(jnp.clip(x[..., F.DISTANCE:F.DISTANCE + 1], 0.0, scaling.distance_cap))
     d = d / math.log1p(scaling.distance_cap)
-    ang = x[..., F.ANGLE:F.HEADING + 1] / math.pi
+    ang = x[..., F.ANGLE:F.HEADING + 1] * (scaling.angle_gain / math.pi)
     prev = x[..., F.PREV_ACTION:] / (F.NUM_ACTIONS - 1)
     return jnp.concatenate([r, d, ang, prev], axis=-1)
 
@@ -50,6 +51,17 @@ def init_carry(hidden: int, batch: tuple[int, ...] = ()):
     return jnp.zeros(batch + (hidden,)), jnp.zeros(batch + (hidden,))
 
 
+def members(params) -> int:
+    """0 for one network; K for an ensemble (every leaf stacked on a leading axis of K)."""
+    return int(params["lstm"]["wh"].shape[0]) if params["lstm"]["wh"].ndim == 3 else 0
+
+
+def carry_for(params, batch: tuple[int, ...] = ()):
+    """The zero carry for ``params``: two f32[*batch, H], or f32[K, *batch, H] for an ensemble of K."""
+    k, hidden = members(params), params["lstm"]["wh"].shape[-2]
+    return init_carry(hidden, ((k,) if k else ()) + batch)
+
+
 def _cell(p, carry, x):
     c, h = carry
     z = x @ p["wi"] + h @ p["wh"] + p["b"]
@@ -60,13 +72,18 @@ def _cell(p, carry, x):
 
 
 def step_logits(params, scaling: Scaling, carry, x):
-    """(carry, f32[..., 5]): one step from raw states ``x`` f32[..., 12]."""
+    """(carry, f32[..., 5]): one step from raw states ``x`` f32[..., 12]; an ensemble averages its logits."""
+    if members(params):
+        carry, logits = jax.vmap(lambda p, c: step_logits(p, scaling, c, x))(params, carry)
+        return carry, logits.mean(0)
     carry = _cell(params["lstm"], carry, scale_inputs(x, scaling))
     return carry, carry[1] @ params["out"]["w"] + params["out"]["b"]
 
 
 def sequence_logits(params, scaling: Scaling, x, reset):
     """f32[S, T, 5]: logits of sequences ``x`` f32[S, T, 12]; the carry restarts where ``reset`` bool[S, T]."""
+    if members(params):
+        return jax.vmap(lambda p: sequence_logits(p, scaling, x, reset))(params).mean(0)
     hidden = params["lstm"]["wh"].shape[0]
     carry = init_carry(hidden, (x.shape[0],))
 
