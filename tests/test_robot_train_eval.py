@@ -142,3 +142,15 @@ def test_weight_decay_spares_biases_and_cosine_ends_at_zero():
     first, state = opt.update(grads, state, params)
     second, _ = opt.update(grads, state, params)
     assert float(first["out"]["w"][0]) == pytest.approx(-0.1, rel=1e-4) and float(second["out"]["w"][0]) == 0.0
+
+
+@pytest.mark.parametrize("content", [b"", b"not an archive", b"PK\x03\x04" + b"x" * 40])
+def test_damaged_params_is_one_line_error(tmp_path, content):
+    from jaxnav.errors import JaxnavError
+
+    path = tmp_path / "params.npz"
+    path.write_bytes(content)
+    with pytest.raises(JaxnavError) as info:
+        M.load_params(path)
+    msg = str(info.value)
+    assert str(path) in msg and "not a NumPy .npz archive" in msg and "\n" not in msg and "pickle" not in msg

@@ -8,6 +8,7 @@ sequences (training); :func:`step_logits` one step (online), tested equal.
 from __future__ import annotations
 
 import math
+import zipfile
 from typing import NamedTuple
 
 import jax
@@ -118,8 +119,11 @@ def load_params(path) -> dict:
             for k in z.files:
                 a, b = k.split("/")
                 out.setdefault(a, {})[b] = jnp.asarray(z[k])
-    except (OSError, ValueError, KeyError) as err:
-        raise JaxnavError(f"{path}: cannot read parameters: {err}") from None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        # np.load says "pickled (object) data" for any file that is not an .npy / .npz archive
+        damaged = isinstance(err, ValueError | EOFError | zipfile.BadZipFile)
+        why = "not a NumPy .npz archive (damaged or truncated?)" if damaged else str(err)
+        raise JaxnavError(f"{path}: cannot read parameters: {why}") from None
     if set(out) != {"lstm", "out"}:
         raise JaxnavError(f"{path}: not robot LSTM parameters")
     return out
