@@ -26,6 +26,7 @@ from jaxnav.evaluation.experiments import (
 from jaxnav.evaluation.problems import _map_name_of_file, discover_families
 from jaxnav.reporting.tables import json_summary, results_markdown, results_payload, write_results
 from jaxnav.robot import commands as robot_commands
+from jaxnav.sim.distributed import initialize
 
 
 def _lengths(text: str) -> tuple[float, ...]:
@@ -91,6 +92,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="batch size of the amortized time (default 2048)")
     p.add_argument("--no-plots", action="store_true", help="write no PNG files")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="run as one of --num-processes processes (jax.distributed, on CPU over TCP): the agents' "
+                        "problems are split between them and gathered; process 0 listens here and writes the files")
+    p.add_argument("--num-processes", type=positive_int, default=1, metavar="N",
+                   help="processes in the program (default 1; needs --coordinator when > 1)")
+    p.add_argument("--process-id", type=nonneg_int, default=0, metavar="I", help="this process, 0..N-1 (default 0)")
     return p
 
 
@@ -113,6 +120,11 @@ def main(argv: list[str] | None = None) -> int:
     if robot_commands.wants_robot_evaluate(argv):  # a `task: robot` config: the laser-scanner robot (issue 12)
         return robot_commands.evaluate_main(argv)
     args = build_parser().parse_args(argv)
+    if args.num_processes > 1 or args.coordinator is not None:
+        if args.coordinator is None:
+            raise JaxnavError("--num-processes > 1 needs --coordinator HOST:PORT (process 0's address)")
+        initialize(args.coordinator, args.num_processes, args.process_id)
+    writer = args.process_id == 0  # every process computes the same report; process 0 writes it
     command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     run, models = load_agents(args.run)
     agents = select_agents(models, args.agents)
@@ -134,6 +146,11 @@ def main(argv: list[str] | None = None) -> int:
     ev = evaluate(agents, families, protocols, settings, curves=args.curves, pieces=args.pieces,
                   timing=args.time_paths > 0)
     run_dir = Path(args.run)
+    if not writer:
+        _print_summary(ev)
+        if args.json:
+            print(json.dumps(json_summary(ev), allow_nan=False))
+        return 0
     if not args.no_plots:
         ev.files.update(write_pictures(ev, run, run_dir / "eval", ev.cache.grids))
     elif args.curves:

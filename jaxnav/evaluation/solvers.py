@@ -278,9 +278,16 @@ def _trim_path(cells: np.ndarray, steps: int) -> np.ndarray:
 
 
 def timed_rollout(policy, params, bank, batch, protocol):
-    """One batched rollout, compiled apart: ``(RolloutResult, compile seconds, run seconds)``."""
-    from jaxnav.sim.rollout import RolloutResult, lower_rollout
+    """One batched rollout, compiled apart: ``(RolloutResult, compile seconds, run seconds)`` (across several
+    processes: the gathered rollout of :func:`jaxnav.sim.rollout.rollout`, its compile time inside run seconds)."""
+    import jax
 
+    from jaxnav.sim.rollout import RolloutResult, lower_rollout, rollout
+
+    if jax.process_count() > 1:
+        t0 = time.perf_counter()
+        res = rollout(policy, params, bank, batch, protocol)
+        return res, 0.0, time.perf_counter() - t0
     t0 = time.perf_counter()
     compiled, args = lower_rollout(policy, params, bank, batch, protocol)
     t1 = time.perf_counter()

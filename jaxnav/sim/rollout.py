@@ -17,9 +17,11 @@ replicated copy of the bank and the parameters, with no communication); a slice 
 :data:`CHUNK` agents runs as equal sequential chunks (``lax.map``), which keeps the working
 set in cache. One CPU counts as one device; ``XLA_FLAGS=--xla_force_host_platform_device_count=K``
 (set before jax is imported) splits it into K, one thread each, to use K cores. Several processes
-(``jax.distributed.initialize()``): give each process its own slice of the scenarios and
-call :func:`rollout` with its local devices (the default); gather the per-process results
-with ``jax.experimental.multihost_utils.process_allgather``. With several devices, pass the
+(:func:`jaxnav.sim.distributed.initialize` in each, e.g. ``python -m jaxnav.evaluate --coordinator HOST:PORT
+--num-processes N --process-id I``): :func:`rollout` then rolls out this process's slice of the scenarios
+(:func:`jaxnav.sim.distributed.process_rows`) on its local devices and gathers every process's results
+(:func:`jaxnav.sim.distributed.gather_rows`), so each process returns the whole batch's outcome, equal to one
+process's (tested on localhost). Passing ``devices`` turns this off (local work only). With several devices, pass the
 bank through :func:`replicate` once so repeated calls do not copy it to every device again.
 """
 
@@ -199,10 +201,28 @@ def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, pro
     n = len(scenarios)
     if n == 0:
         raise JaxnavError("rollout needs at least one scenario")
+    if devices is None and jax.process_count() > 1:
+        return _rollout_processes(policy, params, bank, scenarios, protocol, max_steps, record_cells, loop=loop,
+                                  unroll=unroll, chunk=chunk)
     compiled, args = lower_rollout(policy, params, bank, scenarios, protocol, max_steps, record_cells,
                                    devices=devices, loop=loop, unroll=unroll, chunk=chunk, compile=False)
     out = compiled(*args)
     return RolloutResult(*(None if a is None else np.asarray(a)[:n] for a in out))
+
+
+def _rollout_processes(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
+                       max_steps, record_cells, **kw) -> RolloutResult:
+    """:func:`rollout` across ``jax.process_count()`` processes: this process's slice of the scenarios on its
+    local devices, one loop length for all, the results gathered on every process in scenario order."""
+    from jaxnav.sim import distributed
+
+    n = len(scenarios)
+    num_steps = loop_length(protocol, scenarios, max_steps)
+    rows = distributed.process_rows(n)
+    mine = scenarios.take(rows if rows.size else np.zeros(1, np.int64))  # a process with no row runs row 0
+    local = rollout(policy, params, bank, mine, protocol, num_steps, record_cells, devices=jax.local_devices(), **kw)
+    local = RolloutResult(*(None if a is None else a[: rows.size] for a in local))
+    return distributed.gather_rows(local, n)
 
 
 def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,

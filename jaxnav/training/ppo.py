@@ -42,6 +42,7 @@ from jaxnav.agents.models import (
     _packed_lstm,
     init_carry_for,
     init_params,
+    input_size,
     scale_obs,
     step_logits,
 )
@@ -159,9 +160,9 @@ class Metrics(NamedTuple):
 # ---------------------------------------------------------------------------- critic
 
 
-def init_critic(key, hidden: int, width: int):
-    """The critic MLP's parameters: (11 + ``hidden``) -> ``width`` -> ``width`` -> 1."""
-    sizes = [11 + hidden, width, width, 1]
+def init_critic(key, features: int, width: int):
+    """The critic MLP's parameters: ``features`` (inputs + hidden size) -> ``width`` -> ``width`` -> 1."""
+    sizes = [features, width, width, 1]
     params = {}
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
         scale = 1.0 if i == len(sizes) - 2 else np.sqrt(2.0)
@@ -171,7 +172,7 @@ def init_critic(key, hidden: int, width: int):
 
 
 def critic_value(params, x):
-    """f32[...]: the critic's value of features ``x`` f32[..., 11 + hidden]."""
+    """f32[...]: the critic's value of features ``x`` f32[..., inputs + hidden]."""
     n = len(params)
     for i in range(n):
         x = x @ params[f"dense_{i}"]["kernel"] + params[f"dense_{i}"]["bias"]
@@ -180,13 +181,18 @@ def critic_value(params, x):
     return x[..., 0]
 
 
+def critic_inputs(model: ModelConfig) -> int:
+    """The critic's input width: the model's scaled inputs (11 + extra) and its hidden size."""
+    return (input_size(model) if model.scale_inputs else 11) + model.hidden
+
+
 def _hidden(model: ModelConfig, carry, obs):
     """f32[..., hidden]: the last layer's hidden state of ``carry``."""
     return carry[-1][1] if carry else jnp.zeros(obs.shape[:-1] + (model.hidden,), jnp.float32)
 
 
 def _features_h(model: ModelConfig, obs, h):
-    """f32[..., 11 + hidden]: the critic's input: the scaled observation and the actor's hidden state (no gradient)."""
+    """f32[..., inputs + hidden]: the critic's input: the scaled observation, the actor's hidden state (no grad)."""
     return jnp.concatenate([scale_obs(model, obs), jax.lax.stop_gradient(h)], axis=-1)
 
 
@@ -448,7 +454,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
     def init(key) -> Runner:
         key_actor, key_critic, key_env, key_run = jax.random.split(key, 4)
         actor = init_params(model, key_actor) if init_actor is None else init_actor
-        params = {"actor": actor, "critic": init_critic(key_critic, model.hidden, s.critic_hidden)}
+        params = {"actor": actor, "critic": init_critic(key_critic, critic_inputs(model), s.critic_hidden)}
         limit, _ = schedule(s, jnp.zeros((), jnp.int32), longest)
         index = jax.vmap(draw_problem, in_axes=(None, 0, None))(data.pool, jax.random.split(key_env, s.num_envs), limit)
         agents = jax.vmap(functools.partial(start_agent, data, protocol, s.rewards))(index)
