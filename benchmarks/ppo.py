@@ -1,7 +1,7 @@
 """End-to-end recurrent PPO throughput (rollout + update) beside the rollout-only rate, same run.
 
     python benchmarks/ppo.py [--host-devices 2] [--num-envs 4096] [--num-steps 32] [--epochs 1]
-                             [--minibatches 2] [--updates 5] [--repeats 3] [--json]
+                             [--minibatches 2] [--updates 5] [--repeats 3] [--variant K=V,K=V ...] [--json]
 
 Trains on the generated 512x512 training maps (4 goals per map) under the strict protocol.
 For the paper-size LSTM (1,256 weights) and one larger agent (LSTMCell(64)): the compile
@@ -10,12 +10,17 @@ time of a chunk of ``--updates`` PPO updates (``.lower().compile()``), then the 
 its share of the update), beside the median rate of a rollout-only program of the same
 steps (policy sampling + auto-resetting environment, no update) and their ratio.
 ``--host-devices N`` (read before jax is imported) splits the CPU into N devices.
-With ``--json`` the last line is one JSON object (the paper LSTM's figures at top level).
+``--variant critic_hidden=16,unroll=4`` (repeatable) measures the paper LSTM again with those
+:class:`~jaxnav.training.ppo.PPOSettings` fields changed, in the same process after the baseline, each
+beside its own rollout-only rate (``--profile DIR`` also writes a ``jax.profiler`` trace of one chunk).
+With ``--json`` the last line is one JSON object (the paper LSTM's figures at top level, the variants
+under ``variants``).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import os
@@ -70,7 +75,7 @@ def rollout_program(model, s, protocol, data, updates: int):
                                                                                    r.key)[:2]))))
 
 
-def measure(model: ModelConfig, s: ppo.PPOSettings, data, updates: int, repeats: int) -> dict:
+def measure(model: ModelConfig, s: ppo.PPOSettings, data, updates: int, repeats: int, profile=None) -> dict:
     """Compile seconds, end-to-end and rollout-only env steps/s (medians) of one agent."""
     protocol = Protocol.strict()
     program = ppo.make_train(model, s, protocol, data)
@@ -92,11 +97,29 @@ def measure(model: ModelConfig, s: ppo.PPOSettings, data, updates: int, repeats:
         tic = time.perf_counter()
         _block(roll(runner))
         rollout_only.append(steps / (time.perf_counter() - tic))
+    if profile is not None:
+        with jax.profiler.trace(str(profile)):
+            _block(train_chunk(state))
     e, r = statistics.median(e2e), statistics.median(rollout_only)
     return {"model": model.key if model.hidden == 12 else f"lstm-{model.hidden}", "params": param_count(runner.params["actor"]),
             "env_steps_per_s": e, "rollout_steps_per_s": r, "ratio": e / r, "compile_s": compile_s,
             "rollout_compile_s": compile_roll, "steps_per_measure": steps,
             "last_success_rate": float(metrics.success_rate[-1])}
+
+
+def parse_variant(text: str) -> dict:
+    """``"critic_hidden=16,unroll=4"`` -> ``{"critic_hidden": 16, "unroll": 4}`` (typed as the PPOSettings field)."""
+    types = {f.name: type(f.default) for f in dataclasses.fields(ppo.PPOSettings)}
+    out = {}
+    for part in (p for p in text.split(",") if p.strip()):
+        key, sep, value = part.partition("=")
+        key = key.strip()
+        if not sep or key not in types:
+            raise argparse.ArgumentTypeError(f"--variant {text!r}: expected FIELD=VALUE,... of PPOSettings")
+        out[key] = types[key](value.strip()) if types[key] is not bool else value.strip().lower() == "true"
+    if not out:
+        raise argparse.ArgumentTypeError(f"--variant {text!r}: empty")
+    return out
 
 
 def build_parser():
@@ -110,6 +133,9 @@ def build_parser():
     p.add_argument("--updates", type=positive_int, default=5)
     p.add_argument("--repeats", type=positive_int, default=3)
     p.add_argument("--larger-hidden", type=int, default=64, help="hidden cells of the larger LSTM (0: skip it)")
+    p.add_argument("--variant", type=parse_variant, action="append", default=[], metavar="K=V,...",
+                   help="also the paper LSTM with these PPOSettings fields changed (repeatable)")
+    p.add_argument("--profile", type=Path, metavar="DIR", help="write a jax.profiler trace of one baseline chunk")
     p.add_argument("--json", action="store_true")
     return p
 
@@ -124,9 +150,17 @@ def main(argv=None) -> int:
                         update_epochs=args.epochs, num_minibatches=args.minibatches, num_devices=devices)
     models = [ModelConfig()] + ([ModelConfig(hidden=args.larger_hidden)] if args.larger_hidden else [])
     load_start = os.getloadavg()[0]
-    rows = [measure(m, s, data, args.updates, args.repeats) for m in models]
-    for row in rows:
-        print(f"{row['model']:>8} ({row['params']} weights): end to end {row['env_steps_per_s'] / 1e6:.3f} M env steps/s, "
+    rows = [measure(m, s, data, args.updates, args.repeats, profile=args.profile if i == 0 else None)
+            for i, m in enumerate(models)]
+    variants = []
+    for changes in args.variant:
+        row = measure(models[0], dataclasses.replace(s, **changes), data, args.updates, args.repeats)
+        row["variant"] = ",".join(f"{k}={v}" for k, v in changes.items())
+        row["vs_baseline"] = row["env_steps_per_s"] / rows[0]["env_steps_per_s"]
+        variants.append(row)
+    for row in rows + variants:
+        label = f" [{row['variant']}: {row['vs_baseline']:.2f}x the baseline]" if "variant" in row else ""
+        print(f"{row['model']:>8}{label} ({row['params']} weights): end to end {row['env_steps_per_s'] / 1e6:.3f} M env steps/s, "
               f"rollout only {row['rollout_steps_per_s'] / 1e6:.3f} M/s (ratio {row['ratio']:.2f}); "
               f"compile {row['compile_s']:.1f} s (+{row['rollout_compile_s']:.1f} s rollout-only)")
     print(f"{devices} device(s), {args.num_envs} envs x {args.num_steps} steps, {args.epochs} epoch(s) x "
@@ -136,7 +170,8 @@ def main(argv=None) -> int:
         print(json.dumps({"env_steps_per_s": head["env_steps_per_s"], "rollout_steps_per_s": head["rollout_steps_per_s"],
                           "compile_s": head["compile_s"], "devices": devices, "ratio": head["ratio"],
                           "num_envs": args.num_envs, "num_steps": args.num_steps, "update_epochs": args.epochs,
-                          "num_minibatches": args.minibatches, "load_average_1min": load_start, "agents": rows}))
+                          "num_minibatches": args.minibatches, "load_average_1min": load_start,
+                          "load_average_1min_end": os.getloadavg()[0], "agents": rows, "variants": variants}))
     return 0
 
 

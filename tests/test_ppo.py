@@ -337,3 +337,42 @@ def test_train_dispatches_ppo_presets_and_rejects_bad_keys(tmp_path):
         ppo_cli.resolve(REPO / "configs/ppo-tiny.yaml", ["ppo.no_such_key=1"])
     with pytest.raises(ConfigError, match="num_minibatches"):
         ppo_cli.resolve(None, ["ppo.num_envs=30", "ppo.num_minibatches=4"])
+
+
+def test_speed_settings_keep_the_numbers_and_extra_inputs_reach_the_critic():
+    key = jax.random.PRNGKey(8)
+    t, n = 9, 4
+    obs = jax.random.uniform(key, (t, n, 11), minval=0.0, maxval=9.0)
+    reset = jax.random.bernoulli(jax.random.fold_in(key, 1), 0.3, (t, n))
+    for model in (MODEL, ModelConfig(extra_inputs=("goal-sincos", "goal-rel-prev", "distance-bounded"))):
+        params = {"actor": init_params(model, key),
+                  "critic": ppo.init_critic(jax.random.fold_in(key, 3), ppo.critic_inputs(model), 16)}
+        carry0 = ppo.batch_carry(model, n)
+        logits, value = ppo.sequence_outputs(model, params, carry0, obs, reset)
+        assert logits.shape == (t, n, 8) and value.shape == (t, n)
+        logits_u, value_u = ppo.sequence_outputs(model, params, carry0, obs, reset, unroll=4)  # unrolled scan
+        np.testing.assert_allclose(np.asarray(logits_u), np.asarray(logits), rtol=1e-6, atol=1e-6)
+        _, value_bf16 = ppo.sequence_outputs(model, params, carry0, obs, reset, critic_dtype="bfloat16")
+        assert value_bf16.dtype == jnp.float32
+        np.testing.assert_allclose(np.asarray(value_bf16), np.asarray(value), rtol=0.05, atol=0.05)
+    assert ppo.critic_inputs(model) == 11 + 5 + 12 and ppo.critic_inputs(MODEL) == 23
+    with pytest.raises(Exception, match="critic_dtype"):
+        small_settings(critic_dtype="float16").validate()
+
+
+def test_revisit_penalty_charges_a_return_to_a_recent_cell(data):
+    rewards = rl_env.RewardSettings(goal_reward=0.0, step_cost=0.0, shaping=0.0, revisit_penalty=0.5,
+                                    revisit_window=4)
+    pool = data.pool
+    col = np.asarray(pool.start)[:, 1]
+    ok = (np.asarray(pool.map_index) == data.bank.index_of("tiny-b")) & (np.asarray(pool.distance) > 4)
+    index = int(np.flatnonzero(ok & (col >= 2) & (col <= 12))[0])  # open map: E and W legal throughout
+    agent = rl_env.start_agent(data, PROTOCOL, rewards, jnp.int32(index))
+    agent = agent.replace(env=agent.env.replace(budget=jnp.int32(100)))
+    got = []
+    for action in (0, 4, 4, 0):  # E, W (back to the start), W (new), E (back to the start)
+        _, legal = rl_env.observe_agent(data, PROTOCOL, agent)
+        agent, info = rl_env.step_agent(data, PROTOCOL, rewards, agent, jnp.int32(action), legal,
+                                        jax.random.PRNGKey(0), 1e9)
+        got.append(float(info.reward))
+    assert got == [0.0, -0.5, 0.0, -0.5]

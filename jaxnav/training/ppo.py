@@ -80,6 +80,8 @@ class PPOSettings:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     critic_hidden: int = 64
+    critic_dtype: str = "float32"  # or "bfloat16": the critic's matmuls (measured in benchmarks/README.md)
+    unroll: int = 1  # lax.scan unroll of the rollout and of the replay (speed only)
     bc_coef: float = 0.0  # weight of the behaviour-cloning term at update 0
     bc_updates: int = 0  # it fades linearly to 0 over this many updates
     curriculum_updates: int = 0  # > 0: the longest drawn path grows from curriculum_start to max over these
@@ -101,6 +103,7 @@ class PPOSettings:
                   ("gamma", 0 < self.gamma <= 1), ("gae_lambda", 0 <= self.gae_lambda <= 1),
                   ("clip_eps", self.clip_eps > 0), ("num_devices", self.num_devices >= 1),
                   ("critic_hidden", self.critic_hidden >= 1), ("revisit_window", self.revisit_window >= 1),
+                  ("critic_dtype", self.critic_dtype in ("float32", "bfloat16")), ("unroll", self.unroll >= 1),
                   ("num_envs", self.num_envs % (self.num_devices * self.num_minibatches) == 0)]
         for name, ok in checks:
             if not ok:
@@ -171,14 +174,16 @@ def init_critic(key, features: int, width: int):
     return params
 
 
-def critic_value(params, x):
-    """f32[...]: the critic's value of features ``x`` f32[..., inputs + hidden]."""
+def critic_value(params, x, dtype: str = "float32"):
+    """f32[...]: the critic's value of features ``x`` f32[..., inputs + hidden], its layers computed in ``dtype``
+    (``bfloat16``: inputs and weights cast down, the value cast back to f32; the parameters stay f32)."""
     n = len(params)
+    x = x.astype(dtype)
     for i in range(n):
-        x = x @ params[f"dense_{i}"]["kernel"] + params[f"dense_{i}"]["bias"]
+        x = x @ params[f"dense_{i}"]["kernel"].astype(dtype) + params[f"dense_{i}"]["bias"].astype(dtype)
         if i < n - 1:
             x = jnp.tanh(x)
-    return x[..., 0]
+    return x[..., 0].astype(jnp.float32)
 
 
 def critic_inputs(model: ModelConfig) -> int:
@@ -231,7 +236,7 @@ def gae(reward, value, done, last_value, gamma: float, lam: float):
 # ---------------------------------------------------------------------------- loss and update
 
 
-def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | None = None):
+def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | None = None, unroll: int = 1):
     """``(logits f32[T, N, 8], pre-step hidden f32[T, N, hidden])`` of the actor along a segment from ``carry0``.
 
     The paper's single-layer LSTM takes a fused path (the input projection of every step as one
@@ -250,7 +255,7 @@ def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | Non
             c, h_new = _lstm_update(z + h @ w_h, c, model.hidden)
             return ((c, h_new),), (h, h_new)
 
-        _, (h_pre, h_post) = jax.lax.scan(fused_step, carry0, (z_in, reset))
+        _, (h_pre, h_post) = jax.lax.scan(fused_step, carry0, (z_in, reset), unroll=unroll)
         return h_post @ actor["head"]["kernel"] + actor["head"]["bias"], h_pre
 
     def body(carry, x):
@@ -260,14 +265,14 @@ def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | Non
         carry, logits = jax.vmap(functools.partial(step_logits, model, actor))(carry, o)
         return carry, (logits, h)
 
-    _, (logits, h_pre) = jax.lax.scan(body, carry0, (obs, reset))
+    _, (logits, h_pre) = jax.lax.scan(body, carry0, (obs, reset), unroll=unroll)
     return logits, h_pre
 
 
-def sequence_outputs(model: ModelConfig, params, carry0, obs, reset):
+def sequence_outputs(model: ModelConfig, params, carry0, obs, reset, critic_dtype: str = "float32", unroll: int = 1):
     """``(logits f32[T, N, 8], value f32[T, N])`` replayed along a segment from ``carry0``."""
-    logits, h_pre = _actor_scan(model, params["actor"], carry0, obs, reset)
-    return logits, critic_value(params["critic"], _features_h(model, obs, h_pre))
+    logits, h_pre = _actor_scan(model, params["actor"], carry0, obs, reset, unroll=unroll)
+    return logits, critic_value(params["critic"], _features_h(model, obs, h_pre), critic_dtype)
 
 
 class Batch(NamedTuple):
@@ -286,7 +291,7 @@ def _pmean(x, axis):
 def ppo_loss(model: ModelConfig, s: PPOSettings, params, batch: Batch, bc_weight, axis=None):
     """The PPO loss of a minibatch (means over its steps); aux: (pg, value, entropy, kl, clip_frac, bc)."""
     t = batch.traj
-    logits, value = sequence_outputs(model, params, batch.carry0, t.obs, t.reset)
+    logits, value = sequence_outputs(model, params, batch.carry0, t.obs, t.reset, s.critic_dtype, s.unroll)
     logp_all = jax.nn.log_softmax(masked_logits(logits, t.legal), axis=-1)
     logp = jnp.take_along_axis(logp_all, t.action[..., None], axis=-1)[..., 0]
     adv = batch.advantages
@@ -409,8 +414,8 @@ def rollout(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: TrainD
         return (agents, carry_new, info.done), (tr, info)
 
     (agents, carry, reset), (traj, infos) = jax.lax.scan(body, (agents, carry, reset0),
-                                                         jax.random.split(key, s.num_steps))
-    value = critic_value(params["critic"], _features_h(model, traj.obs, traj.value))  # all steps in one batch
+                                                         jax.random.split(key, s.num_steps), unroll=s.unroll)
+    value = critic_value(params["critic"], _features_h(model, traj.obs, traj.value), s.critic_dtype)  # one batch
     return agents, carry, reset, traj._replace(value=value), infos
 
 
@@ -470,7 +475,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
         agents, carry, _, traj, infos = rollout(model, s, protocol, data, params, agents, carry, key_roll, limit,
                                                 reset0)
         obs, _ = jax.vmap(functools.partial(observe_agent, data, protocol))(agents)
-        last_value = critic_value(params["critic"], _features(model, obs, carry))
+        last_value = critic_value(params["critic"], _features(model, obs, carry), s.critic_dtype)
         advantages, targets = gae(traj.reward, traj.value, traj.done, last_value, s.gamma, s.gae_lambda)
         params, opt_state, losses = ppo_update(model, s, optimizer, params, opt_state, carry0, traj, advantages,
                                                targets, key_update, bc_weight, with_axis)

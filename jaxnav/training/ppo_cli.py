@@ -270,7 +270,7 @@ def run(cfg: dict, out: str | Path, resume: bool = False, quiet: bool = False, l
     if not resume and (ck_dir.exists() or (out / "summary.json").exists()):
         raise JaxnavError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
     if resume and (out / "ppo.yaml").is_file():
-        saved = _read_yaml(out / "ppo.yaml")
+        saved = _merge(DEFAULTS, _read_yaml(out / "ppo.yaml"), f"{out / 'ppo.yaml'}: ")  # newer keys: defaults
         diffs = _differences(saved, cfg)
         if diffs:
             raise JaxnavError(f"{out}: checkpoint is from an incompatible config: {diffs[0]}")

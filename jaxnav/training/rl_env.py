@@ -94,7 +94,7 @@ class Agent(struct.PyTreeNode):
 
     env: EnvState
     slot: jnp.ndarray  # i32[]: field slot of the goal
-    recent: jnp.ndarray  # i32[K, 2]: the last K cells (revisit penalty), -1 = empty
+    recent: jnp.ndarray  # i32[K, 2]: the last K cells visited, the start included (revisit penalty), -1 = empty
     ret: jnp.ndarray  # f32[]: undiscounted return of the episode so far
 
 
@@ -198,7 +198,7 @@ def start_agent(data: TrainData, protocol: Protocol, settings: RewardSettings, i
     env = EnvState(pos=pos, goal=goal, prev_action=initial_prev_action(pos, goal, xp=jnp),
                    steps=jnp.zeros((), jnp.int32), done=success, success=success, collision=false, timeout=false,
                    length=jnp.zeros((), jnp.float32), map_index=p.map_index[index], budget=budget)
-    recent = jnp.full((settings.revisit_window, 2), -1, jnp.int32)
+    recent = jnp.full((settings.revisit_window, 2), -1, jnp.int32).at[0].set(pos)  # the start cell counts
     return Agent(env=env, slot=p.slot[index], recent=recent, ret=jnp.zeros((), jnp.float32))
 
 
