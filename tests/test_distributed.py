@@ -2,8 +2,9 @@
 
 The README's multi-machine instructions, tested: two processes on a free localhost port split the agents'
 problems between them and gather the outcomes; the rollout of a memoryless greedy policy (per problem, cells included) and the evaluate command's report of an untrained LSTM
-equal one process's. The two-process run spawns real processes, so it is marked ``slow`` (about 20-40 s on
-2 loaded cores); the slicing and the error messages are checked in-process.
+equal one process's; and the PPO update of their environments (one gradient mean over both,
+:func:`jaxnav.training.ppo.make_process_update`) equals one process's with two devices on the same batch. The two-process runs spawn real processes, so they are marked ``slow`` (each about 20-40 s
+on 2 loaded cores); the slicing and the error messages are checked in-process.
 """
 
 from __future__ import annotations
@@ -94,6 +95,19 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _spawn(stem: Path, args: list[str], env: dict):
+    """A Python process ``-c args...`` writing to files (pipes could fill and stall the program's other process)."""
+    out, err = stem.with_suffix(".out"), stem.with_suffix(".err")
+    with out.open("w") as o, err.open("w") as e:
+        return subprocess.Popen([sys.executable, "-c", *args], env=env, cwd=REPO, stdout=o, stderr=e), out, err
+
+
+def _wait(proc, out: Path, err: Path) -> str:
+    """The process's stdout once it ended with status 0."""
+    assert proc.wait(timeout=240) == 0, err.read_text()[-3000:]
+    return out.read_text()
+
+
 def _tiny_run(folder: Path) -> Path:
     """A run folder with one untrained paper LSTM (seeded)."""
     from jaxnav.agents.models import ModelConfig, init_params
@@ -123,7 +137,7 @@ def _tiny_maps(folder: Path) -> Path:
 def _parse(stdout: str) -> tuple[dict, dict]:
     lines = stdout.strip().splitlines()
     rollout = json.loads(next(x for x in lines if x.startswith("ROLLOUT "))[len("ROLLOUT "):])
-    return rollout, json.loads(lines[-1])
+    return rollout, json.loads(next(x for x in reversed(lines) if x.startswith("{")))
 
 
 def _without_times(summary: dict) -> dict:
@@ -141,18 +155,13 @@ def test_two_processes_on_localhost_equal_one(tmp_path):
     env.pop("XLA_FLAGS", None)  # one device per process
     coordinator = f"localhost:{_free_port()}"
 
-    def spawn(n, i, run):
-        return subprocess.Popen([sys.executable, "-c", SCRIPT, coordinator, str(n), str(i), str(run), str(maps)],
-                                env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-    procs = [spawn(2, 0, double), spawn(2, 1, double), spawn(1, 0, single)]
-    outs = [p.communicate(timeout=240) for p in procs]
-    for proc, (_, err) in zip(procs, outs):
-        assert proc.returncode == 0, err[-3000:]
+    procs = [_spawn(tmp_path / f"p{n}-{i}", [SCRIPT, coordinator, str(n), str(i), str(run), str(maps)], env)
+             for n, i, run in ((2, 0, double), (2, 1, double), (1, 0, single))]
+    outs = [_wait(*p) for p in procs]
     one = outs.pop()
-    rollout_1, report_1 = _parse(one[0])
-    assert [int(o[0].split("ROWS ")[1].split()[0]) for o in outs + [one]] == [19, 18, 37]
-    for out, _ in outs:  # every process holds the whole gathered outcome
+    rollout_1, report_1 = _parse(one)
+    assert [int(o.split("ROWS ")[1].split()[0]) for o in outs + [one]] == [19, 18, 37]
+    for out in outs:  # every process holds the whole gathered outcome
         rollout_2, report_2 = _parse(out)
         assert rollout_2 == rollout_1
         assert _without_times(report_2) == _without_times(report_1)
@@ -162,3 +171,64 @@ def test_two_processes_on_localhost_equal_one(tmp_path):
     (family,) = report_1["families"].values()
     assert family["lstm"]["paths"] == 18 and family["astar"]["success_rate"] == 1.0
     assert (double / "results.json").is_file()  # written by process 0 only
+
+
+PPO_SCRIPT = textwrap.dedent("""
+    import json, sys
+    coordinator, i = sys.argv[1], int(sys.argv[2])  # i = -1: one process with two host devices
+    from jaxnav.sim import distributed
+    if i >= 0:
+        distributed.initialize(coordinator, 2, i)
+    import jax, numpy as np
+    from jaxnav.agents.models import ModelConfig, init_params
+    from jaxnav.training import ppo
+    model, t, n = ModelConfig(), 12, 32
+    s = ppo.PPOSettings(num_envs=n, num_steps=t, update_epochs=2, num_minibatches=1, learning_rate=3e-3, bc_coef=0.5)
+    rng = np.random.default_rng(0)  # the same synthetic batch in every process
+    legal = rng.random((t, n, 8)) < 0.6
+    legal[..., 0] = True
+    action = np.argmax(legal * rng.random((t, n, 8)), axis=-1).astype(np.int32)
+    traj = ppo.Transition(obs=rng.uniform(0, 9, (t, n, 11)).astype(np.float32), legal=legal,
+                          reset=rng.random((t, n)) < 0.1, action=action,
+                          logp=np.log(rng.uniform(0.1, 0.9, (t, n))).astype(np.float32),
+                          value=rng.normal(size=(t, n)).astype(np.float32),
+                          reward=rng.normal(size=(t, n)).astype(np.float32), done=rng.random((t, n)) < 0.1,
+                          expert=legal & (rng.random((t, n, 8)) < 0.5))
+    adv, targets = (rng.normal(size=(t, n)).astype(np.float32) for _ in range(2))
+    key = jax.random.PRNGKey(1)
+    params = {"actor": init_params(model, key), "critic": ppo.init_critic(key, ppo.critic_inputs(model), 16)}
+    carry0 = jax.tree_util.tree_map(lambda c: np.asarray(c), ppo.batch_carry(model, n))
+    if i < 0:
+        update, optimizer = ppo.make_sharded_update(model, s, 2)
+        mine = np.arange(n)
+    else:
+        update, optimizer = ppo.make_process_update(model, s)
+        mine = distributed.process_rows(n)
+    env0 = lambda x: np.asarray(x)[mine]
+    env1 = lambda x: np.asarray(x)[:, mine]
+    got = update(params, optimizer.init(params), jax.tree_util.tree_map(env0, carry0),
+                 jax.tree_util.tree_map(env1, traj), env1(adv), env1(targets), key)
+    moved = max(float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) for a, b in
+                zip(jax.tree_util.tree_leaves(got[0]), jax.tree_util.tree_leaves(params)))
+    flat = [np.asarray(x, np.float64).ravel().tolist() for x in jax.tree_util.tree_leaves(got)]
+    print("PPO", len(mine), moved, json.dumps(flat), flush=True)
+""")
+
+
+@pytest.mark.slow
+def test_ppo_update_across_two_processes_equals_two_devices(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(REPO), "JAX_PLATFORMS": "cpu"}
+    env.pop("XLA_FLAGS", None)
+    coordinator = f"localhost:{_free_port()}"
+    two_devices = {**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    procs = [_spawn(tmp_path / f"p{i}", [PPO_SCRIPT, coordinator, str(i)], two_devices if i < 0 else env)
+             for i in (0, 1, -1)]
+    results = []
+    for proc in procs:
+        out = _wait(*proc)
+        _, rows, moved, flat = next(x for x in out.splitlines() if x.startswith("PPO ")).split(" ", 3)
+        results.append((int(rows), float(moved), json.loads(flat)))
+    assert [r[0] for r in results] == [16, 16, 32] and results[2][1] > 1e-4  # half the environments each; it moved
+    for _, _, flat in results[:2]:  # parameters, optimizer state and losses
+        for a, b in zip(flat, results[2][2], strict=True):
+            np.testing.assert_allclose(a, b, rtol=2e-4, atol=2e-5)

@@ -503,11 +503,12 @@ def run_updates(program: Program, runner: Runner, n: int):
     return jax.lax.scan(lambda r, _: program.update(r), runner, None, length=n)
 
 
-def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int):
+def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int, mesh: Mesh | None = None):
     """A jitted ``(params, opt_state, carry0, traj, advantages, targets, key) -> (params, opt_state, losses)``
-    over ``num_devices`` devices (envs split, gradient mean): the data-parallel update alone, for tests."""
+    over ``num_devices`` local devices, or over ``mesh`` (envs split, gradient mean): the data-parallel update
+    alone, for tests and :func:`make_process_update`."""
     optimizer = make_optimizer(s)
-    mesh = make_mesh(num_devices)
+    mesh = make_mesh(num_devices) if mesh is None else mesh
     fn = functools.partial(ppo_update, model, s, optimizer, axis=AXIS)
 
     def local(params, opt_state, carry0, traj, advantages, targets, key):
@@ -516,3 +517,25 @@ def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int):
     env1 = P(None, AXIS)
     return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(P(), P(), P(AXIS), env1, env1, env1, P()),
                                  out_specs=(P(), P(), P()), check_vma=False)), optimizer
+
+
+def make_process_update(model: ModelConfig, s: PPOSettings):
+    """:func:`make_sharded_update` across every process of ``jax.distributed`` (one mesh over ``jax.devices()``):
+    each process passes ITS environments' ``carry0`` (leaves [n_i, ...]), ``traj``, ``advantages`` and
+    ``targets`` ([T, n_i, ...]) and the same ``params``, ``opt_state`` and ``key``; it gets back the updated
+    ``(params, opt_state, losses)`` as host-local values, equal on every process (the gradient mean spans them)."""
+    from jax.experimental import multihost_utils
+
+    mesh = Mesh(np.asarray(jax.devices()), (AXIS,))
+    update, optimizer = make_sharded_update(model, s, len(jax.devices()), mesh=mesh)
+    env0, env1 = P(AXIS), P(None, AXIS)
+
+    def run(params, opt_state, carry0, traj, advantages, targets, key):
+        to_global = functools.partial(multihost_utils.host_local_array_to_global_array, global_mesh=mesh)
+        args = (to_global(params, pspecs=P()), to_global(opt_state, pspecs=P()), to_global(carry0, pspecs=env0),
+                to_global(traj, pspecs=env1), to_global(advantages, pspecs=env1), to_global(targets, pspecs=env1),
+                to_global(key, pspecs=P()))
+        out = update(*args)
+        return multihost_utils.global_array_to_host_local_array(out, mesh, P())
+
+    return run, optimizer
