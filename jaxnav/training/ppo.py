@@ -20,7 +20,11 @@ never trains the actor.
 Devices: the update runs under ``shard_map`` over a 1-D mesh of ``num_devices`` local devices,
 the environments split between them; gradients (and the advantage statistics) are averaged
 with ``pmean``, so the parameters stay identical on every device and equal (to float
-rounding) to one device on the same batch.
+rounding) to one device on the same batch. :func:`make_process_update` runs the same update over
+every process of ``jax.distributed`` (:mod:`jaxnav.sim.distributed`), each passing its own environments.
+
+Speed only (``benchmarks/ppo.py --variant``): ``critic_hidden`` (the critic's width), ``critic_dtype``
+(``bfloat16`` critic matmuls) and ``unroll`` (the rollout's and the replay's ``lax.scan`` unroll).
 """
 
 from __future__ import annotations

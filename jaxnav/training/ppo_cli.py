@@ -5,10 +5,10 @@ A PPO preset (``configs/ppo.yaml``) is a YAML mapping: ``algo: ppo``, ``name``, 
 (a supervised preset trained first into ``RUN/supervised`` when no ``init`` is given),
 ``init`` (a supervised run folder to start from; ``scratch`` = fresh parameters of ``model``),
 ``init_model`` (which model of that run; default its first LSTM), ``model`` (the model from
-scratch), ``maps`` (a Moving AI folder whose training split is used; null = the generated
-training maps), ``protocol`` (strict | paper), ``seed``, ``chunk_updates`` (updates per jitted
-chunk: checkpoint and log period), ``keep_checkpoints``, ``max_seconds`` (stop early, the run
-folder still written), ``data`` (the pool: see
+scratch), ``maps`` (a Moving AI folder whose training split is used; null = the start's own
+training maps: its ``data.mix`` mixture, else the generated default maps), ``protocol``
+(strict | paper), ``seed``, ``chunk_updates`` (updates per jitted chunk: checkpoint and log period),
+``keep_checkpoints``, ``max_seconds`` (stop early, the run folder still written), ``data`` (the pool: see
 :func:`jaxnav.training.rl_env.build_data`) and ``ppo`` (:class:`~jaxnav.training.ppo.PPOSettings`).
 
 The run folder: ``ppo.yaml`` (the resolved preset), ``config.yaml`` (a supervised-style config
@@ -284,12 +284,18 @@ def run(cfg: dict, out: str | Path, resume: bool = False, quiet: bool = False, l
     else:
         base_cfg, model, init_actor = load_init(_supervised_start(cfg, out, quiet, log), cfg["init_model"])
     d = cfg["data"]
-    grids = training_grids(cfg["maps"], base_cfg.data.cache_dir)
+    maps = cfg["maps"]
+    if maps is None and base_cfg.data.mix is not None:  # the start trained on a generated mixture: PPO too
+        from jaxnav.maps.mixture import mixture_maps
+
+        maps = str(mixture_maps(base_cfg.data.mix, base_cfg.data.mix_size, base_cfg.data.cache_dir))
+    grids = training_grids(maps, base_cfg.data.cache_dir)
     data = rl_env.build_data(grids, int(d["goals_per_map"]), int(d["starts_per_goal"]), float(d["min_length"]),
                              float(d["max_length"]), int(d["seed"]), d["field_dtype"])
     log(f"pool: {data.pool.distance.shape[0]} problems on {len(grids)} maps; distance fields "
         f"{data.field_nbytes() / 2**20:.1f} MiB ({d['field_dtype']})")
-    data_cfg = base_cfg.data if cfg["maps"] is None else dataclasses.replace(base_cfg.data, maps=cfg["maps"])
+    data_cfg = (base_cfg.data if cfg["maps"] is None
+                else dataclasses.replace(base_cfg.data, maps=cfg["maps"], mix=None))
     run_cfg = config_lib.validate(Config(name=cfg["name"], data=data_cfg, train=base_cfg.train, models=(model,)))
     atomic_write_text(out / "config.yaml", config_lib.to_yaml(run_cfg))
 
