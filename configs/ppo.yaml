@@ -29,3 +29,4 @@ ppo:
   shaping_gamma: 1.0  # phi(s') - phi(s); with 0.99 the shaping pays for staying far (measured: worse)
   bc_coef: 0.0  # measured: BC to the field's optimal moves (0.2, fading over 150 updates) made it worse
   curriculum_updates: 0
+  critic_hidden: 16  # measured: 1.23x the end-to-end speed of 64 and as good after the same wall time (README)
