@@ -20,7 +20,11 @@ never trains the actor.
 Devices: the update runs under ``shard_map`` over a 1-D mesh of ``num_devices`` local devices,
 the environments split between them; gradients (and the advantage statistics) are averaged
 with ``pmean``, so the parameters stay identical on every device and equal (to float
-rounding) to one device on the same batch.
+rounding) to one device on the same batch. :func:`make_process_update` runs the same update over
+every process of ``jax.distributed`` (:mod:`jaxnav.sim.distributed`), each passing its own environments.
+
+Speed only (``benchmarks/ppo.py --variant``): ``critic_hidden`` (the critic's width), ``critic_dtype``
+(``bfloat16`` critic matmuls) and ``unroll`` (the rollout's and the replay's ``lax.scan`` unroll).
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ from jaxnav.agents.models import (
     _packed_lstm,
     init_carry_for,
     init_params,
+    input_size,
     scale_obs,
     step_logits,
 )
@@ -79,6 +84,8 @@ class PPOSettings:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     critic_hidden: int = 64
+    critic_dtype: str = "float32"  # or "bfloat16": the critic's matmuls (measured in benchmarks/README.md)
+    unroll: int = 1  # lax.scan unroll of the rollout and of the replay (speed only)
     bc_coef: float = 0.0  # weight of the behaviour-cloning term at update 0
     bc_updates: int = 0  # it fades linearly to 0 over this many updates
     curriculum_updates: int = 0  # > 0: the longest drawn path grows from curriculum_start to max over these
@@ -100,6 +107,7 @@ class PPOSettings:
                   ("gamma", 0 < self.gamma <= 1), ("gae_lambda", 0 <= self.gae_lambda <= 1),
                   ("clip_eps", self.clip_eps > 0), ("num_devices", self.num_devices >= 1),
                   ("critic_hidden", self.critic_hidden >= 1), ("revisit_window", self.revisit_window >= 1),
+                  ("critic_dtype", self.critic_dtype in ("float32", "bfloat16")), ("unroll", self.unroll >= 1),
                   ("num_envs", self.num_envs % (self.num_devices * self.num_minibatches) == 0)]
         for name, ok in checks:
             if not ok:
@@ -159,9 +167,9 @@ class Metrics(NamedTuple):
 # ---------------------------------------------------------------------------- critic
 
 
-def init_critic(key, hidden: int, width: int):
-    """The critic MLP's parameters: (11 + ``hidden``) -> ``width`` -> ``width`` -> 1."""
-    sizes = [11 + hidden, width, width, 1]
+def init_critic(key, features: int, width: int):
+    """The critic MLP's parameters: ``features`` (inputs + hidden size) -> ``width`` -> ``width`` -> 1."""
+    sizes = [features, width, width, 1]
     params = {}
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
         scale = 1.0 if i == len(sizes) - 2 else np.sqrt(2.0)
@@ -170,14 +178,21 @@ def init_critic(key, hidden: int, width: int):
     return params
 
 
-def critic_value(params, x):
-    """f32[...]: the critic's value of features ``x`` f32[..., 11 + hidden]."""
+def critic_value(params, x, dtype: str = "float32"):
+    """f32[...]: the critic's value of features ``x`` f32[..., inputs + hidden], its layers computed in ``dtype``
+    (``bfloat16``: inputs and weights cast down, the value cast back to f32; the parameters stay f32)."""
     n = len(params)
+    x = x.astype(dtype)
     for i in range(n):
-        x = x @ params[f"dense_{i}"]["kernel"] + params[f"dense_{i}"]["bias"]
+        x = x @ params[f"dense_{i}"]["kernel"].astype(dtype) + params[f"dense_{i}"]["bias"].astype(dtype)
         if i < n - 1:
             x = jnp.tanh(x)
-    return x[..., 0]
+    return x[..., 0].astype(jnp.float32)
+
+
+def critic_inputs(model: ModelConfig) -> int:
+    """The critic's input width: the model's scaled inputs (11 + extra) and its hidden size."""
+    return (input_size(model) if model.scale_inputs else 11) + model.hidden
 
 
 def _hidden(model: ModelConfig, carry, obs):
@@ -186,7 +201,7 @@ def _hidden(model: ModelConfig, carry, obs):
 
 
 def _features_h(model: ModelConfig, obs, h):
-    """f32[..., 11 + hidden]: the critic's input: the scaled observation and the actor's hidden state (no gradient)."""
+    """f32[..., inputs + hidden]: the critic's input: the scaled observation, the actor's hidden state (no grad)."""
     return jnp.concatenate([scale_obs(model, obs), jax.lax.stop_gradient(h)], axis=-1)
 
 
@@ -225,7 +240,7 @@ def gae(reward, value, done, last_value, gamma: float, lam: float):
 # ---------------------------------------------------------------------------- loss and update
 
 
-def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | None = None):
+def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | None = None, unroll: int = 1):
     """``(logits f32[T, N, 8], pre-step hidden f32[T, N, hidden])`` of the actor along a segment from ``carry0``.
 
     The paper's single-layer LSTM takes a fused path (the input projection of every step as one
@@ -244,7 +259,7 @@ def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | Non
             c, h_new = _lstm_update(z + h @ w_h, c, model.hidden)
             return ((c, h_new),), (h, h_new)
 
-        _, (h_pre, h_post) = jax.lax.scan(fused_step, carry0, (z_in, reset))
+        _, (h_pre, h_post) = jax.lax.scan(fused_step, carry0, (z_in, reset), unroll=unroll)
         return h_post @ actor["head"]["kernel"] + actor["head"]["bias"], h_pre
 
     def body(carry, x):
@@ -254,14 +269,14 @@ def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | Non
         carry, logits = jax.vmap(functools.partial(step_logits, model, actor))(carry, o)
         return carry, (logits, h)
 
-    _, (logits, h_pre) = jax.lax.scan(body, carry0, (obs, reset))
+    _, (logits, h_pre) = jax.lax.scan(body, carry0, (obs, reset), unroll=unroll)
     return logits, h_pre
 
 
-def sequence_outputs(model: ModelConfig, params, carry0, obs, reset):
+def sequence_outputs(model: ModelConfig, params, carry0, obs, reset, critic_dtype: str = "float32", unroll: int = 1):
     """``(logits f32[T, N, 8], value f32[T, N])`` replayed along a segment from ``carry0``."""
-    logits, h_pre = _actor_scan(model, params["actor"], carry0, obs, reset)
-    return logits, critic_value(params["critic"], _features_h(model, obs, h_pre))
+    logits, h_pre = _actor_scan(model, params["actor"], carry0, obs, reset, unroll=unroll)
+    return logits, critic_value(params["critic"], _features_h(model, obs, h_pre), critic_dtype)
 
 
 class Batch(NamedTuple):
@@ -280,7 +295,7 @@ def _pmean(x, axis):
 def ppo_loss(model: ModelConfig, s: PPOSettings, params, batch: Batch, bc_weight, axis=None):
     """The PPO loss of a minibatch (means over its steps); aux: (pg, value, entropy, kl, clip_frac, bc)."""
     t = batch.traj
-    logits, value = sequence_outputs(model, params, batch.carry0, t.obs, t.reset)
+    logits, value = sequence_outputs(model, params, batch.carry0, t.obs, t.reset, s.critic_dtype, s.unroll)
     logp_all = jax.nn.log_softmax(masked_logits(logits, t.legal), axis=-1)
     logp = jnp.take_along_axis(logp_all, t.action[..., None], axis=-1)[..., 0]
     adv = batch.advantages
@@ -403,8 +418,8 @@ def rollout(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: TrainD
         return (agents, carry_new, info.done), (tr, info)
 
     (agents, carry, reset), (traj, infos) = jax.lax.scan(body, (agents, carry, reset0),
-                                                         jax.random.split(key, s.num_steps))
-    value = critic_value(params["critic"], _features_h(model, traj.obs, traj.value))  # all steps in one batch
+                                                         jax.random.split(key, s.num_steps), unroll=s.unroll)
+    value = critic_value(params["critic"], _features_h(model, traj.obs, traj.value), s.critic_dtype)  # one batch
     return agents, carry, reset, traj._replace(value=value), infos
 
 
@@ -448,7 +463,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
     def init(key) -> Runner:
         key_actor, key_critic, key_env, key_run = jax.random.split(key, 4)
         actor = init_params(model, key_actor) if init_actor is None else init_actor
-        params = {"actor": actor, "critic": init_critic(key_critic, model.hidden, s.critic_hidden)}
+        params = {"actor": actor, "critic": init_critic(key_critic, critic_inputs(model), s.critic_hidden)}
         limit, _ = schedule(s, jnp.zeros((), jnp.int32), longest)
         index = jax.vmap(draw_problem, in_axes=(None, 0, None))(data.pool, jax.random.split(key_env, s.num_envs), limit)
         agents = jax.vmap(functools.partial(start_agent, data, protocol, s.rewards))(index)
@@ -464,7 +479,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
         agents, carry, _, traj, infos = rollout(model, s, protocol, data, params, agents, carry, key_roll, limit,
                                                 reset0)
         obs, _ = jax.vmap(functools.partial(observe_agent, data, protocol))(agents)
-        last_value = critic_value(params["critic"], _features(model, obs, carry))
+        last_value = critic_value(params["critic"], _features(model, obs, carry), s.critic_dtype)
         advantages, targets = gae(traj.reward, traj.value, traj.done, last_value, s.gamma, s.gae_lambda)
         params, opt_state, losses = ppo_update(model, s, optimizer, params, opt_state, carry0, traj, advantages,
                                                targets, key_update, bc_weight, with_axis)
@@ -492,11 +507,12 @@ def run_updates(program: Program, runner: Runner, n: int):
     return jax.lax.scan(lambda r, _: program.update(r), runner, None, length=n)
 
 
-def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int):
+def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int, mesh: Mesh | None = None):
     """A jitted ``(params, opt_state, carry0, traj, advantages, targets, key) -> (params, opt_state, losses)``
-    over ``num_devices`` devices (envs split, gradient mean): the data-parallel update alone, for tests."""
+    over ``num_devices`` local devices, or over ``mesh`` (envs split, gradient mean): the data-parallel update
+    alone, for tests and :func:`make_process_update`."""
     optimizer = make_optimizer(s)
-    mesh = make_mesh(num_devices)
+    mesh = make_mesh(num_devices) if mesh is None else mesh
     fn = functools.partial(ppo_update, model, s, optimizer, axis=AXIS)
 
     def local(params, opt_state, carry0, traj, advantages, targets, key):
@@ -505,3 +521,25 @@ def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int):
     env1 = P(None, AXIS)
     return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(P(), P(), P(AXIS), env1, env1, env1, P()),
                                  out_specs=(P(), P(), P()), check_vma=False)), optimizer
+
+
+def make_process_update(model: ModelConfig, s: PPOSettings):
+    """:func:`make_sharded_update` across every process of ``jax.distributed`` (one mesh over ``jax.devices()``):
+    each process passes ITS environments' ``carry0`` (leaves [n_i, ...]), ``traj``, ``advantages`` and
+    ``targets`` ([T, n_i, ...]) and the same ``params``, ``opt_state`` and ``key``; it gets back the updated
+    ``(params, opt_state, losses)`` as host-local values, equal on every process (the gradient mean spans them)."""
+    from jax.experimental import multihost_utils
+
+    mesh = Mesh(np.asarray(jax.devices()), (AXIS,))
+    update, optimizer = make_sharded_update(model, s, len(jax.devices()), mesh=mesh)
+    env0, env1 = P(AXIS), P(None, AXIS)
+
+    def run(params, opt_state, carry0, traj, advantages, targets, key):
+        to_global = functools.partial(multihost_utils.host_local_array_to_global_array, global_mesh=mesh)
+        args = (to_global(params, pspecs=P()), to_global(opt_state, pspecs=P()), to_global(carry0, pspecs=env0),
+                to_global(traj, pspecs=env1), to_global(advantages, pspecs=env1), to_global(targets, pspecs=env1),
+                to_global(key, pspecs=P()))
+        out = update(*args)
+        return multihost_utils.global_array_to_host_local_array(out, mesh, P())
+
+    return run, optimizer
