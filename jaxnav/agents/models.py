@@ -7,7 +7,10 @@ as a :class:`jaxnav.sim.policy.Policy` by :func:`make_policy`:
 - ``lstm-deep-in``   Dense layer(s) (``deep_dense`` widths) before the LSTM;
 - ``lstm-deep-out``  Dense layer(s) after the LSTM, before ``Dense(8)``;
 - ``lstm-stack``     ``stack_layers`` LSTM layers of ``hidden`` cells, then ``Dense(8)``;
-- ``mlp``            11-110-80-40-8 (``mlp_hidden``): 13,768 parameters, no memory (carry ``()``).
+- ``mlp``            11-110-80-40-8 (``mlp_hidden``): 13,768 parameters, no memory (carry ``()``);
+- ``memory-lstm``, ``memory-gru``, ``memory-mlp``: the ``lstm`` / ``gru`` / ``mlp`` layers fed, beside the
+  scaled inputs, an egocentric crop of a map memory kept in the carry (:mod:`jaxnav.agents.memory`,
+  settings ``memory``); the carry is ``(MemoryState, the network's carry)``.
 
 The raw observation of :func:`jaxnav.sim.sensing.observe` goes in; each model first applies the
 same fixed, parameter-free input scaling (:func:`scale_obs`): ranges capped at ``range_cap``
@@ -35,6 +38,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.agents import memory as memory_lib
+from jaxnav.agents.memory import MemoryConfig
 from jaxnav.errors import InputError
 from jaxnav.moves import NUM_MOVES
 from jaxnav.sim.policy import Policy
@@ -69,6 +74,7 @@ class ModelConfig:
     prev_encoding: str = "angle"
     extra_inputs: tuple[str, ...] = ()  # names of EXTRA_INPUTS appended to the 11 inputs (default: none)
     distance_scale: float = 20.0  # the c of the distance-bounded input d / (d + c)
+    memory: MemoryConfig = MemoryConfig()  # memory-* kinds: the map memory's grid, crop and ray radius
 
     @property
     def model_key(self) -> str:
@@ -97,6 +103,8 @@ class ModelConfig:
             raise InputError("extra_inputs need scale_inputs: true")
         if not (self.distance_scale > 0 and math.isfinite(self.distance_scale)):
             raise InputError(f"distance_scale must be positive and finite, got {self.distance_scale}")
+        if self.kind in MEMORY_KINDS:
+            self.memory.validate()
         if self.activation not in ACTIVATIONS:
             raise InputError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
         if self.hidden < 1:
@@ -151,7 +159,12 @@ MODEL_PLANS: dict[str, Callable[[ModelConfig], tuple[Layer, ...]]] = {
     "mlp": lambda cfg: _dense("dense", cfg.mlp_hidden) + (_HEAD,),
     "gru": lambda cfg: _grus(cfg) + (_HEAD,),  # a GRUCell of ``hidden`` cells (carry: h alone)
     "gru-stack": lambda cfg: _grus(cfg, int(cfg.stack_layers)) + (_HEAD,),
+    # the same networks fed the map memory's crop as well (jaxnav.agents.memory)
+    "memory-lstm": lambda cfg: _lstms(cfg) + (_HEAD,),
+    "memory-gru": lambda cfg: _grus(cfg) + (_HEAD,),
+    "memory-mlp": lambda cfg: _dense("dense", cfg.mlp_hidden) + (_HEAD,),
 }
+MEMORY_KINDS = ("memory-lstm", "memory-gru", "memory-mlp")  # the kinds whose carry holds a map memory
 RECURRENT = ("lstm", "gru")  # the layer kinds with a carry
 MODEL_KINDS = tuple(MODEL_PLANS)
 
@@ -206,9 +219,15 @@ def _scale_obs(cfg: ModelConfig, obs, xp):
     return xp.concatenate(parts, axis=-1)
 
 
+def has_memory(cfg: ModelConfig) -> bool:
+    """Whether ``cfg``'s carry holds a map memory (a ``memory-*`` kind)."""
+    return cfg.kind in MEMORY_KINDS
+
+
 def input_size(cfg: ModelConfig) -> int:
-    """The width of the model's input after :func:`scale_obs`: 11 plus the extra inputs."""
-    return OBS_SIZE + sum(EXTRA_INPUTS[name] for name in cfg.extra_inputs)
+    """The width of the network's input: 11 plus the extra inputs, plus the memory crop (memory kinds)."""
+    memory = cfg.memory.feature_size() if has_memory(cfg) else 0
+    return OBS_SIZE + sum(EXTRA_INPUTS[name] for name in cfg.extra_inputs) + memory
 
 
 def scale_obs(cfg: ModelConfig, obs):
@@ -262,12 +281,20 @@ def build_module(cfg: ModelConfig) -> nn.Module:
     return PlanNet(plan=layer_plan(cfg), activation=cfg.activation)
 
 
-def init_carry_for(cfg: ModelConfig):
-    """One agent's carry at a path start: ``()`` for the MLP, else per recurrent layer ``(c, h)`` (LSTM) or
-    ``h`` (GRU), f32[hidden] each."""
+def net_carry_for(cfg: ModelConfig):
+    """The network's part of the carry at a path start: ``()`` for the MLP, else per recurrent layer ``(c, h)``
+    (LSTM) or ``h`` (GRU), f32[hidden] each."""
     zeros = jnp.zeros((cfg.hidden,), jnp.float32)
     return tuple((zeros, zeros) if layer.kind == "lstm" else zeros
                  for layer in layer_plan(cfg) if layer.kind in RECURRENT)
+
+
+def init_carry_for(cfg: ModelConfig):
+    """One agent's carry at a path start: :func:`net_carry_for`, and for the memory kinds
+    ``(memory_lib.empty_memory, net carry)``."""
+    if has_memory(cfg):
+        return (memory_lib.empty_memory(cfg.memory), net_carry_for(cfg))
+    return net_carry_for(cfg)
 
 
 @functools.cache
@@ -284,7 +311,11 @@ def flax_policy(cfg: ModelConfig) -> Policy:
     module = build_module(cfg)
 
     def apply(params, carry, obs):
-        return module.apply({"params": params}, carry, scale_obs(cfg, obs))
+        if not has_memory(cfg):
+            return module.apply({"params": params}, carry, scale_obs(cfg, obs))
+        mem, features = memory_lib.step_features(cfg.memory, carry[0], obs)
+        net, logits = module.apply({"params": params}, carry[1], jnp.concatenate([scale_obs(cfg, obs), features]))
+        return (mem, net), logits
 
     return Policy(name=f"{cfg.model_key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)
 
@@ -294,7 +325,7 @@ def init_params(cfg: ModelConfig, key: jax.Array):
     module = build_module(cfg)
     obs = jnp.zeros((input_size(cfg),), jnp.float32)  # the scaled input the module sees
     # one compile instead of one per initializer op
-    return jax.jit(module.init)(key, init_carry_for(cfg), obs)["params"]
+    return jax.jit(module.init)(key, net_carry_for(cfg), obs)["params"]
 
 
 def param_shapes(cfg: ModelConfig):
@@ -392,10 +423,20 @@ def step_logits(cfg: ModelConfig, params, carry, obs):
     """``(carry, logits f32[8])``: one step of one agent, the fast path behind :func:`make_policy`.
 
     The same arithmetic as the Flax module (same parameters, same :func:`layer_plan`) with each LSTM
-    layer's gates packed into one input and one recurrent matmul (the rollout's hot loop).
+    layer's gates packed into one input and one recurrent matmul (the rollout's hot loop). Memory kinds first
+    update their map memory and append its crop to the inputs.
     """
-    act = _act(cfg.activation)
     x = scale_obs(cfg, obs)
+    if has_memory(cfg):
+        mem, features = memory_lib.step_features(cfg.memory, carry[0], obs)
+        net, logits = _plan_step(cfg, params, carry[1], jnp.concatenate([x, features], axis=-1))
+        return (mem, net), logits
+    return _plan_step(cfg, params, carry, x)
+
+
+def _plan_step(cfg: ModelConfig, params, carry, x):
+    """``(net carry, logits)``: the layers of :func:`layer_plan` on the network input ``x``, one step."""
+    act = _act(cfg.activation)
     new_carry = []
     for layer in layer_plan(cfg):
         p = params[layer.name]
@@ -420,10 +461,13 @@ def sequence_logits(cfg: ModelConfig, params, obs, reset):
     ``obs``: f32[B, T, 11] raw observations; ``reset``: bool[B, T], True where the carry goes
     back to the path-start carry before the step. Equal (to float rounding) to stepping
     :func:`make_policy`'s ``apply`` along each sequence, but several times faster on CPU: the
-    memoryless layers run on all steps at once and each LSTM layer is one fused scan.
+    memoryless layers run on all steps at once and each LSTM layer is one fused scan. Memory kinds compute
+    their crop features first with one scan over the steps (no gradient), then run the network the same way.
     """
     act = _act(cfg.activation)
     x = scale_obs(cfg, obs)
+    if has_memory(cfg):
+        x = jnp.concatenate([x, memory_lib.sequence_features(cfg.memory, obs, reset)], axis=-1)
     for layer in layer_plan(cfg):
         p = params[layer.name]
         if layer.kind == "lstm":
