@@ -197,9 +197,8 @@ def test_rollout_equals_the_numpy_reference_rollout():
 
 
 def test_memory_model_trains_saves_and_loads(tmp_path):
-    from tests.test_train import synthetic_stream
-
     from jaxnav.training import config as C
+    from tests.test_train import synthetic_stream
 
     base = C.Config(name="mem", models=(CFG,))
     t = dataclasses.replace(base.train, seq_len=32, batch_size=2, epochs=4, optimizer="adam", learning_rate=0.03,
@@ -217,3 +216,25 @@ def test_memory_model_trains_saves_and_loads(tmp_path):
     seqs = make_sequences(s.obs, s.action, s.path_start, 32)
     acc = train.loss_accuracy(jax.jit(functools.partial(train.eval_stats, train.model_forward(CFG)))(params, seqs))[1]
     assert acc == pytest.approx(summary["models"][CFG.model_key]["val_accuracy"], abs=1e-9)
+
+
+def test_aligned_sequences_hold_whole_paths_and_every_step_once():
+    rng = np.random.default_rng(8)
+    lengths = rng.integers(1, 30, size=40).tolist() + [70]  # one path longer than a sequence
+    starts = np.concatenate([np.arange(k) == 0 for k in lengths])
+    n = len(starts)
+    obs = np.zeros((n, 11), np.float32)
+    obs[:, 0] = np.arange(n)  # the step's index, to find it again
+    action = (np.arange(n) % 8).astype(np.int32)
+    seqs = make_sequences(obs, action, starts, 32, align_paths=True)
+    kept = seqs.obs[..., 0][seqs.mask]
+    np.testing.assert_array_equal(kept, np.arange(n))  # every step once, in order
+    np.testing.assert_array_equal(seqs.action[seqs.mask], action)
+    # a path start resets; apart from the long path, no path is cut by a sequence start
+    flat_reset, flat_mask = seqs.reset.reshape(-1), seqs.mask.reshape(-1)
+    np.testing.assert_array_equal(flat_reset[flat_mask], starts | (np.flatnonzero(flat_mask) % 32 == 0))
+    cut = np.flatnonzero(flat_mask & (np.arange(flat_mask.size) % 32 == 0))
+    cut_steps = obs[:, 0][np.isin(np.arange(n), (seqs.obs[..., 0].reshape(-1)[cut]).astype(int))].astype(int)
+    assert all(starts[i] or i >= n - 70 for i in cut_steps)
+    plain = make_sequences(obs, action, starts, 32)
+    assert plain.obs.shape[0] < seqs.obs.shape[0]

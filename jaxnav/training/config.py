@@ -60,6 +60,9 @@ class TrainConfig:
     keep_checkpoints: int = 3  # how many checkpoints to keep
     target_accuracy: float = 0.886  # the paper's validation accuracy: the run logs when it is reached
     loss: str = "full"  # full: cross-entropy over all 8 moves; masked: over the legal moves only (ranges > 0)
+    # true: training sequences hold whole paths (padding instead of cutting a path at a sequence start, so a carry
+    # or map memory is never emptied mid-path; paths longer than seq_len are still cut); the val stream is not
+    align_paths: bool = False
 
 
 DAGGER_TEACHERS = ("field", "dstar-lite", "replan-astar")  # jaxnav.planning.teacher.TEACHERS

@@ -61,11 +61,35 @@ class Sequences(NamedTuple):
     mask: Any  # bool[S, T] False on the padding after the stream's end
 
 
-def make_sequences(obs: np.ndarray, action: np.ndarray, path_start: np.ndarray, seq_len: int) -> Sequences:
+def aligned_layout(path_start: np.ndarray, seq_len: int) -> np.ndarray:
+    """i64[N]: where each step of a stream goes when whole paths are packed into ``seq_len``-step sequences.
+
+    Paths are taken in order; a path that does not fit in what is left of the current sequence starts the
+    next one (the rest is padding); a path longer than ``seq_len`` starts a fresh sequence and is cut there.
+    """
+    path_start = np.asarray(path_start, bool).copy()
+    n = int(path_start.shape[0])
+    path_start[:1] = True
+    starts = np.flatnonzero(path_start)
+    lengths = np.diff(np.append(starts, n))
+    where = np.empty(n, np.int64)
+    fill = 0  # the next free slot
+    for s, length in zip(starts.tolist(), lengths.tolist()):
+        used = fill % seq_len
+        if used and used + length > seq_len:
+            fill += seq_len - used
+        where[s : s + length] = fill + np.arange(length)
+        fill += length
+    return where
+
+
+def make_sequences(obs: np.ndarray, action: np.ndarray, path_start: np.ndarray, seq_len: int,
+                   align_paths: bool = False) -> Sequences:
     """Cut a stream (``obs`` f32[N, 11], ``action`` i32[N], ``path_start`` bool[N]) into sequences.
 
     The last sequence is padded (mask False). Every sequence's first step resets the carry,
-    whether or not a path starts there (truncated back-propagation through time).
+    whether or not a path starts there (truncated back-propagation through time). With ``align_paths``
+    the paths are packed whole (:func:`aligned_layout`; padding between them, mask False, carry reset).
     """
     obs = np.asarray(obs, np.float32)
     action = np.asarray(action, np.int32)
@@ -76,6 +100,18 @@ def make_sequences(obs: np.ndarray, action: np.ndarray, path_start: np.ndarray, 
     if obs.shape != (n, 11) or path_start.shape != (n,):
         raise InputError(f"stream shapes disagree: obs {obs.shape}, action {action.shape}, "
                          f"path_start {path_start.shape}")
+    if align_paths:
+        where = aligned_layout(path_start, seq_len)
+        total = -(-int(where[-1] + 1) // seq_len) * seq_len
+        full_obs = np.zeros((total, 11), np.float32)
+        full_action = np.zeros(total, np.int32)
+        reset = np.ones(total, bool)
+        valid = np.zeros(total, bool)
+        full_obs[where], full_action[where], reset[where], valid[where] = obs, action, path_start, True
+        reset = reset.reshape(-1, seq_len).copy()
+        reset[:, 0] = True
+        return Sequences(full_obs.reshape(-1, seq_len, 11), full_action.reshape(-1, seq_len), reset,
+                         valid.reshape(-1, seq_len))
     s = -(-n // seq_len)
     pad = s * seq_len - n
     obs = np.concatenate([obs, np.zeros((pad, 11), np.float32)])
@@ -387,7 +423,7 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
     if streams is None:
         streams = load_streams(cfg.data, progress)
     train_seqs = jax.device_put(make_sequences(streams.train.obs, streams.train.action, streams.train.path_start,
-                                               t.seq_len))
+                                               t.seq_len, t.align_paths))
     val_seqs = jax.device_put(make_sequences(streams.val.obs, streams.val.action, streams.val.path_start, t.seq_len))
     num_train = int(train_seqs.action.shape[0])
     if num_train < t.batch_size:
@@ -482,7 +518,8 @@ def run_dagger(cfg: Config, states: dict[str, TrainState], streams: Streams, val
         name = m.model_key
 
         def train_epochs(state, steps, round_number, m=m, name=name, i=i):
-            seqs = jax.device_put(make_sequences(steps.obs, steps.action, steps.path_start, t.seq_len))
+            seqs = jax.device_put(make_sequences(steps.obs, steps.action, steps.path_start, t.seq_len,
+                                                 t.align_paths))
             nb = int(seqs.action.shape[0]) // t.batch_size
             opt = OptimizerSettings("adam", d.learning_rate, t.rho, "cosine", nb * d.epochs, t.adadelta_eps)
             programs, _ = programs_for(m, opt, t.l1, t.batch_size, t.loss)
