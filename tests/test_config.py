@@ -30,7 +30,9 @@ def _dense(n_in, n_out):
 
 def expected_count(m: ModelConfig) -> int:
     """Parameter count from the layer sizes, by hand (11 inputs plus the extra ones)."""
-    n_in = input_size(m)
+    n_in = input_size(m)  # memory kinds: the crop features count as inputs of the same layers
+    if m.kind.startswith("memory-"):
+        m = dataclasses.replace(m, kind=m.kind.removeprefix("memory-"))
     if m.kind == "mlp":
         sizes = (n_in, *m.mlp_hidden, 8)
         return sum(_dense(a, b) for a, b in zip(sizes[:-1], sizes[1:]))

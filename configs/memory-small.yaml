@@ -1,0 +1,39 @@
+# Issue 10, lever 4 at paper size: the memory agent with at most 1,640 weights. A 7-cell LSTM fed, beside the
+# 16 inputs of best-small.yaml, a 3x3 crop of the map memory (known-free, known-blocked, visits: 27 inputs):
+# 1,492 weights. The memory is state, not weights: a 32x32 grid of three u8 channels, 3,072 bytes per agent.
+# Mixture B at 1x Table I's steps (best-small.yaml's data), then 2 DAgger rounds (D* Lite teacher).
+name: memory-small
+data:
+  mix: maze:2,random:2,rooms:4,caves:4,open:4
+  mix_size: 256
+  label: wastar
+  train_steps: 102400
+  val_steps: 10240
+  max_path_length: 300
+train:
+  seq_len: 512
+  batch_size: 4
+  epochs: 150
+  optimizer: adam
+  learning_rate: 0.05
+  schedule: cosine
+  l1: 1.0e-5
+  loss: masked
+models:
+  - kind: memory-lstm
+    name: memory7
+    hidden: 7
+    extra_inputs: [goal-sincos, goal-rel-prev, distance-bounded]
+    memory:
+      grid: 32
+      crop: 3
+      radius: 5
+      visit_cap: 4
+dagger:
+  rounds: 2
+  problems: 1000
+  beta: 0.5
+  beta_decay: 0.5
+  teacher: dstar-lite
+  epochs: 10
+  learning_rate: 0.01
