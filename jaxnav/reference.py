@@ -248,8 +248,9 @@ class NumpyMemory:
     ``[the goal-relative cell it describes, state, visits]``; a slot is taken over (forgotten) when a cell of
     another tile lands on it."""
 
-    def __init__(self, grid: int, crop: int, radius: int, visit_cap: int):
+    def __init__(self, grid: int, crop: int, radius: int, visit_cap: int, goal_channel: bool = False):
         self.grid, self.crop, self.radius, self.visit_cap = grid, crop, radius, visit_cap
+        self.goal_channel = goal_channel
         self.slots: dict = {}
 
     def _tile_key(self, cell):
@@ -287,9 +288,11 @@ class NumpyMemory:
         """f32[3 K^2]: known-free, known-blocked, scaled visits of the crop around the agent."""
         p = memory_offset_np(obs)
         half = self.crop // 2
-        out = np.zeros((3, self.crop * self.crop), np.float32)
+        out = np.zeros((4 if self.goal_channel else 3, self.crop * self.crop), np.float32)
         for j, (a, b) in enumerate((a, b) for a in range(-half, half + 1) for b in range(-half, half + 1)):
             cell = (p[0] + a, p[1] + b)
+            if self.goal_channel:
+                out[3, j] = cell == (0, 0)
             entry = self.slots.get((cell[0] % self.grid, cell[1] % self.grid))
             if entry is None or self._tile_key(entry[0]) != self._tile_key(cell):
                 continue
@@ -325,7 +328,7 @@ def numpy_policy(cfg, params):
     def init_carry():
         if memory:
             m = cfg.memory
-            return (NumpyMemory(m.grid, m.crop, m.radius, m.visit_cap), init_net())
+            return (NumpyMemory(m.grid, m.crop, m.radius, m.visit_cap, m.goal_channel), init_net())
         return init_net()
 
     def apply_np(carry, obs):

@@ -30,14 +30,15 @@ SMALL = M.MemoryConfig(grid=12, crop=5, radius=4, visit_cap=3)  # a grid small e
 CFG = ModelConfig(kind="memory-lstm", hidden=6, extra_inputs=("goal-sincos",), memory=SMALL)
 
 
-def random_walk(seed: int, steps: int, size: int = 26, density: float = 0.25):
-    """``(blocked bool[H, W], obs f32[T, 11])``: a random legal walk on a random map, with its observations."""
+def random_walk(seed: int, steps: int, size: int = 26, density: float = 0.25, start_at_goal: bool = False):
+    """``(blocked bool[H, W], obs f32[T, 11], goal)``: a random legal walk on a random map, with its observations
+    (``start_at_goal``: the walk starts on the goal cell)."""
     rng = np.random.default_rng(seed)
     blocked = rng.random((size, size)) < density
     ranges = range_maps(blocked)
     free = np.argwhere(~blocked)
     r, c = free[rng.integers(len(free))]
-    goal = tuple(free[rng.integers(len(free))])
+    goal = (int(r), int(c)) if start_at_goal else tuple(free[rng.integers(len(free))])
     prev = int(initial_prev_action((r, c), goal))
     out = []
     for _ in range(steps):
@@ -68,11 +69,13 @@ def test_goal_offset_is_exact_up_to_1000_cells():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_memory_update_equals_the_python_twin_on_random_walks(seed):
-    _, obs, _ = random_walk(seed, 120)
+    _, obs, _ = random_walk(seed, 120, start_at_goal=seed == 2)
     mem = M.empty_memory(SMALL)
-    twin = NumpyMemory(SMALL.grid, SMALL.crop, SMALL.radius, SMALL.visit_cap)
+    twin = NumpyMemory(SMALL.grid, SMALL.crop, SMALL.radius, SMALL.visit_cap, goal_channel=seed == 2)
+    goal_seen = 0
     for t, o in enumerate(obs):
-        mem, feat = _jit_step(SMALL)(mem, jnp.asarray(o))
+        mem, feat = _jit_step(dataclasses.replace(SMALL, goal_channel=seed == 2))(mem, jnp.asarray(o))
+        goal_seen += float(np.asarray(feat)[3 * 25 :].sum()) if seed == 2 else 0
         twin.update(o)
         np.testing.assert_array_equal(np.asarray(feat), twin.read(o), err_msg=f"step {t}")
     # the whole grid, slot by slot
@@ -86,8 +89,9 @@ def test_memory_update_equals_the_python_twin_on_random_walks(seed):
     assert not cell[untouched].any() and not visits[untouched].any()
     cells = [entry[0] for entry in twin.slots.values()]
     span = max(p[0] for p in cells) - min(p[0] for p in cells), max(p[1] for p in cells) - min(p[1] for p in cells)
-    assert max(span) >= SMALL.grid, "the walk never wrapped the grid: the test would not see slots reused"
+    assert seed == 2 or max(span) >= SMALL.grid, "the walk never wrapped the grid: the test would not see slots reused"
     assert visits.max() > 1 and (cell == M.BLOCKED).any() and (cell == M.FREE).any()
+    assert seed != 2 or goal_seen > 0, "the goal never came into the crop"
 
 
 @pytest.mark.parametrize("seed", [3, 4])

@@ -24,7 +24,8 @@ grow (FREE and BLOCKED never conflict on one map), so they merge by ``max``; a s
 
 The read (:func:`read_crop`): an egocentric ``K x K`` crop around ``p``: known-free, known-blocked and
 ``min(visits, visit_cap) / visit_cap`` per cell, f32[3 K^2] (channel-major), the features the network
-sees beside its usual inputs. :func:`sequence_features` computes them along a batch of training
+sees beside its usual inputs; ``goal_channel`` adds a fourth channel, 1 on the goal cell (the crop's cell at
+goal offset 0, where it lies inside the crop), so the network sees the goal in the same frame as the map. :func:`sequence_features` computes them along a batch of training
 sequences (a scan, no gradient: the features are a fixed function of the observation history).
 
 Memory per agent: ``3 M^2`` bytes (3,072 B at M = 32; 12,288 B at M = 64) plus the network's carry.
@@ -60,6 +61,7 @@ class MemoryConfig:
     crop: int = 7  # K: the egocentric crop read each step is K x K (odd)
     radius: int = 5  # rays are recorded up to this many cells from the agent (>= crop // 2)
     visit_cap: int = 4  # the visit feature is min(visits, visit_cap) / visit_cap
+    goal_channel: bool = False  # a fourth crop channel: 1 on the goal cell (where the offset puts it), else 0
 
     def validate(self) -> None:
         """Raise InputError naming the first bad field."""
@@ -73,8 +75,8 @@ class MemoryConfig:
             raise InputError(f"memory.visit_cap must be in [1, {VISIT_SAT}], got {self.visit_cap}")
 
     def feature_size(self) -> int:
-        """The width of :func:`read_crop`'s output: 3 K^2."""
-        return CHANNELS * self.crop * self.crop
+        """The width of :func:`read_crop`'s output: 3 K^2 (4 K^2 with the goal channel)."""
+        return (CHANNELS + int(self.goal_channel)) * self.crop * self.crop
 
     def bytes_per_agent(self) -> int:
         """Bytes of one agent's memory state (three u8[M, M] grids)."""
@@ -170,7 +172,8 @@ def crop_offsets(crop: int) -> np.ndarray:
 
 
 def read_crop(cfg: MemoryConfig, mem: MemoryState, obs):
-    """f32[3 K^2]: known-free, known-blocked and scaled visits of the K x K cells around the agent."""
+    """f32[3 K^2]: known-free, known-blocked and scaled visits of the K x K cells around the agent (and with
+    ``goal_channel`` a fourth K^2: 1 on the goal cell)."""
     cells = offset_from_obs(obs) + jnp.asarray(crop_offsets(cfg.crop))
     rows, cols, tag = _slot_and_tag(cfg, cells)
     valid = mem.tag[rows, cols] == tag
@@ -179,7 +182,10 @@ def read_crop(cfg: MemoryConfig, mem: MemoryState, obs):
     free = (state == FREE).astype(jnp.float32)
     blocked = (state == BLOCKED).astype(jnp.float32)
     seen = jnp.minimum(visits, jnp.float32(cfg.visit_cap)) / jnp.float32(cfg.visit_cap)
-    return jnp.concatenate([free, blocked, seen])
+    parts = [free, blocked, seen]
+    if cfg.goal_channel:
+        parts.append(jnp.all(cells == 0, axis=-1).astype(jnp.float32))
+    return jnp.concatenate(parts)
 
 
 def step_features(cfg: MemoryConfig, mem: MemoryState, obs):
