@@ -26,7 +26,8 @@ The read (:func:`read_crop`): an egocentric ``K x K`` crop around ``p``: known-f
 ``min(visits, visit_cap) / visit_cap`` per cell, f32[3 K^2] (channel-major), the features the network
 sees beside its usual inputs; ``goal_channel`` adds a fourth channel, 1 on the goal cell (the crop's cell at
 goal offset 0, where it lies inside the crop), so the network sees the goal in the same frame as the map.
-:func:`sequence_features` computes them along a batch of training sequences (a scan, no gradient: the features are a fixed function of the observation history).
+:func:`sequence_features` computes them along a batch of training sequences (a scan, no gradient: the
+features are a fixed function of the observation history).
 
 Memory per agent: ``3 M^2`` bytes (3,072 B at M = 32; 12,288 B at M = 64) plus the network's carry.
 """
