@@ -2,6 +2,10 @@
 # 16 inputs of best-small.yaml, a 3x3 crop of the map memory (known-free, known-blocked, visits: 27 inputs):
 # 1,492 weights. The memory is state, not weights: a 32x32 grid of three u8 channels, 3,072 bytes per agent.
 # Mixture B at 1x Table I's steps (best-small.yaml's data), then 2 DAgger rounds (D* Lite teacher).
+# Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems): 84 / 21 / 45 %
+# (best-small.yaml, 1,496 weights, 4 DAgger rounds: 86 / 20 / 34 %; greedy 61 / 11 / 5 %). Val accuracy 81.6 %.
+# 520 s to train here (2 cores, load about 10). Not tried at this size: goal_channel and train.align_paths
+# (they lifted the 64-cell memory agent from 81 / 28 / 69 % to 87 / 31 / 78 %).
 name: memory-small
 data:
   mix: maze:2,random:2,rooms:4,caves:4,open:4
