@@ -376,3 +376,29 @@ def test_revisit_penalty_charges_a_return_to_a_recent_cell(data):
                                         jax.random.PRNGKey(0), 1e9)
         got.append(float(info.reward))
     assert got == [0.0, -0.5, 0.0, -0.5]
+
+
+@pytest.mark.parametrize("model", [
+    ModelConfig(kind="gru", hidden=6),
+    ModelConfig(kind="memory-lstm", hidden=6, extra_inputs=("goal-sincos",)),
+], ids=lambda m: m.kind)
+def test_ppo_takes_the_other_recurrent_kinds(data, model):
+    """The GRU and the memory agent go through PPO: the critic reads the last layer's hidden state (not a row of
+    it), the memory grids are put back at episode starts, and two updates run and change the actor."""
+    n = 5
+    carry = jax.tree_util.tree_map(lambda c: c + 1, ppo.batch_carry(model, n))
+    net = carry[1] if model.kind == "memory-lstm" else carry
+    hidden = net[-1][1] if isinstance(net[-1], tuple) else net[-1]
+    np.testing.assert_array_equal(np.asarray(ppo._hidden(model, carry, jnp.zeros((n, 11)))), np.asarray(hidden))
+    reset = jnp.array([True, False, True, False, False])
+    back = ppo._reset_carry(model, carry, reset)
+    for c0, c, b in zip(*(jax.tree_util.tree_leaves(t) for t in (ppo.batch_carry(model, n), carry, back))):
+        np.testing.assert_array_equal(np.asarray(b)[np.asarray(reset)], np.asarray(c0)[np.asarray(reset)])
+        np.testing.assert_array_equal(np.asarray(b)[~np.asarray(reset)], np.asarray(c)[~np.asarray(reset)])
+    s = small_settings(num_envs=16, num_steps=8, num_updates=2, bc_coef=0.0)
+    program = ppo.make_train(model, s, PROTOCOL, data)
+    runner = jax.jit(program.init)(jax.random.PRNGKey(0))
+    after, metrics = jax.jit(functools.partial(ppo.run_updates, program, n=2))(runner)
+    assert np.isfinite(np.asarray(metrics.loss)).all() and np.asarray(metrics.loss).shape == (2,)
+    assert any(not np.array_equal(x, y) for x, y in zip(jax.tree_util.tree_leaves(runner.params["actor"]),
+                                                        jax.tree_util.tree_leaves(after.params["actor"])))

@@ -44,6 +44,7 @@ from jaxnav.agents.models import (
     ModelConfig,
     _lstm_update,
     _packed_lstm,
+    has_memory,
     init_carry_for,
     init_params,
     input_size,
@@ -191,13 +192,20 @@ def critic_value(params, x, dtype: str = "float32"):
 
 
 def critic_inputs(model: ModelConfig) -> int:
-    """The critic's input width: the model's scaled inputs (11 + extra) and its hidden size."""
-    return (input_size(model) if model.scale_inputs else 11) + model.hidden
+    """The critic's input width: the model's scaled inputs (11 + extra; not a memory agent's crop, which the
+    actor's hidden state summarises) and its hidden size."""
+    crop = model.memory.feature_size() if has_memory(model) else 0
+    return (input_size(model) - crop if model.scale_inputs else 11) + model.hidden
 
 
 def _hidden(model: ModelConfig, carry, obs):
-    """f32[..., hidden]: the last layer's hidden state of ``carry``."""
-    return carry[-1][1] if carry else jnp.zeros(obs.shape[:-1] + (model.hidden,), jnp.float32)
+    """f32[..., hidden]: the last recurrent layer's hidden state of ``carry`` (LSTM ``(c, h)`` -> ``h``; GRU ``h``;
+    a memory agent's network part); zeros for a memoryless network."""
+    net = carry[1] if has_memory(model) else carry
+    if not net:
+        return jnp.zeros(obs.shape[:-1] + (model.hidden,), jnp.float32)
+    last = net[-1]
+    return last[1] if isinstance(last, tuple) else last
 
 
 def _features_h(model: ModelConfig, obs, h):
@@ -212,7 +220,11 @@ def _features(model: ModelConfig, obs, carry):
 def _reset_carry(model: ModelConfig, carry, reset):
     """The carry with rows where ``reset`` (bool[N]) put back to the path-start carry."""
     init = init_carry_for(model)
-    return jax.tree_util.tree_map(lambda c0, c: jnp.where(reset[:, None], c0[None], c), init, carry)
+
+    def put_back(c0, c):  # c: [N, ...] (hidden states f32[N, H]; a memory agent's grids u8[N, M, M])
+        return jnp.where(reset.reshape(reset.shape + (1,) * c0.ndim), c0[None], c)
+
+    return jax.tree_util.tree_map(put_back, init, carry)
 
 
 def batch_carry(model: ModelConfig, n: int):
