@@ -43,6 +43,7 @@ import numpy as np
 
 from jaxnav.errors import InputError
 from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, NUM_MOVES, STEP_COST
+from jaxnav.sim.policy import restart_where
 from jaxnav.sim.sensing import ANGLE, DISTANCE, RANGE_SLICE
 
 UNKNOWN, FREE, BLOCKED = 0, 1, 2
@@ -203,7 +204,7 @@ def sequence_features(cfg: MemoryConfig, obs, reset):
     def one(obs_seq, reset_seq):
         def body(mem, x):
             o, r = x
-            mem = jax.tree_util.tree_map(lambda e, m: jnp.where(r, e, m), empty, mem)
+            mem = restart_where(r, empty, mem)
             return step_features(cfg, mem, o)
 
         return jax.lax.scan(body, empty, (obs_seq, reset_seq))[1]

@@ -224,14 +224,18 @@ def has_memory(cfg: ModelConfig) -> bool:
     return cfg.kind in MEMORY_KINDS
 
 
+def scaled_size(cfg: ModelConfig) -> int:
+    """The width of :func:`scale_obs`'s output: 11 plus the extra inputs."""
+    return OBS_SIZE + sum(EXTRA_INPUTS[name] for name in cfg.extra_inputs)
+
+
 def input_size(cfg: ModelConfig) -> int:
-    """The width of the network's input: 11 plus the extra inputs, plus the memory crop (memory kinds)."""
-    memory = cfg.memory.feature_size() if has_memory(cfg) else 0
-    return OBS_SIZE + sum(EXTRA_INPUTS[name] for name in cfg.extra_inputs) + memory
+    """The width of the network's input: :func:`scaled_size`, plus the memory crop (memory kinds)."""
+    return scaled_size(cfg) + (cfg.memory.feature_size() if has_memory(cfg) else 0)
 
 
 def scale_obs(cfg: ModelConfig, obs):
-    """f32[..., 11] -> f32[..., input_size(cfg)]: the fixed, parameter-free input scaling of ``cfg`` (JAX)."""
+    """f32[..., 11] -> f32[..., scaled_size(cfg)]: the fixed, parameter-free input scaling of ``cfg`` (JAX)."""
     if not cfg.scale_inputs:
         return obs
     return _scale_obs(cfg, jnp.asarray(obs, jnp.float32), jnp)
@@ -311,11 +315,7 @@ def flax_policy(cfg: ModelConfig) -> Policy:
     module = build_module(cfg)
 
     def apply(params, carry, obs):
-        if not has_memory(cfg):
-            return module.apply({"params": params}, carry, scale_obs(cfg, obs))
-        mem, features = memory_lib.step_features(cfg.memory, carry[0], obs)
-        net, logits = module.apply({"params": params}, carry[1], jnp.concatenate([scale_obs(cfg, obs), features]))
-        return (mem, net), logits
+        return _step_with_memory(cfg, carry, obs, lambda net, x: module.apply({"params": params}, net, x))
 
     return Policy(name=f"{cfg.model_key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)
 
@@ -426,12 +426,18 @@ def step_logits(cfg: ModelConfig, params, carry, obs):
     layer's gates packed into one input and one recurrent matmul (the rollout's hot loop). Memory kinds first
     update their map memory and append its crop to the inputs.
     """
+    return _step_with_memory(cfg, carry, obs, functools.partial(_plan_step, cfg, params))
+
+
+def _step_with_memory(cfg: ModelConfig, carry, obs, net_step):
+    """``(carry, logits)``: ``net_step(net carry, x)`` on the scaled ``obs``; a memory kind first updates its map
+    memory (``carry[0]``) and appends the crop to ``x``, and its network carry is ``carry[1]``."""
     x = scale_obs(cfg, obs)
-    if has_memory(cfg):
-        mem, features = memory_lib.step_features(cfg.memory, carry[0], obs)
-        net, logits = _plan_step(cfg, params, carry[1], jnp.concatenate([x, features], axis=-1))
-        return (mem, net), logits
-    return _plan_step(cfg, params, carry, x)
+    if not has_memory(cfg):
+        return net_step(carry, x)
+    mem, features = memory_lib.step_features(cfg.memory, carry[0], obs)
+    net, logits = net_step(carry[1], jnp.concatenate([x, features], axis=-1))
+    return (mem, net), logits
 
 
 def _plan_step(cfg: ModelConfig, params, carry, x):

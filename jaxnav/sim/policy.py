@@ -19,6 +19,9 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
+import jax
+import jax.numpy as jnp
+
 Params = Any
 Carry = Any
 
@@ -30,3 +33,17 @@ class Policy:
     name: str
     init_carry: Callable[[], Carry]
     apply: Callable[[Params, Carry, Any], tuple[Carry, Any]]
+
+
+def restart_where(reset, init: Carry, carry: Carry) -> Carry:
+    """``carry`` with every agent where ``reset`` (bool[*B]; ``[]`` for one agent) put back to ``init``.
+
+    ``init`` is one agent's carry (``init_carry()``); the leaves of ``carry`` are ``[*B, ...]`` over the same
+    agents: hidden states f32[*B, H], a memory agent's grids u8[*B, M, M].
+    """
+    reset = jnp.asarray(reset, bool)
+
+    def put_back(c0, c):
+        return jnp.where(reset.reshape(reset.shape + (1,) * jnp.ndim(c0)), c0, c)
+
+    return jax.tree_util.tree_map(put_back, init, carry)

@@ -47,12 +47,13 @@ from jaxnav.agents.models import (
     has_memory,
     init_carry_for,
     init_params,
-    input_size,
     scale_obs,
+    scaled_size,
     step_logits,
 )
 from jaxnav.errors import ConfigError
 from jaxnav.sim.env import Protocol
+from jaxnav.sim.policy import restart_where
 from jaxnav.training.rl_env import (
     RewardSettings,
     TrainData,
@@ -194,8 +195,7 @@ def critic_value(params, x, dtype: str = "float32"):
 def critic_inputs(model: ModelConfig) -> int:
     """The critic's input width: the model's scaled inputs (11 + extra; not a memory agent's crop, which the
     actor's hidden state summarises) and its hidden size."""
-    crop = model.memory.feature_size() if has_memory(model) else 0
-    return (input_size(model) - crop if model.scale_inputs else 11) + model.hidden
+    return (scaled_size(model) if model.scale_inputs else 11) + model.hidden
 
 
 def _hidden(model: ModelConfig, carry, obs):
@@ -219,12 +219,7 @@ def _features(model: ModelConfig, obs, carry):
 
 def _reset_carry(model: ModelConfig, carry, reset):
     """The carry with rows where ``reset`` (bool[N]) put back to the path-start carry."""
-    init = init_carry_for(model)
-
-    def put_back(c0, c):  # c: [N, ...] (hidden states f32[N, H]; a memory agent's grids u8[N, M, M])
-        return jnp.where(reset.reshape(reset.shape + (1,) * c0.ndim), c0[None], c)
-
-    return jax.tree_util.tree_map(put_back, init, carry)
+    return restart_where(reset, init_carry_for(model), carry)
 
 
 def batch_carry(model: ModelConfig, n: int):

@@ -38,7 +38,7 @@ from jaxnav.agents.models import ModelConfig, init_params, param_count, sequence
 from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.fileio import atomic_write_text
 from jaxnav.progress import progress_bar
-from jaxnav.sim.policy import Policy
+from jaxnav.sim.policy import Policy, restart_where
 from jaxnav.training import checkpoint as ckpt
 from jaxnav.training import config as config_lib
 from jaxnav.training.config import Config
@@ -144,7 +144,7 @@ def policy_sequence_logits(policy: Policy, params, obs, reset):
 
     def step(carry, x):
         o, r = x
-        carry = jax.tree_util.tree_map(lambda c0, c: jnp.where(r, c0, c), init, carry)
+        carry = restart_where(r, init, carry)
         carry, logits = policy.apply(params, carry, o)
         return carry, logits
 
