@@ -402,3 +402,15 @@ def test_ppo_takes_the_other_recurrent_kinds(data, model):
     assert np.isfinite(np.asarray(metrics.loss)).all() and np.asarray(metrics.loss).shape == (2,)
     assert any(not np.array_equal(x, y) for x, y in zip(jax.tree_util.tree_leaves(runner.params["actor"]),
                                                         jax.tree_util.tree_leaves(after.params["actor"])))
+
+
+@pytest.mark.parametrize("field, value", [("revisit_penalty", -1.0), ("step_cost", -0.1), ("shaping_gamma", 1.5),
+                                          ("ent_coef", -0.01), ("bc_updates", -3), ("goal_reward", 0.0)])
+def test_settings_name_a_value_out_of_range(field, value):
+    """A reward or loss weight of the wrong sign would train silently towards the wrong goal: one-line error."""
+    from jaxnav.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"^ppo\.{field} = .*: out of range$"):
+        small_settings(**{field: value}).validate()
+    with pytest.raises(ConfigError, match=r"^ppo\.num_envs = 30: must split evenly into num_devices x num_minibatches"):
+        small_settings(num_envs=30, num_minibatches=4).validate()

@@ -110,11 +110,19 @@ class PPOSettings:
                   ("clip_eps", self.clip_eps > 0), ("num_devices", self.num_devices >= 1),
                   ("critic_hidden", self.critic_hidden >= 1), ("revisit_window", self.revisit_window >= 1),
                   ("critic_dtype", self.critic_dtype in ("float32", "bfloat16")), ("unroll", self.unroll >= 1),
-                  ("num_envs", self.num_envs % (self.num_devices * self.num_minibatches) == 0)]
+                  ("ent_coef", self.ent_coef >= 0), ("vf_coef", self.vf_coef >= 0),
+                  ("max_grad_norm", self.max_grad_norm > 0), ("bc_coef", self.bc_coef >= 0),
+                  ("bc_updates", self.bc_updates >= 0), ("curriculum_updates", self.curriculum_updates >= 0),
+                  ("curriculum_start", self.curriculum_start > 0), ("max_distance", self.max_distance > 0),
+                  ("goal_reward", self.goal_reward > 0), ("step_cost", self.step_cost >= 0),
+                  ("shaping", self.shaping >= 0), ("shaping_gamma", 0 < self.shaping_gamma <= 1),
+                  ("revisit_penalty", self.revisit_penalty >= 0)]
         for name, ok in checks:
             if not ok:
-                raise ConfigError(f"ppo.{name} = {getattr(self, name)!r}: out of range (num_envs must split "
-                                  f"evenly into num_devices x num_minibatches)")
+                raise ConfigError(f"ppo.{name} = {getattr(self, name)!r}: out of range")
+        if self.num_envs % (self.num_devices * self.num_minibatches):
+            raise ConfigError(f"ppo.num_envs = {self.num_envs}: must split evenly into num_devices x num_minibatches "
+                              f"({self.num_devices} x {self.num_minibatches})")
         return self
 
     @property
