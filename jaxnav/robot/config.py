@@ -13,7 +13,7 @@ from typing import Any
 import yaml
 
 from jaxnav.errors import ConfigError
-from jaxnav.robot.traces import LabelSettings, TeacherSettings
+from jaxnav.robot.traces import HIDDEN_AIMS, LabelSettings, TeacherSettings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,8 +181,8 @@ def validate(cfg: RobotConfig) -> RobotConfig:
         (cfg.model.hidden >= 1, f"model.hidden = {cfg.model.hidden}: must be >= 1"),
         (cfg.eval.turn_sign in (1.0, -1.0), f"eval.turn_sign = {cfg.eval.turn_sign}: must be 1 or -1"),
         (len(cfg.eval.bins) >= 2 and list(cfg.eval.bins) == sorted(cfg.eval.bins), "eval.bins: >= 2 increasing edges"),
-        (cfg.teacher.hidden_aim in ("farthest", "pursuit", "tangent", "bug", "goal", "sensed"),
-         f"teacher.hidden_aim = {cfg.teacher.hidden_aim!r}: farthest, pursuit, tangent or bug"),
+        (cfg.teacher.hidden_aim in HIDDEN_AIMS,
+         f"teacher.hidden_aim = {cfg.teacher.hidden_aim!r}: one of {', '.join(HIDDEN_AIMS)}"),
         (cfg.teacher.no_reversal >= 0, f"teacher.no_reversal = {cfg.teacher.no_reversal}: must be >= 0"),
         (cfg.teacher.hidden_band >= 0, f"teacher.hidden_band = {cfg.teacher.hidden_band}: must be >= 0"),
         (cfg.teacher.tangent_clear > 0, f"teacher.tangent_clear = {cfg.teacher.tangent_clear}: must be > 0"),

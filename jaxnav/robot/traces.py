@@ -42,6 +42,8 @@ from jaxnav.robot import features as F
 from jaxnav.robot import lidar
 from jaxnav.robot.world import DT, SPEED, Pose, World, clearance_np, inflate, wrap_angle
 
+HIDDEN_AIMS = ("farthest", "pursuit", "tangent", "bug", "goal", "sensed")  # TeacherSettings.hidden_aim
+
 
 @dataclasses.dataclass(frozen=True)
 class TeacherSettings:
