@@ -2,8 +2,8 @@
 
 The README's multi-machine instructions, tested: two processes on a free localhost port split the agents'
 problems between them and gather the outcomes; the rollout of a memoryless greedy policy (per problem, cells included) and the evaluate command's report of an untrained LSTM
-equal one process's; and the PPO update of their environments (one gradient mean over both,
-:func:`jaxnav.training.ppo.make_process_update`) equals one process's with two devices on the same batch. The two-process runs spawn real processes, so they are marked ``slow`` (each about 20-40 s
+equal one process's; and PPO training (``python -m jaxnav.train`` with a PPO preset) in two processes, stopped
+and resumed, ends with one two-device process's parameters. The two-process runs spawn real processes, so they are marked ``slow`` (each about 20-40 s
 on 2 loaded cores); the slicing and the error messages are checked in-process.
 """
 
@@ -173,62 +173,59 @@ def test_two_processes_on_localhost_equal_one(tmp_path):
     assert (double / "results.json").is_file()  # written by process 0 only
 
 
-PPO_SCRIPT = textwrap.dedent("""
-    import json, sys
-    coordinator, i = sys.argv[1], int(sys.argv[2])  # i = -1: one process with two host devices
-    from jaxnav.sim import distributed
-    if i >= 0:
-        distributed.initialize(coordinator, 2, i)
-    import jax, numpy as np
-    from jaxnav.agents.models import ModelConfig, init_params
-    from jaxnav.training import ppo
-    model, t, n = ModelConfig(), 12, 32
-    s = ppo.PPOSettings(num_envs=n, num_steps=t, update_epochs=2, num_minibatches=1, learning_rate=3e-3, bc_coef=0.5)
-    rng = np.random.default_rng(0)  # the same synthetic batch in every process
-    legal = rng.random((t, n, 8)) < 0.6
-    legal[..., 0] = True
-    action = np.argmax(legal * rng.random((t, n, 8)), axis=-1).astype(np.int32)
-    traj = ppo.Transition(obs=rng.uniform(0, 9, (t, n, 11)).astype(np.float32), legal=legal,
-                          reset=rng.random((t, n)) < 0.1, action=action,
-                          logp=np.log(rng.uniform(0.1, 0.9, (t, n))).astype(np.float32),
-                          value=rng.normal(size=(t, n)).astype(np.float32),
-                          reward=rng.normal(size=(t, n)).astype(np.float32), done=rng.random((t, n)) < 0.1,
-                          expert=legal & (rng.random((t, n, 8)) < 0.5))
-    adv, targets = (rng.normal(size=(t, n)).astype(np.float32) for _ in range(2))
-    key = jax.random.PRNGKey(1)
-    params = {"actor": init_params(model, key), "critic": ppo.init_critic(key, ppo.critic_inputs(model), 16)}
-    carry0 = jax.tree_util.tree_map(lambda c: np.asarray(c), ppo.batch_carry(model, n))
-    if i < 0:
-        update, optimizer = ppo.make_sharded_update(model, s, 2)
-        mine = np.arange(n)
-    else:
-        update, optimizer = ppo.make_process_update(model, s)
-        mine = distributed.process_rows(n)
-    env0 = lambda x: np.asarray(x)[mine]
-    env1 = lambda x: np.asarray(x)[:, mine]
-    got = update(params, optimizer.init(params), jax.tree_util.tree_map(env0, carry0),
-                 jax.tree_util.tree_map(env1, traj), env1(adv), env1(targets), key)
-    moved = max(float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) for a, b in
-                zip(jax.tree_util.tree_leaves(got[0]), jax.tree_util.tree_leaves(params)))
-    flat = [np.asarray(x, np.float64).ravel().tolist() for x in jax.tree_util.tree_leaves(got)]
-    print("PPO", len(mine), moved, json.dumps(flat), flush=True)
-""")
+def _ppo_maps(folder: Path) -> Path:
+    from jaxnav.maps.generate import make_scenarios, write_pair
+    from jaxnav.maps.mapio import GridMap
+    from jaxnav.maps.regions import fill_unreachable
+
+    rng = np.random.default_rng(0)
+    for i in range(8):  # enough maps for a training split
+        blocked = fill_unreachable(rng.random((12, 12)) < 0.15)
+        write_pair(folder, GridMap(f"tiny-{i}", blocked), make_scenarios(blocked, f"tiny-{i}", rng, max_bucket=2))
+    return folder
 
 
 @pytest.mark.slow
-def test_ppo_update_across_two_processes_equals_two_devices(tmp_path):
+def test_ppo_training_across_two_processes_killed_and_resumed_equals_two_devices(tmp_path):
+    """The whole PPO program (``python -m jaxnav.train`` with a PPO preset) in two processes of one device each,
+    stopped after its first chunk and resumed from the checkpoint the two wrote together, ends with the same
+    parameters and metrics as one uninterrupted process with two devices."""
+    maps = _ppo_maps(tmp_path / "maps")
+    common = ["-m", "jaxnav.train", "--config", str(REPO / "configs/ppo-tiny.yaml"), "--init", "scratch",
+              "--maps", str(maps), "--quiet", "--no-eval", "--set", "chunk_updates=2", "--set", "ppo.num_updates=4"]
     env = {**os.environ, "PYTHONPATH": str(REPO), "JAX_PLATFORMS": "cpu"}
     env.pop("XLA_FLAGS", None)
-    coordinator = f"localhost:{_free_port()}"
     two_devices = {**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
-    procs = [_spawn(tmp_path / f"p{i}", [PPO_SCRIPT, coordinator, str(i)], two_devices if i < 0 else env)
-             for i in (0, 1, -1)]
-    results = []
-    for proc in procs:
-        out = _wait(*proc)
-        _, rows, moved, flat = next(x for x in out.splitlines() if x.startswith("PPO ")).split(" ", 3)
-        results.append((int(rows), float(moved), json.loads(flat)))
-    assert [r[0] for r in results] == [16, 16, 32] and results[2][1] > 1e-4  # half the environments each; it moved
-    for _, _, flat in results[:2]:  # parameters, optimizer state and losses
-        for a, b in zip(flat, results[2][2], strict=True):
-            np.testing.assert_allclose(a, b, rtol=2e-4, atol=2e-5)
+
+    def spawn(stem, args, environ):
+        out, err = stem.with_suffix(".out"), stem.with_suffix(".err")
+        with out.open("w") as o, err.open("w") as e:
+            return subprocess.Popen([sys.executable, *args], env=environ, cwd=REPO, stdout=o, stderr=e), out, err
+
+    def pair(tag, extra):
+        coordinator = f"localhost:{_free_port()}"
+        return [spawn(tmp_path / f"{tag}{i}", [*common, *extra, "--out", str(tmp_path / "two"), "--coordinator",
+                                               coordinator, "--num-processes", "2", "--process-id", str(i)], env)
+                for i in (0, 1)]
+
+    first = pair("first", ["--set", "max_seconds=0"])  # stops after the first chunk of 2 updates
+    one = spawn(tmp_path / "one", [*common, "--set", "ppo.num_devices=2", "--out", str(tmp_path / "one")], two_devices)
+    outs = [_wait(*p) for p in first]
+    assert "(2 updates," in outs[0] and "run folder" not in outs[1]  # process 0 alone reports
+    assert not (tmp_path / "two/checkpoints/4").exists() and (tmp_path / "two/checkpoints/2").is_dir()
+    resumed = [_wait(*p) for p in pair("resumed", ["--resume"])]
+    assert "(4 updates," in resumed[0]
+    assert "(4 updates," in _wait(*one)
+    assert "resuming" in (tmp_path / "resumed0.err").read_text()
+
+    from jaxnav.training.runs import load_run
+
+    a, b = (load_run(tmp_path / name).agents["lstm"][1] for name in ("one", "two"))
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=2e-4, atol=2e-5)
+    lines = [[json.loads(x) for x in (tmp_path / name / "metrics.jsonl").read_text().splitlines()]
+             for name in ("one", "two")]
+    assert [x["update"] for x in lines[1]] == [1, 2, 3, 4]
+    for x, y in zip(*lines, strict=True):
+        for key in ("episodes", "success_rate", "loss", "approx_kl"):
+            np.testing.assert_allclose(x[key], y[key], rtol=2e-4, atol=1e-7)

@@ -143,6 +143,18 @@ def test_fused_replay_equals_stepping_the_policy():
     slow = ppo._actor_scan(MODEL, actor, carry0, obs, reset, fused=False)
     for a, b in zip(fast, slow):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
+    # the fused path's hand-written backward (models.lstm_scan) against autodiff of stepping the policy:
+    # gradients of the actor and of the start carry, through resets, the logits and the pre-step states
+    weights = jax.random.normal(jax.random.fold_in(key, 3), (t, n, 8))
+
+    def loss(actor, carry0, fused):
+        logits, h_pre = ppo._actor_scan(MODEL, actor, carry0, obs, reset, fused=fused)
+        return jnp.sum(jnp.sin(logits) * weights) + jnp.sum(jnp.square(h_pre))
+
+    fast, slow = (jax.grad(loss, argnums=(0, 1))(actor, carry0, fused) for fused in (True, False))
+    for a, b in zip(jax.tree_util.tree_leaves(fast), jax.tree_util.tree_leaves(slow), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-5)
+    assert max(float(jnp.max(jnp.abs(x))) for x in jax.tree_util.tree_leaves(fast)) > 0.1
 
 
 def test_masked_policy_never_picks_an_illegal_move(data):

@@ -391,6 +391,71 @@ def _lstm_layer_sequence(p, x, reset, hidden: int):
     return jnp.swapaxes(hs, 0, 1)
 
 
+def _lstm_scan_forward(z, w_h, c0, h0, reset, hidden: int):
+    """The forward of :func:`lstm_scan` with everything its backward needs per step."""
+    def step(carry, x):
+        zz, r = x
+        c, h = carry
+        c_in = jnp.where(r[:, None], 0.0, c)
+        h_in = jnp.where(r[:, None], 0.0, h)
+        g = zz + h_in @ w_h
+        sig = (jnp.tanh(0.5 * g[:, : 2 * hidden]) + 1.0) * 0.5  # as _lstm_update
+        i, f = sig[:, :hidden], sig[:, hidden:]
+        u = jnp.tanh(g[:, 2 * hidden : 3 * hidden])
+        o = (jnp.tanh(0.5 * g[:, 3 * hidden :]) + 1.0) * 0.5
+        c_new = f * c_in + i * u
+        tc = jnp.tanh(c_new)
+        h_new = o * tc
+        return (c_new, h_new), (h_in, h_new, c_in, i, f, u, o, tc)
+
+    return jax.lax.scan(step, (c0, h0), (z, reset))
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(5,))
+def lstm_scan(z, w_h, c0, h0, reset, hidden: int):
+    """One LSTM layer along time-major sequences, with a hand-written backward pass.
+
+    ``z``: f32[T, N, 4H] the input projections (``x @ w_in + bias``, gates i, f, g, o); ``w_h``: f32[H, 4H];
+    ``c0``, ``h0``: f32[N, H] the carry before step 0; ``reset``: bool[T, N], the carry put back to zeros
+    (the path-start carry) before step t. Returns ``(h_in, h_out)`` f32[T, N, H]: each step's incoming
+    (after the reset) and outgoing hidden state. The arithmetic of :func:`_lstm_update`; the gradient is
+    the textbook backpropagation through time from the saved gates, with ``dW_h`` as one matmul over every
+    step after the loop (tested against autodiff of the plain scan; about 1.7x faster on CPU).
+    """
+    _, (h_in, h_out, *_) = _lstm_scan_forward(z, w_h, c0, h0, reset, hidden)
+    return h_in, h_out
+
+
+def _lstm_scan_fwd(z, w_h, c0, h0, reset, hidden):
+    _, saved = _lstm_scan_forward(z, w_h, c0, h0, reset, hidden)
+    return (saved[0], saved[1]), (saved, w_h, reset)
+
+
+def _lstm_scan_bwd(hidden, res, cotangents):
+    (h_in, _, c_in, i, f, u, o, tc), w_h, reset = res
+    d_in, d_out = cotangents
+    w_t = w_h.T
+
+    def step(carry, x):
+        dh, dc = carry  # the gradient reaching this step's outgoing h and c from later steps
+        dhi, dho, ci, ii, ff, uu, oo, tcc, r = x
+        dh = dh + dho
+        do = dh * tcc
+        dc = dc + dh * oo * (1.0 - tcc * tcc)
+        dz = jnp.concatenate([dc * uu * ii * (1.0 - ii), dc * ci * ff * (1.0 - ff), dc * ii * (1.0 - uu * uu),
+                              do * oo * (1.0 - oo)], axis=-1)
+        keep = ~r[:, None]  # a reset step's incoming carry was zeros, not the previous step's
+        return (jnp.where(keep, dz @ w_t + dhi, 0.0), jnp.where(keep, dc * ff, 0.0)), dz
+
+    zero = jnp.zeros_like(h_in[0])
+    (dh0, dc0), dz = jax.lax.scan(step, (zero, zero), (d_in, d_out, c_in, i, f, u, o, tc, reset), reverse=True)
+    d_w = h_in.reshape(-1, hidden).T @ dz.reshape(-1, 4 * hidden)  # one 2-D matmul (a 3-D einsum is slower)
+    return dz, d_w, dc0, dh0, None
+
+
+lstm_scan.defvjp(_lstm_scan_fwd, _lstm_scan_bwd)
+
+
 def _dense_seq(p, x):
     return x @ p["kernel"] + p["bias"]
 

@@ -76,4 +76,46 @@ def gather_rows(local, n: int):
         lambda x: np.concatenate([np.asarray(x)[i, :size] for i, size in enumerate(sizes)]), stacked)
 
 
-__all__ = ["gather_rows", "initialize", "parse_address", "process_rows"]
+def host_value(tree):
+    """The pytree ``tree`` as NumPy on this process: a leaf that spans other processes' devices must be
+    replicated (``sharding.is_fully_replicated``), and its local copy is taken; ValueError otherwise."""
+    def one(x):
+        if not isinstance(x, jax.Array) or x.is_fully_addressable:
+            return np.asarray(x)
+        if not x.sharding.is_fully_replicated:
+            raise ValueError(f"host_value: an array of shape {x.shape} is split across processes; gather it first")
+        return np.asarray(x.addressable_data(0))
+
+    return jax.tree_util.tree_map(one, tree)
+
+
+def gather_global(tree):
+    """The pytree ``tree`` of global arrays (split or replicated over every process's devices) as whole NumPy
+    arrays on every process (one process: ``jax.device_get``)."""
+    if jax.process_count() == 1:
+        return jax.tree_util.tree_map(np.asarray, tree)
+    from jax.experimental import multihost_utils
+
+    return jax.tree_util.tree_map(np.asarray, multihost_utils.process_allgather(tree, tiled=True))
+
+
+def agree(value: bool) -> bool:
+    """Process 0's ``value`` on every process (one process: ``value``): for host-loop decisions, such as
+    stopping on a wall-clock limit, that every process must take together."""
+    if jax.process_count() == 1:
+        return bool(value)
+    from jax.experimental import multihost_utils
+
+    return bool(multihost_utils.broadcast_one_to_all(np.asarray(bool(value))))
+
+
+def barrier(name: str) -> None:
+    """Wait until every process reaches ``barrier(name)`` (one process: return)."""
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices(name)
+
+
+__all__ = ["agree", "barrier", "gather_global", "gather_rows", "host_value", "initialize", "parse_address",
+           "process_rows"]

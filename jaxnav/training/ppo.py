@@ -20,11 +20,13 @@ never trains the actor.
 Devices: the update runs under ``shard_map`` over a 1-D mesh of ``num_devices`` local devices,
 the environments split between them; gradients (and the advantage statistics) are averaged
 with ``pmean``, so the parameters stay identical on every device and equal (to float
-rounding) to one device on the same batch. :func:`make_process_update` runs the same update over
-every process of ``jax.distributed`` (:mod:`jaxnav.sim.distributed`), each passing its own environments.
+rounding) to one device on the same batch. Once ``jax.distributed`` has started (:mod:`jaxnav.sim.distributed`)
+the mesh spans every process's devices, so the same program (and its Orbax checkpoints) runs across
+processes or machines, each holding its share of the environments.
 
 Speed only (``benchmarks/ppo.py --variant``): ``critic_hidden`` (the critic's width), ``critic_dtype``
-(``bfloat16`` critic matmuls) and ``unroll`` (the rollout's and the replay's ``lax.scan`` unroll).
+(``bfloat16`` critic matmuls) and ``unroll`` (the rollout's ``lax.scan`` unroll, and the replay's for the
+kinds without the fused LSTM path).
 """
 
 from __future__ import annotations
@@ -37,16 +39,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from jax.sharding import Mesh
+from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from jaxnav.agents.models import (
     ModelConfig,
-    _lstm_update,
     _packed_lstm,
     has_memory,
     init_carry_for,
     init_params,
+    lstm_scan,
     scale_obs,
     scaled_size,
     step_logits,
@@ -85,7 +87,7 @@ class PPOSettings:
     ent_coef: float = 0.003
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
-    critic_hidden: int = 64
+    critic_hidden: int = 16  # measured: learns as well as 64 in the same wall time and 1.6x the speed (README)
     critic_dtype: str = "float32"  # or "bfloat16": the critic's matmuls (measured in benchmarks/README.md)
     unroll: int = 1  # lax.scan unroll of the rollout and of the replay (speed only)
     bc_coef: float = 0.0  # weight of the behaviour-cloning term at update 0
@@ -192,12 +194,13 @@ def critic_value(params, x, dtype: str = "float32"):
     """f32[...]: the critic's value of features ``x`` f32[..., inputs + hidden], its layers computed in ``dtype``
     (``bfloat16``: inputs and weights cast down, the value cast back to f32; the parameters stay f32)."""
     n = len(params)
-    x = x.astype(dtype)
+    lead = x.shape[:-1]
+    x = x.reshape(-1, x.shape[-1]).astype(dtype)  # 2-D matmuls: XLA's CPU dots (and their gradients) are faster
     for i in range(n):
         x = x @ params[f"dense_{i}"]["kernel"].astype(dtype) + params[f"dense_{i}"]["bias"].astype(dtype)
         if i < n - 1:
             x = jnp.tanh(x)
-    return x[..., 0].astype(jnp.float32)
+    return x[:, 0].astype(jnp.float32).reshape(lead)
 
 
 def critic_inputs(model: ModelConfig) -> int:
@@ -266,16 +269,13 @@ def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | Non
         fused = model.kind == "lstm"
     if fused:
         w_in, w_h, bias = _packed_lstm(actor["lstm_0"])
-        z_in = scale_obs(model, obs) @ w_in + bias  # f32[T, N, 4H]
-
-        def fused_step(carry, x):
-            z, r = x
-            (c, h), = _reset_carry(model, carry, r)
-            c, h_new = _lstm_update(z + h @ w_h, c, model.hidden)
-            return ((c, h_new),), (h, h_new)
-
-        _, (h_pre, h_post) = jax.lax.scan(fused_step, carry0, (z_in, reset), unroll=unroll)
-        return h_post @ actor["head"]["kernel"] + actor["head"]["bias"], h_pre
+        t, n = obs.shape[:2]
+        x = scale_obs(model, obs).reshape(t * n, -1)  # 2-D matmuls here and below: faster on XLA's CPU
+        z_in = (x @ w_in + bias).reshape(t, n, -1)  # f32[T, N, 4H]
+        ((c0, h0),) = carry0
+        h_pre, h_post = lstm_scan(z_in, w_h, c0, h0, reset, model.hidden)  # hand-written backward
+        logits = h_post.reshape(t * n, -1) @ actor["head"]["kernel"] + actor["head"]["bias"]
+        return logits.reshape(t, n, -1), h_pre
 
     def body(carry, x):
         o, r = x
@@ -325,10 +325,13 @@ def ppo_loss(model: ModelConfig, s: PPOSettings, params, batch: Batch, bc_weight
     entropy = jnp.mean(-jnp.sum(jnp.exp(logp_all) * logp_all, axis=-1))
     kl = jnp.mean((ratio - 1) - log_ratio)
     clip_frac = jnp.mean((jnp.abs(ratio - 1) > s.clip_eps).astype(jnp.float32))
-    has_label = jnp.any(t.expert, axis=-1)
-    label = t.expert | ~has_label[..., None]  # unlabelled steps (masked out below) keep a finite value
-    bc_steps = -jax.nn.logsumexp(jnp.where(label, logp_all, -jnp.inf), axis=-1)  # -log P(an optimal move)
-    bc = jnp.sum(jnp.where(has_label, bc_steps, 0.0)) / jnp.maximum(jnp.sum(has_label), 1.0)
+    if s.bc_coef > 0:
+        has_label = jnp.any(t.expert, axis=-1)
+        label = t.expert | ~has_label[..., None]  # unlabelled steps (masked out below) keep a finite value
+        bc_steps = -jax.nn.logsumexp(jnp.where(label, logp_all, -jnp.inf), axis=-1)  # -log P(an optimal move)
+        bc = jnp.sum(jnp.where(has_label, bc_steps, 0.0)) / jnp.maximum(jnp.sum(has_label), 1.0)
+    else:  # no labels were gathered (the rollout skips them): no term
+        bc = jnp.zeros((), jnp.float32)
     loss = pg + s.vf_coef * v_loss - s.ent_coef * entropy + bc_weight * bc
     return loss, (pg, v_loss, entropy, kl, clip_frac, bc)
 
@@ -456,22 +459,43 @@ class Program(NamedTuple):
     init: Any  # key u32[2] -> Runner
     update: Any  # Runner -> (Runner, Metrics)
     train: Any  # key -> (Runner, Metrics[num_updates])
+    shardings: Any  # Runner of NamedSharding: the environments split over the mesh, the rest replicated
 
 
 def make_mesh(num_devices: int) -> Mesh:
-    """A 1-D mesh over the first ``num_devices`` local devices."""
+    """A 1-D mesh over the first ``num_devices`` local devices of every process (one process: of this one),
+    process 0's first: with ``jax.distributed`` started, the one program spans every process."""
     devices = jax.local_devices()
     if num_devices > len(devices):
         raise ConfigError(f"ppo.num_devices = {num_devices}: only {len(devices)} local devices "
                           f"(XLA_FLAGS=--xla_force_host_platform_device_count=N splits a CPU)")
-    return Mesh(np.asarray(devices[:num_devices]), (AXIS,))
+    if jax.process_count() == 1:
+        return Mesh(np.asarray(devices[:num_devices]), (AXIS,))
+    per_process: dict[int, list] = {}
+    for d in jax.devices():
+        per_process.setdefault(d.process_index, []).append(d)
+    return Mesh(np.asarray([d for i in sorted(per_process) for d in per_process[i][:num_devices]]), (AXIS,))
+
+
+def runner_shardings(mesh: Mesh) -> Runner:
+    """Where a :class:`Runner` lives on ``mesh``: agents and carry split along the environments, the rest
+    replicated (a prefix tree for ``jax.jit(..., out_shardings=)``)."""
+    rep, env = NamedSharding(mesh, P()), NamedSharding(mesh, P(AXIS))
+    return Runner(params=rep, opt_state=rep, agents=env, carry=env, key=rep, update=rep)
 
 
 def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: TrainData, init_actor=None) -> Program:
-    """The pure training program of ``model`` under ``s`` on ``data``; ``init_actor``: start parameters (else fresh)."""
+    """The pure training program of ``model`` under ``s`` on ``data``; ``init_actor``: start parameters (else fresh).
+
+    The mesh is :func:`make_mesh`: ``num_devices`` local devices, of every process once ``jax.distributed``
+    has started (``num_envs`` then split over all of them); jit ``init`` with ``out_shardings=shardings``.
+    """
     s.validate()
     optimizer = make_optimizer(s)
     mesh = make_mesh(s.num_devices)
+    if s.num_envs % (mesh.size * s.num_minibatches):
+        raise ConfigError(f"ppo.num_envs = {s.num_envs}: must split evenly into the {mesh.size} devices of "
+                          f"{jax.process_count()} process(es) x num_minibatches ({s.num_minibatches})")
     with_axis = AXIS
     longest = float(np.max(np.asarray(data.pool.distance)))
 
@@ -514,7 +538,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
     def train(key):
         return jax.lax.scan(lambda r, _: update(r), init(key), None, length=s.num_updates)
 
-    return Program(init=init, update=update, train=train)
+    return Program(init=init, update=update, train=train, shardings=runner_shardings(mesh))
 
 
 def run_updates(program: Program, runner: Runner, n: int):
@@ -522,12 +546,11 @@ def run_updates(program: Program, runner: Runner, n: int):
     return jax.lax.scan(lambda r, _: program.update(r), runner, None, length=n)
 
 
-def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int, mesh: Mesh | None = None):
+def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int):
     """A jitted ``(params, opt_state, carry0, traj, advantages, targets, key) -> (params, opt_state, losses)``
-    over ``num_devices`` local devices, or over ``mesh`` (envs split, gradient mean): the data-parallel update
-    alone, for tests and :func:`make_process_update`."""
+    over ``num_devices`` local devices (envs split, gradient mean): the data-parallel update alone, for tests."""
     optimizer = make_optimizer(s)
-    mesh = make_mesh(num_devices) if mesh is None else mesh
+    mesh = make_mesh(num_devices)
     fn = functools.partial(ppo_update, model, s, optimizer, axis=AXIS)
 
     def local(params, opt_state, carry0, traj, advantages, targets, key):
@@ -536,25 +559,3 @@ def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int, me
     env1 = P(None, AXIS)
     return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(P(), P(), P(AXIS), env1, env1, env1, P()),
                                  out_specs=(P(), P(), P()), check_vma=False)), optimizer
-
-
-def make_process_update(model: ModelConfig, s: PPOSettings):
-    """:func:`make_sharded_update` across every process of ``jax.distributed`` (one mesh over ``jax.devices()``):
-    each process passes ITS environments' ``carry0`` (leaves [n_i, ...]), ``traj``, ``advantages`` and
-    ``targets`` ([T, n_i, ...]) and the same ``params``, ``opt_state`` and ``key``; it gets back the updated
-    ``(params, opt_state, losses)`` as host-local values, equal on every process (the gradient mean spans them)."""
-    from jax.experimental import multihost_utils
-
-    mesh = Mesh(np.asarray(jax.devices()), (AXIS,))
-    update, optimizer = make_sharded_update(model, s, len(jax.devices()), mesh=mesh)
-    env0, env1 = P(AXIS), P(None, AXIS)
-
-    def run(params, opt_state, carry0, traj, advantages, targets, key):
-        to_global = functools.partial(multihost_utils.host_local_array_to_global_array, global_mesh=mesh)
-        args = (to_global(params, pspecs=P()), to_global(opt_state, pspecs=P()), to_global(carry0, pspecs=env0),
-                to_global(traj, pspecs=env1), to_global(advantages, pspecs=env1), to_global(targets, pspecs=env1),
-                to_global(key, pspecs=P()))
-        out = update(*args)
-        return multihost_utils.global_array_to_host_local_array(out, mesh, P())
-
-    return run, optimizer

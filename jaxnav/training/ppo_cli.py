@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from jaxnav.agents.models import ModelConfig, param_count
-from jaxnav.cli import ConfigArgumentParser
+from jaxnav.cli import ConfigArgumentParser, nonneg_int, positive_int
 from jaxnav.errors import ConfigError, JaxnavError, cli_main
 from jaxnav.fileio import atomic_write_text
 from jaxnav.sim.env import Protocol
@@ -259,12 +259,22 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
 
 
 def run(cfg: dict, out: str | Path, resume: bool = False, quiet: bool = False, log=None) -> dict:
-    """Train with PPO as ``cfg`` says into run folder ``out``; returns the summary."""
+    """Train with PPO as ``cfg`` says into run folder ``out``; returns the summary.
+
+    With ``jax.distributed`` started (:func:`jaxnav.sim.distributed.initialize`), every process runs this with
+    the same ``cfg`` and ``out`` (one folder, shared between machines): the environments are split over every
+    process's ``ppo.num_devices`` devices, the checkpoints are written together (Orbax, each process its
+    shards) and process 0 alone writes the other files and shows the progress bar.
+    """
+    from jaxnav.sim import distributed
     from jaxnav.training.config import Config
     from jaxnav.training.runs import model_file, save_params
 
     log = log or (lambda msg: print(msg, file=sys.stderr))
     t_start = time.perf_counter()
+    writer = jax.process_index() == 0
+    log = log if writer else (lambda msg: None)
+    quiet = quiet or not writer
     out = Path(out)
     ck_dir = out / "checkpoints"
     if not resume and (ck_dir.exists() or (out / "summary.json").exists()):
@@ -274,8 +284,14 @@ def run(cfg: dict, out: str | Path, resume: bool = False, quiet: bool = False, l
         diffs = _differences(saved, cfg)
         if diffs:
             raise JaxnavError(f"{out}: checkpoint is from an incompatible config: {diffs[0]}")
+    if jax.process_count() > 1 and cfg["init"] is None and not (out / "supervised" / "summary.json").is_file():
+        raise ConfigError(f"{jax.process_count()} processes: train the supervised start first (python -m "
+                          f"jaxnav.train --config {cfg['supervised']} --out RUN) and pass --init RUN, or "
+                          f"--init scratch")
+    distributed.barrier("jaxnav-ppo-checked")  # every process has looked at the folder before any writes
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "ppo.yaml", yaml.safe_dump(cfg, sort_keys=False))
+    if writer:
+        atomic_write_text(out / "ppo.yaml", yaml.safe_dump(cfg, sort_keys=False))
     s = settings(cfg)
     protocol = protocol_of(cfg)
 
@@ -297,10 +313,11 @@ def run(cfg: dict, out: str | Path, resume: bool = False, quiet: bool = False, l
     data_cfg = (base_cfg.data if cfg["maps"] is None
                 else dataclasses.replace(base_cfg.data, maps=cfg["maps"], mix=None))
     run_cfg = config_lib.validate(Config(name=cfg["name"], data=data_cfg, train=base_cfg.train, models=(model,)))
-    atomic_write_text(out / "config.yaml", config_lib.to_yaml(run_cfg))
+    if writer:
+        atomic_write_text(out / "config.yaml", config_lib.to_yaml(run_cfg))
 
     program = ppo_lib.make_train(model, s, protocol, data, init_actor)
-    init = jax.jit(program.init)
+    init = jax.jit(program.init, out_shardings=program.shardings)
     chunk = jax.jit(functools.partial(ppo_lib.run_updates, program), static_argnums=1)
     runner = init(jax.random.PRNGKey(int(cfg["seed"])))
     manager = ckpt.open_manager(ck_dir, int(cfg["keep_checkpoints"]))
@@ -314,7 +331,7 @@ def run(cfg: dict, out: str | Path, resume: bool = False, quiet: bool = False, l
             wall_before = float(meta["wall_seconds"])
             lines = [x for x in _read_lines(out / "metrics.jsonl") if x["update"] <= last]
             log(f"resuming {out} from update {last} of {s.num_updates}")
-    done = int(runner.update)
+    done = int(distributed.host_value(runner.update))
     from tqdm import tqdm
 
     bar = tqdm(total=s.num_updates, initial=done, desc="ppo", unit="update", disable=quiet, file=sys.stderr,
@@ -324,21 +341,24 @@ def run(cfg: dict, out: str | Path, resume: bool = False, quiet: bool = False, l
             n = min(int(cfg["chunk_updates"]), s.num_updates - done)
             runner, metrics = chunk(runner, n)
             wall = wall_before + time.perf_counter() - t_start
-            new = _metric_lines(metrics, done, s, wall)
+            new = _metric_lines(distributed.host_value(metrics), done, s, wall)
             lines += new
             done += n
-            atomic_write_text(out / "metrics.jsonl", "".join(json.dumps(x) + "\n" for x in lines))
+            if writer:
+                atomic_write_text(out / "metrics.jsonl", "".join(json.dumps(x) + "\n" for x in lines))
             ckpt.save(manager, done, tuple(runner), {"update": done, "wall_seconds": wall})
             bar.set_postfix_str(f"success {100 * new[-1]['success_rate']:.1f}% len {new[-1]['episode_length']:.0f}")
             bar.update(n)
-            if cfg["max_seconds"] is not None and wall >= float(cfg["max_seconds"]):
+            over = cfg["max_seconds"] is not None and wall >= float(cfg["max_seconds"])
+            if distributed.agree(over):  # process 0's clock decides for all
                 log(f"max_seconds = {cfg['max_seconds']} reached after {done} of {s.num_updates} updates")
                 break
     finally:
         bar.close()
         manager.close()
-    actor = runner.params["actor"]
-    save_params(model_file(out, model.key), actor)
+    actor = distributed.host_value(runner.params["actor"])
+    if writer:
+        save_params(model_file(out, model.key), actor)
     last = lines[-1] if lines else {}
     summary = {"name": cfg["name"], "algo": "ppo", "model": model.key, "params": param_count(actor),
                "updates": done, "env_steps": done * s.num_envs * s.num_steps,
@@ -347,7 +367,9 @@ def run(cfg: dict, out: str | Path, resume: bool = False, quiet: bool = False, l
                "init": None if cfg["init"] == "scratch" else str(_supervised_start(cfg, out, True, log)),
                "models": {model.key: {"kind": model.kind, "params": param_count(actor),
                                       "file": str(model_file(out, model.key).relative_to(out))}}}
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
+    if writer:
+        atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
+    distributed.barrier("jaxnav-ppo-written")
     return summary
 
 
@@ -365,6 +387,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--no-eval", action="store_true", help="skip the short online evaluation after training")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="run as one of --num-processes processes (jax.distributed, on CPU over TCP): the "
+                        "environments are split over every process's ppo.num_devices devices, one gradient mean; "
+                        "process 0 listens here and writes the run folder (shared by all)")
+    p.add_argument("--num-processes", type=positive_int, default=1, metavar="N",
+                   help="processes in the program (default 1; needs --coordinator when > 1)")
+    p.add_argument("--process-id", type=nonneg_int, default=0, metavar="I", help="this process, 0..N-1 (default 0)")
     return p
 
 
@@ -375,6 +404,14 @@ def main(argv: list[str] | None = None,
     args = build_parser().parse_args(argv)
     if args.resume and args.out is None:
         raise ConfigError("--resume needs --out RUN, the run folder to continue")
+    if args.num_processes > 1 or args.coordinator is not None:
+        if args.coordinator is None:
+            raise ConfigError("--num-processes > 1 needs --coordinator HOST:PORT (process 0's address)")
+        if args.out is None:
+            raise ConfigError("--num-processes > 1 needs --out RUN: every process must name the same run folder")
+        from jaxnav.sim.distributed import initialize
+
+        initialize(args.coordinator, args.num_processes, args.process_id)
     base = None
     if args.resume and args.out is not None and (Path(args.out) / "ppo.yaml").is_file():
         base = _read_yaml(Path(args.out) / "ppo.yaml")
@@ -389,8 +426,14 @@ def main(argv: list[str] | None = None,
 
         args.out = Path("runs") / f"{cfg['name']}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}"
     summary = run(cfg, args.out, resume=args.resume, quiet=args.quiet)
-    print(f"run folder: {args.out}  ({summary['updates']} updates, {summary['env_steps']} env steps, "
-          f"{summary['seconds']:.1f} s, last success {summary['final_success_rate']})")
+    if args.process_id == 0:
+        print(f"run folder: {args.out}  ({summary['updates']} updates, {summary['env_steps']} env steps, "
+              f"{summary['seconds']:.1f} s, last success {summary['final_success_rate']})")
     if not args.no_eval and post_eval is not None:
-        post_eval(Path(args.out), print)
+        if args.num_processes > 1:
+            if args.process_id == 0:
+                print(f"(no short online check with {args.num_processes} processes: python -m jaxnav.evaluate "
+                      f"--run {args.out})")
+        else:
+            post_eval(Path(args.out), print)
     return 0
