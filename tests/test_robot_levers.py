@@ -168,3 +168,20 @@ def test_an_ensemble_run_trains_saves_and_drives(tmp_path):
     assert correct / count == pytest.approx(summary["val_accuracy"])  # the kept score is the averaged logits'
     payload = evaluate_run(tmp_path / "run", plots=False)
     assert payload["summary"]["all"]["problems"] == 2
+
+
+def test_goal_reach_reads_the_sections_at_the_goal_angle():
+    x = np.zeros((4, F.NUM_FEATURES), np.float32)
+    x[:, F.SECTIONS] = np.arange(1.0, 9.0)  # section s reaches s + 1 m; centres at -78.75 + 22.5 s deg
+    x[:, F.DISTANCE] = 4.5
+    x[0, F.ANGLE] = 0.0  # straight ahead: half-way between sections 3 and 4, 4.5 m: the goal just reached
+    x[1, F.ANGLE] = math.radians(-78.75)  # on section 0's centre: 1 m of 4.5 m
+    x[2, F.ANGLE] = math.radians(120.0)  # behind the scanner
+    x[3, F.ANGLE], x[3, F.HEADING] = math.radians(80.0), math.radians(80.0)  # world bearing = heading: ahead
+    got = np.asarray(M.goal_reach(jnp.asarray(x)))
+    np.testing.assert_allclose(got[:3], [0.0, math.log(1.05 / 4.55) / 3, -1.0], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(M.goal_reach(jnp.asarray(x[3:]), world_angle=True)), [0.0], atol=1e-6)
+    scaling = M.Scaling(goal_section=True)
+    assert M.input_size(scaling) == 13 and M.scale_inputs(jnp.asarray(x), scaling).shape == (4, 13)
+    params = M.init_params(jax.random.key(0), 12, M.input_size(scaling))
+    assert M.step_logits(params, scaling, M.init_carry(12, (4,)), jnp.asarray(x))[1].shape == (4, F.NUM_ACTIONS)

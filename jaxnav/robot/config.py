@@ -58,6 +58,7 @@ class ModelConfig:
     range_cap: float = 30.0  # m: sections scaled log1p(min(r, cap)) / log1p(cap)
     distance_cap: float = 20.0  # m: distance scaled the same way
     angle_gain: float = 1.0  # the goal angle and heading enter the LSTM as angle_gain x angle / pi
+    goal_section: bool = False  # a 13th input computed from the 12: log(range towards the goal / goal distance)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -24,16 +24,52 @@ class Scaling(NamedTuple):
     range_cap: float = 30.0
     distance_cap: float = 20.0
     angle_gain: float = 1.0  # the goal angle and the heading enter as gain x angle / pi
+    goal_section: bool = False  # one more input computed from the 12: how far the ranges reach towards the goal
+    world_angle: bool = False  # input 9 is the world bearing (labels.goal_angle: world), not the relative angle
+
+
+def input_size(scaling: Scaling) -> int:
+    """The width of :func:`scale_inputs`' output: 12, or 13 with ``goal_section``."""
+    return F.NUM_FEATURES + int(scaling.goal_section)
+
+
+def goal_reach(x, world_angle: bool = False):
+    """f32[...]: how far the ranges reach towards the goal, from the 12 inputs ``x`` f32[..., 12] alone.
+
+    The mean range in the goal's direction (the 8 section means read at the goal angle relative to the
+    heading, linearly between section centres) against the goal distance, as ``log(range / distance)``
+    clipped to [-3, 3] / 3: above 0 where the sensed free space reaches the goal, below where something
+    is sensed in front of it; -1 for a goal behind (outside the scanner's [-90, +90] deg). A fixed function of
+    the paper's inputs (no new information, no parameters): the look-up "is the goal's section open?" that
+    the 12-cell LSTM cannot learn from 3,000 samples.
+    """
+    rel = x[..., F.ANGLE] - x[..., F.HEADING] if world_angle else x[..., F.ANGLE]
+    rel = (rel + math.pi) % (2 * math.pi) - math.pi
+    width = math.pi / F.NUM_SECTIONS
+    pos = jnp.clip((rel + math.pi / 2) / width - 0.5, 0.0, F.NUM_SECTIONS - 1.0)  # section-centre coordinate
+    lo = jnp.floor(pos).astype(jnp.int32)
+    hi = jnp.minimum(lo + 1, F.NUM_SECTIONS - 1)
+    sections = x[..., F.SECTIONS]
+    r_lo = jnp.take_along_axis(sections, lo[..., None], axis=-1)[..., 0]
+    r_hi = jnp.take_along_axis(sections, hi[..., None], axis=-1)[..., 0]
+    frac = pos - lo
+    reach = (1.0 - frac) * r_lo + frac * r_hi
+    margin = jnp.clip(jnp.log((reach + 0.05) / (x[..., F.DISTANCE] + 0.05)), -3.0, 3.0) / 3.0
+    return jnp.where(jnp.abs(rel) <= math.pi / 2, margin, -1.0)
 
 
 def scale_inputs(x, scaling: Scaling):
-    """f32[..., 12] -> f32[..., 12]: log ranges and distance in [0, 1], angle_gain x angles / pi, class / 4."""
+    """f32[..., 12] -> f32[..., input_size]: log ranges and distance in [0, 1], angle_gain x angles / pi,
+    class / 4 (and :func:`goal_reach` with ``goal_section``)."""
     r = jnp.log1p(jnp.clip(x[..., F.SECTIONS], 0.0, scaling.range_cap)) / math.log1p(scaling.range_cap)
     d = jnp.log1p(jnp.clip(x[..., F.DISTANCE:F.DISTANCE + 1], 0.0, scaling.distance_cap))
     d = d / math.log1p(scaling.distance_cap)
     ang = x[..., F.ANGLE:F.HEADING + 1] * (scaling.angle_gain / math.pi)
-    prev = x[..., F.PREV_ACTION:] / (F.NUM_ACTIONS - 1)
-    return jnp.concatenate([r, d, ang, prev], axis=-1)
+    prev = x[..., F.PREV_ACTION:F.PREV_ACTION + 1] / (F.NUM_ACTIONS - 1)
+    parts = [r, d, ang, prev]
+    if scaling.goal_section:
+        parts.append(goal_reach(x, scaling.world_angle)[..., None])
+    return jnp.concatenate(parts, axis=-1)
 
 
 def init_params(key, hidden: int, inputs: int = F.NUM_FEATURES, classes: int = F.NUM_ACTIONS) -> dict:

@@ -110,7 +110,8 @@ def datasets(cfg: C.RobotConfig) -> tuple[Dataset, Dataset]:
 
 def scaling_of(cfg: C.RobotConfig) -> M.Scaling:
     """The model's input scaling."""
-    return M.Scaling(cfg.model.range_cap, cfg.model.distance_cap, cfg.model.angle_gain)
+    return M.Scaling(cfg.model.range_cap, cfg.model.distance_cap, cfg.model.angle_gain, cfg.model.goal_section,
+                     cfg.labels.goal_angle == "world")
 
 
 def loss_and_stats(params, scaling: M.Scaling, l1: float, batch: Sequences, smoothing: float = 0.0):
@@ -219,11 +220,12 @@ def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print) -
     k_init, k_epochs = jax.random.split(key)
     k = cfg.train.ensemble if cfg.train.ensemble > 1 else 0
     if k:
-        params = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *[M.init_params(kk, cfg.model.hidden)
-                                                                   for kk in jax.random.split(k_init, k)])
+        params = jax.tree_util.tree_map(lambda *a: jnp.stack(a),
+                                        *[M.init_params(kk, cfg.model.hidden, M.input_size(scaling))
+                                          for kk in jax.random.split(k_init, k)])
         opt_state = jax.vmap(optimizer.init)(params)
     else:
-        params = M.init_params(k_init, cfg.model.hidden)
+        params = M.init_params(k_init, cfg.model.hidden, M.input_size(scaling))
         opt_state = optimizer.init(params)
     epoch, evaluate = train_programs(scaling, optimizer, cfg.train.l1, cfg.train.batch_size,
                                      cfg.train.label_smoothing, cfg.train.input_noise, k, cfg.train.heading_jitter)
