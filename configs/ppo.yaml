@@ -9,7 +9,7 @@ init: null  # a supervised run folder to start from instead; 'scratch' = fresh p
 protocol: strict
 seed: 0
 chunk_updates: 10
-max_seconds: 900  # stop after 15 minutes of PPO (the run folder is still written)
+max_seconds: 1200  # stop after 20 minutes of PPO at most (the run folder is still written)
 data:
   goals_per_map: 8  # 5 maps x 8 goals x 1 MiB (f32 fields of 512x512) = 40 MiB
   starts_per_goal: 512
@@ -17,12 +17,12 @@ data:
 ppo:
   num_envs: 1024
   num_steps: 64
-  num_updates: 400
+  num_updates: 4000  # about 10 minutes on 2 quiet cores
   update_epochs: 2
   num_minibatches: 2
-  learning_rate: 0.0003
+  learning_rate: 0.01  # measured: 3e-4 barely moved the policy (KL ~1e-6); 1e-3 / 3e-3 / 1e-2 rising (README)
   ent_coef: 0.0
-  num_devices: 1
+  num_devices: 0  # every core: one XLA CPU device per core (set when XLA_FLAGS does not say), the envs split
   goal_reward: 1.0
   step_cost: 0.01
   shaping: 0.1

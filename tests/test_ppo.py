@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from jaxnav.agents.models import ModelConfig, init_carry_for, init_params
+from jaxnav.errors import ConfigError
 from jaxnav.maps.generate import fill_unreachable
 from jaxnav.maps.mapio import GridMap
 from jaxnav.sim.env import Protocol
@@ -336,7 +337,6 @@ def test_two_devices_give_the_same_update_as_one():
 
 
 def test_train_dispatches_ppo_presets_and_rejects_bad_keys(tmp_path):
-    from jaxnav.errors import ConfigError
     from jaxnav.training import ppo_cli
 
     assert ppo_cli.wants_ppo(["--config", str(REPO / "configs/ppo-tiny.yaml"), "--out", "x"])
@@ -426,3 +426,12 @@ def test_settings_name_a_value_out_of_range(field, value):
         small_settings(**{field: value}).validate()
     with pytest.raises(ConfigError, match=r"^ppo\.num_envs = 30: must split evenly into num_devices x num_minibatches"):
         small_settings(num_envs=30, num_minibatches=4).validate()
+
+
+def test_num_devices_zero_takes_the_most_local_devices_that_split_the_envs(monkeypatch):
+    monkeypatch.setattr(ppo.jax, "local_devices", lambda: [object()] * 6)
+    assert ppo.device_count(small_settings(num_envs=64, num_minibatches=2, num_devices=0)) == 4  # 64 / (d x 2)
+    assert ppo.device_count(small_settings(num_envs=96, num_minibatches=2, num_devices=0)) == 6
+    assert ppo.device_count(small_settings(num_envs=64, num_minibatches=2, num_devices=3)) == 3  # as set
+    with pytest.raises(ConfigError, match="num_devices"):
+        small_settings(num_devices=-1).validate()

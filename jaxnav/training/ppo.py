@@ -95,7 +95,7 @@ class PPOSettings:
     curriculum_updates: int = 0  # > 0: the longest drawn path grows from curriculum_start to max over these
     curriculum_start: float = 20.0
     max_distance: float = 1e9  # problems longer than this are never drawn
-    num_devices: int = 1
+    num_devices: int = 1  # local devices per process; 0: as many as there are that split num_envs evenly
     goal_reward: float = 1.0
     step_cost: float = 0.01
     shaping: float = 0.1
@@ -109,7 +109,7 @@ class PPOSettings:
                   ("num_updates", self.num_updates >= 1), ("update_epochs", self.update_epochs >= 1),
                   ("num_minibatches", self.num_minibatches >= 1), ("learning_rate", self.learning_rate > 0),
                   ("gamma", 0 < self.gamma <= 1), ("gae_lambda", 0 <= self.gae_lambda <= 1),
-                  ("clip_eps", self.clip_eps > 0), ("num_devices", self.num_devices >= 1),
+                  ("clip_eps", self.clip_eps > 0), ("num_devices", self.num_devices >= 0),
                   ("critic_hidden", self.critic_hidden >= 1), ("revisit_window", self.revisit_window >= 1),
                   ("critic_dtype", self.critic_dtype in ("float32", "bfloat16")), ("unroll", self.unroll >= 1),
                   ("ent_coef", self.ent_coef >= 0), ("vf_coef", self.vf_coef >= 0),
@@ -122,7 +122,7 @@ class PPOSettings:
         for name, ok in checks:
             if not ok:
                 raise ConfigError(f"ppo.{name} = {getattr(self, name)!r}: out of range")
-        if self.num_envs % (self.num_devices * self.num_minibatches):
+        if self.num_envs % (max(self.num_devices, 1) * self.num_minibatches):
             raise ConfigError(f"ppo.num_envs = {self.num_envs}: must split evenly into num_devices x num_minibatches "
                               f"({self.num_devices} x {self.num_minibatches})")
         return self
@@ -477,6 +477,16 @@ def make_mesh(num_devices: int) -> Mesh:
     return Mesh(np.asarray([d for i in sorted(per_process) for d in per_process[i][:num_devices]]), (AXIS,))
 
 
+def device_count(s: PPOSettings) -> int:
+    """The local devices a process uses: ``num_devices``, or with 0 the most of ``jax.local_devices()`` that split
+    ``num_envs`` evenly (with ``num_minibatches``, over every process)."""
+    if s.num_devices > 0:
+        return s.num_devices
+    total = s.num_minibatches * jax.process_count()
+    fits = [d for d in range(1, len(jax.local_devices()) + 1) if s.num_envs % (d * total) == 0]
+    return max(fits) if fits else 1
+
+
 def runner_shardings(mesh: Mesh) -> Runner:
     """Where a :class:`Runner` lives on ``mesh``: agents and carry split along the environments, the rest
     replicated (a prefix tree for ``jax.jit(..., out_shardings=)``)."""
@@ -492,7 +502,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
     """
     s.validate()
     optimizer = make_optimizer(s)
-    mesh = make_mesh(s.num_devices)
+    mesh = make_mesh(device_count(s))
     if s.num_envs % (mesh.size * s.num_minibatches):
         raise ConfigError(f"ppo.num_envs = {s.num_envs}: must split evenly into the {mesh.size} devices of "
                           f"{jax.process_count()} process(es) x num_minibatches ({s.num_minibatches})")

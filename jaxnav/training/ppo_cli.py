@@ -25,6 +25,7 @@ import copy
 import dataclasses
 import functools
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -397,6 +398,14 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _split_cpu() -> None:
+    """One XLA CPU device per core (``ppo.num_devices: 0`` then uses them all), unless ``XLA_FLAGS`` already sets
+    a count: JAX reads the flag when it first starts its backends, which no command does before this point."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
+
+
 @cli_main
 def main(argv: list[str] | None = None,
          post_eval: Callable[[Path, Callable[[str], None]], None] | None = None) -> int:
@@ -421,6 +430,8 @@ def main(argv: list[str] | None = None,
     if args.maps is not None:
         sets.append(f"maps={args.maps}")
     cfg = resolve(args.config, sets, base=base)
+    if settings(cfg).num_devices == 0:
+        _split_cpu()
     if args.out is None:
         import datetime
 
