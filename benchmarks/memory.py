@@ -5,7 +5,7 @@
 
 Rolls out two agents with random weights on the same ``--scenarios`` problems (spread over every map of
 ``--folder``; generated maps when it is absent) for an absolute ``--steps`` budget: the ``lstm`` of ``--hidden``
-cells with best.yaml's extra inputs, and the ``memory-lstm`` of the same size with the map memory
+cells with best-dagger.yaml's extra inputs, and the ``memory-lstm`` of the same size with the map memory
 (``jaxnav.agents.memory``). Prints per agent the compile time apart from the run (``.lower().compile()``), the
 median of ``--repeats`` runs, agent-steps per second, the weights and the carry bytes per agent (the memory grid
 is state, not weights). With ``--json`` the last line is one JSON object.

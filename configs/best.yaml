@@ -1,37 +1,34 @@
-# Issue 10, target (b): the best learned agent of any size measured here (see README "What each lever adds").
-# A 64-cell LSTM (21,256 weights with the extra inputs) on mixture B with 8x Table I's steps
-# (gamelike-heavy-lstm64.yaml), the five extra inputs and the masked loss (lever 1), then 2 DAgger rounds of
-# 1000 problems with the D* Lite teacher on the agent's own knowledge (lever 3), 3 epochs a round.
-# Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems): 90 / 32 / 71 %
-# (before DAgger 89 / 32 / 57 %; D* Lite on the same problems 96 / 39 / 99 %): target (b) is missed on every
-# family. Val accuracy 95.8 %. 938 s to train here (2 cores, load about 10; 702 s of it supervised).
+# Issues 10 and 11, target (b): the best learned agent of any size measured here. configs/best-dagger.yaml
+# (a 64-cell LSTM, 21,256 weights with the extra inputs, mixture B with 8x Table I's steps, the masked loss,
+# then 2 DAgger rounds with the D* Lite teacher) trained into RUN/supervised, then recurrent PPO on its own
+# mixture-B training maps (the critic is separate and not deployed: the agent keeps its 21,256 weights).
+# Measured (README "Recurrent PPO"): see the table there. Evaluate the run folder like any other:
+#   python -m jaxnav.evaluate --run RUN
+algo: ppo
 name: best
+supervised: configs/best-dagger.yaml
+init: null
+protocol: strict
+seed: 0
+chunk_updates: 10
+max_seconds: 1200  # stop after 20 minutes of PPO at most (the run folder is still written)
 data:
-  mix: maze:2,random:2,rooms:4,caves:4,open:4
-  mix_size: 256
-  label: wastar
-  train_steps: 819200  # 8x Table I
-  val_steps: 10240
-  max_path_length: 300
-train:
-  seq_len: 512
-  batch_size: 4
-  epochs: 19
-  optimizer: adam
-  learning_rate: 0.05
-  schedule: cosine
-  l1: 1.0e-5
-  loss: masked
-models:
-  - kind: lstm
-    name: lstm64
-    hidden: 64
-    extra_inputs: [goal-sincos, goal-rel-prev, distance-bounded]
-dagger:
-  rounds: 2
-  problems: 1000
-  beta: 0.5
-  beta_decay: 0.5
-  teacher: dstar-lite
-  epochs: 3
-  learning_rate: 0.005
+  goals_per_map: 8  # 16 maps x 8 goals x 256 KiB (f32 fields of 256x256) = 32 MiB
+  starts_per_goal: 512
+  max_length: 300
+ppo:
+  num_envs: 1024
+  num_steps: 64
+  num_updates: 1000  # chosen on training success (80 % over the last 20 updates, against 73 % after 400)
+  update_epochs: 2
+  num_minibatches: 2
+  learning_rate: 0.003  # a third of ppo.yaml's: this start is already good
+  ent_coef: 0.0
+  num_devices: 0  # every core
+  goal_reward: 1.0
+  step_cost: 0.01
+  shaping: 0.1
+  shaping_gamma: 1.0
+  bc_coef: 0.0
+  curriculum_updates: 0
+  critic_hidden: 16
