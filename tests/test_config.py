@@ -6,6 +6,7 @@ import dataclasses
 from pathlib import Path
 
 import pytest
+import yaml
 
 import jaxnav.train as train
 from jaxnav.agents.models import ModelConfig, input_size, param_count, param_shapes
@@ -15,7 +16,7 @@ from jaxnav.training import config as C
 REPO = Path(__file__).resolve().parents[1]
 ALL_PRESETS = sorted((REPO / "configs").glob("*.yaml"))
 ROBOT_PRESETS = [p for p in ALL_PRESETS if p.stem.startswith("robot")]  # task: robot (jaxnav.robot.config)
-PPO_PRESETS = [p for p in ALL_PRESETS if p.stem.startswith("ppo")]  # algo: ppo (jaxnav.training.ppo_cli)
+PPO_PRESETS = [p for p in ALL_PRESETS if (yaml.safe_load(p.read_text()) or {}).get("algo") == "ppo"]  # ppo_cli
 PRESETS = [p for p in ALL_PRESETS if p not in ROBOT_PRESETS and p not in PPO_PRESETS]  # supervised grid runs
 EXPECTED_PRESETS = {"paper-lstm", "paper-adadelta", "mlp", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "tiny"}
 
@@ -82,7 +83,9 @@ def test_robot_and_ppo_presets_load_with_their_own_readers(path):
     if path in ROBOT_PRESETS:
         assert robot_config.load(path).name == path.stem
     else:
-        assert ppo_cli.resolve(path)["name"] == path.stem
+        cfg = ppo_cli.resolve(path)
+        assert cfg["name"] == path.stem
+        assert C.resolve(REPO / cfg["supervised"]).models  # its supervised stage is a preset that loads
 
 
 def test_paper_presets_hold_tables_i_and_ii():
