@@ -16,6 +16,11 @@ naming the one trained model, so :func:`jaxnav.training.trainer.load_run` and ``
 read it unchanged), ``models/NAME.msgpack`` (the actor's parameters, the supervised format;
 the critic is not deployed), ``metrics.jsonl`` (one line per update), ``checkpoints/`` (Orbax:
 the whole runner, so ``--resume`` after a kill continues bitwise) and ``summary.json``.
+
+``--coordinator HOST:PORT --num-processes N --process-id I`` runs the same command as one of N processes
+(``jax.distributed``): one program over every process's devices, each holding its share of the environments.
+``ppo.num_devices: 0`` splits the CPU into one XLA device per core (unless ``XLA_FLAGS`` sets a count) and
+uses every one that divides ``num_envs`` evenly.
 """
 
 from __future__ import annotations
