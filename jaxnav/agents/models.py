@@ -359,12 +359,17 @@ def _lstm_update(z, c, hidden: int):
     tanh (XLA's CPU logistic is several times slower than its tanh); equal to
     ``flax.linen.LSTMCell`` to float rounding (the tests check it).
     """
-    sig = (jnp.tanh(0.5 * z[..., : 2 * hidden]) + 1.0) * 0.5
-    i, f = sig[..., :hidden], sig[..., hidden:]
-    g = jnp.tanh(z[..., 2 * hidden : 3 * hidden])
-    o = (jnp.tanh(0.5 * z[..., 3 * hidden :]) + 1.0) * 0.5
+    i, f, g, o = _lstm_gates(z, hidden)
     c = f * c + i * g
     return c, o * jnp.tanh(c)
+
+
+def _lstm_gates(z, hidden: int):
+    """``(i, f, g, o)``: the four gates of the packed pre-activations ``z`` f32[..., 4H] (sigmoids via tanh)."""
+    sig = (jnp.tanh(0.5 * z[..., : 2 * hidden]) + 1.0) * 0.5
+    g = jnp.tanh(z[..., 2 * hidden : 3 * hidden])
+    o = (jnp.tanh(0.5 * z[..., 3 * hidden :]) + 1.0) * 0.5
+    return sig[..., :hidden], sig[..., hidden:], g, o
 
 
 def _lstm_layer_sequence(p, x, reset, hidden: int):
@@ -398,11 +403,7 @@ def _lstm_scan_forward(z, w_h, c0, h0, reset, hidden: int):
         c, h = carry
         c_in = jnp.where(r[:, None], 0.0, c)
         h_in = jnp.where(r[:, None], 0.0, h)
-        g = zz + h_in @ w_h
-        sig = (jnp.tanh(0.5 * g[:, : 2 * hidden]) + 1.0) * 0.5  # as _lstm_update
-        i, f = sig[:, :hidden], sig[:, hidden:]
-        u = jnp.tanh(g[:, 2 * hidden : 3 * hidden])
-        o = (jnp.tanh(0.5 * g[:, 3 * hidden :]) + 1.0) * 0.5
+        i, f, u, o = _lstm_gates(zz + h_in @ w_h, hidden)  # the arithmetic of _lstm_update, gates kept
         c_new = f * c_in + i * u
         tc = jnp.tanh(c_new)
         h_new = o * tc

@@ -89,16 +89,6 @@ def host_value(tree):
     return jax.tree_util.tree_map(one, tree)
 
 
-def gather_global(tree):
-    """The pytree ``tree`` of global arrays (split or replicated over every process's devices) as whole NumPy
-    arrays on every process (one process: ``jax.device_get``)."""
-    if jax.process_count() == 1:
-        return jax.tree_util.tree_map(np.asarray, tree)
-    from jax.experimental import multihost_utils
-
-    return jax.tree_util.tree_map(np.asarray, multihost_utils.process_allgather(tree, tiled=True))
-
-
 def agree(value: bool) -> bool:
     """Process 0's ``value`` on every process (one process: ``value``): for host-loop decisions, such as
     stopping on a wall-clock limit, that every process must take together."""
@@ -117,5 +107,4 @@ def barrier(name: str) -> None:
         multihost_utils.sync_global_devices(name)
 
 
-__all__ = ["agree", "barrier", "gather_global", "gather_rows", "host_value", "initialize", "parse_address",
-           "process_rows"]
+__all__ = ["agree", "barrier", "gather_rows", "host_value", "initialize", "parse_address", "process_rows"]

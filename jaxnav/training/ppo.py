@@ -469,9 +469,7 @@ def make_mesh(num_devices: int) -> Mesh:
     if num_devices > len(devices):
         raise ConfigError(f"ppo.num_devices = {num_devices}: only {len(devices)} local devices "
                           f"(XLA_FLAGS=--xla_force_host_platform_device_count=N splits a CPU)")
-    if jax.process_count() == 1:
-        return Mesh(np.asarray(devices[:num_devices]), (AXIS,))
-    per_process: dict[int, list] = {}
+    per_process: dict[int, list] = {}  # one process: its local devices, in order
     for d in jax.devices():
         per_process.setdefault(d.process_index, []).append(d)
     return Mesh(np.asarray([d for i in sorted(per_process) for d in per_process[i][:num_devices]]), (AXIS,))
