@@ -349,6 +349,8 @@ def test_train_dispatches_ppo_presets_and_rejects_bad_keys(tmp_path):
         ppo_cli.resolve(REPO / "configs/ppo-tiny.yaml", ["ppo.no_such_key=1"])
     with pytest.raises(ConfigError, match="num_minibatches"):
         ppo_cli.resolve(None, ["ppo.num_envs=30", "ppo.num_minibatches=4"])
+    with pytest.raises(ConfigError, match=r"^ppo\.learning_rate = 'abc': expected float$"):
+        ppo_cli.resolve(None, ["ppo.learning_rate=abc"])
 
 
 def test_speed_settings_keep_the_numbers_and_extra_inputs_reach_the_critic():

@@ -148,10 +148,12 @@ def resolve(path=None, sets=(), base: dict | None = None) -> dict:
 def settings(cfg: dict) -> ppo_lib.PPOSettings:
     """The :class:`PPOSettings` of a preset."""
     types = {f.name: type(f.default) for f in dataclasses.fields(ppo_lib.PPOSettings)}
-    try:
-        values = {k: types[k](v) for k, v in cfg["ppo"].items()}
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f"ppo: {err}") from None
+    values = {}
+    for k, v in cfg["ppo"].items():
+        try:
+            values[k] = types[k](v)
+        except (TypeError, ValueError):
+            raise ConfigError(f"ppo.{k} = {v!r}: expected {types[k].__name__}") from None
     return ppo_lib.PPOSettings(**values).validate()
 
 
