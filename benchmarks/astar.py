@@ -2,8 +2,8 @@
 
 Solvers, all on the same problems:
 
-- ``ours``        :func:`jaxnav.planning.astar.astar` with a reused workspace, one call per path
-                  (returns the path); ``ours_batch`` is :func:`jaxnav.planning.astar.solve_many`
+- ``ours``        :func:`jaxnav.planning.optimal.astar` with a reused workspace, one call per path
+                  (returns the path); ``ours_batch`` is :func:`jaxnav.planning.optimal.solve_many`
                   (lengths only, one compiled loop).
 - ``reference``   :func:`jaxnav.reference.astar_python`, plain Python + heapq (same rules).
 - ``pathfinding`` the ``pathfinding`` package (pure Python), ``AStarFinder`` with
@@ -51,7 +51,7 @@ sys.path.insert(0, str(REPO))
 
 from jaxnav.maps.mapio import load_pair  # noqa: E402
 from jaxnav.moves import STEP_COST, move_index, move_legal  # noqa: E402
-from jaxnav.planning import astar as A  # noqa: E402
+from jaxnav.planning import optimal as A  # noqa: E402
 from jaxnav.reference import astar_python  # noqa: E402
 
 PAPER_SECONDS = 3.37e-4  # the paper's A* time per Dragon Age path
@@ -252,7 +252,7 @@ _COMPILE_SNIPPET = """
 import time
 w0, c0 = time.perf_counter(), time.process_time()
 import numpy as np
-import jaxnav.planning.astar as A
+import jaxnav.planning.optimal as A
 w1, c1 = time.perf_counter(), time.process_time()
 b = np.zeros((4, 4), bool)
 A.astar(b, (0, 0), (3, 3)); A.solve_many(b, np.zeros((1, 2), np.int64), np.ones((1, 2), np.int64))

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.maps.generate import (
+from jaxnav.maps.generators import (
     MapSpec,
     generate_grid,
     generate_pair,

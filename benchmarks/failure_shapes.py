@@ -12,7 +12,7 @@ import sys
 import numpy as np
 
 from jaxnav.maps.mapio import load_pair
-from jaxnav.planning.astar import step_counts
+from jaxnav.planning.optimal import step_counts
 from jaxnav.sim.bank import batch_of, build_bank
 from jaxnav.sim.env import Protocol
 from jaxnav.sim.rollout import rollout

@@ -1,5 +1,5 @@
 """Benchmark: the online planners (greedy, Bug2, LRTA*, D* Lite, the replanning-A* twin) on DAO problems,
-beside A* (:func:`jaxnav.planning.astar.astar`, which knows the whole map) on the same problems in the same run.
+beside A* (:func:`jaxnav.planning.optimal.astar`, which knows the whole map) on the same problems in the same run.
 
 Problems: ``--problems`` DAO problems with optimal length <= 300, sampled with a fixed seed over every
 DAO scenario file; the strict protocol (no corner cutting, the goal cell, budget ``2x`` the A* steps) and
@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from jaxnav.maps.mapio import load_pair
-from jaxnav.planning import astar as A
+from jaxnav.planning import optimal as A
 from jaxnav.planning.online import (
     MODES,
     map_steps,

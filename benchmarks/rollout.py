@@ -69,7 +69,7 @@ def load_problems(folder: Path, count: int, seed: int):
         pairs = [load_pair(p) for p in find_scenario_files(folder)]
         source = str(folder)
     else:
-        from jaxnav.maps.generate import MapSpec, generate_pair
+        from jaxnav.maps.generators import MapSpec, generate_pair
 
         specs = [MapSpec("random", 25, i) for i in range(2)] + [MapSpec("maze", 4, i) for i in range(2)]
         pairs = [generate_pair(s, seed) for s in specs]

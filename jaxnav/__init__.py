@@ -4,7 +4,7 @@ Layout (one room per concern; a room imports only rooms above it in this list, s
 ``docs/architecture.md`` and ``tests/test_layers.py``):
 
 - core        ``moves`` (the eight moves and the legal-move rule), ``errors``, ``fileio``, ``cli``, ``progress``
-- ground truth ``planning.astar``: A*, distance fields, optimal moves (the maps' generator needs them)
+- ground truth ``planning.optimal``: A*, distance fields, optimal moves (the maps' generator needs them)
 - ``maps``        Moving AI file IO (``mapio``) and the seeded generators (``generate``)
 - ``sim``         the JAX simulator: ranges and observation (``sensing``), the map bank, the environment, the
   agent interface (``policy``), the rollout

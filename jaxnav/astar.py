@@ -1,5 +1,5 @@
 """``python -m jaxnav.astar SCEN [SCEN ...]``: re-solve Moving AI scenario files with A* and compare them
-with their listed optimal lengths (the library: :mod:`jaxnav.planning.astar`)."""
+with their listed optimal lengths (the library: :mod:`jaxnav.planning.optimal`)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import numpy as np
 from jaxnav.cli import ArgumentParser, positive_int
 from jaxnav.errors import JaxnavError, cli_main
 from jaxnav.maps.mapio import load_pair, map_path_for_scen
-from jaxnav.planning.astar import MISMATCH_RTOL, check_scenarios, check_weight, solve_many
+from jaxnav.planning.optimal import MISMATCH_RTOL, check_scenarios, check_weight, solve_many
 from jaxnav.progress import progress_bar
 
 

@@ -1,5 +1,5 @@
 """``python -m jaxnav.dataset``: build (or load from the cache) the Table I training and validation datasets
-(the library: :mod:`jaxnav.data.dataset`)."""
+(the library: :mod:`jaxnav.data.streams`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxnav.cli import ArgumentParser, existing_folder, nonneg_int, positive_float, positive_int
-from jaxnav.data.dataset import LABELS, MAX_PATH_LENGTH, TRAIN_STEPS, VAL_STEPS, StepStream, build_datasets
+from jaxnav.data.streams import LABELS, MAX_PATH_LENGTH, TRAIN_STEPS, VAL_STEPS, StepStream, build_datasets
 from jaxnav.errors import CacheWarning, cli_main
 from jaxnav.moves import MOVE_NAMES, NUM_MOVES
 

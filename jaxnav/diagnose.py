@@ -1,5 +1,5 @@
 """``python -m jaxnav.diagnose --run RUN [--json]``: teacher-forced diagnostics of every model of a run on its
-validation stream (the library: :mod:`jaxnav.evaluation.diagnose`)."""
+validation stream (the library: :mod:`jaxnav.evaluation.failures`)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import sys
 
 from jaxnav.cli import ArgumentParser
 from jaxnav.errors import cli_main
-from jaxnav.evaluation.diagnose import __doc__ as _LIB_DOC
-from jaxnav.evaluation.diagnose import diagnose_run, format_report
+from jaxnav.evaluation.failures import __doc__ as _LIB_DOC
+from jaxnav.evaluation.failures import diagnose_run, format_report
 
 
 def build_parser() -> argparse.ArgumentParser:

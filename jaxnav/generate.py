@@ -1,5 +1,5 @@
 """``python -m jaxnav.generate OUT_DIR``: write seeded Moving AI-style maze, random and game-like maps with
-scenario files, or a training mixture of them (the library: :mod:`jaxnav.maps.generate`, :mod:`jaxnav.maps.mixture`)."""
+scenario files, or a training mixture of them (library: :mod:`jaxnav.maps.generators`, :mod:`jaxnav.maps.mixture`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 
 from jaxnav.cli import ArgumentParser, nonneg_int, positive_int
 from jaxnav.errors import JaxnavError, cli_main
-from jaxnav.maps.generate import (
+from jaxnav.maps.generators import (
     DEFAULT_MAX_BUCKET,
     DEFAULT_PARAMS,
     DEFAULT_SEED,

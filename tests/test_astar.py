@@ -1,4 +1,4 @@
-"""A* and distance fields (jaxnav.planning.astar) against the Moving AI lengths and slow references."""
+"""A* and distance fields (jaxnav.planning.optimal) against the Moving AI lengths and slow references."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 import jaxnav.astar as astar_cmd
 from jaxnav.maps.mapio import GridMap, Scenarios, load_pair, map_path_for_scen, write_map, write_scen
 from jaxnav.moves import DCOL, DROW, STEP_COST, move_legal
-from jaxnav.planning import astar as A
+from jaxnav.planning import optimal as A
 from jaxnav.reference import astar_python
 
 PER_FILE = 15  # problems per scenario file, spread evenly over the file (so over all buckets)

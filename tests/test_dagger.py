@@ -12,9 +12,9 @@ import pytest
 
 from jaxnav.agents.models import ModelConfig, input_size, param_count, param_shapes, scale_obs, scale_obs_np
 from jaxnav.errors import JaxnavError
-from jaxnav.maps.generate import MapSpec, generate_pair
-from jaxnav.planning.astar import distance_field, field_actions
+from jaxnav.maps.generators import MapSpec, generate_pair
 from jaxnav.planning.online import run_planner
+from jaxnav.planning.optimal import distance_field, field_actions
 from jaxnav.planning.teacher import teacher_labels
 from jaxnav.training import dagger
 from jaxnav.training.config import Config, DaggerConfig, DataConfig, from_dict

@@ -13,12 +13,12 @@ import pytest
 import jaxnav.dataset as dataset_cmd
 from jaxnav.data import cache
 from jaxnav.data.cache import CacheWarning
-from jaxnav.data.dataset import StepStream, build_datasets, pick_split_maps
+from jaxnav.data.streams import StepStream, build_datasets, pick_split_maps
 from jaxnav.errors import ConfigError, JaxnavError
-from jaxnav.maps.generate import MapSpec, generate_pair, write_pair
+from jaxnav.maps.generators import MapSpec, generate_pair, write_pair
 from jaxnav.maps.mapio import load_pair
 from jaxnav.moves import DCOL, DROW, STEP_COST, move_legal
-from jaxnav.planning.astar import astar, distance_field, field_action
+from jaxnav.planning.optimal import astar, distance_field, field_action
 from jaxnav.reference import astar_python, ray_walk_ranges
 from jaxnav.sim.sensing import initial_prev_action, observe
 

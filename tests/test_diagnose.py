@@ -3,7 +3,7 @@
 import numpy as np
 
 import jaxnav.diagnose as diagnose_cmd
-from jaxnav.evaluation import diagnose
+from jaxnav.evaluation import failures
 
 
 def test_diagnostics_on_hand_made_logits():
@@ -15,7 +15,7 @@ def test_diagnostics_on_hand_made_logits():
     action = np.array([0, 2, 5, 1], np.int32)
     pred = np.array([0, 3, 5, 5])
     logits = np.eye(8, dtype=np.float32)[pred]
-    d = diagnose.diagnose_logits(logits, obs, action, np.array([True, False, False, False]))
+    d = failures.diagnose_logits(logits, obs, action, np.array([True, False, False, False]))
     assert d["accuracy"] == 0.5 and d["illegal_argmax"] == 0.25
     by = {b["from"]: b for b in d["by_distance"]}
     assert by[0.0]["steps"] == 1 and by[0.0]["accuracy"] == 1.0

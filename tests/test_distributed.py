@@ -123,7 +123,7 @@ def _tiny_run(folder: Path) -> Path:
 
 
 def _tiny_maps(folder: Path) -> Path:
-    from jaxnav.maps.generate import make_scenarios, write_pair
+    from jaxnav.maps.generators import make_scenarios, write_pair
     from jaxnav.maps.mapio import GridMap
     from jaxnav.maps.regions import fill_unreachable
 
@@ -174,7 +174,7 @@ def test_two_processes_on_localhost_equal_one(tmp_path):
 
 
 def _ppo_maps(folder: Path) -> Path:
-    from jaxnav.maps.generate import make_scenarios, write_pair
+    from jaxnav.maps.generators import make_scenarios, write_pair
     from jaxnav.maps.mapio import GridMap
     from jaxnav.maps.regions import fill_unreachable
 

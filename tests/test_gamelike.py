@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from jaxnav.data.dataset import SPLITS_FILE, map_category, pick_split_maps
+from jaxnav.data.streams import SPLITS_FILE, map_category, pick_split_maps
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.generate import main
 from jaxnav.maps import gamelike, mixture
-from jaxnav.maps.generate import (
+from jaxnav.maps.generators import (
     GENERATORS,
     MAP_KINDS,
     MapSpec,
@@ -20,7 +20,7 @@ from jaxnav.maps.generate import (
     generate_pair,
 )
 from jaxnav.maps.mapio import load_pair
-from jaxnav.planning.astar import astar, distance_field
+from jaxnav.planning.optimal import astar, distance_field
 from jaxnav.reference import astar_python, bfs_component_count
 
 GAME_KINDS = ("rooms", "caves", "open")
@@ -174,7 +174,7 @@ def test_single_kind_command(tmp_path, capsys):
 def test_config_mix_builds_the_cache_and_evaluation_drops_it(tmp_path, monkeypatch):
     from types import SimpleNamespace
 
-    from jaxnav.data import dataset
+    from jaxnav.data import streams as dataset_module
     from jaxnav.evaluation.experiments import training_scenario_files
     from jaxnav.training.config import DataConfig, from_dict
     from jaxnav.training.trainer import load_streams
@@ -182,10 +182,10 @@ def test_config_mix_builds_the_cache_and_evaluation_drops_it(tmp_path, monkeypat
     seen = {}
 
     def fake_build(maps=None, **kw):  # the dataset itself is tested in test_dataset.py; here: which maps
-        seen["splits"] = dataset.pick_split_maps(maps)
+        seen["splits"] = dataset_module.pick_split_maps(maps)
         return SimpleNamespace(train=list(range(kw["train_steps"])), val=list(range(kw["val_steps"])))
 
-    monkeypatch.setattr(dataset, "build_datasets", fake_build)
+    monkeypatch.setattr(dataset_module, "build_datasets", fake_build)
 
     with pytest.raises(ConfigError, match="data.mix"):
         from_dict({"data": {"mix": "lava:1"}})

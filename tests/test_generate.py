@@ -10,8 +10,8 @@ import pytest
 import jaxnav.generate as generate_cmd
 from jaxnav.data.cache import CacheWarning
 from jaxnav.errors import JaxnavError
-from jaxnav.maps import generate
-from jaxnav.maps.generate import (
+from jaxnav.maps import generators
+from jaxnav.maps.generators import (
     DEFAULT_SPLITS,
     MapSpec,
     fill_unreachable,
@@ -230,21 +230,21 @@ def test_default_split_plan():
 def test_default_maps_generated_once_and_checked(tmp_path, monkeypatch):
     small = {"train": (MapSpec("maze", 2, 0, size=24), MapSpec("random", 25, 0, size=24)),
              "val": (MapSpec("maze", 4, 0, size=24),)}
-    monkeypatch.setattr(generate, "DEFAULT_SPLITS", small)
-    out = generate.default_maps(tmp_path, splits=("train",))
+    monkeypatch.setattr(generators, "DEFAULT_SPLITS", small)
+    out = generators.default_maps(tmp_path, splits=("train",))
     assert [p.name for p in out["train"]] == ["maze24-2-0.map.scen", "random24-25-0.map.scen"]
     first = out["train"][1].read_bytes()
     stamp = out["train"][0].stat().st_mtime_ns
-    again = generate.default_maps(tmp_path, splits=("train", "val"))  # train reused, val made
+    again = generators.default_maps(tmp_path, splits=("train", "val"))  # train reused, val made
     assert again["train"] == out["train"] and again["train"][0].stat().st_mtime_ns == stamp
     assert again["val"][0].exists()
     # a changed file is detected, reported on one line and regenerated identically
     out["train"][1].write_bytes(first[:-20])
     with pytest.warns(CacheWarning, match="checksum"):
-        third = generate.default_maps(tmp_path, splits=("train",))
+        third = generators.default_maps(tmp_path, splits=("train",))
     assert third["train"][1].read_bytes() == first
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        generate.default_maps(tmp_path, splits=("train",))  # and now it is clean again
+        generators.default_maps(tmp_path, splits=("train",))  # and now it is clean again
     with pytest.raises(Exception, match="unknown split"):
-        generate.default_maps(tmp_path, splits=("bogus",))
+        generators.default_maps(tmp_path, splits=("bogus",))

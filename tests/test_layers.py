@@ -17,7 +17,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "jaxnav"
 # Lowest first. A module belongs to the first entry whose prefix matches it (a module or a room).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("core", ("jaxnav.moves", "jaxnav.errors", "jaxnav.fileio", "jaxnav.cli", "jaxnav.progress")),
-    ("ground truth", ("jaxnav.planning.astar",)),  # A* and distance fields on bool grids: maps use them
+    ("ground truth", ("jaxnav.planning.optimal",)),  # A* and distance fields on bool grids: maps use them
     ("maps", ("jaxnav.maps",)),
     ("sim", ("jaxnav.sim",)),
     ("planning", ("jaxnav.planning",)),

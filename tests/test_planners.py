@@ -9,7 +9,6 @@ import pytest
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import DCOL, DROW
-from jaxnav.planning.astar import astar, distance_field
 from jaxnav.planning.knowledge import new_knowledge, sense
 from jaxnav.planning.online import (
     PLANNERS,
@@ -18,6 +17,7 @@ from jaxnav.planning.online import (
     run_planner,
     run_problems,
 )
+from jaxnav.planning.optimal import astar, distance_field
 from jaxnav.planning.planners import lrta_table
 from jaxnav.sim.env import Protocol
 from jaxnav.sim.sensing import legal_moves_map, range_maps, range_steps

@@ -18,7 +18,7 @@ import pytest
 
 from jaxnav.agents.models import ModelConfig, init_carry_for, init_params
 from jaxnav.errors import ConfigError
-from jaxnav.maps.generate import fill_unreachable
+from jaxnav.maps.generators import fill_unreachable
 from jaxnav.maps.mapio import GridMap
 from jaxnav.sim.env import Protocol
 from jaxnav.training import ppo, rl_env
@@ -258,7 +258,7 @@ def test_short_run_improves_success_and_vmaps_over_seeds(data):
 
 
 def _tiny_maps_folder(folder: Path) -> Path:
-    from jaxnav.maps.generate import make_scenarios, write_pair
+    from jaxnav.maps.generators import make_scenarios, write_pair
 
     rng = np.random.default_rng(0)
     for i in range(8):

@@ -13,7 +13,7 @@ from jaxnav.robot import config as C
 from jaxnav.robot import features as F
 from jaxnav.robot import model as M
 from jaxnav.robot import traces as T
-from jaxnav.robot import train as TR
+from jaxnav.robot import training as TR
 from jaxnav.robot.world import World
 
 RES = 0.1
@@ -150,7 +150,7 @@ def test_training_augments_touch_only_their_inputs():
 
 
 def test_an_ensemble_run_trains_saves_and_drives(tmp_path):
-    from jaxnav.robot.evaluate import evaluate_run
+    from jaxnav.robot.evaluation import evaluate_run
 
     data = {"map": {"width_m": 4.0, "height_m": 3.0, "resolution": 0.1, "furniture_per_room": 2},
             "teacher": {"radius": 0.15, "margin": 0.05, "max_distance": 3.5},

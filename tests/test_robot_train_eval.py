@@ -40,7 +40,7 @@ def test_step_matches_sequence_logits():
 
 def test_mirror_reflects_sections_angles_and_turns():
     from jaxnav.robot.traces import Dataset
-    from jaxnav.robot.train import mirror
+    from jaxnav.robot.training import mirror
 
     x = np.zeros((3, 12), np.float32)
     x[:, :8] = np.arange(24).reshape(3, 8)
@@ -128,7 +128,7 @@ def test_dispatch_only_takes_robot_configs(tmp_path):
 def test_weight_decay_spares_biases_and_cosine_ends_at_zero():
     import optax
 
-    from jaxnav.robot.train import make_optimizer
+    from jaxnav.robot.training import make_optimizer
 
     params = {"out": {"w": jnp.ones(2), "b": jnp.ones(2)}}
     zero = jax.tree_util.tree_map(jnp.zeros_like, params)

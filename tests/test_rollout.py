@@ -216,7 +216,7 @@ def test_sharded_over_four_devices_equals_one_device():
 
 def test_dataset_features_equal_simulator_features(movingai):
     """Replaying the dataset's labelled paths through the environment sees the dataset's observations."""
-    from jaxnav.data.dataset import build_stream
+    from jaxnav.data.streams import build_stream
     from jaxnav.maps.mapio import load_pair
     from jaxnav.sim.bank import pack
     from jaxnav.sim.env import observe_state, reset, step

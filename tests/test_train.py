@@ -326,7 +326,7 @@ def test_resume_skips_a_damaged_checkpoint_and_fails_when_all_are(finished_run, 
 @pytest.fixture(scope="module")
 def tiny_maps(tmp_path_factory):
     """A Moving AI-style folder of the 8 small generated maps the Table I split plan asks for."""
-    from jaxnav.maps.generate import MapSpec, generate_pair, write_pair
+    from jaxnav.maps.generators import MapSpec, generate_pair, write_pair
 
     folder = tmp_path_factory.mktemp("maps")
     specs = [MapSpec("maze", 4, i, 40) for i in range(3)] + [MapSpec("maze", 2, i, 40) for i in range(2)] \
@@ -352,7 +352,7 @@ def _complete_steps(ck_dir: Path) -> list[int]:
 
 @pytest.mark.slow
 def test_sigkilled_run_resumes_to_identical_parameters(tiny_maps, tmp_path):
-    from jaxnav.data.dataset import build_datasets
+    from jaxnav.data.streams import build_datasets
 
     cache = tmp_path / "cache"
     killed = tmp_path / "killed"

@@ -419,7 +419,7 @@ def _kind(out: Outcomes, i: int) -> str:
 
 def default_test_maps(progress: bool = True) -> list[Path]:
     """The scenario files of the generated test maps (maze-8, random-25), never the training maps."""
-    from jaxnav.maps.generate import default_maps
+    from jaxnav.maps.generators import default_maps
 
     return list(default_maps(splits=("test",), progress=progress)["test"])
 
@@ -440,13 +440,13 @@ def training_scenario_files(run) -> set[Path]:
     data = run.config.data
     try:
         if data.maps is not None or getattr(data, "mix", None) is not None:
-            from jaxnav.data.dataset import pick_split_maps
+            from jaxnav.data.streams import pick_split_maps
             from jaxnav.maps.mixture import mixture_folder
 
             folder = data.maps if data.maps is not None else mixture_folder(data.mix, data.mix_size, data.cache_dir)
             splits = pick_split_maps(folder)
             return {Path(p).resolve() for paths in splits.values() for p in paths}
-        from jaxnav.maps.generate import DEFAULT_SPLITS, default_maps_folder
+        from jaxnav.maps.generators import DEFAULT_SPLITS, default_maps_folder
 
         folder = default_maps_folder(data.cache_dir)
         return {(folder / f"{spec.name}.map.scen").resolve() for split in ("train", "val")

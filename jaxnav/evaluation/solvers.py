@@ -1,7 +1,7 @@
 """Running A* and the agents on :class:`~jaxnav.evaluation.problems.Problems`: the map and bank caches, the
 per-problem :class:`Outcomes`, and the timers (one path alone, and amortized over a big batch).
 
-:func:`run_astar` solves the problems on the host with :func:`jaxnav.planning.astar.solve_each`;
+:func:`run_astar` solves the problems on the host with :func:`jaxnav.planning.optimal.solve_each`;
 :func:`run_agent` rolls a trained agent out on the same problems in one batch through
 :func:`jaxnav.sim.rollout.rollout` and times it; :func:`run_planner_agent` runs a classic online planner
 (:data:`jaxnav.planning.online.PLANNERS`, a :class:`PlannerAgent`) on them through
@@ -118,7 +118,7 @@ def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSetti
 
     ``steps`` is the number of moves of each path found (-1 if unreachable).
     """
-    from jaxnav.planning.astar import astar, solve_each
+    from jaxnav.planning.optimal import astar, solve_each
 
     n = len(problems)
     length = np.full(n, np.inf)
@@ -145,7 +145,7 @@ def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSetti
 
 def astar_steps(problems: Problems, grids: Sequence[GridMap]) -> np.ndarray:
     """i32[N]: moves of the optimal A* path of each problem (no corner cutting): the strict budget's base."""
-    from jaxnav.planning.astar import step_counts
+    from jaxnav.planning.optimal import step_counts
 
     return step_counts([g.blocked for g in grids], problems.map_index, problems.start, problems.goal)
 

@@ -2,9 +2,9 @@
 
 The Dragon Age maps (``../shared/movingai/dao``) are open areas, rooms joined by passages
 and caves with irregular walls, set in a mass of blocked cells; the benchmark's mazes and
-random maps (:mod:`jaxnav.maps.generate`) have none of that. Three kinds, each a function
+random maps (:mod:`jaxnav.maps.generators`) have none of that. Three kinds, each a function
 ``(height, width, param, rng) -> bool[H, W]`` (True = blocked) like
-:func:`jaxnav.maps.generate.maze_grid`, registered in :data:`GENERATORS`:
+:func:`jaxnav.maps.generators.maze_grid`, registered in :data:`GENERATORS`:
 
 - **rooms** (``param`` = the usual widest door, cells): the map is cut recursively in two
   (a BSP tree, leaves at least :data:`ROOM_MIN_LEAF` cells a side); most leaves hold a

@@ -1,7 +1,7 @@
 """Training folders that mix generated map kinds in stated proportions.
 
 A *mix* is text ``KIND[-PARAM]:COUNT,...`` (e.g. ``maze:2,random:2,rooms:2,caves:2,open-10:1``):
-``COUNT`` training maps of each kind (:data:`jaxnav.maps.generate.MAP_KINDS`). Without ``-PARAM``
+``COUNT`` training maps of each kind (:data:`jaxnav.maps.generators.MAP_KINDS`). Without ``-PARAM``
 the maps of an entry take the kind's parameters of :data:`MIX_PARAMS` in turn (``maze:2``
 is one maze-4 and one maze-2, the paper's training categories). Validation gets one more
 map of every kind in the mix (its first parameter). Map indices count up per kind over the
@@ -9,9 +9,9 @@ whole mix (training first), so no two maps share a random stream.
 
 A mixture folder holds the ``NAME.map`` / ``NAME.map.scen`` pairs and ``splits.json``
 (:data:`SPLITS_FILE`) naming the training and validation maps, which
-:func:`jaxnav.data.dataset.pick_split_maps` reads, so ``python -m jaxnav.train --maps FOLDER``
+:func:`jaxnav.data.streams.pick_split_maps` reads, so ``python -m jaxnav.train --maps FOLDER``
 trains on it. :func:`mixture_maps` builds a mix once into the cache (like
-:func:`jaxnav.maps.generate.default_maps`), which is what the config field ``data.mix`` uses.
+:func:`jaxnav.maps.generators.default_maps`), which is what the config field ``data.mix`` uses.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from pathlib import Path
 
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_text
-from jaxnav.maps import generate
-from jaxnav.maps.generate import (
+from jaxnav.maps import generators
+from jaxnav.maps.generators import (
     DEFAULT_MAX_BUCKET,
     DEFAULT_SEED,
     GENERATOR_VERSION,
@@ -102,8 +102,8 @@ def write_mixture(folder: str | Path, mix: str, seed: int = DEFAULT_SEED, size: 
     for split, split_specs in specs.items():
         out[split] = []
         for spec in split_specs:
-            grid, scen = generate.generate_pair(spec, seed, max_bucket=max_bucket)
-            out[split].append(generate.write_pair(folder, grid, scen))
+            grid, scen = generators.generate_pair(spec, seed, max_bucket=max_bucket)
+            out[split].append(generators.write_pair(folder, grid, scen))
             if verbose:
                 print(f"{out[split][-1]}: {split}, {grid.height}x{grid.width}, "
                       f"{1 - grid.blocked.mean():.4f} free, {len(scen)} problems")
@@ -130,11 +130,11 @@ def mixture_maps(mix: str, size: int = MIX_SIZE, root: str | Path | None = None,
         manifest = manifest if isinstance(manifest, dict) else {}
     except (FileNotFoundError, ValueError, UnicodeDecodeError):
         manifest = {}
-    todo = [s for split in specs.values() for s in split if not generate._pair_ok(folder, s.name, manifest)]
+    todo = [s for split in specs.values() for s in split if not generators._pair_ok(folder, s.name, manifest)]
     for spec in progress_bar(todo, desc="generating mixture maps", unit="map", enabled=progress and bool(todo)):
-        grid, scen = generate.generate_pair(spec, seed)
-        generate.write_pair(folder, grid, scen)
-        manifest[spec.name] = {sfx: generate._sha256(folder / f"{spec.name}{sfx}") for sfx in (".map", ".map.scen")}
+        grid, scen = generators.generate_pair(spec, seed)
+        generators.write_pair(folder, grid, scen)
+        manifest[spec.name] = {sfx: generators._sha256(folder / f"{spec.name}{sfx}") for sfx in (".map", ".map.scen")}
         atomic_write_text(manifest_path, json.dumps(manifest, indent=1, sort_keys=True))
     _write_splits(folder, specs, mix, seed, size)
     return folder

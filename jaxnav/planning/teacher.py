@@ -109,7 +109,7 @@ def teacher_labels_many(name: str, maps: Sequence[np.ndarray], cells: Sequence[n
         if len(c) and ((c < 0).any() or (c[:, 0] >= h).any() or (c[:, 1] >= w).any()):
             raise JaxnavError(f"trajectory {i}: a cell lies outside its {h}x{w} map")
     if name == "field":
-        from jaxnav.planning.astar import distance_field, field_actions
+        from jaxnav.planning.optimal import distance_field, field_actions
 
         out = []
         fields: dict[tuple[int, int, int], np.ndarray] = {}

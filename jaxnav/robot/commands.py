@@ -31,7 +31,7 @@ def build_train_parser() -> argparse.ArgumentParser:
 def train_main(argv: list[str] | None = None) -> int:
     """Train a robot run: data, LSTM, run folder; prints the accuracy."""
     from jaxnav.robot import config as C
-    from jaxnav.robot.train import accuracy_line, run
+    from jaxnav.robot.training import accuracy_line, run
 
     args = build_train_parser().parse_args(argv)
     if not args.config.is_file():
@@ -60,7 +60,7 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
 @cli_main
 def evaluate_main(argv: list[str] | None = None) -> int:
     """Evaluate a robot run online; writes results.md, results.json and eval/*.png into it."""
-    from jaxnav.robot.evaluate import evaluate_run
+    from jaxnav.robot.evaluation import evaluate_run
 
     args = build_evaluate_parser().parse_args(argv)
     command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)

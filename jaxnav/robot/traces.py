@@ -1,7 +1,7 @@
 """Datasets from A* traces: plan on the inflated grid, drive the simulated robot along the plan, sample.
 
 One trace: a random start and goal cell (free in the grid inflated by the robot's radius plus a
-margin, A*-reachable), A* (:func:`jaxnav.planning.astar.astar`) on that inflated grid, then the teacher
+margin, A*-reachable), A* (:func:`jaxnav.planning.optimal.astar`) on that inflated grid, then the teacher
 drives: every control step it aims at the path point ``lookahead`` metres of path ahead of its
 progress, quantises the heading change to the nearest of the 5 actions (the nearest safe one
 when that one would come too close to a wall) and moves (:mod:`jaxnav.robot.world`'s kinematics).
@@ -37,7 +37,7 @@ import numpy as np
 
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_bytes
-from jaxnav.planning.astar import astar, make_workspace
+from jaxnav.planning.optimal import astar, make_workspace
 from jaxnav.robot import features as F
 from jaxnav.robot import lidar
 from jaxnav.robot.world import DT, SPEED, Pose, World, clearance_np, inflate, wrap_angle

@@ -3,7 +3,7 @@
 Frame: ``x`` runs along the grid's columns and ``y`` along its rows, in metres; cell ``(row, col)``
 covers ``x in [col * res, (col + 1) * res)``, ``y in [row * res, (row + 1) * res)``. Headings are
 radians counter-clockwise from +x, so +90 deg is the robot's left when the map is drawn with
-``origin="lower"`` (as :mod:`jaxnav.robot.evaluate` does). Everything outside the grid is blocked.
+``origin="lower"`` (as :mod:`jaxnav.robot.evaluation` does). Everything outside the grid is blocked.
 
 Kinematics of one control step (period ``dt`` = 0.5 s): the robot turns in place by the action's
 angle (taking ``|angle| / turn_rate`` seconds at 1 to 1.5 rad/s), then drives ``speed * dt``

@@ -33,7 +33,7 @@ from flax import struct
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
 from jaxnav.moves import NUM_MOVES, legal_moves_map, move_bits
-from jaxnav.planning.astar import step_counts
+from jaxnav.planning.optimal import step_counts
 from jaxnav.sim.sensing import range_maps
 
 _BITS = (1 << np.arange(NUM_MOVES)).astype(np.uint8)  # u8[8]

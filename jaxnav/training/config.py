@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 
 from jaxnav.agents.models import MODEL_KINDS, ModelConfig
-from jaxnav.data.dataset import LABELS
+from jaxnav.data.streams import LABELS
 from jaxnav.errors import ConfigError
 
 OPTIMIZERS = ("adadelta", "adam")
@@ -27,7 +27,7 @@ LOSSES = ("full", "masked")
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
-    """Where the Table I datasets come from (see :mod:`jaxnav.data.dataset`)."""
+    """Where the Table I datasets come from (see :mod:`jaxnav.data.streams`)."""
 
     maps: str | None = None  # Moving AI folder to train on; None = the embedded generated maps
     mix: str | None = None  # generated mixture "KIND[-PARAM]:COUNT,..." (jaxnav.maps.mixture), built into the cache

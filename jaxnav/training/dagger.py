@@ -57,8 +57,8 @@ def moves_of(cells: np.ndarray) -> np.ndarray:
 
 def training_pairs(data, progress: bool = False) -> list[tuple[GridMap, Scenarios]]:
     """The (map, scenarios) pairs of the training split of ``data`` (a DataConfig), as the datasets use them."""
-    from jaxnav.data.dataset import pick_split_maps
-    from jaxnav.maps.generate import default_maps
+    from jaxnav.data.streams import pick_split_maps
+    from jaxnav.maps.generators import default_maps
     from jaxnav.maps.mapio import load_pair
 
     if data.mix is not None:
@@ -85,7 +85,7 @@ class Problems(NamedTuple):
 def draw_problems(pairs, count: int, max_path_length: float, rng: np.random.Generator) -> Problems:
     """``count`` problems drawn uniformly (with replacement) from the pairs' problems of optimal length in
     (0, max_path_length], each with its A* step count."""
-    from jaxnav.planning.astar import step_counts
+    from jaxnav.planning.optimal import step_counts
 
     pool = [(m, j) for m, (_, scen) in enumerate(pairs)
             for j in np.flatnonzero((scen.optimal > 0) & (scen.optimal <= max_path_length))]
@@ -128,8 +128,8 @@ def agent_walks(model_cfg, params, pairs, problems: Problems, bank=None) -> tupl
 
 def teacher_walks(teacher: str, pairs, problems: Problems, steps_list=None) -> list[np.ndarray]:
     """The teacher's own walks on ``problems`` (the online planner on its knowledge; ``field``: the A* path)."""
-    from jaxnav.planning.astar import solve_each
     from jaxnav.planning.online import run_problems
+    from jaxnav.planning.optimal import solve_each
     from jaxnav.sim.env import Protocol
 
     grids = [g for g, _ in pairs]
@@ -150,7 +150,7 @@ def label_walks(teacher: str, pairs, problems: Problems, cells: list[np.ndarray]
     A walk is cut before its first cell without a teacher move (none happen on connected maps). ``range_maps``:
     map index -> f32[8, H, W] (filled on demand).
     """
-    from jaxnav.data.dataset import observe_steps
+    from jaxnav.data.streams import observe_steps
     from jaxnav.planning.teacher import teacher_labels_many
     from jaxnav.sim.sensing import initial_prev_action
     from jaxnav.sim.sensing import range_maps as ranges_of

@@ -187,13 +187,13 @@ def training_grids(maps: str | None, cache_dir: str | None = None):
     from jaxnav.maps.mapio import load_pair
 
     if maps is not None:
-        from jaxnav.data.dataset import pick_split_maps
+        from jaxnav.data.streams import pick_split_maps
 
         if not Path(maps).is_dir():
             raise ConfigError(f"maps = {maps!r}: no such folder")
         paths = pick_split_maps(maps)["train"]
     else:
-        from jaxnav.maps.generate import default_maps
+        from jaxnav.maps.generators import default_maps
 
         paths = default_maps(cache_dir, splits=("train",), progress=True)["train"]
     return [load_pair(p)[0] for p in paths]

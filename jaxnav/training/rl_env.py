@@ -137,7 +137,7 @@ def build_data(grids: Sequence[GridMap], goals_per_map: int = 8, starts_per_goal
                field_dtype: str = "float32") -> TrainData:
     """The training data of ``grids``: ``goals_per_map`` random free goals per map, each with its
     distance field and ``starts_per_goal`` random start cells at distance in [min_length, max_length]."""
-    from jaxnav.planning.astar import distance_field
+    from jaxnav.planning.optimal import distance_field
 
     if field_dtype not in FIELD_DTYPES:
         raise JaxnavError(f"field_dtype {field_dtype!r} is not one of {', '.join(FIELD_DTYPES)}")

@@ -331,14 +331,14 @@ class Streams(NamedTuple):
 
 def load_streams(data, progress: bool = True) -> Streams:
     """Build or load the Table I datasets of ``data`` (:class:`jaxnav.training.config.DataConfig`)."""
-    from jaxnav.data import dataset
+    from jaxnav.data import streams
 
     maps = data.maps
     if data.mix is not None:
         from jaxnav.maps.mixture import mixture_maps
 
         maps = mixture_maps(data.mix, data.mix_size, data.cache_dir, progress=progress)
-    built = dataset.build_datasets(maps=maps, cache_dir=data.cache_dir, label=data.label,
+    built = streams.build_datasets(maps=maps, cache_dir=data.cache_dir, label=data.label,
                                    train_steps=data.train_steps, val_steps=data.val_steps,
                                    max_path_length=data.max_path_length, seed=data.seed, progress=progress)
     return Streams(built.train, built.val)

@@ -21,7 +21,7 @@ reachable. Moves in jaxnav never cut corners, so connectivity is 4-connectivity.
 
 **Scenarios** are bucketed like the benchmark's: ``bucket = floor(length / 4)``, 10
 problems per bucket, start and goal distinct passable cells, optimal lengths from our own
-goal distance fields (:func:`jaxnav.planning.astar.distance_field`). Buckets ``0 .. max_bucket``
+goal distance fields (:func:`jaxnav.planning.optimal.distance_field`). Buckets ``0 .. max_bucket``
 (default 99, lengths below 400) are filled; a bucket no pair of cells can reach stays
 short after a bounded number of goals.
 
@@ -179,14 +179,14 @@ def make_scenarios(blocked: np.ndarray, name: str, rng: np.random.Generator,
                    per_goal: int = 10, max_goals: int | None = None) -> Scenarios:
     """Benchmark-style problems: ``per_bucket`` per bucket ``0 .. max_bucket``, sorted by bucket.
 
-    Each goal drawn gives one distance field (:func:`jaxnav.planning.astar.distance_field`), i.e.
+    Each goal drawn gives one distance field (:func:`jaxnav.planning.optimal.distance_field`), i.e.
     the optimal length from every cell at once; up to ``per_goal`` of the still-short
     buckets it reaches (drawn at random) then take one random start each, so a map's
     problems spread over about ``(max_bucket + 1) * per_bucket / per_goal`` goals. Goals are
     drawn until every bucket is full or ``max_goals`` goals were used (default: twice the
     goals needed, plus 50).
     """
-    from jaxnav.planning.astar import distance_field
+    from jaxnav.planning.optimal import distance_field
 
     height, width = blocked.shape
     free = np.flatnonzero(~blocked.ravel())

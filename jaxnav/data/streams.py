@@ -36,7 +36,7 @@ SPLIT_PLAN = {
     "train": (("maze", 4), ("maze", 4), ("maze", 2), ("random", 25), ("random", 40)),
     "val": (("maze", 4), ("maze", 2), ("random", 25)),
 }
-_NAME = re.compile(r"^(maze|random|rooms|caves|open)\d+-(\d+)-\d+$")  # generated kinds: jaxnav.maps.generate.MAP_KINDS
+_NAME = re.compile(r"^(maze|random|rooms|caves|open)\d+-(\d+)-\d+$")  # the generated kinds (maps.generators.MAP_KINDS)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -203,7 +203,7 @@ def solve_paths(pairs: Sequence[tuple[GridMap, Scenarios]], order: Sequence[tupl
                 label: str, progress: bool = False) -> list[tuple[int, int, np.ndarray, np.ndarray]]:
     """``(map, problem, cells i32[L+1, 2], actions i32[L])`` of the first paths of ``order``
     that together have at least ``steps`` moves (all of them if they have fewer)."""
-    from jaxnav.planning.astar import distance_field, field_path, solve_each
+    from jaxnav.planning.optimal import distance_field, field_path, solve_each
 
     bar = progress_bar(desc="A* paths", total=steps, unit="step", enabled=progress, leave=False)
     maps = [grid.blocked for grid, _ in pairs]
@@ -361,7 +361,7 @@ def build_datasets(maps: str | Path | None = None, cache_dir: str | Path | None 
     generated maps; ``cache_dir``: the cache root (else ``$JAXNAV_CACHE``, else the user
     cache); ``label``: "wastar" (default), "field" or "astar"; ``refresh``: rebuild even on a cache hit.
     """
-    from jaxnav.maps.generate import default_maps
+    from jaxnav.maps.generators import default_maps
 
     _check_settings(label, train_steps, val_steps, max_path_length, seed, range_cap)
     if maps is None:

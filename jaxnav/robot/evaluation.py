@@ -119,7 +119,7 @@ def make_rollout(scan_map: lidar.ScanMap, scan: lidar.ScanSettings, radius: floa
 
 def run_problems(cfg: RobotConfig, params, planner: Planner, problems: Problems) -> Outcome:
     """Drive the agent on ``problems`` in ``planner``'s world; host arrays."""
-    from jaxnav.robot.train import scaling_of, scan_settings
+    from jaxnav.robot.training import scaling_of, scan_settings
 
     world = planner.world
     fn = make_rollout(lidar.prepare(world.blocked, world.resolution), scan_settings(cfg), cfg.teacher.radius,
@@ -257,7 +257,7 @@ def pick_examples(problems: Problems, outcome: Outcome, count: int) -> list[int]
 def evaluate_run(run_dir: str | Path, per_bin: int | None = None, seed: int | None = None, plots: bool = True,
                  command: str = "") -> dict:
     """Online tests of the run in ``run_dir``: writes results.md/results.json (and eval/*.png); the payload."""
-    from jaxnav.robot.train import load_run, world_of
+    from jaxnav.robot.training import load_run, world_of
 
     run_dir = Path(run_dir)
     cfg, params = load_run(run_dir)
@@ -273,7 +273,7 @@ def evaluate_run(run_dir: str | Path, per_bin: int | None = None, seed: int | No
     summary = summary_of(problems, outcome)
     files = {}
     if plots:
-        from jaxnav.robot.train import scan_settings
+        from jaxnav.robot.training import scan_settings
 
         angles = lidar.beam_angles(scan_settings(cfg))
         files["examples"] = str(plot_examples(run_dir / "eval" / "robot-examples.png", world, problems, outcome,
