@@ -1,22 +1,50 @@
 """jaxnav: batched online path planning on Moving AI grid maps, in JAX.
 
+The front door (:mod:`jaxnav.api`)::
+
+    env, params = jaxnav.make()                        # gymnax-style environment
+    agent = jaxnav.load_agent("runs/quick")            # a trained agent of any run folder
+    probs = jaxnav.problems(grid, starts, goals)       # problems on your NumPy map, A* solved
+    result = jaxnav.rollout(agent, probs)              # or jaxnav.rollout("dstar-lite", probs)
+    jaxnav.plot_paths(probs, result)
+
 Layout (one room per concern; a room imports only rooms above it in this list, see
 ``docs/architecture.md`` and ``tests/test_layers.py``):
 
 - core        ``moves`` (the eight moves and the legal-move rule), ``errors``, ``fileio``, ``cli``, ``progress``
 - ground truth ``planning.optimal``: A*, distance fields, optimal moves (the maps' generator needs them)
-- ``maps``        Moving AI file IO (``mapio``) and the seeded generators (``generate``)
-- ``sim``         the JAX simulator: ranges and observation (``sensing``), the map bank, the environment, the
-  agent interface (``policy``), the rollout
+- ``maps``        Moving AI file IO (``mapio``) and the seeded generators (``generators``)
+- ``sim``         the JAX simulator: ranges and observation (``sensing``), the map bank, the step rules (``env``),
+  the gymnax-style environment (``environment``, ``spaces``), the agent interface (``policy``), the rollout
 - ``planning``    the classic online planners
 - ``data``        the on-disk cache and the Table I datasets
 - ``agents``      the networks (one layer description); ``agents.policy`` re-exports ``sim.policy``
-- ``robot``       the robot simulator
-- ``training``    the typed config, the train program, checkpoints, the run folder (``runs``)
+- ``training``    the typed config, the train programs, checkpoints, the run folder (``runs``)
 - ``reporting``   statistics, Markdown/JSON tables, pictures
 - ``evaluation``  problems, solvers and timers, experiments, diagnostics
+- ``robot``       the laser-scanner robot
+- front door  ``api``: make, load_agent, problems, rollout, plot_paths (re-exported here, imported lazily)
 - commands    ``python -m jaxnav.train`` / ``evaluate`` / ``astar`` / ``generate`` / ``dataset`` / ``diagnose``
 - ``reference``   slow, obvious twins of every fast path (tests and benchmark baselines)
 """
 
+from __future__ import annotations
+
 __version__ = "0.1.0"
+
+_FRONT_DOOR = ("Agent", "Observation", "Outcome", "PLANNER_NAMES", "ProblemSet", "Protocol", "load_agent", "make",
+               "plot_paths", "problems", "rollout")
+__all__ = [*_FRONT_DOOR, "__version__"]
+
+
+def __getattr__(name: str):
+    """The front door's names, imported on first use (so ``python -m jaxnav.astar`` does not load JAX)."""
+    if name in _FRONT_DOOR:
+        from jaxnav import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'jaxnav' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_FRONT_DOOR])

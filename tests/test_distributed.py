@@ -75,7 +75,7 @@ SCRIPT = textwrap.dedent("""
     import jax.numpy as jnp
     from jaxnav.sim.policy import Policy
     angles = jnp.arange(8) * (jnp.pi / 4)
-    greedy = Policy("greedy", lambda: (), lambda p, c, obs: (c, p * jnp.cos(obs[8] - angles)))  # memoryless
+    greedy = Policy("greedy", lambda: (), lambda p, c, obs, k: (c, p * jnp.cos(obs[8] - angles)))  # memoryless
     bank, batch = pack([load_pair(p) for p in sorted(Path(maps).glob("*.map.scen"))])
     batch = batch.take(np.linspace(0, len(batch) - 1, 37).round().astype(int))  # 19 + 18 rows: uneven slices
     res = rollout(greedy, jnp.float32(1.0), bank, batch, Protocol.strict(), record_cells=True)

@@ -14,7 +14,7 @@ from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import SQRT2
 from jaxnav.sim.bank import ScenarioBatch, build_bank
-from jaxnav.sim.env import Protocol, legal_moves, observe_state, reset, step, step_budget
+from jaxnav.sim.env import Protocol, choose_action, legal_moves, observe_state, reset, step, step_budget
 
 E, SE, S, SW, W, NW, N, NE = range(8)
 
@@ -34,6 +34,12 @@ def tiny_bank(tiny_maze):
     return build_bank([GridMap("other", np.zeros((3, 4), bool)), GridMap("tiny", tiny_maze)])
 
 
+def step_logits(bank, state, logits, protocol):
+    """What the rollout does with a policy's logits: the protocol's move choice, then the integer step."""
+    legal = legal_moves(bank, state, protocol)
+    return step(bank, state, choose_action(logits, legal, protocol.move_rule), protocol, legal)
+
+
 def start_state(bank, start, goal, protocol, astar_steps=10, map_index=1):
     row = ScenarioBatch(map_index=jnp.int32(map_index), start=jnp.asarray(start, jnp.int32),
                         goal=jnp.asarray(goal, jnp.int32), optimal=jnp.float32(0), astar_steps=jnp.int32(astar_steps))
@@ -42,7 +48,7 @@ def start_state(bank, start, goal, protocol, astar_steps=10, map_index=1):
 
 def run(bank, state, moves, protocol):
     for k in moves:
-        state = step(bank, state, one_hot(*k) if isinstance(k, tuple) else one_hot(k), protocol)
+        state = step_logits(bank, state, one_hot(*k) if isinstance(k, tuple) else one_hot(k), protocol)
     return state
 
 
@@ -95,18 +101,18 @@ def test_diagonal_path_length_and_observation(tiny_bank):
     assert int(state.prev_action) == E
     # in the tiny maze, (3, 2) SW to (4, 1) would cut the blocked corner (3, 1): masked takes S
     state = start_state(tiny_bank, (3, 2), (4, 0), proto)
-    state = step(tiny_bank, state, one_hot(SW, S), proto)
+    state = step_logits(tiny_bank, state, one_hot(SW, S), proto)
     assert state.pos.tolist() == [4, 2] and int(state.prev_action) == S
 
 
 def test_masked_takes_best_legal_and_argmax_collides(tiny_bank):
     # From (0, 0) SE is blocked; the second choice S is legal.
     masked = start_state(tiny_bank, (0, 0), (4, 4), Protocol.strict())
-    masked = step(tiny_bank, masked, one_hot(SE, S), Protocol.strict())
+    masked = step_logits(tiny_bank, masked, one_hot(SE, S), Protocol.strict())
     assert masked.pos.tolist() == [1, 0] and int(masked.prev_action) == S and not bool(masked.done)
     strict_argmax = Protocol.strict(move_rule="argmax")
     hit = start_state(tiny_bank, (0, 0), (4, 4), strict_argmax)
-    hit = step(tiny_bank, hit, one_hot(SE, S), strict_argmax)
+    hit = step_logits(tiny_bank, hit, one_hot(SE, S), strict_argmax)
     assert bool(hit.collision) and bool(hit.done) and not bool(hit.success) and not bool(hit.timeout)
     assert hit.pos.tolist() == [0, 0] and int(hit.steps) == 1 and float(hit.length) == 0.0
 
@@ -116,11 +122,11 @@ def test_corner_cutting_only_under_the_paper_rules(tiny_bank):
     strict = Protocol.strict(move_rule="argmax")
     state = start_state(tiny_bank, (1, 4), (4, 2), strict)
     assert not bool(legal_moves(tiny_bank, state, strict)[SW])
-    assert bool(step(tiny_bank, state, one_hot(SW), strict).collision)
+    assert bool(step_logits(tiny_bank, state, one_hot(SW), strict).collision)
     paper = Protocol.paper()
     state = start_state(tiny_bank, (1, 4), (4, 2), paper)
     assert bool(legal_moves(tiny_bank, state, paper)[SW])
-    state = step(tiny_bank, state, one_hot(SW), paper)
+    state = step_logits(tiny_bank, state, one_hot(SW), paper)
     assert state.pos.tolist() == [2, 3] and not bool(state.done)
     # the observed range stays the dataset's (no corner cutting): range SW is 0 at (1, 4)
     assert float(observe_state(tiny_bank, start_state(tiny_bank, (1, 4), (4, 2), paper))[SW]) == 0.0
@@ -130,9 +136,9 @@ def test_goal_radius(tiny_bank):
     paper = Protocol.paper()
     assert bool(start_state(tiny_bank, (0, 3), (0, 4), paper).success)  # distance 1: reached at reset
     state = start_state(tiny_bank, (0, 2), (1, 4), paper)  # distance sqrt(5)
-    state = step(tiny_bank, state, one_hot(E), paper)  # (0, 3): distance sqrt(2) > 1
+    state = step_logits(tiny_bank, state, one_hot(E), paper)  # (0, 3): distance sqrt(2) > 1
     assert not bool(state.done)
-    state = step(tiny_bank, state, one_hot(E), paper)  # (0, 4): distance 1
+    state = step_logits(tiny_bank, state, one_hot(E), paper)  # (0, 4): distance 1
     assert bool(state.success) and int(state.steps) == 2
     # radius 1.5 also accepts the diagonal neighbour
     wide = Protocol.strict(goal_radius=1.5)
@@ -174,7 +180,7 @@ def test_step_compiles_once_per_shape(tiny_bank):
     proto = Protocol.strict()
 
     def batch_step(bank, state, logits):
-        return jax.vmap(step, in_axes=(None, 0, 0, None))(bank, state, logits, proto)
+        return jax.vmap(step_logits, in_axes=(None, 0, 0, None))(bank, state, logits, proto)
 
     jitted = jax.jit(chex.assert_max_traces(batch_step, n=1))
     rows = ScenarioBatch(map_index=jnp.array([1, 1, 0]), start=jnp.array([[0, 0], [2, 2], [1, 1]]),
@@ -186,3 +192,30 @@ def test_step_compiles_once_per_shape(tiny_bank):
         state = jitted(tiny_bank, state, jnp.asarray(rng.normal(size=(3, 8)), jnp.float32))
     with pytest.raises(AssertionError):  # a new shape retraces and trips the counter
         jitted(tiny_bank, jax.tree_util.tree_map(lambda a: a[:2], state), jnp.zeros((2, 8)))
+
+
+def test_integer_step_illegal_move_stays_under_strict_and_collides_under_argmax(tiny_bank):
+    # From (0, 0) SE is blocked in the tiny maze.
+    strict = Protocol.strict()
+    state = start_state(tiny_bank, (0, 0), (4, 4), strict)
+    stayed = step(tiny_bank, state, jnp.int32(SE), strict)
+    assert stayed.pos.tolist() == [0, 0] and int(stayed.steps) == 1 and not bool(stayed.done)
+    assert int(stayed.prev_action) == SE and float(stayed.length) == 0.0
+    moved = step(tiny_bank, state, jnp.int32(S), strict)
+    assert moved.pos.tolist() == [1, 0] and float(moved.length) == 1.0
+    argmax = Protocol.strict(move_rule="argmax")
+    hit = step(tiny_bank, start_state(tiny_bank, (0, 0), (4, 4), argmax), jnp.int32(SE), argmax)
+    assert bool(hit.collision) and bool(hit.done) and hit.pos.tolist() == [0, 0]
+
+
+def test_the_masking_rule():
+    from jaxnav.sim.env import ILLEGAL_LOGIT, mask_logits
+
+    logits = jnp.asarray([[3.0, 1.0, 2.0, 0, 0, 0, 0, 0], [1.0, 2.0, 0, 0, 0, 0, 0, 0]])
+    legal = jnp.asarray([[False, True, True] + [False] * 5, [False] * 8])
+    out = np.asarray(mask_logits(logits, legal))
+    assert out[0].tolist() == [ILLEGAL_LOGIT, 1.0, 2.0] + [ILLEGAL_LOGIT] * 5
+    assert out[1].tolist() == np.asarray(logits[1]).tolist()  # no legal move at all: the logits are kept
+    assert int(choose_action(logits[0], legal[0], "masked")) == 2 and int(choose_action(logits[0], legal[0], "argmax")) == 0
+    probs = np.asarray(jax.nn.softmax(mask_logits(logits, legal)))
+    assert probs[0, 0] == 0.0 and np.isfinite(np.asarray(jax.nn.log_softmax(mask_logits(logits, legal)))).all()

@@ -77,7 +77,7 @@ def greedy_policy() -> Policy:
     """Memoryless: the move closest in angle to the goal direction (optimal on an open map)."""
     angles = jnp.arange(8) * (jnp.pi / 4)
 
-    def apply(params, carry, obs):
+    def apply(params, carry, obs, key):
         return carry, params["gain"] * jnp.cos(obs[8] - angles)
 
     return Policy("greedy", lambda: (), apply)
@@ -277,7 +277,7 @@ def test_family_table_on_open_maps(tiny_maps):
                for c, s, g in zip(cells, res.problems.start, res.problems.goal))
 
     # A policy that always goes east fails most problems; the paper protocol averages over successes.
-    east = {"east": (Policy("east", lambda: (), lambda p, c, o: (c, jnp.eye(8)[0])), {})}
+    east = {"east": (Policy("east", lambda: (), lambda p, c, o, k: (c, jnp.eye(8)[0])), {})}
     [paper] = ev.evaluate_protocol(ev.protocol_spec("paper"), families, east, settings, solvers.BankCache(solvers.MapCache()),
                                    timing=False)
     out = paper.outcomes["east"]
@@ -291,7 +291,7 @@ def test_family_table_on_open_maps(tiny_maps):
 
 def east_policy() -> Policy:
     """Always prefers east, then south-east, ... (fixed logits): fails most problems."""
-    return Policy("east", lambda: (), lambda p, c, o: (c, -jnp.arange(8, dtype=jnp.float32)))
+    return Policy("east", lambda: (), lambda p, c, o, k: (c, -jnp.arange(8, dtype=jnp.float32)))
 
 
 def test_protocol_pieces(tiny_maps):

@@ -27,6 +27,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("reporting", ("jaxnav.reporting",)),
     ("evaluation", ("jaxnav.evaluation",)),
     ("robot", ("jaxnav.robot",)),  # the laser-scanner robot: its own world, scanner, data, trainer and report
+    ("front door", ("jaxnav.api",)),  # make, load_agent, problems, rollout, plot_paths (``import jaxnav``)
     ("commands", ("jaxnav.train", "jaxnav.evaluate", "jaxnav.astar", "jaxnav.generate", "jaxnav.dataset",
                   "jaxnav.diagnose", "jaxnav.__main__")),
     ("reference", ("jaxnav.reference",)),  # the slow twins: may import anything

@@ -37,7 +37,7 @@ PROTOCOLS = {
 # ---------------------------------------------------------------------------- agents: JAX and NumPy twins
 
 
-def _greedy_apply(params, carry, obs):
+def _greedy_apply(params, carry, obs, key):
     return carry, jnp.cos(obs[8] - jnp.asarray(MOVE_ANGLES))
 
 
@@ -48,7 +48,7 @@ def _greedy_np(carry, obs):
 GREEDY = Policy("greedy", lambda: (), _greedy_apply)
 
 
-def _spinner_apply(params, carry, obs):
+def _spinner_apply(params, carry, obs, key):
     """Goal-seeking plus a bonus on a move that turns with a step counter (an i32 carry)."""
     bonus = 0.5 * (jnp.arange(8) == (carry * 3) % 8).astype(jnp.float32)  # 0.5: never an exact tie
     return carry + 1, jnp.cos(obs[8] - jnp.asarray(MOVE_ANGLES)) + bonus
@@ -241,5 +241,5 @@ def test_dataset_features_equal_simulator_features(movingai):
         np.testing.assert_array_equal(obs[live], stream.obs[begin[live] + t], err_msg=f"step {t}")
         action = np.zeros(len(begin), np.int32)
         action[live] = stream.action[begin[live] + t]
-        state = advance(bank, state, jax.nn.one_hot(action, 8) * (lengths > t)[:, None], proto)
+        state = advance(bank, state, jnp.asarray(action), proto)  # finished agents are frozen
     assert np.asarray(state.success).all() and (np.asarray(state.steps) == lengths).all()

@@ -301,11 +301,17 @@ def init_carry_for(cfg: ModelConfig):
     return net_carry_for(cfg)
 
 
+def _policy_apply(cfg: ModelConfig, params, carry, obs, key):
+    """:func:`step_logits` as a :class:`Policy` ``apply`` (a deterministic network: ``key`` unused)."""
+    del key
+    return step_logits(cfg, params, carry, obs)
+
+
 @functools.cache
 def make_policy(cfg: ModelConfig) -> Policy:
     """The :class:`Policy` of ``cfg`` (cached: one config gives one object, so jit caches hit)."""
     cfg.validate()
-    apply = functools.partial(step_logits, cfg)
+    apply = functools.partial(_policy_apply, cfg)
     return Policy(name=cfg.model_key, init_carry=functools.partial(init_carry_for, cfg), apply=apply)
 
 
@@ -314,7 +320,8 @@ def flax_policy(cfg: ModelConfig) -> Policy:
     :func:`make_policy`'s packed fast path in the tests and the rollout benchmark."""
     module = build_module(cfg)
 
-    def apply(params, carry, obs):
+    def apply(params, carry, obs, key):
+        del key  # deterministic
         return _step_with_memory(cfg, carry, obs, lambda net, x: module.apply({"params": params}, net, x))
 
     return Policy(name=f"{cfg.model_key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)

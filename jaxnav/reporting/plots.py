@@ -290,3 +290,34 @@ def plot_training_curves(path: str | Path, records: Sequence[Mapping], title: st
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def plot_walks(blocked: np.ndarray, starts: np.ndarray, goals: np.ndarray, walks: Sequence, ax=None,
+               path: str | Path | None = None):
+    """The whole map ``blocked`` (bool[H, W]) with every start (``starts`` i32[N, 2], green) and goal (star) and each
+    agent's walks (``walks``: ``(name, cells per problem i32[L_i, 2], success bool[N])``; a failed walk ends in an
+    x). Returns the figure; ``path`` also writes it as a PNG."""
+    if ax is None:
+        height, width = np.shape(blocked)
+        scale = 6.0 / max(height, width)
+        fig, axes = _subplots(1, 1, (max(3.0, width * scale), max(3.0, height * scale)))
+        ax = axes[0, 0]
+    else:
+        fig = ax.figure
+    ax.imshow(np.asarray(blocked), cmap="gray_r", vmin=0, vmax=1.6, interpolation="nearest")
+    for k, (name, cells, success) in enumerate(walks):
+        color = agent_color(name, k)
+        for i, walk in enumerate(cells):
+            walk = np.asarray(walk).reshape(-1, 2)
+            ax.plot(walk[:, 1], walk[:, 0], "-", color=color, lw=1.4, alpha=0.9, label=name if i == 0 else None)
+            if not bool(np.asarray(success)[i]):
+                ax.plot(walk[-1, 1], walk[-1, 0], "x", color=color, ms=9, mew=2.2)
+    starts, goals = np.asarray(starts).reshape(-1, 2), np.asarray(goals).reshape(-1, 2)
+    ax.plot(starts[:, 1], starts[:, 0], "o", color="#2ca02c", ms=7, mec="k", ls="none", label="start")
+    ax.plot(goals[:, 1], goals[:, 0], "*", color="#ffbf00", ms=13, mec="k", ls="none", label="goal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.01), ncol=4, fontsize=7, frameon=False)
+    if path is not None:
+        save_figure(fig, path)
+    return fig

@@ -9,11 +9,11 @@ Rules of one step (the same in :func:`jaxnav.reference.rollout_reference`):
 
 1. the legal moves: without corner cutting, ``range > 0`` (the A* rule); with it, "the
    destination is inside the map and free";
-2. the move: ``masked`` takes the most probable *legal* move (first index on ties);
-   ``argmax`` takes the most probable move, legal or not;
-3. an illegal move is a *collision* (only possible under ``argmax``; under ``masked`` an
-   agent with no legal move at all stays put): the agent does not move and the episode
-   ends as a failure;
+2. the move (:func:`choose_action`, for a policy's logits): ``masked`` takes the most probable *legal* move
+   (first index on ties; THE masking rule :func:`mask_logits`); ``argmax`` takes the most probable move, legal
+   or not; :func:`step` and :func:`transition` take the integer move itself;
+3. an illegal move leaves the agent in place; under ``argmax`` it is a *collision*: the episode
+   ends as a failure (under ``masked`` it only costs the step);
 4. otherwise the agent moves, ``length`` grows by 1 or sqrt(2), ``prev_action`` becomes the
    move and ``steps`` grows by one (a collision counts as a step too);
 5. *success* when the euclidean distance to the goal is at most ``goal_radius`` (0: the
@@ -165,10 +165,21 @@ def legal_moves(bank: MapBank, state: EnvState, protocol: Protocol, obs=None):
     return ranges > 0
 
 
+ILLEGAL_LOGIT = -1e9  # what THE masking rule puts in place of an illegal move's logit
+
+
+def mask_logits(logits, legal):
+    """f32[..., 8]: THE masking rule: ``logits`` with every illegal move at :data:`ILLEGAL_LOGIT` (-1e9, finite, so
+    ``softmax`` gives it probability 0 and ``p * log p`` stays 0); an agent with no legal move at all keeps its
+    logits (it will stay where it is). ``legal``: bool[..., 8]."""
+    anything = jnp.any(legal, axis=-1, keepdims=True)
+    return jnp.where(legal | ~anything, logits, jnp.float32(ILLEGAL_LOGIT))
+
+
 def choose_action(logits, legal, move_rule: str):
-    """i32[]: the move taken: the most probable legal one (``masked``) or the most probable one."""
+    """i32[]: the move taken: the most probable legal one (``masked``) or the most probable one (``argmax``)."""
     if move_rule == "masked":
-        logits = jnp.where(legal, logits, -jnp.inf)
+        logits = mask_logits(logits, legal)
     return jnp.argmax(logits).astype(jnp.int32)
 
 
@@ -198,21 +209,30 @@ def freeze_done(old: EnvState, new: EnvState) -> EnvState:
     return jax.tree_util.tree_map(lambda a, b: jnp.where(old.done, a, b), old, new)
 
 
-def step(bank: MapBank, state: EnvState, logits, protocol: Protocol, obs=None) -> EnvState:
-    """One step of ONE agent given the policy's ``logits`` (f32[8]); see the module docstring.
+def transition(state: EnvState, action, legal, protocol: Protocol) -> EnvState:
+    """THE rule of one step for an integer ``action`` (i32[]), given the ``legal`` moves (bool[8]) of ``state``.
 
-    ``obs``: optionally :func:`observe_state` of ``state``, already computed (saves a gather).
+    A legal move moves; an illegal one leaves the agent in place and costs a step, and under the ``argmax``
+    move rule (the paper's) it is a collision that ends the episode. No freezing and no reset here: the
+    rollout freezes finished agents (:func:`step`), the environment of :mod:`jaxnav.sim.environment` resets them.
     """
-    legal = legal_moves(bank, state, protocol, obs)
-    action = choose_action(logits, legal, protocol.move_rule)
     moved = legal[action]
     collided = ~moved if protocol.move_rule == "argmax" else jnp.zeros((), bool)
-    new = judge(apply_move(state, action, moved), collided, protocol)
-    return freeze_done(state, new)
+    return judge(apply_move(state, action, moved), collided, protocol)
 
 
-__all__ = ["MOVE_RULES", "NUM_MOVES", "EnvState", "Protocol", "apply_move", "at_goal", "choose_action",
-           "freeze_done", "judge", "legal_moves", "observe_state", "reset", "step", "step_budget"]
+def step(bank: MapBank, state: EnvState, action, protocol: Protocol, legal=None) -> EnvState:
+    """One step of ONE agent taking ``action`` (i32[]); a finished agent stays frozen (see the module docstring).
+
+    ``legal``: optionally :func:`legal_moves` of ``state``, already computed (saves a gather).
+    """
+    legal = legal_moves(bank, state, protocol) if legal is None else legal
+    return freeze_done(state, transition(state, action, legal, protocol))
+
+
+__all__ = ["ILLEGAL_LOGIT", "MOVE_RULES", "NUM_MOVES", "EnvState", "Protocol", "apply_move", "at_goal",
+           "choose_action", "freeze_done", "judge", "legal_moves", "mask_logits", "observe_state", "reset", "step",
+           "step_budget", "transition"]
 
 
 def describe_protocol(protocol) -> str:

@@ -5,9 +5,13 @@ so ``jit``/``vmap`` see the parameters and the carry, never ``self``.
 
 - ``init_carry()`` -> the carry of one agent at the start of a path (any pytree; ``()``
   for memoryless agents such as the MLP or a scripted agent);
-- ``apply(params, carry, obs)`` -> ``(carry, logits)`` for one agent and one step, with
-  ``obs`` f32[11] the raw observation of :func:`jaxnav.sim.sensing.observe` and ``logits``
-  f32[8] over the moves of :mod:`jaxnav.moves`.
+- ``apply(params, carry, obs, key)`` -> ``(carry, logits)`` for one agent and one step, with
+  ``obs`` f32[11] the raw observation of :func:`jaxnav.sim.sensing.observe`, ``key`` this agent's
+  PRNG key for this step (u32[2]; the rollout gives every agent its own key at every step,
+  ``fold_in(fold_in(key, row), t)``; a deterministic policy ignores it) and ``logits`` f32[8] over the
+  moves of :mod:`jaxnav.moves`. The move is chosen from the logits by the protocol's rule
+  (:func:`jaxnav.sim.env.choose_action`), so a *sampling* policy returns Gumbel-perturbed logits
+  (:func:`sampling`): their (masked) argmax is a sample of the (masked) softmax.
 
 Any scaling of the raw observation is part of ``apply`` (the model owns it), so the
 dataset, the simulator and the NumPy reference all hand over the same raw inputs.
@@ -32,7 +36,21 @@ class Policy:
 
     name: str
     init_carry: Callable[[], Carry]
-    apply: Callable[[Params, Carry, Any], tuple[Carry, Any]]
+    apply: Callable[[Params, Carry, Any, Any], tuple[Carry, Any]]
+
+
+def sampling(policy: Policy, temperature: float = 1.0) -> Policy:
+    """``policy`` made stochastic: its logits / ``temperature`` plus Gumbel noise drawn from each step's key, so the
+    protocol's (masked) argmax samples the (masked) softmax of the logits / temperature."""
+    if not (float(temperature) > 0):
+        raise ValueError(f"temperature must be positive, got {temperature}")
+
+    def apply(params, carry, obs, key):
+        carry, logits = policy.apply(params, carry, obs, key)
+        noise = jax.random.gumbel(jax.random.fold_in(key, 1), jnp.shape(logits), jnp.float32)
+        return carry, logits / jnp.float32(temperature) + noise
+
+    return Policy(name=f"{policy.name}-sampling", init_carry=policy.init_carry, apply=apply)
 
 
 def restart_where(reset, init: Carry, carry: Carry) -> Carry:

@@ -36,9 +36,9 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from jaxnav.errors import JaxnavError
+from jaxnav.errors import InputError, JaxnavError
 from jaxnav.sim.bank import MapBank, ScenarioBatch
-from jaxnav.sim.env import EnvState, Protocol, observe_state, reset, step, step_budget
+from jaxnav.sim.env import EnvState, Protocol, choose_action, legal_moves, observe_state, reset, step, step_budget
 from jaxnav.sim.policy import Policy
 
 STEP_BUCKET = 64  # the loop length is rounded up to a multiple of this
@@ -76,11 +76,20 @@ def _broadcast(tree, n: int):
     return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), tree)
 
 
-def _agent_step(policy: Policy, protocol: Protocol, params, bank: MapBank, state: EnvState, carry):
-    """One agent, one step: observe, ask the policy, step the environment."""
+def _agent_step(policy: Policy, protocol: Protocol, params, bank: MapBank, t, state: EnvState, carry, agent_key):
+    """One agent, one step ``t``: observe, ask the policy (this agent's key for this step), choose the move by the
+    protocol's rule, step the environment."""
     obs = observe_state(bank, state, protocol.range_cap)
-    carry, logits = policy.apply(params, carry, obs)
-    return step(bank, state, logits, protocol, obs=obs), carry
+    carry, logits = policy.apply(params, carry, obs, jax.random.fold_in(agent_key, t))
+    legal = legal_moves(bank, state, protocol, obs)
+    action = choose_action(logits, legal, protocol.move_rule)
+    return step(bank, state, action, protocol, legal), carry
+
+
+def agent_keys(key, rows):
+    """u32[N, 2]: one PRNG key per agent, ``fold_in(key, row)`` of its scenario row (i32[N]): the same for a
+    scenario however the batch is padded, split over devices or chunked."""
+    return jax.vmap(lambda r: jax.random.fold_in(key, r))(rows)
 
 
 def _start(bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol, num_steps: int) -> EnvState:
@@ -93,11 +102,12 @@ def _start(bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol, num_step
 
 def _scan_loop(batch_step, state, carry, num_steps: int, record_cells: bool, unroll: int):
     """``num_steps`` steps (finished agents frozen); with ``record_cells`` also i32[T, N, 2] positions."""
-    def body(loop_carry, _):
-        state, carry = batch_step(*loop_carry)
+    def body(loop_carry, t):
+        state, carry = batch_step(t, *loop_carry)
         return (state, carry), (state.pos if record_cells else None)
 
-    (state, _), path = jax.lax.scan(body, (state, carry), None, length=num_steps, unroll=unroll)
+    steps = jnp.arange(num_steps, dtype=jnp.int32)
+    (state, _), path = jax.lax.scan(body, (state, carry), steps, unroll=unroll)
     return state, path
 
 
@@ -109,18 +119,23 @@ def _while_loop(batch_step, state, carry, num_steps: int):
 
     def body(loop_carry):
         t, state, carry = loop_carry
-        return (t + 1, *batch_step(state, carry))
+        return (t + 1, *batch_step(t, state, carry))
 
     _, state, _ = jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), state, carry))
     return state
 
 
-def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, params, bank, scenarios):
-    """The rollout of one chunk of scenarios, all agents at once (batched with vmap)."""
+def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, params, bank, key, chunk):
+    """The rollout of one chunk of ``(scenarios, rows)``, all agents at once (batched with vmap)."""
+    scenarios, rows = chunk
     state = _start(bank, scenarios, protocol, num_steps)
     carry = _broadcast(policy.init_carry(), scenarios.map_index.shape[0])
+    keys = agent_keys(key, rows)
     agent_step = functools.partial(_agent_step, policy, protocol, params, bank)
-    batch_step = jax.vmap(agent_step)
+    vmapped = jax.vmap(agent_step, in_axes=(None, 0, 0, 0))
+
+    def batch_step(t, state, carry):
+        return vmapped(t, state, carry, keys)
     cells = None
     if loop == "scan":
         state, path = _scan_loop(batch_step, state, carry, num_steps, record_cells, unroll)
@@ -132,28 +147,28 @@ def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, para
     return RolloutResult(state.success, state.collision, state.timeout, state.steps, state.length, cells)
 
 
-def _shard_rollout(settings, chunks: int, params, bank, scenarios):
+def _shard_rollout(settings, chunks: int, params, bank, key, scenarios, rows):
     """One device's slice: ``chunks`` equal chunks rolled out one after another (``lax.map``)."""
-    run = functools.partial(_chunk_rollout, *settings, params, bank)
+    run = functools.partial(_chunk_rollout, *settings, params, bank, key)
     if chunks == 1:
-        return run(scenarios)
-    split = jax.tree_util.tree_map(lambda a: a.reshape((chunks, -1) + a.shape[1:]), scenarios)
+        return run((scenarios, rows))
+    split = jax.tree_util.tree_map(lambda a: a.reshape((chunks, -1) + a.shape[1:]), (scenarios, rows))
     out = jax.lax.map(run, split)
     return jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
 
 
 @functools.partial(jax.jit, static_argnames=("policy", "protocol", "num_steps", "record_cells", "loop", "unroll",
                                              "chunks", "mesh"))
-def _rollout_program(params, bank, scenarios, *, policy, protocol, num_steps, record_cells, loop, unroll, chunks,
-                     mesh):
+def _rollout_program(params, bank, key, scenarios, rows, *, policy, protocol, num_steps, record_cells, loop, unroll,
+                     chunks, mesh):
     """The whole batched rollout as one program, split over ``mesh``'s devices."""
     global TRACE_COUNT
     TRACE_COUNT += 1
     settings = (policy, protocol, num_steps, record_cells, loop, unroll)
     shard = functools.partial(_shard_rollout, settings, chunks)
     out_specs = RolloutResult(*(P(AXIS),) * 5, P(AXIS) if record_cells else None)
-    return jax.shard_map(shard, mesh=mesh, in_specs=(P(), P(), P(AXIS)), out_specs=out_specs,
-                         check_vma=False)(params, bank, scenarios)
+    return jax.shard_map(shard, mesh=mesh, in_specs=(P(), P(), P(), P(AXIS), P(AXIS)), out_specs=out_specs,
+                         check_vma=False)(params, bank, key, scenarios, rows)
 
 
 def make_mesh(devices=None) -> Mesh:
@@ -176,6 +191,19 @@ def _layout(n: int, devices: int, chunk: int) -> tuple[int, int]:
     return chunks, devices * chunks * size
 
 
+def raw_key(key) -> np.ndarray:
+    """u32[2]: ``key`` (None = ``PRNGKey(0)``, a raw u32[2] key or a typed ``jax.random.key``) as raw key data;
+    anything else is a one-line :class:`~jaxnav.errors.InputError` naming it."""
+    if key is None:
+        return np.zeros(2, np.uint32)
+    if isinstance(key, jax.Array) and jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        key = jax.random.key_data(key)
+    arr = np.asarray(key) if isinstance(key, np.ndarray | jax.Array) else None
+    if arr is None or arr.shape != (2,) or arr.dtype != np.uint32:
+        raise InputError(f"key must be one jax.random key (jax.random.key(seed) or PRNGKey(seed)), got {key!r}")
+    return arr
+
+
 def _pad(scenarios: ScenarioBatch, total: int) -> ScenarioBatch:
     """``scenarios`` padded to ``total`` rows with copies of row 0 (their results are dropped)."""
     n = len(scenarios)
@@ -187,9 +215,13 @@ def _pad(scenarios: ScenarioBatch, total: int) -> ScenarioBatch:
 
 
 def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
-            max_steps: int | None = None, record_cells: bool = False, *, devices=None,
-            loop: str | None = None, unroll: int = 1, chunk: int = CHUNK) -> RolloutResult:
+            max_steps: int | None = None, record_cells: bool = False, *, key=None, devices=None,
+            loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None) -> RolloutResult:
     """Roll ``policy`` out on every scenario at once; per scenario outcome as host arrays.
+
+    ``key``: the PRNG key of a stochastic policy (default ``PRNGKey(0)``): agent ``i`` gets
+    ``fold_in(key, rows[i])`` and at step ``t`` ``fold_in(that, t)`` (``rows`` default ``arange(N)``),
+    so every agent draws independently and its draws do not depend on the devices or the chunking.
 
     ``max_steps`` overrides the loop length (budgets longer than it are cut to it);
     ``record_cells`` also returns the visited cells i32[N, T + 1, 2]; ``devices`` defaults to
@@ -202,10 +234,10 @@ def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, pro
     if n == 0:
         raise JaxnavError("rollout needs at least one scenario")
     if devices is None and jax.process_count() > 1:
-        return _rollout_processes(policy, params, bank, scenarios, protocol, max_steps, record_cells, loop=loop,
-                                  unroll=unroll, chunk=chunk)
-    compiled, args = lower_rollout(policy, params, bank, scenarios, protocol, max_steps, record_cells,
-                                   devices=devices, loop=loop, unroll=unroll, chunk=chunk, compile=False)
+        return _rollout_processes(policy, params, bank, scenarios, protocol, max_steps, record_cells, key=key,
+                                  loop=loop, unroll=unroll, chunk=chunk)
+    compiled, args = lower_rollout(policy, params, bank, scenarios, protocol, max_steps, record_cells, key=key,
+                                   devices=devices, loop=loop, unroll=unroll, chunk=chunk, rows=rows, compile=False)
     out = compiled(*args)
     return RolloutResult(*(None if a is None else np.asarray(a)[:n] for a in out))
 
@@ -220,14 +252,15 @@ def _rollout_processes(policy: Policy, params, bank: MapBank, scenarios: Scenari
     num_steps = loop_length(protocol, scenarios, max_steps)
     rows = distributed.process_rows(n)
     mine = scenarios.take(rows if rows.size else np.zeros(1, np.int64))  # a process with no row runs row 0
-    local = rollout(policy, params, bank, mine, protocol, num_steps, record_cells, devices=jax.local_devices(), **kw)
+    local = rollout(policy, params, bank, mine, protocol, num_steps, record_cells, devices=jax.local_devices(),
+                    rows=rows if rows.size else np.zeros(1, np.int64), **kw)
     local = RolloutResult(*(None if a is None else a[: rows.size] for a in local))
     return distributed.gather_rows(local, n)
 
 
 def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
-                  max_steps: int | None = None, record_cells: bool = False, *, devices=None,
-                  loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, compile: bool = True):
+                  max_steps: int | None = None, record_cells: bool = False, *, key=None, devices=None,
+                  loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None, compile: bool = True):
     """``(compiled, args)``: the rollout program compiled ahead of time (to time compiling apart
     from running); ``compiled(*args)`` returns the padded, device-resident :class:`RolloutResult`.
 
@@ -245,8 +278,13 @@ def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatc
     mesh = make_mesh(devices)
     chunks, total = _layout(len(scenarios), mesh.size, int(chunk))
     replicated = NamedSharding(mesh, P())
+    n = len(scenarios)
+    rows = np.arange(n, dtype=np.int32) if rows is None else np.asarray(rows, np.int32).reshape(n)
+    rows = np.concatenate([rows, np.full(total - n, rows[0], np.int32)])
+    sharded = NamedSharding(mesh, P(AXIS))
     args = (jax.device_put(params, replicated), jax.device_put(bank, replicated),
-            jax.device_put(_pad(scenarios, total), NamedSharding(mesh, P(AXIS))))
+            jax.device_put(raw_key(key), replicated), jax.device_put(_pad(scenarios, total), sharded),
+            jax.device_put(rows, sharded))
     program = functools.partial(_rollout_program, policy=policy, protocol=protocol, num_steps=num_steps,
                                 record_cells=record_cells, loop=loop, unroll=int(unroll), chunks=chunks, mesh=mesh)
     if not compile:

@@ -5,7 +5,7 @@ training and ``jax.vmap(train)(keys)`` runs seeds side by side. The pieces are e
 host loop that checkpoints between chunks (:mod:`jaxnav.training.ppo_cli`): ``init(key) ->
 Runner`` and ``run_updates(runner, n) -> (Runner, metrics)``.
 
-One update: ``num_steps`` steps of ``num_envs`` agents (:mod:`jaxnav.training.rl_env`,
+One update: ``num_steps`` steps of ``num_envs`` agents (:mod:`jaxnav.sim.environment`,
 auto-resetting), the LSTM carry put back to the path-start carry where an episode starts;
 GAE; ``update_epochs`` passes of ``num_minibatches`` minibatches (split over environments,
 whole sequences, replayed from the carry saved at the segment's start); clipped policy
@@ -55,17 +55,13 @@ from jaxnav.agents.models import (
 )
 from jaxnav.errors import ConfigError
 from jaxnav.sim.env import Protocol
+from jaxnav.sim.env import mask_logits as masked_logits
+from jaxnav.sim.environment import EnvParams as TrainData
+from jaxnav.sim.environment import RewardSettings, draw_problem, expert_moves
+from jaxnav.sim.environment import observe_episode as observe_agent
+from jaxnav.sim.environment import start_episode as start_agent
+from jaxnav.sim.environment import step_episode as step_agent
 from jaxnav.sim.policy import restart_where
-from jaxnav.training.rl_env import (
-    RewardSettings,
-    TrainData,
-    draw_problem,
-    expert_moves,
-    masked_logits,
-    observe_agent,
-    start_agent,
-    step_agent,
-)
 
 AXIS = "envs"
 
@@ -99,7 +95,7 @@ class PPOSettings:
     goal_reward: float = 1.0
     step_cost: float = 0.01
     shaping: float = 0.1
-    shaping_gamma: float = 1.0  # the shaping's discount: 1 = phi(s') - phi(s) (see rl_env.RewardSettings)
+    shaping_gamma: float = 1.0  # the shaping's discount: 1 = phi(s') - phi(s) (see sim.environment.RewardSettings)
     revisit_penalty: float = 0.0
     revisit_window: int = 8
 
@@ -139,7 +135,7 @@ class Runner(NamedTuple):
 
     params: Any  # {"actor": model params, "critic": critic params}
     opt_state: Any
-    agents: Any  # rl_env.Agent[N]
+    agents: Any  # sim.environment.NavState[N]
     carry: Any  # the actor's carry, leaves f32[N, hidden]
     key: Any  # u32[2]
     update: Any  # i32[]: updates done

@@ -38,6 +38,7 @@ from jaxnav.agents.models import ModelConfig, init_params, param_count, sequence
 from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.fileio import atomic_write_text
 from jaxnav.progress import progress_bar
+from jaxnav.sim import env as env_lib
 from jaxnav.sim.policy import Policy, restart_where
 from jaxnav.training import checkpoint as ckpt
 from jaxnav.training import config as config_lib
@@ -126,6 +127,9 @@ def make_sequences(obs: np.ndarray, action: np.ndarray, path_start: np.ndarray, 
 # ---------------------------------------------------------------------------- forward, loss
 
 
+TEACHER_FORCED_KEY = np.zeros(2, np.uint32)  # the policy key of teacher-forced steps (the networks ignore it)
+
+
 def _is_memoryless(policy: Policy) -> bool:
     return not jax.tree_util.tree_leaves(policy.init_carry())
 
@@ -140,12 +144,12 @@ def policy_sequence_logits(policy: Policy, params, obs, reset):
     """
     init = policy.init_carry()
     if _is_memoryless(policy):
-        return jax.vmap(lambda o: policy.apply(params, init, o)[1])(obs)
+        return jax.vmap(lambda o: policy.apply(params, init, o, TEACHER_FORCED_KEY)[1])(obs)
 
     def step(carry, x):
         o, r = x
         carry = restart_where(r, init, carry)
-        carry, logits = policy.apply(params, carry, o)
+        carry, logits = policy.apply(params, carry, o, TEACHER_FORCED_KEY)
         return carry, logits
 
     _, logits = jax.lax.scan(step, init, (obs, reset))
@@ -166,12 +170,10 @@ def model_forward(model_cfg: ModelConfig) -> Callable:
     return functools.partial(sequence_logits, model_cfg)
 
 
-ILLEGAL_LOGIT = -1e9  # what the masked loss puts in place of an illegal move's logit
-
-
 def mask_logits(logits, obs):
-    """f32[..., 8]: ``logits`` with every illegal move (range 0 in the raw ``obs`` f32[..., 11]) set to -1e9."""
-    return jnp.where(obs[..., :8] > 0, logits, jnp.float32(ILLEGAL_LOGIT))
+    """f32[..., 8]: THE masking rule (:func:`jaxnav.sim.env.mask_logits`) with the legal moves of the raw ``obs``
+    f32[..., 11] (range > 0: no corner cutting)."""
+    return env_lib.mask_logits(logits, obs[..., :8] > 0)
 
 
 def masked_forward(forward: Callable) -> Callable:

@@ -1,0 +1,253 @@
+"""The front door: the few names a user needs, re-exported by ``import jaxnav``.
+
+- :func:`make` -> ``(env, params)``: the gymnax-style environment (:mod:`jaxnav.sim.environment`);
+- :func:`load_agent` -> :class:`Agent`: a trained agent from any run folder;
+- :func:`problems` -> :class:`ProblemSet`: problems on one map from NumPy, A* solved on the host;
+- :func:`rollout` -> :class:`Outcome`: an agent (or a classic planner, by name) on every problem at once;
+- :func:`plot_paths`: the walks on the map.
+
+Everything here is a thin layer over the library's modules; the commands (``python -m jaxnav.train`` ...) use
+the same modules.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jaxnav.errors import InputError, JaxnavError
+from jaxnav.maps.mapio import GridMap
+from jaxnav.sim.bank import MapBank, ScenarioBatch, build_bank
+from jaxnav.sim.env import Protocol, choose_action, step_budget
+from jaxnav.sim.environment import Observation, grids_of, make, protocol_of
+from jaxnav.sim.policy import Policy, sampling
+
+PLANNER_NAMES = ("dstar-lite", "lrta", "bug2", "greedy", "replan-astar")
+
+
+# ---------------------------------------------------------------------------- agents
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Agent:
+    """A trained agent: its :class:`~jaxnav.sim.policy.Policy` (static) and its parameters (a pytree)."""
+
+    name: str
+    policy: Policy
+    params: Any
+    run: Path | None = None
+
+    def init_carry(self):
+        """The carry of one agent at the start of a path."""
+        return self.policy.init_carry()
+
+    def act(self, params, carry, obs, key, action_mask=None, move_rule: str = "masked"):
+        """``(carry, action i32[])``: one step of ONE agent (vmap it). ``obs``: f32[11] or an
+        :class:`~jaxnav.sim.environment.Observation`; the move is the most probable legal one (``action_mask``
+        bool[8], default the observation's mask, else "range > 0") or, with ``move_rule="argmax"``, the most
+        probable one."""
+        if isinstance(obs, Observation):
+            obs, action_mask = obs.vector, obs.action_mask if action_mask is None else action_mask
+        carry, logits = self.policy.apply(params, carry, obs, key)
+        legal = obs[:8] > 0 if action_mask is None else action_mask
+        return carry, choose_action(logits, legal, move_rule)
+
+    def sampling(self, temperature: float = 1.0) -> Agent:
+        """This agent choosing by sampling its softmax (logits / temperature) instead of taking the argmax."""
+        return dataclasses.replace(self, name=f"{self.name}-sampling", policy=sampling(self.policy, temperature))
+
+
+def _run_task(run_dir: Path) -> str | None:
+    import yaml
+
+    try:
+        raw = yaml.safe_load((run_dir / "config.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        return None
+    return raw.get("task") if isinstance(raw, dict) else None
+
+
+def load_agent(run_dir, name: str | None = None) -> Agent:
+    """The trained agent ``name`` of a run folder (supervised, DAgger or PPO; default: the run's first model).
+
+    A one-line :class:`~jaxnav.errors.JaxnavError` for a missing folder, a robot run, or an unknown model.
+    """
+    from jaxnav.training.runs import load_run
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise JaxnavError(f"{run_dir}: no such run folder")
+    if _run_task(run_dir) == "robot":
+        raise JaxnavError(f"{run_dir}: a laser-scanner robot run (task: robot), not a grid agent; use "
+                          f"jaxnav.robot.training.load_run")
+    run = load_run(run_dir)
+    if not run.agents:
+        raise JaxnavError(f"{run_dir}: the run has no trained models")
+    if name is None:
+        name = next(iter(run.agents))
+    if name not in run.agents:
+        raise JaxnavError(f"{run_dir}: no model {name!r} (models: {', '.join(run.agents)})")
+    policy, params = run.agents[name]
+    return Agent(name=name, policy=policy, params=params, run=run_dir)
+
+
+# ---------------------------------------------------------------------------- problems
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ProblemSet:
+    """Problems on maps: the maps (``grids``) and the problems as one :class:`~jaxnav.sim.bank.ScenarioBatch`
+    (NumPy: ``start``, ``goal`` i32[N, 2] (row, col), ``optimal`` f32[N] (A*, inf if unreachable),
+    ``astar_steps`` i32[N] (-1 if unreachable), ``map_index`` into ``grids``)."""
+
+    grids: tuple[GridMap, ...]
+    batch: ScenarioBatch
+
+    def __len__(self) -> int:
+        return len(self.batch)
+
+    @property
+    def start(self) -> np.ndarray:
+        return np.asarray(self.batch.start)
+
+    @property
+    def goal(self) -> np.ndarray:
+        return np.asarray(self.batch.goal)
+
+    @property
+    def optimal(self) -> np.ndarray:
+        return np.asarray(self.batch.optimal)
+
+    @property
+    def astar_steps(self) -> np.ndarray:
+        return np.asarray(self.batch.astar_steps)
+
+    def budgets(self, protocol="strict") -> np.ndarray:
+        """i32[N]: each problem's step budget under ``protocol``."""
+        return step_budget(protocol_of(protocol), self.astar_steps, xp=np)
+
+    @functools.cached_property
+    def bank(self) -> MapBank:
+        """The maps packed for the simulator (built once)."""
+        return build_bank(list(self.grids))
+
+
+def _cells(value, name: str) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.ndim == 1 and arr.shape == (2,):
+        arr = arr[None]
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] == 0:
+        raise InputError(f"{name}: expected (row, col) cells, shape [N, 2], got shape {list(arr.shape)}")
+    if not np.issubdtype(arr.dtype, np.integer):
+        raise InputError(f"{name}: cells must be integers (row, col), got dtype {arr.dtype}")
+    return arr.astype(np.int32)
+
+
+def problems(grid_or_map, starts, goals) -> ProblemSet:
+    """Problems from ``starts[i]`` to ``goals[i]`` ((row, col) each) on one map: a NumPy bool array (True =
+    blocked), a :class:`~jaxnav.maps.mapio.GridMap` or a ``.map`` file; A* solves each on the host (optimal
+    length and step count: the step budgets). A one-line :class:`~jaxnav.errors.InputError` names a bad value."""
+    from jaxnav.planning.optimal import solve_each
+
+    grids = grids_of(grid_or_map)
+    if len(grids) != 1:
+        raise InputError(f"problems: one map at a time, got {len(grids)}")
+    grid = grids[0]
+    start, goal = _cells(starts, "starts"), _cells(goals, "goals")
+    if len(start) != len(goal):
+        raise InputError(f"problems: {len(start)} starts but {len(goal)} goals")
+    for name, cells in (("start", start), ("goal", goal)):
+        for i, (r, c) in enumerate(cells):
+            if not (0 <= r < grid.height and 0 <= c < grid.width):
+                raise InputError(f"{name} {i} ({r}, {c}) lies outside the {grid.height}x{grid.width} map")
+            if grid.blocked[r, c]:
+                raise InputError(f"{name} {i} ({r}, {c}) is on a blocked cell of map {grid.name!r}")
+    solved = [res for res, _ in solve_each([grid.blocked], np.zeros(len(start), np.int32), start, goal)]
+    optimal = np.array([res.length for res in solved], np.float32)
+    steps = np.array([len(res.actions) if np.isfinite(res.length) else -1 for res in solved], np.int32)
+    batch = ScenarioBatch(map_index=np.zeros(len(start), np.int32), start=start, goal=goal, optimal=optimal,
+                          astar_steps=steps)
+    return ProblemSet(grids=(grid,), batch=batch)
+
+
+# ---------------------------------------------------------------------------- rollout
+
+
+@dataclasses.dataclass(frozen=True)
+class Outcome:
+    """What happened on each of N problems (NumPy)."""
+
+    agent: str
+    success: np.ndarray  # bool[N]
+    collision: np.ndarray  # bool[N]
+    timeout: np.ndarray  # bool[N]
+    steps: np.ndarray  # i32[N]
+    length: np.ndarray  # f32[N]: octile length walked
+    optimal: np.ndarray  # f32[N]: A*'s
+    cells: tuple[np.ndarray, ...]  # i32[steps_i + 1, 2] per problem: the start, then the cell after each step
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self.success))
+
+
+def _trimmed(cells: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, ...]:
+    return tuple(np.asarray(cells[i, : int(steps[i]) + 1]) for i in range(len(steps)))
+
+
+def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome:
+    """``agent`` (an :class:`Agent` or a classic planner's name: "dstar-lite", "lrta", "bug2", "greedy",
+    "replan-astar") on every problem of ``problems`` at once under ``protocol`` ("strict", "paper" or a
+    :class:`~jaxnav.sim.env.Protocol`); ``key`` seeds a sampling agent (one key per agent per step)."""
+    from jaxnav.sim.rollout import rollout as batched_rollout
+
+    if not isinstance(problems, ProblemSet):
+        raise InputError(f"rollout: problems must come from jaxnav.problems(...), got {type(problems).__name__}")
+    proto = protocol_of(protocol)
+    if isinstance(agent, str):
+        if agent not in PLANNER_NAMES:
+            raise InputError(f"rollout: unknown planner {agent!r} (planners: {', '.join(PLANNER_NAMES)}; or an "
+                             f"agent from jaxnav.load_agent)")
+        from jaxnav.planning.online import as_rollout_result, run_problems
+
+        b = problems.batch
+        result = as_rollout_result(run_problems(agent, list(problems.grids), b.map_index, b.start, b.goal,
+                                                b.astar_steps, proto, record_cells=True))
+        name = agent
+    elif isinstance(agent, Agent):
+        result = batched_rollout(agent.policy, agent.params, problems.bank, problems.batch, proto,
+                                 record_cells=True, key=key)
+        name = agent.name
+    else:
+        raise InputError(f"rollout: agent must be a jaxnav.Agent (jaxnav.load_agent) or a planner name, got "
+                         f"{type(agent).__name__}")
+    return Outcome(agent=name, success=result.success, collision=result.collision, timeout=result.timeout,
+                   steps=result.steps, length=result.length, optimal=problems.optimal,
+                   cells=_trimmed(result.cells, result.steps))
+
+
+def plot_paths(grid_or_problems, problems: ProblemSet | None = None, *outcomes: Outcome, ax=None, path=None):
+    """A matplotlib figure of the map with every problem's start (green) and goal (star) and each outcome's walks;
+    ``plot_paths(grid, problems, outcome, ...)`` or ``plot_paths(problems, outcome, ...)``; ``path`` also saves a
+    PNG."""
+    from jaxnav.reporting.plots import plot_walks
+
+    if isinstance(grid_or_problems, ProblemSet):
+        if problems is not None:
+            outcomes = (problems, *outcomes)
+        problems = grid_or_problems
+    if not isinstance(problems, ProblemSet):
+        raise InputError("plot_paths: give the problems from jaxnav.problems(...)")
+    for o in outcomes:
+        if not isinstance(o, Outcome) or len(o.success) != len(problems):
+            raise InputError("plot_paths: every outcome must be a jaxnav.rollout(...) result on these problems")
+    walks = [(o.agent, o.cells, o.success) for o in outcomes]
+    return plot_walks(problems.grids[0].blocked, problems.start, problems.goal, walks, ax=ax, path=path)
+
+
+__all__ = ["PLANNER_NAMES", "Agent", "Observation", "Outcome", "ProblemSet", "Protocol", "load_agent", "make",
+           "plot_paths", "problems", "rollout"]

@@ -1,0 +1,510 @@
+"""The environment, gymnax-style: ``reset(key, params) -> (obs, state)`` and
+``step(key, state, action, params) -> (obs, state, reward, terminated, truncated, info)`` for ONE agent
+(``jax.jit(jax.vmap(env.step))`` over thousands), auto-resetting inside ``step`` as gymnax 1.1 does.
+
+:class:`NavEnv` holds only static settings (the :class:`~jaxnav.sim.env.Protocol`, the
+:class:`RewardSettings`, whether the mask is in the observation): hashable, nothing traced. Everything that
+differs between scenarios is in :class:`EnvParams` (a pytree): the packed :class:`~jaxnav.sim.bank.MapBank`,
+the :class:`Pool` of problems that ``reset`` draws from, their goals' distance fields (privileged: for the
+reward and the optional behaviour-cloning labels only, never an input) and the curriculum's
+``max_distance``. :func:`make` builds both from maps on the host. The methods are plain functions of their
+arguments: jit and vmap them at the edge.
+
+Every agent runs the evaluation's rules: :func:`jaxnav.sim.env.transition` (THE step rule: an illegal move
+leaves the agent in place and costs a step under ``strict``, and is a collision that ends the episode under the
+paper's ``argmax`` rule), the ``legal_moves`` of the protocol, ``observe_state``, budgets from
+:func:`jaxnav.sim.env.step_budget`. Reaching the goal (or colliding) *terminates*; the step budget (the protocol's
+factor times the problem's A* steps, or its absolute steps) *truncates*. When an episode ends the agent draws a new
+problem from the pool with the step's key (the transition itself is deterministic, so the whole key goes to the
+reset) and starts again; ``info["final_observation"]`` is the last observation of the finished episode.
+
+Rewards (:func:`reward`; the rewards recurrent PPO trains on): ``goal_reward`` on success, ``-step_cost`` per step,
+potential-based shaping ``shaping * (gamma * phi(s') - phi(s))`` with ``phi = -(A* distance to the goal)``
+(Ng, Harada & Russell 1999: the optimal policy is unchanged; ``phi = 0`` at the goal itself, and a
+timeout is a truncation, so ``phi(s')`` is kept there: the discounted shaping of an episode sums to
+``gamma^T phi(s_T) - phi(s_0)``), and an optional ``-revisit_penalty`` when the new cell is one of the last
+``revisit_window`` cells.
+
+The observation: f32[11] (:func:`jaxnav.sim.sensing.observe`: 8 ranges, angle and distance to the goal, previous
+move); with ``mask_in_obs`` an :class:`Observation` ``(vector f32[11], action_mask bool[8])`` as Jumanji has it.
+The legal-move mask is always ``info["action_mask"]`` (of the returned observation).
+
+Memory of the fields: a fixed set of ``G`` goals per map (``goals_per_map``), each with one
+distance field of its map's cells packed flat like the bank (:class:`TrainData`), stored as
+f32 (default) or f16: ``maps * G * H * W * bytes``; on 512x512 maps one field is 1 MiB in f32
+(0.5 MiB in f16), so the default 5 training maps x 8 goals take 40 MiB. The pool's problems
+are ``starts_per_goal`` random reachable start cells of each goal, kept in order of distance
+so a curriculum draws "the shortest first" as a prefix of the pool.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxnav.errors import InputError, JaxnavError
+from jaxnav.maps.mapio import GridMap
+from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
+from jaxnav.sim import spaces
+from jaxnav.sim.bank import MapBank, build_bank
+from jaxnav.sim.env import EnvState, Protocol, at_goal, legal_moves, observe_state, step_budget, transition
+from jaxnav.sim.sensing import OBS_SIZE, initial_prev_action
+
+FIELD_DTYPES = ("float32", "float16")
+_DELTA = np.stack([DROW, DCOL], axis=1).astype(np.int32)  # i32[8, 2]
+_SQRT2 = math.sqrt(2.0)
+
+
+class Pool(struct.PyTreeNode):
+    """``P`` training problems, sorted by A* distance (ascending)."""
+
+    map_index: jnp.ndarray  # i32[P]
+    start: jnp.ndarray  # i32[P, 2] (row, col)
+    goal: jnp.ndarray  # i32[P, 2] (row, col)
+    astar_steps: jnp.ndarray  # i32[P]: moves of an optimal path (no corner cutting)
+    distance: jnp.ndarray  # f32[P]: optimal octile length
+    slot: jnp.ndarray  # i32[P]: the distance field of the problem's goal
+
+
+class EnvParams(struct.PyTreeNode):
+    """What the environment reads (all arrays, traced): the bank, the packed goal fields, the pool, the curriculum."""
+
+    bank: MapBank
+    field: jnp.ndarray  # f32|f16[F]: slot s holds its map's cells at field_offset[s] (inf: unreachable)
+    field_offset: jnp.ndarray  # i32[S]
+    pool: Pool
+    max_distance: jnp.ndarray  # f32[]: reset draws problems of optimal length <= this (at least the shortest)
+
+    def field_nbytes(self) -> int:
+        """Bytes held by the distance fields."""
+        return int(np.asarray(self.field).nbytes)
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardSettings:
+    """Static reward settings (hashable).
+
+    ``gamma`` of the shaping: Ng et al.'s ``gamma * phi(s') - phi(s)`` with the PPO discount is
+    invariant for the discounted return, but on 300-step paths it pays ``(1 - gamma) * distance``
+    per step for merely being far from the goal (+2 per step at distance 200 with gamma 0.99,
+    more than a step towards the goal earns): measured, it made PPO worse. The default 1.0 gives
+    ``phi(s') - phi(s)``, invariant for the undiscounted episodic return.
+    """
+
+    goal_reward: float = 1.0
+    step_cost: float = 0.01
+    shaping: float = 0.1  # weight of gamma * phi(s') - phi(s), phi = -distance
+    gamma: float = 1.0  # the discount of the shaping term; see below
+    revisit_penalty: float = 0.0
+    revisit_window: int = 8
+
+
+class NavState(struct.PyTreeNode):
+    """One agent's episode: its :class:`~jaxnav.sim.env.EnvState` and bookkeeping (vmap adds a leading axis)."""
+
+    env: EnvState
+    slot: jnp.ndarray  # i32[]: field slot of the goal
+    recent: jnp.ndarray  # i32[K, 2]: the last K cells visited, the start included (revisit penalty), -1 = empty
+    ret: jnp.ndarray  # f32[]: undiscounted return of the episode so far
+
+
+class StepInfo(struct.PyTreeNode):
+    """What one step reports (vmap adds a leading axis)."""
+
+    reward: jnp.ndarray  # f32[]
+    done: jnp.ndarray  # bool[]: the episode ended at this step (the agent has been reset)
+    success: jnp.ndarray  # bool[]
+    ret: jnp.ndarray  # f32[]: the finished episode's return (valid where done)
+    steps: jnp.ndarray  # i32[]: the finished episode's steps (valid where done)
+    budget: jnp.ndarray  # i32[]: the finished episode's step budget (valid where done)
+    collision: jnp.ndarray  # bool[]: the finished episode ended in a collision (the paper's rule)
+    length: jnp.ndarray  # f32[]: the finished episode's octile length (valid where done)
+
+
+class Observation(NamedTuple):
+    """The observation with its legal-move mask (``mask_in_obs=True``; Jumanji's layout)."""
+
+    vector: jnp.ndarray  # f32[11]: :func:`jaxnav.sim.sensing.observe`
+    action_mask: jnp.ndarray  # bool[8]: the legal moves
+
+
+# ---------------------------------------------------------------------------- host: the data
+
+
+def octile_steps(distance: np.ndarray) -> np.ndarray:
+    """i32[N]: moves of an optimal path from its octile length ``a + b sqrt2`` (``a + b``; -1 if not finite).
+
+    ``a`` and ``b`` are unique because sqrt2 is irrational; every optimal path has the same.
+    """
+    distance = np.asarray(distance, np.float64)
+    out = np.full(distance.shape, -1, np.int32)
+    for i, d in enumerate(distance):
+        if not np.isfinite(d):
+            continue
+        b = np.arange(int(d / _SQRT2 + 1e-9) + 1)
+        a = d - b * _SQRT2
+        ok = np.abs(a - np.round(a)) < 1e-6
+        if not ok.any():
+            raise JaxnavError(f"distance {d!r} is not a + b sqrt2")
+        j = int(np.flatnonzero(ok)[0])
+        out[i] = int(round(a[j])) + j
+    return out
+
+
+def build_params(grids: Sequence[GridMap], goals_per_map: int = 8, starts_per_goal: int = 256,
+                 min_length: float = 1.0, max_length: float = 300.0, seed: int = 0,
+                 field_dtype: str = "float32") -> EnvParams:
+    """The :class:`EnvParams` of ``grids`` (host, NumPy; seeded): ``goals_per_map`` random free goals per map, each
+    with its distance field and ``starts_per_goal`` random start cells at distance in [min_length, max_length]."""
+    from jaxnav.planning.optimal import distance_field
+
+    if field_dtype not in FIELD_DTYPES:
+        raise JaxnavError(f"field_dtype {field_dtype!r} is not one of {', '.join(FIELD_DTYPES)}")
+    if goals_per_map < 1 or starts_per_goal < 1:
+        raise JaxnavError("goals_per_map and starts_per_goal must be >= 1")
+    bank = build_bank(list(grids))
+    rng = np.random.default_rng(seed)
+    fields, offsets, rows = [], [], []
+    offset = 0
+    for m, grid in enumerate(grids):
+        free = np.flatnonzero(~grid.blocked.reshape(-1))
+        if free.size < 2:
+            raise JaxnavError(f"map {grid.name!r} has fewer than two free cells")
+        for _ in range(goals_per_map):
+            for _attempt in range(20):
+                goal = int(rng.choice(free))
+                field = distance_field(grid.blocked, divmod(goal, grid.width)).reshape(-1)
+                ok = np.flatnonzero(np.isfinite(field) & (field >= min_length) & (field <= max_length))
+                if ok.size:
+                    break
+            else:
+                raise JaxnavError(f"map {grid.name!r}: no start at distance {min_length}-{max_length} of 20 goals")
+            slot = len(offsets)
+            starts = rng.choice(ok, size=starts_per_goal, replace=ok.size < starts_per_goal)
+            for s in starts:
+                rows.append((m, *divmod(int(s), grid.width), *divmod(goal, grid.width), float(field[s]), slot))
+            fields.append(field.astype(field_dtype))
+            offsets.append(offset)
+            offset += field.size
+    if offset >= 2**31:
+        raise JaxnavError(f"{offset} field cells do not fit int32 indices")
+    table = np.array(rows, dtype=np.float64)
+    table = table[np.argsort(table[:, 5], kind="stable")]
+    distance = table[:, 5]
+    pool = Pool(map_index=jnp.asarray(table[:, 0], jnp.int32), start=jnp.asarray(table[:, 1:3], jnp.int32),
+                goal=jnp.asarray(table[:, 3:5], jnp.int32), astar_steps=jnp.asarray(octile_steps(distance)),
+                distance=jnp.asarray(distance, jnp.float32), slot=jnp.asarray(table[:, 6], jnp.int32))
+    return EnvParams(bank=bank, field=jnp.asarray(np.concatenate(fields)),
+                     field_offset=jnp.asarray(np.array(offsets, np.int32)), pool=pool,
+                     max_distance=jnp.float32(np.inf))
+
+
+# ---------------------------------------------------------------------------- device: one agent
+
+
+def draw_problem(pool: Pool, key, max_distance):
+    """i32[]: a pool index drawn uniformly among problems of distance <= ``max_distance`` (at least the first)."""
+    count = jnp.searchsorted(pool.distance, jnp.asarray(max_distance, jnp.float32), side="right")
+    return jax.random.randint(key, (), 0, jnp.maximum(count, 1)).astype(jnp.int32)
+
+
+def start_episode(params: EnvParams, protocol: Protocol, settings: RewardSettings, index) -> NavState:
+    """The :class:`NavState` at the start of pool problem ``index`` (i32[])."""
+    p = params.pool
+    pos, goal = p.start[index], p.goal[index]
+    budget = step_budget(protocol, p.astar_steps[index])
+    success = at_goal(pos, goal, protocol)
+    false = jnp.zeros((), bool)
+    env = EnvState(pos=pos, goal=goal, prev_action=initial_prev_action(pos, goal, xp=jnp),
+                   steps=jnp.zeros((), jnp.int32), done=success, success=success, collision=false, timeout=false,
+                   length=jnp.zeros((), jnp.float32), map_index=p.map_index[index], budget=budget)
+    recent = jnp.full((settings.revisit_window, 2), -1, jnp.int32).at[0].set(pos)  # the start cell counts
+    return NavState(env=env, slot=p.slot[index], recent=recent, ret=jnp.zeros((), jnp.float32))
+
+
+def goal_distance(params: EnvParams, state: NavState, pos=None):
+    """f32[]: the A* distance from ``pos`` (default the agent's cell) to its goal (privileged)."""
+    pos = state.env.pos if pos is None else pos
+    width = params.bank.width[state.env.map_index]
+    return params.field[params.field_offset[state.slot] + pos[0] * width + pos[1]].astype(jnp.float32)
+
+
+def expert_moves(params: EnvParams, state: NavState, legal):
+    """bool[8]: the legal moves on an optimal path (step cost + destination distance within 1e-3 of the best)."""
+    dest = state.env.pos[None, :] + jnp.asarray(_DELTA)  # i32[8, 2]
+    height, width = params.bank.height[state.env.map_index], params.bank.width[state.env.map_index]
+    inside = (dest[:, 0] >= 0) & (dest[:, 0] < height) & (dest[:, 1] >= 0) & (dest[:, 1] < width)
+    row, col = jnp.clip(dest[:, 0], 0, height - 1), jnp.clip(dest[:, 1], 0, width - 1)
+    cost = params.field[params.field_offset[state.slot] + row * width + col].astype(jnp.float32)
+    cost = jnp.where(legal & inside, cost + jnp.asarray(STEP_COST, jnp.float32), jnp.inf)
+    best = jnp.min(cost)
+    return (cost <= best + 1e-3) & jnp.isfinite(cost)
+
+
+def reward(settings: RewardSettings, phi_old, phi_new, success, revisited):
+    """f32[]: goal reward, step cost, shaping gamma * phi(s') - phi(s), revisit penalty."""
+    shaped = jnp.float32(settings.gamma) * phi_new - phi_old
+    return (jnp.float32(settings.goal_reward) * success.astype(jnp.float32) - jnp.float32(settings.step_cost)
+            + jnp.float32(settings.shaping) * shaped
+            - jnp.float32(settings.revisit_penalty) * revisited.astype(jnp.float32))
+
+
+def advance(params: EnvParams, protocol: Protocol, settings: RewardSettings, state: NavState, action,
+            legal) -> tuple[NavState, StepInfo]:
+    """One step of ONE agent taking ``action`` (i32[]) with the ``legal`` moves (bool[8]) of ``state``: the new state
+    (before any reset) and what the step reports."""
+    env = transition(state.env, action, legal, protocol)
+    phi_old = -goal_distance(params, state)
+    phi_new = -goal_distance(params, state, env.pos)
+    revisited = jnp.any(jnp.all(state.recent == env.pos[None, :], axis=1))
+    r = reward(settings, phi_old, phi_new, env.success, revisited)
+    recent = jnp.concatenate([env.pos[None, :], state.recent[:-1]], axis=0)
+    stepped = NavState(env=env, slot=state.slot, recent=recent, ret=state.ret + r)
+    info = StepInfo(reward=r, done=env.done, success=env.success, ret=stepped.ret, steps=env.steps,
+                    budget=env.budget, collision=env.collision, length=env.length)
+    return stepped, info
+
+
+def auto_reset(params: EnvParams, protocol: Protocol, settings: RewardSettings, stepped: NavState, key,
+               max_distance) -> NavState:
+    """``stepped``, or where its episode has ended a new problem drawn with ``key`` (distance <= ``max_distance``)."""
+    fresh = start_episode(params, protocol, settings, draw_problem(params.pool, key, max_distance))
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(stepped.env.done, a, b), fresh, stepped)
+
+
+def step_episode(params: EnvParams, protocol: Protocol, settings: RewardSettings, state: NavState, action, legal,
+                 key, max_distance) -> tuple[NavState, StepInfo]:
+    """:func:`advance` then :func:`auto_reset`: one auto-resetting step of ONE agent."""
+    stepped, info = advance(params, protocol, settings, state, action, legal)
+    return auto_reset(params, protocol, settings, stepped, key, max_distance), info
+
+
+def observe_episode(params: EnvParams, protocol: Protocol, state: NavState):
+    """``(obs f32[11], legal bool[8])`` of one agent."""
+    obs = observe_state(params.bank, state.env, protocol.range_cap)
+    return obs, legal_moves(params.bank, state.env, protocol, obs)
+
+
+# ---------------------------------------------------------------------------- the gymnax-style environment
+
+
+def _check_key(key, what: str):
+    """A one-line :class:`~jaxnav.errors.InputError` unless ``key`` is one PRNG key (raw u32[2] or typed)."""
+    dtype = getattr(key, "dtype", None)
+    if dtype is not None and jnp.issubdtype(dtype, jax.dtypes.prng_key) and jnp.shape(key) == ():
+        return jax.random.key_data(key)
+    if dtype is None or dtype != jnp.uint32 or jnp.shape(key) != (2,):
+        shown = f"{type(key).__name__} {key!r}" if dtype is None else f"{dtype}{list(jnp.shape(key))}"
+        raise InputError(f"{what}: key must be one jax.random key (jax.random.key(seed) or PRNGKey(seed); vmap over "
+                         f"environments for many), got {shown}")
+    return key
+
+
+def _check_action(action):
+    """i32[]: ``action`` if it is one integer move; a one-line :class:`~jaxnav.errors.InputError` otherwise
+    (at trace time: a float, bool or wrong-shaped action, e.g. logits f32[8])."""
+    dtype = jnp.result_type(action)
+    if not jnp.issubdtype(dtype, jnp.integer):
+        raise InputError(f"NavEnv.step: action must be an integer move 0..{NUM_MOVES - 1} (jaxnav.moves), got dtype "
+                         f"{dtype}{list(jnp.shape(action))} (to act on logits, take jnp.argmax, or jaxnav.rollout)")
+    if jnp.shape(action) != ():
+        raise InputError(f"NavEnv.step: action must be one integer per environment (shape []), got shape "
+                         f"{list(jnp.shape(action))} (jax.vmap(env.step) for a batch)")
+    if isinstance(action, int | np.integer) and not 0 <= int(action) < NUM_MOVES:
+        raise InputError(f"NavEnv.step: action {int(action)} is not a move 0..{NUM_MOVES - 1}")
+    return jnp.asarray(action, jnp.int32)
+
+
+@dataclasses.dataclass(frozen=True)
+class NavEnv:
+    """The environment's static settings; the gymnax 1.1 ``Environment`` interface (duck-typed).
+
+    Hashable and free of arrays (its default :class:`EnvParams` is kept aside, out of ``==`` and ``hash``), so it
+    can be a static argument and ``jit`` never sees ``self``.
+    """
+
+    protocol: Protocol = Protocol()
+    rewards: RewardSettings = RewardSettings()
+    mask_in_obs: bool = False  # the observation as Observation(vector, action_mask)
+    params: EnvParams | None = dataclasses.field(default=None, compare=False, hash=False, repr=False)
+
+    @property
+    def default_params(self) -> EnvParams:
+        """The :class:`EnvParams` :func:`make` built."""
+        if self.params is None:
+            raise InputError("this NavEnv has no default params: make it with jaxnav.make(...) or pass params")
+        return self.params
+
+    @property
+    def name(self) -> str:
+        return f"jaxnav-{self.protocol.name}"
+
+    @property
+    def num_actions(self) -> int:
+        return NUM_MOVES
+
+    def action_space(self, params: EnvParams | None = None) -> spaces.Discrete:
+        """The eight moves of :mod:`jaxnav.moves`."""
+        return spaces.Discrete(NUM_MOVES)
+
+    def observation_space(self, params: EnvParams | None = None):
+        """f32[11]: 8 ranges in [0, longest diagonal], angle in [-pi, pi], distance, previous move in [0, 7]."""
+        params = self.default_params if params is None else params
+        bank = params.bank
+        reach = float(np.sqrt(2.0) * max(int(np.max(np.asarray(bank.height))), int(np.max(np.asarray(bank.width)))))
+        low = np.array([0.0] * NUM_MOVES + [-math.pi, 0.0, 0.0], np.float32)
+        high = np.array([reach] * NUM_MOVES + [math.pi, reach, NUM_MOVES - 1], np.float32)
+        box = spaces.Box(low, high, (OBS_SIZE,), jnp.float32)
+        if not self.mask_in_obs:
+            return box
+        return spaces.Dict({"vector": box, "action_mask": spaces.Box(0, 1, (NUM_MOVES,), jnp.bool_)})
+
+    def _observation(self, obs, legal):
+        return Observation(obs, legal) if self.mask_in_obs else obs
+
+    def reset(self, key, params: EnvParams | None = None):
+        """``(obs, state)``: a problem drawn from ``params.pool`` with ``key`` (distance <= ``params.max_distance``)."""
+        params = self.default_params if params is None else params
+        key = _check_key(key, "NavEnv.reset")
+        state = start_episode(params, self.protocol, self.rewards, draw_problem(params.pool, key, params.max_distance))
+        obs, legal = observe_episode(params, self.protocol, state)
+        return self._observation(obs, legal), state
+
+    def step(self, key, state: NavState, action, params: EnvParams | None = None):
+        """``(obs, state, reward, terminated, truncated, info)`` after ``action`` (an integer move); a finished episode
+        is replaced by a new one drawn with ``key`` (``obs`` is then its first observation; the finished episode's
+        last one is ``info["final_observation"]``)."""
+        params = self.default_params if params is None else params
+        key = _check_key(key, "NavEnv.step")
+        action = _check_action(action)
+        _, legal = observe_episode(params, self.protocol, state)
+        inside = (action >= 0) & (action < NUM_MOVES)  # a traced move outside 0..7 is an illegal move
+        action, legal = jnp.clip(action, 0, NUM_MOVES - 1), legal & inside
+        stepped, report = advance(params, self.protocol, self.rewards, state, action, legal)
+        new = auto_reset(params, self.protocol, self.rewards, stepped, key, params.max_distance)
+        terminated = report.success | report.collision
+        truncated = report.done & ~terminated
+        obs, mask = observe_episode(params, self.protocol, new)
+        info = {"action_mask": mask, "success": report.success, "collision": report.collision,
+                "steps": report.steps, "budget": report.budget, "length": report.length,
+                "episode_return": report.ret, "terminated": terminated, "truncated": truncated,
+                "final_observation": self._observation(*observe_episode(params, self.protocol, stepped))}
+        return self._observation(obs, mask), new, report.reward, terminated, truncated, info
+
+
+# ---------------------------------------------------------------------------- make
+
+
+MAKE_OPTIONS = {  # option -> (default, what it is); jaxnav.make's keyword arguments
+    "goals_per_map": (8, "goals drawn per map, each with its distance field"),
+    "starts_per_goal": (256, "start cells drawn per goal"),
+    "min_length": (1.0, "shortest optimal length of a problem"),
+    "max_length": (300.0, "longest optimal length of a problem"),
+    "max_distance": (math.inf, "reset draws problems of optimal length <= this (a curriculum; params.max_distance)"),
+    "seed": (0, "the seed of the goals and starts (host)"),
+    "field_dtype": ("float32", "float32 | float16: the distance fields' storage"),
+    "goal_reward": (1.0, "reward on reaching the goal"),
+    "step_cost": (0.01, "cost of every step"),
+    "shaping": (0.1, "weight of the potential shaping phi(s') - phi(s), phi = -A* distance"),
+    "shaping_gamma": (1.0, "the shaping's discount"),
+    "revisit_penalty": (0.0, "cost of entering one of the last revisit_window cells"),
+    "revisit_window": (8, "cells remembered for the revisit penalty"),
+    "mask_in_obs": (False, "observations as Observation(vector, action_mask)"),
+    "cache_dir": (None, "where the embedded default maps are generated (maps=None)"),
+}
+
+
+def grids_of(maps) -> list[GridMap]:
+    """The :class:`GridMap` s of ``maps``: None (the embedded default training maps, generated once into the cache),
+    a folder of ``.map`` files, a ``.map`` file, a :class:`GridMap`, a NumPy bool array (True = blocked), or a list
+    of these. A one-line :class:`~jaxnav.errors.InputError` names what is wrong."""
+    from jaxnav.maps.mapio import read_map
+
+    if maps is None:
+        raise InputError("grids_of(None): call make(maps=None) for the embedded default maps")
+    items = list(maps) if isinstance(maps, list | tuple) else [maps]
+    if not items:
+        raise InputError("maps: an empty list (give a folder, .map files or NumPy bool arrays)")
+    grids: list[GridMap] = []
+    for i, item in enumerate(items):
+        if isinstance(item, GridMap):
+            grids.append(item)
+        elif isinstance(item, str | Path):
+            path = Path(item)
+            if path.is_dir():
+                files = sorted(path.glob("*.map"))
+                if not files:
+                    raise InputError(f"{path}: no .map files in this folder")
+                grids.extend(read_map(f) for f in files)
+            elif path.is_file():
+                grids.append(read_map(path))
+            else:
+                raise InputError(f"{path}: no such map file or folder")
+        else:
+            grids.append(grid_from_array(item, f"map{i}"))
+    return grids
+
+
+def grid_from_array(blocked, name: str = "map") -> GridMap:
+    """A :class:`GridMap` of ``blocked`` (NumPy bool[H, W], True = blocked); a one-line error for anything else."""
+    arr = np.asarray(blocked) if isinstance(blocked, np.ndarray | list | jax.Array) else None
+    if arr is None:
+        raise InputError(f"{name}: expected a NumPy bool array (True = blocked), a .map path or a GridMap, "
+                         f"got {type(blocked).__name__}")
+    if arr.dtype != np.bool_:
+        raise InputError(f"{name}: expected a bool array (True = blocked), got dtype {arr.dtype} "
+                         f"(e.g. pass image == 0 to say which cells are blocked)")
+    if arr.ndim != 2 or arr.size == 0:
+        raise InputError(f"{name}: expected a non-empty 2-D grid, got shape {list(arr.shape)}")
+    if arr.all():
+        raise InputError(f"{name}: every cell is blocked")
+    return GridMap(name, arr.copy())
+
+
+def make(maps=None, protocol="strict", **options) -> tuple[NavEnv, EnvParams]:
+    """``(env, params)``: the environment on ``maps`` (see :func:`grids_of`; None = the embedded default training
+    maps, nothing to download) under ``protocol`` ("strict", "paper" or a :class:`~jaxnav.sim.env.Protocol`), and its
+    :class:`EnvParams` (host-built, seeded). Options: :data:`MAKE_OPTIONS`."""
+    unknown = sorted(set(options) - set(MAKE_OPTIONS))
+    if unknown:
+        raise InputError(f"make: unknown option {unknown[0]!r} (options: {', '.join(MAKE_OPTIONS)})")
+    opt = {k: options.get(k, default) for k, (default, _) in MAKE_OPTIONS.items()}
+    proto = protocol_of(protocol)
+    for key in ("goals_per_map", "starts_per_goal", "revisit_window"):
+        if int(opt[key]) != opt[key] or opt[key] < 1:
+            raise InputError(f"make: {key} must be a positive integer, got {opt[key]!r}")
+    for key in ("step_cost", "revisit_penalty", "goal_reward", "shaping"):
+        if not (math.isfinite(float(opt[key])) and float(opt[key]) >= 0):
+            raise InputError(f"make: {key} must be a finite number >= 0, got {opt[key]!r}")
+    if maps is None:
+        from jaxnav.maps.generators import default_maps
+        from jaxnav.maps.mapio import load_pair
+
+        grids = [load_pair(p)[0] for p in default_maps(opt["cache_dir"], splits=("train",))["train"]]
+    else:
+        grids = grids_of(maps)
+    params = build_params(grids, int(opt["goals_per_map"]), int(opt["starts_per_goal"]), float(opt["min_length"]),
+                          float(opt["max_length"]), int(opt["seed"]), str(opt["field_dtype"]))
+    params = params.replace(max_distance=jnp.float32(opt["max_distance"]))
+    rewards = RewardSettings(goal_reward=float(opt["goal_reward"]), step_cost=float(opt["step_cost"]),
+                             shaping=float(opt["shaping"]), gamma=float(opt["shaping_gamma"]),
+                             revisit_penalty=float(opt["revisit_penalty"]), revisit_window=int(opt["revisit_window"]))
+    return NavEnv(protocol=proto, rewards=rewards, mask_in_obs=bool(opt["mask_in_obs"]), params=params), params
+
+
+def protocol_of(protocol) -> Protocol:
+    """``protocol`` as a :class:`~jaxnav.sim.env.Protocol`: "strict", "paper" or a Protocol."""
+    if isinstance(protocol, Protocol):
+        return protocol
+    presets = {"strict": Protocol.strict, "paper": Protocol.paper}
+    if protocol not in presets:
+        raise InputError(f"protocol {protocol!r} is not one of strict, paper (or a jaxnav.Protocol)")
+    return presets[protocol]()
