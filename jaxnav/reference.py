@@ -141,7 +141,8 @@ def rollout_one(init_carry, apply_np, blocked: np.ndarray, start, goal, astar_st
         legal = [move_legal(blocked, r, c, k, protocol.cut_corners) for k in range(NUM_MOVES)]
         if protocol.move_rule == "masked":
             choices = [k for k in range(NUM_MOVES) if legal[k]]
-            action = max(choices, key=lambda k: (logits[k], -k)) if choices else 0
+            # no legal move at all: the logits are kept (the masking rule), the agent stays put
+            action = max(choices, key=lambda k: (logits[k], -k)) if choices else int(np.argmax(logits))
         else:
             action = int(np.argmax(logits))
         steps += 1
