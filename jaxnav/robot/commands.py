@@ -53,8 +53,28 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
     p.add_argument("--problems-per-bin", type=positive_int, help="problems per distance bin (default: the config's)")
     p.add_argument("--seed", type=int, help="problem seed (default: the config's eval.seed)")
     p.add_argument("--no-plots", action="store_true", help="skip the pictures")
+    p.add_argument("--beams", type=beam_counts, default=(), metavar="N,N,...",
+                   help="also drive the same trials with scanners of these beam counts over [-90, +90) deg "
+                        "(e.g. 180,360,720; the trained scanner has 720)")
     p.add_argument("--json", action="store_true", help="also print one JSON line of the summary")
     return p
+
+
+def beam_counts(text: str) -> tuple[int, ...]:
+    """A ``--beams`` argument: comma-separated scanner beam counts, each an integer in 8..lidar.MAX_BEAMS."""
+    from jaxnav.robot.lidar import MAX_BEAMS
+
+    out = []
+    for part in text.split(","):
+        try:
+            b = int(part.strip())
+        except ValueError:
+            b = None
+        if b is None or not 8 <= b <= MAX_BEAMS:
+            raise argparse.ArgumentTypeError(f"{text!r}: {part.strip()!r} is not a beam count (an integer in "
+                                             f"8..{MAX_BEAMS}; each of the 8 sections needs a beam)")
+        out.append(b)
+    return tuple(out)
 
 
 @cli_main
@@ -64,7 +84,8 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     args = build_evaluate_parser().parse_args(argv)
     command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
-    payload = evaluate_run(args.run, args.problems_per_bin, args.seed, plots=not args.no_plots, command=command)
+    payload = evaluate_run(args.run, args.problems_per_bin, args.seed, plots=not args.no_plots, command=command,
+                           beams=args.beams)
     for label, s in payload["summary"].items():
         rate = "n/a" if s["rate"] is None else f"{100 * s['rate']:.1f}%"
         print(f"success {label}: {s['successes']}/{s['problems']} = {rate} "
@@ -72,10 +93,18 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     for r in payload["bins"]:
         rate = "n/a" if r["rate"] is None else f"{100 * r['rate']:.0f}%"
         print(f"  {r['from_m']:g}-{r['to_m']:g} m: {r['successes']}/{r['problems']} = {rate}")
+    for row in payload.get("scanners", []):
+        print(f"{row['beams']} beams: " + ", ".join(
+            f"success {label} {s['successes']}/{s['problems']} = "
+            + ("n/a" if s["rate"] is None else f"{100 * s['rate']:.1f}%")
+            + f" ({100 * s['wilson_low']:.1f}-{100 * s['wilson_high']:.1f}%)" for label, s in row["summary"].items()))
     print(f"wrote {args.run / 'results.md'} and {args.run / 'results.json'}"
           + (f" and {len(payload['files'])} pictures under {args.run / 'eval'}" if payload["files"] else ""))
     if args.json:
-        print(json.dumps({"task": "robot", "summary": payload["summary"], "bins": payload["bins"]}, allow_nan=False))
+        line = {"task": "robot", "summary": payload["summary"], "bins": payload["bins"]}
+        if "scanners" in payload:
+            line["scanners"] = payload["scanners"]
+        print(json.dumps(line, allow_nan=False))
     return 0
 
 

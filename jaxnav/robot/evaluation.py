@@ -1,10 +1,12 @@
 """Online tests of a trained robot agent in the continuous simulator: success rate against goal distance.
 
-Problems are random start and goal cells (free in the inflated grid, A*-reachable) drawn per
+Trials are random start and goal cells (free in the inflated grid, A*-reachable) drawn per
 straight-line distance bin (``eval.bins``), with a random start heading. The agent drives
 closed-loop: scan, features, one LSTM step, the arg-max action (turn sign ``eval.turn_sign``), the
-kinematics of :mod:`jaxnav.robot.world`. An episode succeeds when the robot's centre comes within
-``eval.success_radius`` of the goal, fails on a collision or when its step budget
+kinematics of :mod:`jaxnav.robot.world`. The scanner has the config's 720 beams over [-90, +90)
+deg, or any other count (``beams``: the same trials driven with each, the sections averaged from
+the coarser or finer scan, :func:`jaxnav.robot.features.section_means_by`). An episode succeeds
+when the robot's centre comes within ``eval.success_radius`` of the goal, fails on a collision or when its step budget
 (``budget_factor`` x the A* length in steps + ``min_budget``) runs out. The whole batch is one
 ``lax.scan`` jitted at the edge (:func:`make_rollout`).
 """
@@ -31,8 +33,8 @@ from jaxnav.robot.traces import Planner
 from jaxnav.robot.world import Pose, segment_hits, wrap_angle
 
 
-class Problems(NamedTuple):
-    """``N`` online problems: starts f32[N, 3] (x, y, heading), goals f32[N, 2], budgets i32[N], distances (m)."""
+class RobotTrials(NamedTuple):
+    """``N`` online trials: starts f32[N, 3] (x, y, heading), goals f32[N, 2], budgets i32[N], distances (m)."""
 
     starts: np.ndarray
     goals: np.ndarray
@@ -52,7 +54,7 @@ class Outcome(NamedTuple):
 
 
 def sample_problems(planner: Planner, bins: tuple[float, ...], per_bin: int, seed: int, budget_factor: float,
-                    min_budget: int, fixed_budget: int = 0) -> Problems:
+                    min_budget: int, fixed_budget: int = 0) -> RobotTrials:
     """``per_bin`` problems in each straight-distance bin ``[bins[i], bins[i+1])`` (fewer where none fit), seeded."""
     rng = np.random.default_rng(seed)
     step = planner.teacher.speed * planner.teacher.dt
@@ -67,7 +69,7 @@ def sample_problems(planner: Planner, bins: tuple[float, ...], per_bin: int, see
             rows.append((start[0], start[1], rng.uniform(-math.pi, math.pi), goal[0], goal[1], budget,
                          math.hypot(goal[0] - start[0], goal[1] - start[1]), length))
     a = np.asarray(rows, np.float64).reshape(-1, 8)
-    return Problems(a[:, :3].astype(np.float32), a[:, 3:5].astype(np.float32), a[:, 5].astype(np.int32),
+    return RobotTrials(a[:, :3].astype(np.float32), a[:, 3:5].astype(np.float32), a[:, 5].astype(np.int32),
                     a[:, 6].astype(np.float32), a[:, 7].astype(np.float32))
 
 
@@ -85,10 +87,11 @@ def make_rollout(scan_map: lidar.ScanMap, scan: lidar.ScanSettings, radius: floa
                  goal_angle: str, turn_sign: float, success_radius: float, step_m: float, max_steps: int):
     """``fn(params, starts f32[N, 3], goals f32[N, 2], budgets i32[N])`` -> the fields of :class:`Outcome`, jitted."""
     res = scan.resolution
+    section, _ = F.beam_sections(scan.angle_min, scan.angle_increment, scan.num_beams)
 
     def step(params, goals, budgets, s: _State, _):
         ranges = lidar.scan_many(scan_map, scan, s.pose)
-        sections = F.section_means(ranges)
+        sections = F.section_means_by(ranges, section)
         dist, ang = F.goal_terms(s.pose.x, s.pose.y, s.pose.heading, goals[:, 0], goals[:, 1], goal_angle)
         x = F.assemble(sections, dist, ang, s.pose.heading, s.prev)
         carry, logits = M.step_logits(params, scaling, s.carry, x)
@@ -117,19 +120,21 @@ def make_rollout(scan_map: lidar.ScanMap, scan: lidar.ScanSettings, radius: floa
     return jax.jit(rollout)
 
 
-def run_problems(cfg: RobotConfig, params, planner: Planner, problems: Problems) -> Outcome:
-    """Drive the agent on ``problems`` in ``planner``'s world; host arrays."""
+def run_problems(cfg: RobotConfig, params, planner: Planner, problems: RobotTrials,
+                 beams: int | None = None) -> Outcome:
+    """Drive the agent on ``problems`` in ``planner``'s world (``beams``: that many scanner beams); host arrays."""
     from jaxnav.robot.training import scaling_of, scan_settings
 
     world = planner.world
-    fn = make_rollout(lidar.prepare(world.blocked, world.resolution), scan_settings(cfg), cfg.teacher.radius,
+    scan = scan_settings(cfg) if beams is None else lidar.with_beams(scan_settings(cfg), beams)
+    fn = make_rollout(lidar.prepare(world.blocked, world.resolution), scan, cfg.teacher.radius,
                       scaling_of(cfg), cfg.labels.goal_angle, cfg.eval.turn_sign, cfg.eval.success_radius,
                       cfg.teacher.speed * cfg.teacher.dt, int(problems.budgets.max()))
     out = fn(params, jnp.asarray(problems.starts), jnp.asarray(problems.goals), jnp.asarray(problems.budgets))
     return Outcome(*(np.asarray(a) for a in out))
 
 
-def bin_table(problems: Problems, outcome: Outcome, bins: tuple[float, ...]) -> list[dict]:
+def bin_table(problems: RobotTrials, outcome: Outcome, bins: tuple[float, ...]) -> list[dict]:
     """One row a distance bin: problems, successes, rate and its 95% Wilson interval, collisions."""
     rows = []
     for lo, hi in itertools.pairwise(bins):
@@ -141,7 +146,7 @@ def bin_table(problems: Problems, outcome: Outcome, bins: tuple[float, ...]) -> 
     return rows
 
 
-def summary_of(problems: Problems, outcome: Outcome, within: float = 3.0) -> dict:
+def summary_of(problems: RobotTrials, outcome: Outcome, within: float = 3.0) -> dict:
     """Success within ``within`` metres and overall, with Wilson intervals."""
     out = {}
     for label, sel in ((f"within_{within:g}m", problems.distances < within),
@@ -180,7 +185,7 @@ def results_markdown(cfg: RobotConfig, train_summary: dict, rows: list[dict], su
     return "\n".join(lines)
 
 
-def plot_examples(path: str | Path, world, problems: Problems, outcome: Outcome, picks: list[int],
+def plot_examples(path: str | Path, world, problems: RobotTrials, outcome: Outcome, picks: list[int],
                   scan_angles: np.ndarray) -> Path:
     """Figures 13-14 style: map, the robot's trace (red), the goal (green arrow), section averages (purple)."""
     import matplotlib
@@ -245,7 +250,7 @@ def plot_success_curve(path: str | Path, rows: list[dict], title: str) -> Path:
     return save_figure(fig, path)
 
 
-def pick_examples(problems: Problems, outcome: Outcome, count: int) -> list[int]:
+def pick_examples(problems: RobotTrials, outcome: Outcome, count: int) -> list[int]:
     """Indices of up to ``count`` examples: the longest successes first, then failures."""
     order = np.argsort(-problems.distances, kind="stable")
     wins = [int(i) for i in order if outcome.success[i]]
@@ -254,11 +259,46 @@ def pick_examples(problems: Problems, outcome: Outcome, count: int) -> list[int]
     return (wins[:half] + losses[: count - min(half, len(wins))])[:count]
 
 
-def evaluate_run(run_dir: str | Path, per_bin: int | None = None, seed: int | None = None, plots: bool = True,
-                 command: str = "") -> dict:
-    """Online tests of the run in ``run_dir``: writes results.md/results.json (and eval/*.png); the payload."""
-    from jaxnav.robot.training import load_run, world_of
+def scanner_rows(cfg: RobotConfig, params, planner: Planner, problems: RobotTrials, beams: tuple[int, ...],
+                 base: tuple[int, Outcome] | None = None) -> list[dict]:
+    """One row a beam count: the same ``problems`` driven with ``beams[i]`` beams (``base``: (count, outcome) run)."""
+    out = []
+    for b in beams:
+        outcome = base[1] if base is not None and b == base[0] else run_problems(cfg, params, planner, problems, b)
+        out.append({"beams": b, "summary": summary_of(problems, outcome), "bins": bin_table(problems, outcome,
+                                                                                           cfg.eval.bins)})
+    return out
 
+
+def scanner_markdown(scanners: list[dict]) -> str:
+    """results.md's table of success against the scanner's beam count (same trials)."""
+    head = next(iter(scanners[0]["summary"]))
+    lines = ["## Scanner beams (the same trials; the 8 sections averaged from each scan)", "",
+             f"| beams over [-90, +90) deg | success {head.replace('_', ' ')} (95% Wilson) | all (95% Wilson) | "
+             + " | ".join(f"{r['from_m']:g}-{r['to_m']:g} m" for r in scanners[0]["bins"]) + " |",
+             "|---|---|---|" + "---|" * len(scanners[0]["bins"])]
+    for row in scanners:
+        cells = []
+        for s in row["summary"].values():
+            rate = "n/a" if s["rate"] is None else f"{100 * s['rate']:.1f}%"
+            cells.append(f"{s['successes']}/{s['problems']} = {rate} "
+                         f"({100 * s['wilson_low']:.1f}-{100 * s['wilson_high']:.1f}%)")
+        bins = ["n/a" if r["rate"] is None else f"{100 * r['rate']:.0f}%" for r in row["bins"]]
+        lines.append(f"| {row['beams']} | " + " | ".join(cells + bins) + " |")
+    return "\n".join(lines + [""])
+
+
+def evaluate_run(run_dir: str | Path, per_bin: int | None = None, seed: int | None = None, plots: bool = True,
+                 command: str = "", beams: tuple[int, ...] = ()) -> dict:
+    """Online tests of the run in ``run_dir``: writes results.md/results.json (and eval/*.png); the payload.
+
+    ``beams``: also drive the same trials with each of these scanner beam counts (``payload["scanners"]``,
+    one row each, and a table in results.md); the main results stay those of the trained 720-beam scanner.
+    """
+    from jaxnav.robot.training import load_run, scan_settings, world_of
+
+    for b in beams:
+        lidar.with_beams(lidar.ScanSettings(resolution=1.0), b)  # a bad count fails before any work
     run_dir = Path(run_dir)
     cfg, params = load_run(run_dir)
     summary_path = run_dir / "summary.json"
@@ -271,10 +311,9 @@ def evaluate_run(run_dir: str | Path, per_bin: int | None = None, seed: int | No
     outcome = run_problems(cfg, params, planner, problems)
     rows = bin_table(problems, outcome, ev.bins)
     summary = summary_of(problems, outcome)
+    scanners = scanner_rows(cfg, params, planner, problems, tuple(beams), (scan_settings(cfg).num_beams, outcome))
     files = {}
     if plots:
-        from jaxnav.robot.training import scan_settings
-
         angles = lidar.beam_angles(scan_settings(cfg))
         files["examples"] = str(plot_examples(run_dir / "eval" / "robot-examples.png", world, problems, outcome,
                                               pick_examples(problems, outcome, ev.pictures), angles))
@@ -283,5 +322,9 @@ def evaluate_run(run_dir: str | Path, per_bin: int | None = None, seed: int | No
     payload = {"task": "robot", "run": str(run_dir), "command": command, "training": train_summary,
                "summary": summary, "bins": rows, "files": files,
                "problems": len(problems.distances), "mean_steps": float(outcome.steps.mean())}
-    write_results(run_dir, results_markdown(cfg, train_summary, rows, summary, command), payload)
+    text = results_markdown(cfg, train_summary, rows, summary, command)
+    if scanners:
+        payload["scanners"] = scanners
+        text += "\n" + scanner_markdown(scanners)
+    write_results(run_dir, text, payload)
     return payload

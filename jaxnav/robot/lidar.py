@@ -25,9 +25,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.errors import InputError
 from jaxnav.robot.world import Pose, clearance_np
 
 NUM_BEAMS = 720
+MAX_BEAMS = 7200  # 0.025 deg apart: finer than any scanner the features meet
 FOV = (-math.pi / 2, math.pi / 2)
 MAX_RANGE = 30.0
 ANGLE_MIN = -math.pi / 2
@@ -59,6 +61,18 @@ class ScanSettings(NamedTuple):
     dropout: float = 0.0  # probability a beam returns nothing (reported as max_range)
     max_steps: int = 0  # traversal iterations; 0: H + W + 4 (enough for any beam)
     method: str = "fast"  # fast: cast_fast (one look-up a step); two_lookups: cast (the earlier form)
+
+
+def with_beams(settings: ScanSettings, beams: int) -> ScanSettings:
+    """``settings`` with ``beams`` beams evenly over [-90, +90) deg (beam i at -90 + i x 180 / beams deg).
+
+    ``with_beams(s, 720)`` is the default layout exactly. InputError (naming the value) unless ``beams``
+    is an integer in 8..MAX_BEAMS (every one of the 8 sections needs a beam).
+    """
+    if isinstance(beams, bool) or not isinstance(beams, (int, np.integer)) or not 8 <= beams <= MAX_BEAMS:
+        raise InputError(f"scanner beams = {beams!r}: expected an integer in 8..{MAX_BEAMS} "
+                         "(beams over [-90, +90) deg; each of the 8 sections needs one)")
+    return settings._replace(num_beams=int(beams), angle_min=ANGLE_MIN, angle_increment=math.pi / int(beams))
 
 
 def prepare(blocked: np.ndarray, resolution: float) -> ScanMap:
