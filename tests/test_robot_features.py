@@ -188,7 +188,8 @@ def test_laserscan_not_covering_or_empty_section_is_one_line_error():
     F.features_from_laserscan(nan_behind_ok, 0.0, math.radians(1), 1.0, 0.0, 0.0, 0)
     nan_in_front = nan_behind_ok.copy()
     nan_in_front[300] = np.nan  # -60 deg
-    with pytest.raises(JaxnavError, match=r"1 NaN range\(s\) in \[-90, \+90\) deg \(first at beam 300\)"):
+    with pytest.raises(JaxnavError, match=r"1 NaN range\(s\) in \[-90, \+90\) deg \(first at beam 300; angle_min=0, "
+                                          r"angle_increment=0.0174533, 360 beams\)"):
         F.features_from_laserscan(nan_in_front, 0.0, math.radians(1), 1.0, 0.0, 0.0, 0)
 
 

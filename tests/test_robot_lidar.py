@@ -117,3 +117,31 @@ def test_scan_pool_equals_scan_many():
     many = np.asarray(lidar.make_scanner(sm, s)(pose))
     pooled = np.asarray(jax.jit(lambda p: lidar.scan_pool(sm, s, p, 300))(pose))
     np.testing.assert_allclose(pooled, many, atol=1e-5)
+
+
+def test_with_beams_layouts_and_errors():
+    from jaxnav.errors import InputError
+
+    s = lidar.ScanSettings(resolution=0.05)
+    assert lidar.with_beams(s, 720) == s  # the default layout exactly
+    coarse = lidar.with_beams(s, 180)
+    assert coarse.num_beams == 180 and coarse.angle_increment == pytest.approx(math.pi / 180)
+    angles = lidar.beam_angles(coarse)
+    assert angles[0] == pytest.approx(-math.pi / 2) and angles[-1] == pytest.approx(math.radians(89))
+    for bad in (7, 0, 7201, 180.0, True, "180"):
+        with pytest.raises(InputError, match=f"scanner beams = {bad!r}: expected an integer in 8..7200") as err:
+            lidar.with_beams(s, bad)
+        assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("beams", [180, 360])
+def test_coarser_scanner_reads_every_kth_beam_of_the_fine_one(beams):
+    blocked = np.zeros((60, 80), bool)
+    blocked[20:25, 30:50] = True
+    blocked[40, 10:70] = True
+    sm = lidar.prepare(blocked, 0.05)
+    pose = Pose(jnp.float32([1.5, 2.2]), jnp.float32([1.6, 0.4]), jnp.float32([0.3, 2.0]))
+    fine = np.asarray(lidar.make_scanner(sm, lidar.ScanSettings(resolution=0.05))(pose))
+    coarse = np.asarray(lidar.make_scanner(sm, lidar.with_beams(lidar.ScanSettings(resolution=0.05), beams))(pose))
+    assert coarse.shape == (2, beams)
+    np.testing.assert_allclose(coarse, fine[:, :: 720 // beams], atol=2e-3)  # same angles up to float32 rounding

@@ -154,3 +154,48 @@ def test_damaged_params_is_one_line_error(tmp_path, content):
         M.load_params(path)
     msg = str(info.value)
     assert str(path) in msg and "not a NumPy .npz archive" in msg and "\n" not in msg and "pickle" not in msg
+
+
+def test_rollout_sections_come_from_the_chosen_scanner():
+    from jaxnav.robot import features as F
+    from jaxnav.robot import lidar
+    from jaxnav.robot.evaluation import make_rollout
+    from jaxnav.robot.world import Pose
+
+    blocked = np.zeros((30, 40), bool)
+    blocked[12:15, 20:30] = True
+    sm = lidar.prepare(blocked, 0.1)
+    starts = jnp.float32([[1.0, 1.0, 0.4], [3.2, 2.2, -2.0]])
+    goals, budgets = jnp.float32([[3.5, 2.5], [0.5, 0.5]]), jnp.int32([3, 3])
+    params = M.init_params(jax.random.key(0), 4)
+    for beams in (180,):  # 720 (equal blocks) is section_means itself, as before
+        scan = lidar.with_beams(lidar.ScanSettings(resolution=0.1), beams)
+        fn = make_rollout(sm, scan, 0.15, M.Scaling(), "relative", 1.0, 0.3, 0.25, 1)
+        *_, sections = fn(params, starts, goals, budgets)
+        ranges = np.asarray(lidar.scan_many(sm, scan, Pose(starts[:, 0], starts[:, 1], starts[:, 2])))
+        for i in range(2):  # step 0's sections are those of the start pose's scan, averaged as a ROS scan would be
+            want = F.laserscan_sections(ranges[i], -np.pi / 2, np.pi / beams)
+            np.testing.assert_allclose(np.asarray(sections)[0, i], want, rtol=1e-5)
+
+
+def test_evaluate_with_several_scanners(tmp_path, capsys):
+    from jaxnav.robot.commands import evaluate_main
+    from jaxnav.robot.training import run
+
+    cfg = C.from_dict({**TINY, "data": {"train_samples": 60, "val_samples": 30}, "train": {**TINY["train"], "epochs": 1},
+                       "eval": {**TINY["eval"], "problems_per_bin": 2}})
+    run(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
+    assert evaluate_main(["--run", str(tmp_path / "run"), "--no-plots", "--beams", "180,720", "--json"]) == 0
+    out = capsys.readouterr().out
+    assert "180 beams: success within_3m " in out and "720 beams: success within_3m " in out
+    payload = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert [r["beams"] for r in payload["scanners"]] == [180, 720]
+    assert payload["scanners"][1]["summary"] == payload["summary"]  # the trained 720-beam scanner's results
+    assert payload["scanners"][1]["bins"] == payload["bins"]
+    assert all(r["summary"]["all"]["problems"] == 4 for r in payload["scanners"])
+    assert json.loads(out.strip().splitlines()[-1])["scanners"] == payload["scanners"]
+    assert "| 180 | " in (tmp_path / "run" / "results.md").read_text()
+    for bad, what in (("7", "'7' is not a beam count"), ("180,x", "'x' is not a beam count"), ("", "'' is not")):
+        assert evaluate_main(["--run", str(tmp_path / "run"), "--beams", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: argument --beams: ") and what in err and err.count("\n") == 1

@@ -152,7 +152,7 @@ def laserscan_sections(ranges, angle_min: float, angle_increment: float, range_m
     if np.isnan(r).any():
         first = int(keep[np.flatnonzero(np.isnan(r))[0]])
         raise JaxnavError(f"laser scan: {int(np.isnan(r).sum())} NaN range(s) in [-90, +90) deg (first at beam "
-                          f"{first}); NaN is an erroneous reading, filter the scan first")
+                          f"{first}; {where}); NaN is an erroneous reading, filter the scan first")
     r = np.where(np.isposinf(r), range_max, np.where(np.isneginf(r), 0.0, r))
     r = np.clip(r, 0.0, range_max)  # finite readings below range_min are kept as they are
     return np.asarray(section_means_by(r, section, np))
