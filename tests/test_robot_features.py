@@ -203,3 +203,5 @@ def test_section_means_by_blocks_and_gathers():
     want = np.stack([r[:, sec == k].mean(-1) for k in range(8)], -1)
     np.testing.assert_allclose(np.asarray(F.section_means_by(r, sec)), want, rtol=1e-6)
     np.testing.assert_allclose(F.section_means_by(r, sec, np), want, rtol=1e-6)
+    with pytest.raises(JaxnavError, match="scan sections: section 3 holds no beam"):
+        F.section_means_by(np.ones(3), np.array([0, 1, 2]), np)
