@@ -6,8 +6,8 @@ closed-loop: scan, features, one LSTM step, the arg-max action (turn sign ``eval
 kinematics of :mod:`jaxnav.robot.world`. The scanner has the config's 720 beams over [-90, +90)
 deg, or any other count (``beams``: the same trials driven with each, the sections averaged from
 the coarser or finer scan, :func:`jaxnav.robot.features.section_means_by`). An episode succeeds
-when the robot's centre comes within ``eval.success_radius`` of the goal, fails on a collision or when its step budget
-(``budget_factor`` x the A* length in steps + ``min_budget``) runs out. The whole batch is one
+when the robot's centre comes within ``eval.success_radius`` of the goal, fails on a collision or
+when its step budget (``budget_factor`` x the A* length in steps + ``min_budget``) runs out. The whole batch is one
 ``lax.scan`` jitted at the edge (:func:`make_rollout`).
 """
 
@@ -70,7 +70,7 @@ def sample_problems(planner: Planner, bins: tuple[float, ...], per_bin: int, see
                          math.hypot(goal[0] - start[0], goal[1] - start[1]), length))
     a = np.asarray(rows, np.float64).reshape(-1, 8)
     return RobotTrials(a[:, :3].astype(np.float32), a[:, 3:5].astype(np.float32), a[:, 5].astype(np.int32),
-                    a[:, 6].astype(np.float32), a[:, 7].astype(np.float32))
+                       a[:, 6].astype(np.float32), a[:, 7].astype(np.float32))
 
 
 class _State(NamedTuple):
