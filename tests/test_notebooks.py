@@ -2,7 +2,7 @@
 
 ``quickstart.ipynb`` generates small maps, trains the ``tiny`` preset and evaluates it;
 ``reproduce_paper.ipynb`` then makes its tables and curves from that run folder, on the
-quick start's test maps. Parameters are injected papermill-style: a cell of assignments
+quick start's test maps, and ``library.ipynb`` (the README's library example, end to end) loads its agent. Parameters are injected papermill-style: a cell of assignments
 right after the cell tagged ``parameters``.
 """
 
@@ -30,7 +30,7 @@ def execute(name: str, params: dict, cwd: Path) -> nbformat.NotebookNode:
     return nb
 
 
-@pytest.mark.parametrize("name", ["quickstart.ipynb", "reproduce_paper.ipynb"])
+@pytest.mark.parametrize("name", ["quickstart.ipynb", "reproduce_paper.ipynb", "library.ipynb"])
 def test_committed_without_outputs(name):
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     nbformat.validate(nb)
@@ -57,3 +57,8 @@ def test_notebooks_run_on_the_tiny_preset(tmp_path):
                    for c in nb.cells if c.cell_type == "code" for o in c.outputs)
     assert "| maze-8 | lstm |" in text and "| random-25 | astar |" in text
     assert "curves-strict.png" in text
+
+    nb = execute("library.ipynb", {"RUN_DIR": str(run), "NUM_ENVS": 256, "NUM_STEPS": 16}, NOTEBOOKS)
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    assert "M env steps/s" in text and "dstar-lite   success" in text and "distinct sampled walks" in text
+    assert any("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.outputs)
