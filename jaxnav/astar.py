@@ -16,7 +16,7 @@ import numpy as np
 from jaxnav.cli import ArgumentParser, positive_int
 from jaxnav.errors import JaxnavError, cli_main
 from jaxnav.maps.mapio import load_pair, map_path_for_scen
-from jaxnav.planning.optimal import MISMATCH_RTOL, check_scenarios, check_weight, solve_many
+from jaxnav.planning.optimal import TOLERANCE_RULE, check_scenarios, check_weight, solve_many
 from jaxnav.progress import progress_bar
 
 
@@ -65,6 +65,8 @@ def _summary_line(label: str, rep: dict) -> str:
         text += f", {rep['suboptimal']} suboptimal"
     if rep.get("unreachable"):
         text += f", {rep['unreachable']} unreachable"
+    if rep.get("on_water"):
+        text += f", {rep['on_water']} on water"
     return text
 
 
@@ -114,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     total = {
         "files": len(reports),
         "problems": problems,
+        "on_water": sum(r["on_water"] for r in reports),
         "mismatches": sum(r["mismatches"] for r in reports),
         "unreachable": sum(r["unreachable"] for r in reports),
         "suboptimal": sum(r["suboptimal"] for r in reports),
@@ -126,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         "compile_seconds": compile_seconds,
         "wall_seconds": time.perf_counter() - wall0,
         "weight": args.weight,
-        "tolerance": f"|ours - listed| <= {MISMATCH_RTOL:g} * max(1, listed)",
+        "tolerance": TOLERANCE_RULE,
     }
     print(_summary_line(f"total ({len(reports)} files)", total))
     if args.json:

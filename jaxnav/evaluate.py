@@ -145,6 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     protocols = PROTOCOL_NAMES if args.protocol == "both" else (args.protocol,)
     ev = evaluate(agents, families, protocols, settings, curves=args.curves, pieces=args.pieces,
                   timing=args.time_paths > 0)
+    if ev.left_out_note():
+        print(f"note: {ev.left_out_note()}", file=sys.stderr)
     run_dir = Path(args.run)
     if not writer:
         _print_summary(ev)

@@ -75,6 +75,47 @@ def astar_python(blocked: np.ndarray, start, goal, weight: float = 1.0, cut_corn
     return math.inf, expanded, []
 
 
+def terrain_dijkstra(rows, start, goal, cut_corners: bool = False) -> float:
+    """The octile length of a shortest path on a Moving AI map given as its text rows (list of str), read
+    straight from the characters with the format's terrain rule, or inf: ``.``, ``G``, ``S`` are land, ``W``
+    water, anything else blocked; a move is legal when its destination and, for a diagonal (unless
+    ``cut_corners``), both cells beside it are of the terrain class of the cell it starts on (land or
+    water). Plain Dijkstra over a dict of cells; ``start``, ``goal``: (row, col)."""
+
+    def terrain(r: int, c: int) -> str | None:
+        if not (0 <= r < len(rows) and 0 <= c < len(rows[r])):
+            return None
+        ch = rows[r][c]
+        return "land" if ch in ".GS" else "water" if ch == "W" else None
+
+    start, goal = (int(start[0]), int(start[1])), (int(goal[0]), int(goal[1]))
+    kind = terrain(*start)
+    if kind is None:
+        return math.inf
+    dist = {start: 0.0}
+    heap = [(0.0, start)]
+    done = set()
+    while heap:
+        d, (r, c) = heapq.heappop(heap)
+        if (r, c) in done:
+            continue
+        done.add((r, c))
+        if (r, c) == goal:
+            return d
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                if (dr, dc) == (0, 0) or terrain(r + dr, c + dc) != kind:
+                    continue
+                diagonal = dr != 0 and dc != 0
+                if diagonal and not cut_corners and (terrain(r + dr, c) != kind or terrain(r, c + dc) != kind):
+                    continue
+                nd = d + (math.sqrt(2.0) if diagonal else 1.0)
+                if nd < dist.get((r + dr, c + dc), math.inf):
+                    dist[(r + dr, c + dc)] = nd
+                    heapq.heappush(heap, (nd, (r + dr, c + dc)))
+    return math.inf
+
+
 # ---------------------------------------------------------------------------- sequential rollout
 
 

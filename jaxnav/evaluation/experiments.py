@@ -477,6 +477,15 @@ class Evaluation:
     curve_timings: dict[str, list[dict]]
     files: dict[str, str]  # what was written, by role
     cache: MapCache  # the maps read (for the pictures)
+    left_out: dict[str, int] = dataclasses.field(default_factory=dict)  # family -> problems on water, not run
+
+    def left_out_note(self) -> str | None:
+        """The one line that says how many problems were left out for their terrain, or None (none were)."""
+        counts = {f: n for f, n in self.left_out.items() if n}
+        if not counts:
+            return None
+        return (f"left out {sum(counts.values())} problems that start or end on water (terrain the simulator "
+                "does not model): " + ", ".join(f"{f} {n}" for f, n in counts.items()))
 
 
 def evaluate(agents: Mapping[str, tuple], families: Mapping[str, Sequence[Path]], protocols: Sequence[str],
@@ -498,7 +507,8 @@ def evaluate(agents: Mapping[str, tuple], families: Mapping[str, Sequence[Path]]
     if pieces:
         maps = {res.family: res.maps for res in tables[specs[0].name]}
         piece_rows = protocol_pieces(families, maps, agents, settings, banks)
-    return Evaluation(specs, tables, piece_rows, curve_points, curve_timings, {}, cache)
+    left_out = {family: cache.left_out(paths) for family, paths in families.items()}
+    return Evaluation(specs, tables, piece_rows, curve_points, curve_timings, {}, cache, left_out)
 
 
 def quick_evaluate(run_dir: str | Path, maps: Sequence[str | Path] | None = None, progress: bool = True) -> str:
@@ -510,6 +520,8 @@ def quick_evaluate(run_dir: str | Path, maps: Sequence[str | Path] | None = None
     # no timing and no 10x rerun: this check prints only the 2x strict success
     ev = evaluate(agents, families, ["strict"], EvalSettings(time_paths=0, generous_factor=0), timing=False)
     lines = ["online check (strict protocol, 5 paths from each of up to 10 test maps per family):"]
+    if ev.left_out_note():
+        lines.append(f"  {ev.left_out_note()}")
     for res in ev.tables["strict"]:
         parts = [f"{name} {100 * st.success_rate:.0f}% [{100 * st.interval[0]:.0f}-{100 * st.interval[1]:.0f}]"
                  for name, st in res.stats.items()]

@@ -1,7 +1,7 @@
 """Test problems: families of scenario files and the seeded, rule-based sampling of problems from them.
 
 :func:`discover_families` groups the ``.map.scen`` files of the given folders into families
-(:func:`family_of`: ``maze-W``, ``random-P`` or the folder's name); :func:`select_maps` and
+(:func:`family_of`: ``maze-W``, ``random-P`` or the name of the folder the file is in); :func:`select_maps` and
 :func:`sample_problems` draw the test problems, seeded, under a :class:`SamplingRule` (``strict``: optimal
 length in (0, L]; ``paper``: the first 400 lines of each file, optimal length 10..L).
 """
@@ -44,23 +44,25 @@ def _map_name_of_file(scen_path: Path) -> str:
 def discover_families(sources: Iterable[str | Path]) -> dict[str, list[Path]]:
     """``{family: [scenario files, sorted]}`` over ``sources`` (families sorted by name).
 
-    A source is a folder (searched recursively for ``.map.scen`` files; their family falls
-    back to the folder's name) or one ``.map.scen`` file (falling back to its folder's name).
+    A source is a folder (searched recursively for ``.map.scen`` files) or one ``.map.scen`` file. Each
+    file's family is :func:`family_of` its map name and the name of the folder it sits in: any folder of
+    ``.map``/``.map.scen`` pairs (``dao/``, ``bgmaps/``, ``wc3maps512/``, ...) is a family named after it,
+    and the benchmark's mazes and random maps are grouped by corridor width or density.
     A folder that does not exist or holds no scenario file is a :class:`JaxnavError`.
     """
     families: dict[str, list[Path]] = {}
     for source in sources:
         source = Path(source)
         if source.is_file() and source.name.endswith(".map.scen"):
-            files, label = [source], source.resolve().parent.name
+            files = [source]
         elif source.is_file():
             raise JaxnavError(f"{source}: not a folder and not a .map.scen file")
         else:
             files = find_scenario_files(source)
             if not files:
                 raise JaxnavError(f"{source}: no .map.scen scenario files in this folder")
-            label = source.resolve().name or str(source)
         for path in files:
+            label = path.resolve().parent.name or str(path.parent)
             families.setdefault(family_of(_map_name_of_file(path), label), []).append(path)
     return {fam: sorted(set(paths)) for fam, paths in sorted(families.items())}
 
@@ -101,8 +103,8 @@ def paper_sampling(max_length: float = 300.0) -> SamplingRule:
 def eligible(scen: Scenarios, rule: SamplingRule) -> np.ndarray:
     """bool[N]: which problems of ``scen`` the rule admits."""
     ok = (scen.optimal > 0) & (scen.optimal >= rule.min_length) & (scen.optimal <= rule.max_length)
-    if rule.first_lines is not None:
-        ok &= np.arange(len(scen)) < rule.first_lines
+    if rule.first_lines is not None:  # by position in the file, also when some problems were left out
+        ok &= scen.positions() < rule.first_lines
     return ok
 
 

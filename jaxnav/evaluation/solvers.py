@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxnav.evaluation.problems import Problems
-from jaxnav.maps.mapio import GridMap, Scenarios, load_pair, read_scen
+from jaxnav.maps.mapio import GridMap, Scenarios, load_pair
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,16 +77,27 @@ class MapCache:
     def __init__(self):
         self._pairs: dict[str, tuple[GridMap, Scenarios]] = {}
         self._scens: dict[str, Scenarios] = {}
+        self._left_out: dict[str, int] = {}
 
     def scenarios(self, paths: Sequence[str | Path]) -> list[Scenarios]:
-        """The scenario files ``paths`` (read without their maps)."""
+        """The problems of the scenario files ``paths`` that the simulator models: each file's, read with its
+        map, less those that start or end on water (terrain the simulator does not model; :meth:`left_out`)."""
         out = []
         for p in paths:
             key = str(p)
             if key not in self._scens:
-                self._scens[key] = read_scen(p)
+                grid = self.grid(p)
+                scen = self._pairs[key][1]
+                wet = grid.on_water(scen.start) | grid.on_water(scen.goal)
+                self._left_out[key] = int(wet.sum())
+                self._scens[key] = scen.take(np.flatnonzero(~wet)) if wet.any() else scen
             out.append(self._scens[key])
         return out
+
+    def left_out(self, paths: Sequence[str | Path]) -> int:
+        """How many problems of ``paths`` :meth:`scenarios` left out (they start or end on water)."""
+        self.scenarios(paths)
+        return sum(self._left_out[str(p)] for p in paths)
 
     def grid(self, scen_path: str | Path) -> GridMap:
         """The map beside ``scen_path``, checked against its scenarios."""

@@ -3,6 +3,13 @@
 Files speak ``(x, y) = (column, row)``; everything inside jaxnav speaks ``(row, col)``.
 The conversion happens here and nowhere else. Every malformed file raises
 :class:`~jaxnav.errors.MapFormatError` naming the file and the line.
+
+Terrain, as the format defines it: ``.`` and ``G`` passable, ``S`` swamp (passable from regular terrain,
+so ordinary land here), ``W`` water (traversable, but not passable from terrain: a move is legal only
+between water cells), ``@``, ``O`` and ``T`` blocked. Two passable classes, *land* (``.GS``) and *water*
+(``W``); a move, and for a diagonal both cells beside it, stays in the class it starts in. The simulator
+models land only: :attr:`GridMap.blocked` is True on water too, and :attr:`GridMap.water` says where it is
+(:func:`class_blocked` is the blocked grid of each class, ``docs/astar.md``).
 """
 
 from __future__ import annotations
@@ -10,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,23 +25,35 @@ import numpy as np
 from jaxnav.errors import MapFormatError
 from jaxnav.fileio import atomic_write_text
 
-PASSABLE = frozenset(".GS")
-BLOCKED = frozenset("@OTW")
+LAND = frozenset(".GS")  # passable terrain (S: swamp, passable from regular terrain)
+WATER = frozenset("W")  # traversable, but not passable from land
+BLOCKED = frozenset("@OT")  # out of bounds and trees
+PASSABLE = LAND  # what the simulator can move on
 
-# byte -> 0 passable, 1 blocked, 2 unknown
-_LUT = np.full(256, 2, dtype=np.uint8)
-for _ch in PASSABLE:
-    _LUT[ord(_ch)] = 0
-for _ch in BLOCKED:
-    _LUT[ord(_ch)] = 1
+# byte -> 0 land, 1 blocked, 2 water, 3 unknown
+_LAND, _BLOCKED, _WATER, _UNKNOWN = 0, 1, 2, 3
+_LUT = np.full(256, _UNKNOWN, dtype=np.uint8)
+for _chars, _code in ((LAND, _LAND), (BLOCKED, _BLOCKED), (WATER, _WATER)):
+    for _ch in _chars:
+        _LUT[ord(_ch)] = _code
+
+_VERSION = re.compile(r"1(\.0+)?")  # "version x.x", describing 1.0, the trailing 0 optional
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class GridMap:
-    """One grid map. ``blocked``: bool[H, W], True where a cell cannot be entered."""
+    """One grid map. ``blocked``: bool[H, W], True where the simulator cannot enter a cell (water included);
+    ``water``: bool[H, W], True on the file's ``W`` cells, or None when it has none."""
 
     name: str  # base name without ".map", e.g. "maze512-4-0"
     blocked: np.ndarray  # bool[H, W]
+    water: np.ndarray | None = None  # bool[H, W] (water cells are blocked too), or None
+
+    def __post_init__(self):
+        if self.water is not None and (self.water.shape != self.blocked.shape or (self.water & ~self.blocked).any()):
+            from jaxnav.errors import InputError
+
+            raise InputError(f"map {self.name}: water must be a bool[H, W] inside blocked")
 
     @property
     def height(self) -> int:
@@ -50,7 +70,30 @@ class GridMap:
         h = hashlib.sha256()
         h.update(f"{self.height}x{self.width}:".encode())
         h.update(np.packbits(self.blocked).tobytes())
+        if self.water is not None:  # a map without water keeps the fingerprint it always had
+            h.update(b"water:" + np.packbits(self.water).tobytes())
         return h.hexdigest()[:16]
+
+    def impassable(self) -> np.ndarray:
+        """bool[H, W]: cells of no passable class (``@``, ``O``, ``T``)."""
+        return self.blocked if self.water is None else self.blocked & ~self.water
+
+    def on_water(self, cells) -> np.ndarray:
+        """bool[N]: which of ``cells`` (i32[N, 2], (row, col)) are water."""
+        cells = np.asarray(cells).reshape(-1, 2)
+        if self.water is None:
+            return np.zeros(len(cells), bool)
+        return self.water[cells[:, 0], cells[:, 1]]
+
+
+def class_blocked(grid: GridMap, water: bool) -> np.ndarray:
+    """bool[H, W]: the blocked grid of one terrain class, for A* and distance fields: land (``water=False``,
+    :attr:`GridMap.blocked`, water blocked) or water (every cell but the water ones blocked)."""
+    if not water:
+        return grid.blocked
+    if grid.water is None:
+        return np.ones_like(grid.blocked)
+    return ~grid.water
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -58,7 +101,9 @@ class Scenarios:
     """The problems of one ``.map.scen`` file, as arrays in (row, col) order.
 
     ``start`` and ``goal``: i32[N, 2] as (row, col); ``optimal``: f64[N];
-    ``bucket``: i32[N]; ``lines``: i32[N], the 1-based line of each problem in its file.
+    ``bucket``: i32[N]; ``lines``: i32[N], the 1-based line of each problem in its file;
+    ``precision``: f64[N], half a unit of the last digit each length was written with (None: exact);
+    ``order``: i32[N], each problem's 0-based position among the problems of its file (None: 0..N-1).
     """
 
     map_name: str  # base name of the map, without folder and without ".map"
@@ -70,6 +115,8 @@ class Scenarios:
     optimal: np.ndarray  # f64[N]
     lines: np.ndarray  # i32[N]
     path: str | None = None
+    precision: np.ndarray | None = None  # f64[N]: 0.5 * 10**-decimals of each listed length
+    order: np.ndarray | None = None  # i32[N]: position among the file's problems (kept by take)
 
     def __len__(self) -> int:
         return int(self.bucket.shape[0])
@@ -83,7 +130,13 @@ class Scenarios:
             goal=self.goal[index],
             optimal=self.optimal[index],
             lines=self.lines[index],
+            precision=None if self.precision is None else self.precision[index],
+            order=self.positions()[index],
         )
+
+    def positions(self) -> np.ndarray:
+        """i32[N]: each problem's 0-based position among the problems of its file."""
+        return np.arange(len(self), dtype=np.int32) if self.order is None else self.order
 
 
 def map_base_name(field: str) -> str:
@@ -152,16 +205,19 @@ def read_map(path: str | Path) -> GridMap:
             raise MapFormatError(path, 5 + i, f"row has {len(row)} cells, expected width {width}")
     grid = np.frombuffer("".join(rows).encode("ascii"), dtype=np.uint8).reshape(height, width)
     codes = _LUT[grid]
-    bad = np.argwhere(codes == 2)
+    bad = np.argwhere(codes == _UNKNOWN)
     if bad.size:
         r, c = (int(v) for v in bad[0])
         raise MapFormatError(path, 5 + r, f"unknown map character {chr(grid[r, c])!r} at x={c}")
-    return GridMap(name=map_base_name(path.name), blocked=codes.astype(bool))
+    water = codes == _WATER
+    return GridMap(name=map_base_name(path.name), blocked=codes != _LAND, water=water if water.any() else None)
 
 
 def format_map(grid: GridMap) -> str:
-    """The Moving AI text of ``grid`` (``.`` passable, ``@`` blocked)."""
+    """The Moving AI text of ``grid`` (``.`` passable, ``W`` water, ``@`` blocked)."""
     chars = np.where(grid.blocked, ord("@"), ord(".")).astype(np.uint8)
+    if grid.water is not None:
+        chars[grid.water] = ord("W")
     body = "\n".join(row.tobytes().decode("ascii") for row in chars)
     return f"type octile\nheight {grid.height}\nwidth {grid.width}\nmap\n{body}\n"
 
@@ -171,15 +227,23 @@ def write_map(path: str | Path, grid: GridMap) -> None:
     atomic_write_text(path, format_map(grid))
 
 
+def _half_unit(text: str) -> float:
+    """Half a unit of the last digit ``text`` (a decimal number) was written with: ``"1.41"`` -> 0.005."""
+    mantissa, _, exponent = text.lower().partition("e")
+    decimals = len(mantissa.partition(".")[2]) - (int(exponent) if exponent else 0)
+    return 0.5 * 10.0 ** -decimals
+
+
 def read_scen(path: str | Path, grid: GridMap | None = None) -> Scenarios:
     """Read and validate a ``.map.scen`` file; with ``grid``, also check each problem against it
     (map name by base name, size, start and goal inside the map on passable cells)."""
     path = Path(path)
     lines = _read_lines(path)
-    if not lines or lines[0].split() != ["version", "1"]:
+    header = lines[0].split() if lines else []
+    if len(header) != 2 or header[0] != "version" or not _VERSION.fullmatch(header[1]):
         got = lines[0].strip() if lines else ""
-        raise MapFormatError(path, 1, f"expected 'version 1', got {got!r}")
-    buckets, starts, goals, optimal, linenos = [], [], [], [], []
+        raise MapFormatError(path, 1, f"expected 'version 1' (or 'version 1.0'), got {got!r}")
+    buckets, starts, goals, optimal, precision, linenos = [], [], [], [], [], []
     map_name, height, width = None, None, None
     for i in range(1, len(lines)):
         raw = lines[i]
@@ -220,6 +284,7 @@ def read_scen(path: str | Path, grid: GridMap | None = None) -> Scenarios:
         starts.append((sy, sx))
         goals.append((gy, gx))
         optimal.append(length)
+        precision.append(_half_unit(fields[8]))
         linenos.append(lineno)
     if map_name is None:
         raise MapFormatError(path, len(lines), "no problems in scenario file")
@@ -233,6 +298,8 @@ def read_scen(path: str | Path, grid: GridMap | None = None) -> Scenarios:
         optimal=np.asarray(optimal, dtype=np.float64),
         lines=np.asarray(linenos, dtype=np.int32),
         path=str(path),
+        precision=np.asarray(precision, dtype=np.float64),
+        order=np.arange(len(buckets), dtype=np.int32),
     )
     if grid is not None:
         check_scen_against_map(scen, grid)
@@ -247,20 +314,30 @@ def check_scen_against_map(scen: Scenarios, grid: GridMap) -> None:
     if (scen.height, scen.width) != (grid.height, grid.width):
         raise MapFormatError(path, int(scen.lines[0]),
                              f"map size {scen.width}x{scen.height} but {grid.name}.map is {grid.width}x{grid.height}")
+    impassable = grid.impassable()
     for label, cells in (("start", scen.start), ("goal", scen.goal)):
-        bad = np.flatnonzero(grid.blocked[cells[:, 0], cells[:, 1]])
+        bad = np.flatnonzero(impassable[cells[:, 0], cells[:, 1]])
         if bad.size:
             j = int(bad[0])
             raise MapFormatError(path, int(scen.lines[j]),
                                  f"{label} (x={cells[j, 1]}, y={cells[j, 0]}) is on a blocked cell")
 
 
+def _decimals(scen: Scenarios) -> list[int]:
+    """The decimals to write each length with: 8, or as many as it was read with (its ``precision``)."""
+    if scen.precision is None:
+        return [8] * len(scen)
+    return [min(17, max(0, round(-math.log10(2.0 * p)))) for p in scen.precision.tolist()]
+
+
 def format_scen(scen: Scenarios, map_field: str | None = None) -> str:
-    """The Moving AI text of ``scen``; ``map_field`` defaults to ``NAME.map``."""
+    """The Moving AI text of ``scen``; ``map_field`` defaults to ``NAME.map``; each length is written with
+    the digits it was read with (8 decimals when made here)."""
     field = map_field or f"{scen.map_name}.map"
     out = ["version 1"]
-    for b, (sr, sc), (gr, gc), length in zip(scen.bucket, scen.start, scen.goal, scen.optimal):
-        out.append(f"{b}\t{field}\t{scen.width}\t{scen.height}\t{sc}\t{sr}\t{gc}\t{gr}\t{length:.8f}")
+    for b, (sr, sc), (gr, gc), length, decimals in zip(scen.bucket, scen.start, scen.goal, scen.optimal,
+                                                       _decimals(scen)):
+        out.append(f"{b}\t{field}\t{scen.width}\t{scen.height}\t{sc}\t{sr}\t{gc}\t{gr}\t{length:.{decimals}f}")
     return "\n".join(out) + "\n"
 
 

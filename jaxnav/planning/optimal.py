@@ -538,9 +538,23 @@ def path_length(actions) -> float:
 # ---------------------------------------------------------------------------------------
 # Checking scenario files (the library half of ``python -m jaxnav.astar``).
 
-MISMATCH_RTOL = 1e-5  # a mismatch: |ours - listed| > MISMATCH_RTOL * max(1, listed)
+MISMATCH_RTOL = 1e-5  # a mismatch: |ours - listed| > the tolerance of :func:`listed_tolerance`
+_ROUNDING_SLACK = 1e-9  # float slack on top of half a unit of a listed length's last digit
 _CHUNK = 1000  # problems per compiled call, for the progress bar
 _SHOW_MISMATCHES = 5
+TOLERANCE_RULE = (f"|ours - listed| <= max({MISMATCH_RTOL:g} * max(1, listed), half a unit of the listed "
+                  "length's last digit)")
+
+
+def listed_tolerance(listed, precision=None) -> np.ndarray:
+    """f64[N]: how far a length may be from ``listed`` (f64[N]) and still match it: ``MISMATCH_RTOL`` relative
+    (at least 1 unit), or, when wider, the rounding of the listed digits (``precision``: f64[N], half a unit of
+    each length's last written digit, e.g. 0.005 for ``1.41``; None: none)."""
+    listed = np.asarray(listed, np.float64)
+    tol = MISMATCH_RTOL * np.maximum(1.0, listed)
+    if precision is not None:
+        tol = np.maximum(tol, np.asarray(precision, np.float64) + _ROUNDING_SLACK)
+    return tol
 
 
 def spread_indices(count: int, limit: int | None) -> np.ndarray:
@@ -550,32 +564,48 @@ def spread_indices(count: int, limit: int | None) -> np.ndarray:
     return (np.arange(limit, dtype=np.int64) * count) // limit
 
 
+def _terrain_classes(grid, scen) -> list[tuple[bool, np.ndarray, np.ndarray]]:
+    """``[(water?, blocked grid of that terrain class, the rows of scen that start on it)]``: land
+    (``grid.blocked``) and, on a map with water (``grid.water``: bool[H, W] or None), water (every non-water
+    cell blocked: a move and the cells beside a diagonal stay on water)."""
+    water = getattr(grid, "water", None)
+    if water is None:
+        return [(False, grid.blocked, np.arange(len(scen)))]
+    on_water = water[scen.start[:, 0], scen.start[:, 1]]
+    return [(w, b, rows) for w, b, rows in ((False, grid.blocked, np.flatnonzero(~on_water)),
+                                            (True, ~water, np.flatnonzero(on_water))) if rows.size]
+
+
 def check_scenarios(grid, scen, weight: float = 1.0, max_problems: int | None = None,
                     progress=None) -> dict:
     """Solve (an even sample of) ``scen`` on ``grid`` and compare with the listed lengths.
 
-    With ``weight > 1`` a longer path is expected and counted as ``suboptimal``; only a
-    path shorter than listed (or none) is a mismatch. Returns a JSON-ready dict.
+    A problem that starts on water (``grid.water``) is solved on the water cells only, a land problem on
+    ``grid.blocked`` (``docs/astar.md``, terrain). Lengths match within :func:`listed_tolerance`. With
+    ``weight > 1`` a longer path is expected and counted as ``suboptimal``; only a path shorter than
+    listed (or none) is a mismatch. Returns a JSON-ready dict.
     """
     index = spread_indices(len(scen), max_problems)
     scen = scen.take(index)
-    ws = make_workspace(grid.blocked)
     lengths = np.empty(len(scen))
     expanded = np.empty(len(scen), np.int64)
     seconds = cpu_seconds = 0.0
-    for lo in range(0, len(scen), _CHUNK):
-        hi = min(lo + _CHUNK, len(scen))
-        t0, c0 = time.perf_counter(), time.process_time()
-        lengths[lo:hi], expanded[lo:hi] = solve_many(grid.blocked, scen.start[lo:hi], scen.goal[lo:hi],
-                                                     weight, workspace=ws)
-        seconds += time.perf_counter() - t0
-        cpu_seconds += time.process_time() - c0
-        if progress is not None:
-            progress(hi - lo)
+    classes = _terrain_classes(grid, scen)
+    for _, blocked, rows in classes:
+        ws = make_workspace(blocked)
+        for lo in range(0, rows.size, _CHUNK):
+            part = rows[lo:lo + _CHUNK]
+            t0, c0 = time.perf_counter(), time.process_time()
+            lengths[part], expanded[part] = solve_many(blocked, scen.start[part], scen.goal[part], weight,
+                                                       workspace=ws)
+            seconds += time.perf_counter() - t0
+            cpu_seconds += time.process_time() - c0
+            if progress is not None:
+                progress(part.size)
     listed = scen.optimal
     finite = np.isfinite(lengths)
     error = np.where(finite, lengths - listed, np.inf)
-    tol = MISMATCH_RTOL * np.maximum(1.0, listed)
+    tol = listed_tolerance(listed, scen.precision)
     if weight == 1.0:
         bad = ~finite | (np.abs(error) > tol)
     else:
@@ -586,6 +616,7 @@ def check_scenarios(grid, scen, weight: float = 1.0, max_problems: int | None = 
         "file": scen.path,
         "map": grid.name,
         "problems": count,
+        "on_water": int(sum(rows.size for is_water, _, rows in classes if is_water)),
         "mismatches": int(bad.sum()),
         "unreachable": int((~finite).sum()),
         "suboptimal": int(suboptimal.sum()) if weight != 1.0 else 0,

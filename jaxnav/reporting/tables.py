@@ -252,6 +252,9 @@ def results_markdown(ev, settings, command: str, run_dir: Path) -> str:
         "10 maps, length <= 300).",
         "",
     ]
+    note = ev.left_out_note()
+    if note:
+        lines += [f"Note: {note[0].upper()}{note[1:]}; every figure below is over the other problems.", ""]
     for spec in ev.specs:
         lines += [tables_markdown(spec, ev.tables[spec.name], settings), ""]
     curve_files = {k: v for k, v in ev.files.items() if k.startswith("curves")}
@@ -333,6 +336,7 @@ def results_payload(ev, settings, command: str, run_dir: Path) -> dict:
         "protocols": protocols,
         "pieces": pieces,
         "files": ev.files,
+        "left_out_on_water": dict(ev.left_out),  # family -> problems not run (start or end on water)
     }
 
 
