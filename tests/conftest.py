@@ -38,3 +38,71 @@ def tiny_maze() -> np.ndarray:
         "...@.",
     ]
     return np.array([[ch == "@" for ch in row] for row in rows])
+
+
+# ---------------------------------------------------------------------------- the benchmark's earlier release
+
+# A Warcraft III-like map with every terrain character: a river of water (W) with a land notch at (row 2,
+# col 6), swamp (S), grass (G), trees (T), out of bounds (@, O). Problems on land must go round the river
+# (water is not passable from land); problems on water stay on it, corners included.
+TERRAIN_ROWS = [
+    "..S..WW.....",
+    ".T...WW..O..",
+    "..@..W...T..",
+    ".....WW.G...",
+    ".....WW.....",
+    "..G.........",
+    "@@....S....@",
+]
+# (row, col) start and goal of the water problems of the fixture (all reachable on water)
+WATER_PROBLEMS = [((1, 6), (3, 6)), ((0, 5), (4, 6)), ((4, 5), (0, 6))]
+
+
+def legacy_problems(rows, water_problems=(), count: int = 24, seed: int = 0):
+    """``[(start, goal, length)]``: ``count`` seeded land problems (start != goal, reachable) and
+    ``water_problems``, lengths from :func:`jaxnav.reference.terrain_dijkstra` (the slow character rule)."""
+    import math
+
+    from jaxnav.reference import terrain_dijkstra
+
+    land = [(r, c) for r, row in enumerate(rows) for c, ch in enumerate(row) if ch in ".GS"]
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < count:
+        i, j = rng.integers(0, len(land), 2)
+        length = terrain_dijkstra(rows, land[i], land[j])
+        if i != j and math.isfinite(length):
+            out.append((land[i], land[j], length))
+    return out + [(s, g, terrain_dijkstra(rows, s, g)) for s, g in water_problems]
+
+
+def write_legacy_pair(folder: Path, name: str, rows, problems) -> Path:
+    """``folder/NAME.map`` and a ``version 1.0`` ``NAME.map.scen`` as the benchmark's earlier release wrote them
+    (map field ``maps/FOLDER/NAME.map``, lengths with 2 decimals); returns the scenario file."""
+    folder.mkdir(parents=True, exist_ok=True)
+    height, width = len(rows), len(rows[0])
+    (folder / f"{name}.map").write_text(f"type octile\nheight {height}\nwidth {width}\nmap\n" + "\n".join(rows) + "\n")
+    lines = ["version 1.0"]
+    for (sr, sc), (gr, gc), length in problems:
+        lines.append(f"{int(length // 4)}\tmaps/{folder.name}/{name}.map\t{width}\t{height}\t{sc}\t{sr}\t{gc}\t{gr}\t"
+                     f"{length:.2f}")
+    path = folder / f"{name}.map.scen"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.fixture
+def legacy_maps(tmp_path) -> Path:
+    """A folder with ``wc3maps512/lakeside`` (water; 24 land and 3 water problems) and ``bgmaps/AR0000SR`` (no
+    water, 16 problems), in the earlier release's format."""
+    root = tmp_path / "legacy"
+    write_legacy_pair(root / "wc3maps512", "lakeside", TERRAIN_ROWS, legacy_problems(TERRAIN_ROWS, WATER_PROBLEMS))
+    dry = [row.replace("W", "T") for row in TERRAIN_ROWS]
+    write_legacy_pair(root / "bgmaps", "AR0000SR", dry, legacy_problems(dry, count=16, seed=1))
+    return root
+
+
+@pytest.fixture
+def terrain_rows() -> list[str]:
+    """The text rows of ``legacy_maps``' ``lakeside`` map (:data:`TERRAIN_ROWS`)."""
+    return list(TERRAIN_ROWS)

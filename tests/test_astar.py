@@ -431,3 +431,132 @@ def test_cli_bad_input_exit_2(tmp_path, capsys, argv, needle):
     assert "Traceback" not in err
     if argv and argv[0] == "{bad_map}":
         assert "toy.map:5" in lines[0]  # file and line named
+
+
+# ----------------------------------------------------------------------------------------------
+# Terrain (water as its own class) and the earlier release's files (2-decimal lengths).
+
+
+def random_terrain(rng, max_side=10) -> list[str]:
+    """Text rows of a random small map with every terrain character, water in blobs and lines."""
+    height, width = (int(v) for v in rng.integers(2, max_side + 1, size=2))
+    chars = rng.choice(list("..GSW@OT"), size=(height, width), p=[0.3, 0.1, 0.1, 0.1, 0.25, 0.05, 0.05, 0.05])
+    return ["".join(row) for row in chars]
+
+
+@pytest.mark.parametrize("cut_corners", [False, True])
+def test_terrain_classes_match_the_character_rule(tmp_path, cut_corners):
+    """A* on each terrain class's blocked grid (``class_blocked``, what the check and the evaluation use) gives the
+    length of the slow Dijkstra that reads the format's characters, for every pair of cells of one class."""
+    from jaxnav.maps.mapio import class_blocked, read_map
+    from jaxnav.reference import terrain_dijkstra
+
+    rng = np.random.default_rng(7)
+    pairs = unreachable = water_paths = 0
+    for trial in range(25):
+        rows = random_terrain(rng)
+        path = tmp_path / f"t{trial}.map"
+        path.write_text(f"type octile\nheight {len(rows)}\nwidth {len(rows[0])}\nmap\n" + "\n".join(rows) + "\n")
+        grid = read_map(path)
+        cells = [(r, c) for r in range(grid.height) for c in range(grid.width) if not grid.impassable()[r, c]]
+        for s in cells:
+            for g in cells[::3]:
+                wet = bool(grid.on_water([s])[0])
+                blocked = class_blocked(grid, wet)
+                ours = A.astar(blocked, s, g, cut_corners=cut_corners).length
+                ref = terrain_dijkstra(rows, s, g, cut_corners)
+                assert ours == pytest.approx(ref, rel=1e-12) if math.isfinite(ref) else ours == math.inf, (rows, s, g)
+                pairs += 1
+                unreachable += not math.isfinite(ref)
+                water_paths += wet and 1 < ref < math.inf
+    assert pairs > 1000 and 0 < unreachable < pairs and water_paths > 50  # every outcome exercised
+
+
+def test_reference_terrain_rule_by_hand(terrain_rows):
+    from jaxnav.reference import terrain_dijkstra
+
+    # water: (1,6) -> (3,6) cannot cut the land notch at (2,6): W, S, S, E = 4 (2 sqrt 2 with corner cutting)
+    assert terrain_dijkstra(terrain_rows, (1, 6), (3, 6)) == pytest.approx(4.0)
+    assert terrain_dijkstra(terrain_rows, (1, 6), (3, 6), cut_corners=True) == pytest.approx(2 * math.sqrt(2))
+    # land: (2,4) -> (2,7) goes round the river's foot (no diagonal past its corner): 9 straight moves
+    assert terrain_dijkstra(terrain_rows, (2, 4), (2, 7)) == pytest.approx(9.0)
+    # swamp is land; land and water never meet; blocked cells start nothing
+    assert terrain_dijkstra(terrain_rows, (0, 2), (0, 4)) == pytest.approx(2.0)
+    assert terrain_dijkstra(terrain_rows, (2, 4), (2, 5)) == math.inf
+    assert terrain_dijkstra(terrain_rows, (2, 5), (2, 4)) == math.inf
+    assert terrain_dijkstra(terrain_rows, (1, 1), (1, 2)) == math.inf
+
+
+def test_listed_tolerance_follows_the_written_digits():
+    tol = A.listed_tolerance([1.41, 100.0, 0.5], [0.005, 5e-9, 0.5])
+    assert tol.tolist() == pytest.approx([0.005, 1e-3, 0.5], rel=1e-6)
+    assert A.listed_tolerance([0.5, 2.0, 300.0]).tolist() == pytest.approx([1e-5, 2e-5, 3e-3])  # no precision: as before
+
+
+def test_check_scenarios_water_and_two_decimals(legacy_maps):
+    grid, scen = load_pair(legacy_maps / "wc3maps512" / "lakeside.map.scen")
+    rep = A.check_scenarios(grid, scen)
+    assert rep["problems"] == 27 and rep["on_water"] == 3 and rep["mismatches"] == 0 and rep["unreachable"] == 0
+    assert 0 < rep["max_abs_error"] <= 0.005 + 1e-9  # the listed lengths are rounded to 2 decimals
+    # A length off by more than half a unit of its last digit is a mismatch (2.83 listed as 2.82).
+    wrong = [i for i in range(len(scen)) if scen.optimal[i] == pytest.approx(2.41, abs=1e-9)][:1]
+    assert wrong
+    off = Scenarios(**{**scen.__dict__, "optimal": np.where(np.arange(len(scen)) == wrong[0], 2.40, scen.optimal)})
+    rep = A.check_scenarios(grid, off)
+    assert rep["mismatches"] == 1 and rep["first_mismatches"][0]["line"] == int(scen.lines[wrong[0]])
+    # a problem from water to land has no path
+    cross = scen.take(np.array([len(scen) - 1]))
+    cross = Scenarios(**{**cross.__dict__, "goal": np.array([[0, 0]], np.int32)})
+    rep = A.check_scenarios(grid, cross)
+    assert rep["on_water"] == 1 and rep["unreachable"] == 1 and rep["mismatches"] == 1
+
+
+def test_eight_decimal_files_stay_exact(tmp_path):
+    """A ``version 1`` file's 8-decimal lengths are held to the relative tolerance, as before."""
+    blocked = grid_of(["....", ".@@.", "...."])
+    starts, goals = [[0, 0], [2, 0]], [[2, 3], [0, 3]]
+    lengths = [astar_python(blocked, s, g)[0] for s, g in zip(starts, goals)]
+    path = write_pair(tmp_path, blocked, starts, goals, [lengths[0] + 1e-4, lengths[1]])
+    grid, scen = load_pair(path)
+    assert scen.precision.tolist() == pytest.approx([5e-9, 5e-9])
+    assert A.check_scenarios(grid, scen)["mismatches"] == 1
+
+
+def test_cli_earlier_release_files(legacy_maps, capsys):
+    files = sorted(legacy_maps.glob("*/*.map.scen"))
+    code, out, _ = run_cli(capsys, *files, "--json")
+    report = json.loads(out.strip().splitlines()[-1])
+    assert code == 0 and report["files"] == 2 and report["problems"] == 43
+    assert report["mismatches"] == 0 and report["on_water"] == 3
+    assert "half a unit" in report["tolerance"]
+    assert "lakeside.map.scen: 27 problems, 0 mismatches" in out and "3 on water" in out
+    # a wrong 2-decimal length fails the check and names its line
+    scen = legacy_maps / "wc3maps512" / "lakeside.map.scen"
+    lines = scen.read_text().splitlines()
+    head, length = lines[2].rsplit("\t", 1)
+    lines[2] = f"{head}\t{float(length) + 0.02:.2f}"
+    scen.write_text("\n".join(lines) + "\n")
+    code, out, _ = run_cli(capsys, scen)
+    assert code == 1 and f"mismatch at {scen}:3" in out
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (lambda lines: ["version 2"] + lines[1:], ":1: expected 'version 1' (or 'version 1.0'), got 'version 2'"),
+    (lambda lines: lines[:3] + [lines[3] + "\t7"] + lines[4:], ":4: expected 9 fields, found 10"),
+    (lambda lines: lines[:1] + ["0\tmaps/wc3maps512/lakeside.map\t12\t7\t0\t6\t1\t5\t1.41"] + lines[2:],
+     ":2: start (x=0, y=6) is on a blocked cell"),
+])
+def test_cli_bad_earlier_release_file_one_error_line(legacy_maps, capsys, edit, needle):
+    scen = legacy_maps / "wc3maps512" / "lakeside.map.scen"
+    scen.write_text("\n".join(edit(scen.read_text().splitlines())) + "\n")
+    code, out, err = run_cli(capsys, scen)
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert code == 2 and len(lines) == 1 and f"{scen}{needle}" in lines[0], err
+    assert "Traceback" not in err
+
+
+def test_cli_earlier_release_subprocess(legacy_maps):
+    proc = subprocess.run([sys.executable, "-m", "jaxnav.astar", *map(str, sorted(legacy_maps.glob("*/*.map.scen")))],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "total (2 files): 43 problems, 0 mismatches" in proc.stdout and "3 on water" in proc.stdout

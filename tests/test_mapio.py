@@ -10,6 +10,7 @@ import pytest
 from jaxnav.errors import JaxnavError, MapFormatError
 from jaxnav.maps.mapio import (
     GridMap,
+    class_blocked,
     find_scenario_files,
     format_map,
     load_pair,
@@ -219,3 +220,96 @@ def test_real_map_character_counts(movingai):
     grid = read_map(path)
     assert grid.blocked.sum() == text.count("@") + text.count("T")
     assert text.count("T") > 0
+
+
+# ---------------------------------------------------------------------------- terrain and the earlier release
+
+
+def test_terrain_characters_as_the_format_defines_them(legacy_maps, terrain_rows):
+    """``.``, ``G``, ``S`` land; ``W`` water (its own class, blocked for the simulator); ``@``, ``O``, ``T`` blocked."""
+    grid = read_map(legacy_maps / "wc3maps512" / "lakeside.map")
+    chars = np.array([list(row) for row in terrain_rows])
+    np.testing.assert_array_equal(grid.blocked, ~np.isin(chars, list(".GS")))
+    np.testing.assert_array_equal(grid.water, chars == "W")
+    np.testing.assert_array_equal(grid.impassable(), np.isin(chars, list("@OT")))
+    np.testing.assert_array_equal(class_blocked(grid, False), grid.blocked)
+    np.testing.assert_array_equal(class_blocked(grid, True), chars != "W")
+    assert grid.on_water([[0, 5], [0, 0], [2, 6]]).tolist() == [True, False, False]
+    dry = read_map(legacy_maps / "bgmaps" / "AR0000SR.map")
+    assert dry.water is None and not dry.on_water([[0, 5]]).any() and class_blocked(dry, True).all()
+
+
+def test_version_1_0_scenario_file(legacy_maps):
+    path = legacy_maps / "wc3maps512" / "lakeside.map.scen"
+    first = path.read_text().splitlines()[:2]
+    assert first[0] == "version 1.0" and "\tmaps/wc3maps512/lakeside.map\t" in first[1]
+    grid, scen = load_pair(path)  # problems on water are not "on a blocked cell"
+    assert scen.map_name == grid.name == "lakeside" and len(scen) == 27
+    assert np.all(scen.precision == 0.005)
+    assert scen.positions().tolist() == list(range(27))
+    assert grid.on_water(scen.start).sum() == 3 and (grid.on_water(scen.start) == grid.on_water(scen.goal)).all()
+    part = scen.take(np.array([3, 26]))
+    assert part.positions().tolist() == [3, 26] and part.precision.tolist() == [0.005, 0.005]
+
+
+@pytest.mark.parametrize("header", ["version 1", "version 1.0", "version 1.00", "version  1.0 "])
+def test_version_headers_accepted(tmp_path, header):
+    scen = read_scen(write(tmp_path, "tiny.map.scen", SCEN_TEXT.replace("version 1", header, 1)))
+    assert len(scen) == 2
+
+
+@pytest.mark.parametrize("header", ["version 2", "version 1.1", "version 2.0", "version", "version 1.0 beta",
+                                    "Version 1.0", "version 01"])
+def test_other_versions_refused(tmp_path, header):
+    expect_error(read_scen, write(tmp_path, "bad.map.scen", SCEN_TEXT.replace("version 1", header, 1)), 1,
+                 "expected 'version 1' (or 'version 1.0')")
+
+
+def test_listed_precision_per_line(tmp_path):
+    text = ("version 1.0\n" + scen_line(length="5.24") + "\n" + scen_line(length="5.24264069") + "\n"
+            + scen_line(length="5") + "\n" + scen_line(length="1.5e1") + "\n")
+    scen = read_scen(write(tmp_path, "tiny.map.scen", text))
+    assert scen.precision.tolist() == pytest.approx([0.005, 5e-9, 0.5, 0.5])
+    write_scen(tmp_path / "out.map.scen", scen)  # written back with the digits it was read with
+    assert [ln.rsplit("\t", 1)[1] for ln in (tmp_path / "out.map.scen").read_text().splitlines()[1:]] == [
+        "5.24", "5.24264069", "5", "15"]
+
+
+LEGACY_PAIR_CASES = {  # line: which (x, y) fields change to what
+    "start on @": (2, {4: "0", 5: "6"}, "start (x=0, y=6) is on a blocked cell"),
+    "goal on O": (3, {6: "9", 7: "1"}, "goal (x=9, y=1) is on a blocked cell"),
+    "goal on T": (4, {6: "1", 7: "1"}, "goal (x=1, y=1) is on a blocked cell"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(LEGACY_PAIR_CASES))
+def test_bad_legacy_pair_names_file_and_line(legacy_maps, case):
+    lineno, change, fragment = LEGACY_PAIR_CASES[case]
+    path = legacy_maps / "wc3maps512" / "lakeside.map.scen"
+    lines = path.read_text().splitlines()
+    fields = lines[lineno - 1].split("\t")
+    for i, value in change.items():
+        fields[i] = value
+    lines[lineno - 1] = "\t".join(fields)
+    path.write_text("\n".join(lines) + "\n")
+    expect_error(load_pair, path, lineno, fragment)
+
+
+def test_bad_legacy_field_count(legacy_maps):
+    path = legacy_maps / "bgmaps" / "AR0000SR.map.scen"
+    lines = path.read_text().splitlines()
+    lines[5] = lines[5].rsplit("\t", 1)[0]
+    path.write_text("\n".join(lines) + "\n")
+    expect_error(read_scen, path, 6, "expected 9 fields, found 8")
+
+
+def test_water_map_round_trip(legacy_maps, tmp_path):
+    grid, scen = load_pair(legacy_maps / "wc3maps512" / "lakeside.map.scen")
+    write_map(tmp_path / "lakeside.map", grid)
+    write_scen(tmp_path / "lakeside.map.scen", scen)
+    back, scen2 = load_pair(tmp_path / "lakeside.map.scen")
+    np.testing.assert_array_equal(back.water, grid.water)
+    np.testing.assert_array_equal(back.blocked, grid.blocked)
+    assert back.fingerprint() == grid.fingerprint() != GridMap("lakeside", grid.blocked).fingerprint()
+    np.testing.assert_array_equal(scen2.optimal, scen.optimal)
+    np.testing.assert_array_equal(scen2.precision, scen.precision)
