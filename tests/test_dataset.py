@@ -332,3 +332,19 @@ def test_cache_save_load_and_checks(tmp_path):
     with pytest.raises(ValueError, match="reserved"):
         cache.save(tmp_path / "r.npz", {"__meta__": np.zeros(1)}, {})
     assert zipfile.is_zipfile(path) and json.loads(str(np.load(path)["__meta__"]))["format"] == -1
+
+
+def test_earlier_release_folder_with_water(tmp_path, terrain_rows):
+    """A training folder of the earlier release's pairs (water, 2-decimal lengths) builds: the problems on water
+    are left out (the simulator does not model them) and the listed lengths are checked to their digits."""
+    from conftest import WATER_PROBLEMS, legacy_problems, write_legacy_pair
+
+    folder = tmp_path / "wc3"
+    for i in range(8):
+        write_legacy_pair(folder, f"lake{i}", terrain_rows, legacy_problems(terrain_rows, WATER_PROBLEMS, 12, seed=i))
+    ds = build_datasets(maps=folder, cache_dir=tmp_path / "c", seed=1, train_steps=60, val_steps=20,
+                        max_path_length=40.0)
+    grid, _ = load_pair(folder / "lake0.map.scen")
+    for stream in (ds.train, ds.val):
+        assert len(stream) > 0 and not grid.water[stream.pos[:, 0], stream.pos[:, 1]].any()
+        assert not grid.blocked[stream.goal[:, 0], stream.goal[:, 1]].any()

@@ -129,6 +129,16 @@ def test_discover_families_groups_by_name_then_folder(tmp_path):
     assert list(one) == ["dao"]
 
 
+def test_any_folder_of_pairs_is_a_family(legacy_maps, tmp_path):
+    """Each folder a file sits in names its family, also under a folder given whole; benchmark names still group."""
+    fams = probs.discover_families([legacy_maps])
+    assert {f: [p.name for p in paths] for f, paths in fams.items()} == {
+        "bgmaps": ["AR0000SR.map.scen"], "wc3maps512": ["lakeside.map.scen"]}
+    (legacy_maps / "maze").mkdir()
+    (legacy_maps / "maze" / "maze512-8-0.map.scen").write_text("version 1\n")
+    assert list(probs.discover_families([legacy_maps])) == ["bgmaps", "maze-8", "wc3maps512"]
+
+
 def test_folder_without_scenarios_is_a_clear_error(tmp_path):
     (tmp_path / "empty").mkdir()
     (tmp_path / "empty" / "notes.txt").write_text("no maps here")
@@ -508,3 +518,46 @@ def test_training_maps_are_left_out(tmp_path, tiny_maps):
     assert [p.name for p in kept["tiny"]] == ["open16-1.map.scen"] and [p.name for p in dropped] == ["open16-0.map.scen"]
     kept, _ = ev.drop_training_maps(families, {p.resolve() for p in families["tiny"]})
     assert kept == {}
+
+
+# ---------------------------------------------------------------------------- the earlier release, water
+
+
+def test_water_problems_left_out_of_sampling(legacy_maps):
+    """The simulator models land only: a file's problems on water are left out before sampling (and counted);
+    the paper rule's "first lines" stay positions in the file."""
+    cache = solvers.MapCache()
+    path = legacy_maps / "wc3maps512" / "lakeside.map.scen"
+    [scen] = cache.scenarios([path])
+    grid = cache.grid(path)
+    assert len(scen) == 24 and cache.left_out([path]) == 3
+    assert not grid.on_water(scen.start).any() and not grid.on_water(scen.goal).any()
+    assert not grid.blocked[scen.start[:, 0], scen.start[:, 1]].any()  # every problem left runs on the simulator's map
+    assert cache.left_out([legacy_maps / "bgmaps" / "AR0000SR.map.scen"]) == 0
+    # with the 3 water problems first in the file, its first 5 lines hold 2 land problems, not 5
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(lines[:1] + lines[-3:] + lines[1:-3]) + "\n")
+    [moved] = solvers.MapCache().scenarios([path])
+    assert moved.positions()[:2].tolist() == [3, 4] and moved.lines[:2].tolist() == [5, 6]
+    assert probs.eligible(moved, probs.SamplingRule(max_length=300.0, first_lines=5)).tolist() == [True] * 2 + [False] * 22
+
+
+def test_cli_earlier_release_folder(legacy_maps, tiny_run, capsys):
+    """``evaluate --maps`` on a folder of the earlier release's pairs: both families run, and the problems on
+    water are left out and counted on the command line, in results.md and in results.json."""
+    argv = ["--run", str(tiny_run), "--maps", str(legacy_maps), "--agents", "greedy", "--paths-per-map", "6",
+            "--maps-per-family", "1", "--time-paths", "0", "--generous-factor", "0", "--no-plots", "--json"]
+    assert evaluate_cmd.main(argv) == 0
+    out, err = capsys.readouterr()
+    note = "left out 3 problems that start or end on water (terrain the simulator does not model): wc3maps512 3"
+    assert f"note: {note}" in err
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert set(summary["families"]) == {"bgmaps", "wc3maps512"}
+    for family in ("bgmaps", "wc3maps512"):
+        assert summary["families"][family]["astar"]["paths"] == 6
+        assert summary["families"][family]["astar"]["success_rate"] == 1.0
+    results = json.loads((tiny_run / "results.json").read_text())
+    assert results["left_out_on_water"] == {"bgmaps": 0, "wc3maps512": 3}
+    assert note in (tiny_run / "results.md").read_text().replace("Left out", "left out")
+    problems = results["protocols"]["strict"]["families"]["wc3maps512"]["problems"]
+    assert all(line <= 25 for _, line in problems)  # lines 26-28 are the water problems

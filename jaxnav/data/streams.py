@@ -21,7 +21,7 @@ import numpy as np
 
 from jaxnav.data import cache as cache_mod
 from jaxnav.errors import ConfigError, JaxnavError
-from jaxnav.maps.mapio import GridMap, Scenarios, find_scenario_files, load_pair
+from jaxnav.maps.mapio import GridMap, Scenarios, find_scenario_files, land_only, load_pair
 from jaxnav.maps.mixture import SPLITS_FILE  # noqa: F401  (re-exported: the folder rule lives with the writer)
 from jaxnav.moves import NUM_MOVES, STEP_COST
 from jaxnav.progress import progress_bar
@@ -30,7 +30,6 @@ LABELS = ("field", "astar", "wastar")  # the label sources (config data.label, -
 TEACHER_WEIGHT = {"field": 1.0, "astar": 1.0, "wastar": 25.0}  # heuristic weight of the A* that draws each path
 TRAIN_STEPS, VAL_STEPS, MAX_PATH_LENGTH = 102_400, 10_240, 300.0  # Table I
 PREV_ACTION_RULE = "goal-direction"  # sensing.initial_prev_action at each path's first step
-LENGTH_RTOL = 1e-5  # a solved path must match the listed optimal length this closely
 # The split plan of Table I over Moving AI categories: (kind, parameter) per map slot.
 SPLIT_PLAN = {
     "train": (("maze", 4), ("maze", 4), ("maze", 2), ("random", 25), ("random", 40)),
@@ -192,9 +191,12 @@ def draw_order(scens: Sequence[Scenarios], max_path_length: float, rng: np.rando
 
 
 def _check_length(scen: Scenarios, j: int, actions: np.ndarray, what: str) -> None:
+    from jaxnav.planning.optimal import listed_tolerance
+
     length = float(STEP_COST[actions].sum())
     listed = float(scen.optimal[j])
-    if not abs(length - listed) <= LENGTH_RTOL * max(1.0, listed):
+    precision = None if scen.precision is None else scen.precision[j:j + 1]
+    if not abs(length - listed) <= float(listed_tolerance([listed], precision)[0]):
         raise JaxnavError(f"{scen.path or scen.map_name}:{int(scen.lines[j])}: listed optimal length "
                           f"{listed:.8g} but the {what} path has length {length:.8g}")
 
@@ -371,7 +373,7 @@ def build_datasets(maps: str | Path | None = None, cache_dir: str | Path | None 
     streams, info = {}, {}
     for split, steps in (("train", train_steps), ("val", val_steps)):
         t0 = time.perf_counter()
-        pairs = [load_pair(f) for f in files[split]]
+        pairs = [(grid, land_only(grid, scen)) for grid, scen in map(load_pair, files[split])]  # no water problems
         parts = split_key(pairs, split, steps, max_path_length, seed, label, range_cap)
 
         def build(pairs=pairs, steps=steps, split=split):

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxnav.evaluation.problems import Problems
-from jaxnav.maps.mapio import GridMap, Scenarios, load_pair
+from jaxnav.maps.mapio import GridMap, Scenarios, land_only, load_pair
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,11 +86,10 @@ class MapCache:
         for p in paths:
             key = str(p)
             if key not in self._scens:
-                grid = self.grid(p)
-                scen = self._pairs[key][1]
-                wet = grid.on_water(scen.start) | grid.on_water(scen.goal)
-                self._left_out[key] = int(wet.sum())
-                self._scens[key] = scen.take(np.flatnonzero(~wet)) if wet.any() else scen
+                self.grid(p)
+                grid, scen = self._pairs[key]
+                self._scens[key] = land_only(grid, scen)
+                self._left_out[key] = len(scen) - len(self._scens[key])
             out.append(self._scens[key])
         return out
 

@@ -367,6 +367,13 @@ def load_pair(scen_path: str | Path) -> tuple[GridMap, Scenarios]:
     return grid, read_scen(scen_path, grid)
 
 
+def land_only(grid: GridMap, scen: Scenarios) -> Scenarios:
+    """The problems of ``scen`` the simulator models: those that neither start nor end on ``grid``'s water
+    (``scen`` itself when there are none on water; ``len(scen) - len(result)`` were left out)."""
+    wet = grid.on_water(scen.start) | grid.on_water(scen.goal)
+    return scen.take(np.flatnonzero(~wet)) if wet.any() else scen
+
+
 def find_scenario_files(folder: str | Path) -> list[Path]:
     """All ``*.map.scen`` files under ``folder`` (recursively), sorted by path."""
     folder = Path(folder)

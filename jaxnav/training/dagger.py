@@ -56,10 +56,11 @@ def moves_of(cells: np.ndarray) -> np.ndarray:
 
 
 def training_pairs(data, progress: bool = False) -> list[tuple[GridMap, Scenarios]]:
-    """The (map, scenarios) pairs of the training split of ``data`` (a DataConfig), as the datasets use them."""
+    """The (map, scenarios) pairs of the training split of ``data`` (a DataConfig), as the datasets use them
+    (without the problems on water, which the simulator does not model)."""
     from jaxnav.data.streams import pick_split_maps
     from jaxnav.maps.generators import default_maps
-    from jaxnav.maps.mapio import load_pair
+    from jaxnav.maps.mapio import land_only, load_pair
 
     if data.mix is not None:
         from jaxnav.maps.mixture import mixture_maps
@@ -69,7 +70,7 @@ def training_pairs(data, progress: bool = False) -> list[tuple[GridMap, Scenario
         files = default_maps(data.cache_dir, splits=("train", "val"), progress=progress)
     else:
         files = pick_split_maps(data.maps)
-    return [load_pair(f) for f in files["train"]]
+    return [(grid, land_only(grid, scen)) for grid, scen in map(load_pair, files["train"])]  # no water problems
 
 
 class Problems(NamedTuple):
