@@ -235,8 +235,8 @@ def _half_unit(text: str) -> float:
 
 
 def read_scen(path: str | Path, grid: GridMap | None = None) -> Scenarios:
-    """Read and validate a ``.map.scen`` file; with ``grid``, also check each problem against it
-    (map name by base name, size, start and goal inside the map on passable cells)."""
+    """Read and validate a ``.map.scen`` file (``version 1`` or ``version 1.0``); with ``grid``, also check each
+    problem against it (map name by base name, size, start and goal inside the map on land or water)."""
     path = Path(path)
     lines = _read_lines(path)
     header = lines[0].split() if lines else []
@@ -307,7 +307,8 @@ def read_scen(path: str | Path, grid: GridMap | None = None) -> Scenarios:
 
 
 def check_scen_against_map(scen: Scenarios, grid: GridMap) -> None:
-    """Raise :class:`MapFormatError` on the first problem that does not fit ``grid``."""
+    """Raise :class:`MapFormatError` on the first problem that does not fit ``grid`` (wrong map, or a start or
+    goal on ``@``, ``O`` or ``T``; water is a terrain of its own, not blocked here)."""
     path = scen.path or f"{scen.map_name}.map.scen"
     if scen.map_name != grid.name:
         raise MapFormatError(path, int(scen.lines[0]), f"scenarios are for map {scen.map_name!r}, not {grid.name!r}")
