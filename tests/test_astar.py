@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -501,12 +502,12 @@ def test_check_scenarios_water_and_two_decimals(legacy_maps):
     # A length off by more than half a unit of its last digit is a mismatch (2.83 listed as 2.82).
     wrong = [i for i in range(len(scen)) if scen.optimal[i] == pytest.approx(2.41, abs=1e-9)][:1]
     assert wrong
-    off = Scenarios(**{**scen.__dict__, "optimal": np.where(np.arange(len(scen)) == wrong[0], 2.40, scen.optimal)})
+    off = dataclasses.replace(scen, optimal=np.where(np.arange(len(scen)) == wrong[0], 2.40, scen.optimal))
     rep = A.check_scenarios(grid, off)
     assert rep["mismatches"] == 1 and rep["first_mismatches"][0]["line"] == int(scen.lines[wrong[0]])
     # a problem from water to land has no path
     cross = scen.take(np.array([len(scen) - 1]))
-    cross = Scenarios(**{**cross.__dict__, "goal": np.array([[0, 0]], np.int32)})
+    cross = dataclasses.replace(cross, goal=np.array([[0, 0]], np.int32))
     rep = A.check_scenarios(grid, cross)
     assert rep["on_water"] == 1 and rep["unreachable"] == 1 and rep["mismatches"] == 1
 

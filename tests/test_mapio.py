@@ -313,3 +313,14 @@ def test_water_map_round_trip(legacy_maps, tmp_path):
     assert back.fingerprint() == grid.fingerprint() != GridMap("lakeside", grid.blocked).fingerprint()
     np.testing.assert_array_equal(scen2.optimal, scen.optimal)
     np.testing.assert_array_equal(scen2.precision, scen.precision)
+
+
+def test_water_must_be_blocked_for_the_simulator():
+    from jaxnav.errors import InputError
+
+    with pytest.raises(InputError, match="water must be a bool"):
+        GridMap("x", np.zeros((2, 2), bool), water=np.ones((2, 2), bool))
+    with pytest.raises(InputError, match="water must be a bool"):
+        GridMap("x", np.ones((2, 2), bool), water=np.ones((2, 3), bool))
+    assert GridMap("x", np.ones((2, 2), bool), water=np.eye(2, dtype=bool)).impassable().tolist() == [[False, True],
+                                                                                                   [True, False]]

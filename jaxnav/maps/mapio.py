@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.errors import MapFormatError
+from jaxnav.errors import InputError, MapFormatError
 from jaxnav.fileio import atomic_write_text
 
 LAND = frozenset(".GS")  # passable terrain (S: swamp, passable from regular terrain)
@@ -51,8 +51,6 @@ class GridMap:
 
     def __post_init__(self):
         if self.water is not None and (self.water.shape != self.blocked.shape or (self.water & ~self.blocked).any()):
-            from jaxnav.errors import InputError
-
             raise InputError(f"map {self.name}: water must be a bool[H, W] inside blocked")
 
     @property
