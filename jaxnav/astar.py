@@ -41,7 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(
         prog="python -m jaxnav.astar",
         description="Re-solve Moving AI scenario files with jaxnav's A* (the map is found beside "
-                    "each NAME.map.scen) and compare with the listed optimal lengths. "
+                    "each NAME.map.scen) and compare with the listed optimal lengths, to the digits each line "
+                    "lists (version 1 and 1.0 files); a problem on water is solved on the water. "
                     "Exit status 1 on any mismatch, 2 on bad input.",
     )
     parser.add_argument("scen", nargs="+", type=Path, help="scenario files (NAME.map.scen)")
