@@ -1,17 +1,56 @@
 """Action and observation spaces with gymnax's interface (``n``, ``shape``, ``dtype``, ``sample(key)``,
 ``contains(x)``), duck-typed so that jaxnav needs no gymnax; gymnax's wrappers and PureJaxRL-style code read them
-as their own."""
+as their own.
+
+gymnax's ``FlattenObservationWrapper`` asserts ``isinstance(space, gymnax...Box)`` and its ``StickyActionWrapper``
+``isinstance(space, gymnax...Discrete)``. So when gymnax has been imported (``sys.modules``: jaxnav never imports
+it, the import costs seconds), a space made here is also an instance of gymnax's class of the same name (a subclass
+of both, jaxnav's methods first); otherwise it is jaxnav's class alone.
+"""
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+_TWINS: dict[type, type] = {}  # jaxnav class -> its subclass that is gymnax's class too
 
-class Discrete:
+
+def _gymnax_twin(cls: type) -> type:
+    """``cls``, or (gymnax imported) the subclass of ``cls`` and of gymnax's space of the same name."""
+    base = getattr(sys.modules.get("gymnax.environments.spaces"), cls.__name__, None)
+    if base is None or issubclass(cls, base):
+        return cls
+    if cls not in _TWINS:
+        _TWINS[cls] = type(cls.__name__, (cls, base), {"__module__": cls.__module__, "__qualname__": cls.__qualname__,
+                                                      "_jaxnav_class": cls})
+    return _TWINS[cls]
+
+
+def _restore(cls: type, fields: dict):
+    """A space of jaxnav class ``cls`` with attributes ``fields`` (unpickling; the twin is chosen again)."""
+    space = cls.__new__(cls)
+    space.__dict__.update(fields)
+    return space
+
+
+class _Space:
+    """Base of the spaces: an instance is also gymnax's space of its name when gymnax is imported (see above)."""
+
+    _jaxnav_class: type | None = None
+
+    def __new__(cls, *args, **kwargs):
+        return object.__new__(_gymnax_twin(cls))
+
+    def __reduce__(self):
+        return _restore, (self._jaxnav_class or type(self), dict(self.__dict__))
+
+
+class Discrete(_Space):
     """The integers ``0 .. n - 1`` (i32[])."""
 
     def __init__(self, num_categories: int, dtype=jnp.int32):
@@ -34,7 +73,7 @@ class Discrete:
         return jnp.issubdtype(x.dtype, jnp.integer) & (x.shape == self.shape) & (x >= 0) & (x < self.n)
 
 
-class Box:
+class Box(_Space):
     """Arrays of ``shape`` between ``low`` and ``high`` (scalars or arrays of ``shape``)."""
 
     def __init__(self, low, high, shape: tuple[int, ...], dtype=jnp.float32):
@@ -61,7 +100,7 @@ class Box:
         return jnp.all((x >= jnp.asarray(self.low)) & (x <= jnp.asarray(self.high)))
 
 
-class Dict:
+class Dict(_Space):
     """A dict of spaces (the observation with its action mask)."""
 
     def __init__(self, spaces: Mapping):
