@@ -12,7 +12,8 @@ gymnax 1.1's ``step`` returns ``(obs, state, reward, terminated, truncated, info
 (``terminated | truncated``) stops the bootstrap and resets the recurrent state; no action mask (an illegal move is
 just an action). Distrax is replaced by the few lines of a categorical it needs.
 
-``python tests/purejaxrl_ppo.py`` trains on a small jaxnav map and prints the logged returns per update.
+``PYTHONPATH=. python tests/purejaxrl_ppo.py`` trains on a small jaxnav map (16 envs x 64 steps x 40 updates) and prints
+the logged mean episode return per update.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from flax.linen.initializers import constant, orthogonal
 from flax.training.train_state import TrainState
 from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper
 
-CONFIG = {  # PureJaxRL's ppo_rnn.py keys; TOTAL_TIMESTEPS small for tests
+CONFIG = {  # the defaults of PureJaxRL's ppo_rnn.py (HIDDEN: its layer width, 128); make_train's config overrides them
     "LR": 2.5e-4,
     "NUM_ENVS": 4,
     "NUM_STEPS": 128,
