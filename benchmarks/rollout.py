@@ -111,13 +111,16 @@ def plausible_obs(rng: np.random.Generator, n: int) -> np.ndarray:
     return obs
 
 
+NO_KEY = np.zeros(2, np.uint32)  # the networks are deterministic: their apply ignores the key
+
+
 def max_logit_difference(a: Policy, b: Policy, params, steps: int = 20) -> float:
     """The largest |logit| difference of two policies on the same plausible observations (inf if not finite)."""
     obs = jnp.asarray(plausible_obs(np.random.default_rng(1), steps))
     ca, cb, worst = a.init_carry(), b.init_carry(), 0.0
     for t in range(steps):
-        ca, la = a.apply(params, ca, obs[t])
-        cb, lb = b.apply(params, cb, obs[t])
+        ca, la = a.apply(params, ca, obs[t], NO_KEY)
+        cb, lb = b.apply(params, cb, obs[t], NO_KEY)
         gap = float(jnp.max(jnp.abs(la - lb)))
         worst = max(worst, gap if np.isfinite(gap) else float("inf"))
     return worst
@@ -131,7 +134,7 @@ def bare_lstm_rate(policy, params, n: int, steps: int, repeats: int, barrier: bo
     whole network."""
     obs = jnp.asarray(plausible_obs(np.random.default_rng(0), n))
     carry0 = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), policy.init_carry())
-    apply = jax.vmap(policy.apply, in_axes=(None, 0, 0))
+    apply = jax.vmap(lambda p, c, o: policy.apply(p, c, o, NO_KEY), in_axes=(None, 0, 0))
 
     def run(params, carry, obs):
         def body(loop_carry, _):

@@ -21,6 +21,18 @@ from jaxnav.agents.models import (
 )
 from jaxnav.reference import numpy_policy
 
+NO_KEY = np.zeros(2, np.uint32)  # the networks are deterministic: Policy.apply's key is unused
+
+
+def step_of(policy):
+    """``(params, carry, obs) -> (carry, logits)``: one step of ``policy`` (its key fixed)."""
+    return lambda params, carry, obs: policy.apply(params, carry, obs, NO_KEY)
+
+
+def stepper(policy):
+    """:func:`step_of`, jitted."""
+    return jax.jit(step_of(policy))
+
 KIND_CONFIGS = {
     "lstm": ModelConfig(kind="lstm"),
     "lstm-deep-in": ModelConfig(kind="lstm-deep-in"),
@@ -95,7 +107,7 @@ def test_numpy_forward_equals_the_policy_over_a_sequence(kind):
     params = random_params(cfg, 2)  # biases non-zero, so a forgotten bias in the NumPy pass shows
     policy = make_policy(cfg)
     init_np, apply_np = numpy_policy(cfg, params)
-    apply = jax.jit(policy.apply)
+    apply = stepper(policy)
     carry, carry_np = policy.init_carry(), init_np()
     for obs in _random_obs(np.random.default_rng(3), 12):
         carry, logits = apply(params, carry, jnp.asarray(obs))
@@ -109,7 +121,7 @@ def test_numpy_forward_equals_the_policy_over_a_sequence(kind):
 def test_packed_policy_equals_the_flax_module_over_a_sequence(kind):
     cfg = KIND_CONFIGS[kind]
     params = random_params(cfg, 6)
-    fast, slow = jax.jit(make_policy(cfg).apply), jax.jit(flax_policy(cfg).apply)
+    fast, slow = stepper(make_policy(cfg)), stepper(flax_policy(cfg))
     carry_f = carry_s = make_policy(cfg).init_carry()
     for obs in _random_obs(np.random.default_rng(7), 12):
         carry_f, logits_f = fast(params, carry_f, jnp.asarray(obs))
@@ -125,7 +137,7 @@ def test_mlp_is_memoryless_and_lstm_is_not():
         cfg = KIND_CONFIGS[kind]
         params = random_params(cfg, 5)
         policy = make_policy(cfg)
-        apply = jax.jit(policy.apply)
+        apply = stepper(policy)
         fresh = apply(params, policy.init_carry(), obs[1])[1]
         carry, _ = apply(params, policy.init_carry(), obs[0])
         after = apply(params, carry, obs[1])[1]
@@ -162,7 +174,7 @@ def test_capped_ranges_give_identical_outputs_past_the_cap():
     cfg = ModelConfig(range_cap=50.0)
     params = random_params(cfg, 6)
     policy = make_policy(cfg)
-    apply = jax.jit(policy.apply)
+    apply = stepper(policy)
     a = np.array([50, 1, 1, 1, 1, 1, 1, 1, 0.3, 10, 2], np.float32)
     b = a.copy()
     b[0] = 500.0
@@ -184,9 +196,9 @@ def test_policy_vmaps_over_agents():
     policy = make_policy(cfg)
     obs = jnp.asarray(_random_obs(np.random.default_rng(8), 5))
     carry = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (5, *x.shape)), policy.init_carry())
-    _, logits = jax.jit(jax.vmap(policy.apply, in_axes=(None, 0, 0)))(params, carry, obs)
+    _, logits = jax.jit(jax.vmap(step_of(policy), in_axes=(None, 0, 0)))(params, carry, obs)
     assert logits.shape == (5, 8)
-    single = jax.jit(policy.apply)(params, policy.init_carry(), obs[3])[1]
+    single = stepper(policy)(params, policy.init_carry(), obs[3])[1]
     np.testing.assert_allclose(np.asarray(logits[3]), np.asarray(single), rtol=1e-6, atol=1e-6)
 
 
@@ -215,9 +227,9 @@ def test_prev_encoding_none_ignores_the_previous_action_input():
     obs = _random_obs(np.random.default_rng(9), 1)[0]
     other = obs.copy()
     other[10] = (obs[10] + 3) % 8
-    _, a = policy.apply(params, policy.init_carry(), jnp.asarray(obs))
-    _, b = policy.apply(params, policy.init_carry(), jnp.asarray(other))
+    _, a = policy.apply(params, policy.init_carry(), jnp.asarray(obs), NO_KEY)
+    _, b = policy.apply(params, policy.init_carry(), jnp.asarray(other), NO_KEY)
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    _, c = make_policy(ModelConfig(kind="lstm")).apply(params, policy.init_carry(), jnp.asarray(other))
+    _, c = make_policy(ModelConfig(kind="lstm")).apply(params, policy.init_carry(), jnp.asarray(other), NO_KEY)
     assert not np.allclose(np.asarray(b), np.asarray(c))  # the default encoding does use it
     assert param_count(params) == 1256

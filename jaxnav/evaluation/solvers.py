@@ -254,7 +254,7 @@ class AgentTimer:
             _block(compiled(*args))  # a first run: allocations, caches
         else:
             compiled, args = slot
-            args = args[:2] + (_device_like(args[2], host_batch),)
+            args = args[:3] + (_device_like(args[3], host_batch), args[4])  # params, bank, key | scenarios | rows
         runs = []
         for _ in range(self.repeats if which == "_one" else 1):
             t0 = time.perf_counter()
