@@ -307,11 +307,11 @@ def numpy_policy(cfg, params):
 
     ``apply_np(carry, obs f32[11]) -> (carry, logits f32[8])`` for one agent and one step, equal (to float
     rounding) to :func:`jaxnav.agents.models.make_policy`'s ``apply``, read from the same
-    :func:`~jaxnav.agents.models.layer_plan`; the carry has the Flax structure, as NumPy arrays.
+    :func:`~jaxnav.agents.config.layer_plan`; the carry has the Flax structure, as NumPy arrays.
     """
     import jax
 
-    from jaxnav.agents.models import layer_plan, scale_obs_np
+    from jaxnav.agents.config import layer_plan, scale_obs_np
 
     cfg.validate()
     p = jax.tree_util.tree_map(lambda a: np.asarray(a, np.float32), params)

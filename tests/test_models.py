@@ -221,3 +221,15 @@ def test_prev_encoding_none_ignores_the_previous_action_input():
     _, c = make_policy(ModelConfig(kind="lstm")).apply(params, policy.init_carry(), jnp.asarray(other))
     assert not np.allclose(np.asarray(b), np.asarray(c))  # the default encoding does use it
     assert param_count(params) == 1256
+
+
+def test_models_re_exports_the_split_modules_names():
+    from jaxnav.agents import config, lstm, networks
+
+    for module in (config, lstm, networks):
+        public = [n for n in vars(module) if not n.startswith("_") and getattr(vars(module)[n], "__module__", "")
+                  == module.__name__]
+        assert public, module.__name__
+        for name in public:
+            assert getattr(models, name) is getattr(module, name), f"{module.__name__}.{name}"
+            assert name in models.__all__, name
