@@ -39,14 +39,25 @@ SQRT2 = math.sqrt(2.0)
 STEP_COST = np.where(IS_DIAGONAL, SQRT2, 1.0)  # f64[8]: octile cost of each move
 _DR, _DC = DROW.astype(np.int64), DCOL.astype(np.int64)  # frozen into the Numba kernels
 _DIAG = IS_DIAGONAL.copy()
+MOVE_OF_DELTA = np.full((3, 3), -1, np.int32)  # i32[3, 3]: [drow + 1, dcol + 1] -> the move; -1 at (0, 0)
+MOVE_OF_DELTA[DROW + 1, DCOL + 1] = np.arange(NUM_MOVES)
+
+
+def move_of_delta(drow, dcol, xp=np):
+    """i32[...]: the move of each displacement ``(drow, dcol)`` (int arrays of one shape), -1 where it is
+    not one of the eight moves (``(0, 0)`` or a component outside -1..1). Pass ``xp=jax.numpy`` in traced code."""
+    drow, dcol = xp.asarray(drow), xp.asarray(dcol)
+    king = (xp.abs(drow) <= 1) & (xp.abs(dcol) <= 1)
+    move = xp.asarray(MOVE_OF_DELTA)[xp.clip(drow + 1, 0, 2), xp.clip(dcol + 1, 0, 2)]
+    return xp.where(king, move, -1).astype(xp.int32)
 
 
 def move_index(drow: int, dcol: int) -> int:
-    """The index of the move with displacement ``(drow, dcol)``; ValueError if there is none."""
-    for k in range(NUM_MOVES):
-        if DROW[k] == drow and DCOL[k] == dcol:
-            return k
-    raise InputError(f"({drow}, {dcol}) is not one of the eight moves")
+    """The index of the move with displacement ``(drow, dcol)``; InputError if there is none."""
+    k = int(move_of_delta(int(drow), int(dcol)))
+    if k < 0:
+        raise InputError(f"({drow}, {dcol}) is not one of the eight moves")
+    return k
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav import moves
-from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
+from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST, move_of_delta
 
 OBS_SIZE = 11
 RANGE_SLICE = slice(0, 8)
@@ -97,10 +97,6 @@ def observe(ranges, pos, goal, prev_action, range_cap: float | None = None):
     return jnp.concatenate([ranges, jnp.stack([angle, distance, prev])])
 
 
-# Move index of each sign pair (sign(drow) + 1) * 3 + (sign(dcol) + 1); (0, 0) maps to 0 (E).
-_MOVE_OF_SIGNS = np.array([5, 6, 7, 4, 0, 0, 3, 2, 1], dtype=np.int32)
-
-
 def initial_prev_action(pos, goal, xp=np):
     """i32[...]: the previous-action input at the first step of a path: the move nearest the goal direction.
 
@@ -115,4 +111,4 @@ def initial_prev_action(pos, goal, xp=np):
     total = (xp.abs(drow) + xp.abs(dcol)) ** 2
     srow = xp.where(total < 2 * dcol * dcol, 0, xp.sign(drow))
     scol = xp.where(total < 2 * drow * drow, 0, xp.sign(dcol))
-    return xp.asarray(_MOVE_OF_SIGNS)[(srow + 1) * 3 + (scol + 1)].astype(xp.int32)
+    return xp.maximum(move_of_delta(srow, scol, xp), 0)  # (0, 0): 0 (E)

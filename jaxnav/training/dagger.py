@@ -28,12 +28,7 @@ import numpy as np
 
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
-from jaxnav.moves import DCOL, DROW, NUM_MOVES
-
-# (drow + 1) * 3 + (dcol + 1) -> move index; -1 for "no move"
-_MOVE_OF_DELTA = np.full(9, -1, np.int32)
-for _k in range(NUM_MOVES):
-    _MOVE_OF_DELTA[(int(DROW[_k]) + 1) * 3 + int(DCOL[_k]) + 1] = _k
+from jaxnav.moves import move_of_delta
 
 
 class Steps(NamedTuple):
@@ -49,7 +44,7 @@ def moves_of(cells: np.ndarray) -> np.ndarray:
     d = np.diff(np.asarray(cells, np.int64), axis=0)
     if d.size and np.abs(d).max() > 1:
         raise JaxnavError("moves_of: a step of the walk is not a king move")
-    k = _MOVE_OF_DELTA[(d[:, 0] + 1) * 3 + d[:, 1] + 1]
+    k = move_of_delta(d[:, 0], d[:, 1])
     if (k < 0).any():
         raise JaxnavError("moves_of: the walk stands still")
     return k
