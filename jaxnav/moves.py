@@ -37,8 +37,7 @@ DCOL = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int32)  # i32[8]
 IS_DIAGONAL = (DROW != 0) & (DCOL != 0)  # bool[8]
 SQRT2 = math.sqrt(2.0)
 STEP_COST = np.where(IS_DIAGONAL, SQRT2, 1.0)  # f64[8]: octile cost of each move
-_DR, _DC = DROW.astype(np.int64), DCOL.astype(np.int64)  # frozen into the Numba kernels
-_DIAG = IS_DIAGONAL.copy()
+DROW64, DCOL64 = DROW.astype(np.int64), DCOL.astype(np.int64)  # i64[8]: the Numba kernels' (frozen in as constants)
 MOVE_OF_DELTA = np.full((3, 3), -1, np.int32)  # i32[3, 3]: [drow + 1, dcol + 1] -> the move; -1 at (0, 0)
 MOVE_OF_DELTA[DROW + 1, DCOL + 1] = np.arange(NUM_MOVES)
 
@@ -60,6 +59,14 @@ def move_index(drow: int, dcol: int) -> int:
     return k
 
 
+@numba.njit(cache=True, nogil=True)
+def octile(r, c, gr, gc):
+    """f64[]: the octile distance between cells ``(r, c)`` and ``(gr, gc)`` (Numba: from Python or njit)."""
+    adr, adc = abs(r - gr), abs(c - gc)
+    lo = min(adr, adc)
+    return float(adr + adc - 2 * lo) + SQRT2 * lo
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def is_free(blocked, row, col):
     """True when ``(row, col)`` lies inside ``blocked`` (bool[H, W]) and is passable (Numba: from Python or njit)."""
@@ -75,10 +82,10 @@ def move_legal(blocked, row, col, k, cut_corners=False):
     Numba-compiled: call it from Python or from other njit kernels; :func:`legal_moves_map` is its
     vectorised form.
     """
-    dr, dc = _DR[k], _DC[k]
+    dr, dc = DROW64[k], DCOL64[k]
     if not is_free(blocked, row + dr, col + dc):
         return False
-    if _DIAG[k] and not cut_corners:
+    if IS_DIAGONAL[k] and not cut_corners:
         return is_free(blocked, row + dr, col) and is_free(blocked, row, col + dc)
     return True
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxnav.errors import InputError
-from jaxnav.moves import DCOL, DROW, MOVE_NAMES, MOVE_OF_DELTA, NUM_MOVES, move_index, move_of_delta
+from jaxnav.moves import DCOL, DROW, MOVE_NAMES, MOVE_OF_DELTA, NUM_MOVES, SQRT2, move_index, move_of_delta, octile
 
 # By hand, from the table of jaxnav/moves.py's docstring: (drow, dcol) -> move.
 KNOWN = {(0, 1): 0, (1, 1): 1, (1, 0): 2, (1, -1): 3, (0, -1): 4, (-1, -1): 5, (-1, 0): 6, (-1, 1): 7,
@@ -61,3 +61,15 @@ def test_move_of_delta_numpy_and_jax_equal_the_slow_rule_on_a_grid():
     got = jax.jit(lambda r, c: move_of_delta(r, c, jnp))(jnp.asarray(drow, jnp.int32), jnp.asarray(dcol, jnp.int32))
     assert got.dtype == jnp.int32
     np.testing.assert_array_equal(np.asarray(got), want)
+
+
+def test_octile_known_answers_and_the_slow_twin():
+    from jaxnav.reference import octile_heuristic
+
+    assert octile(0, 0, 0, 0) == 0.0
+    assert octile(2, 3, 2, 7) == 4.0
+    assert octile(0, 0, 3, 3) == 3 * SQRT2
+    assert octile(5, 1, 1, 2) == 3.0 + SQRT2
+    rng = np.random.default_rng(0)
+    for r, c, gr, gc in rng.integers(-50, 50, size=(200, 4)):
+        assert octile(int(r), int(c), int(gr), int(gc)) == octile_heuristic((r, c), (gr, gc))

@@ -36,9 +36,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from jaxnav.moves import DCOL, DROW, STEP_COST
+from jaxnav.moves import DCOL64, DROW64, STEP_COST, octile
 from jaxnav.planning.knowledge import knowledge_buffers, sense_steps
-from jaxnav.planning.planners import GAVE_UP, SUCCESS, TIMEOUT, advance, at_goal, octile
+from jaxnav.planning.planners import GAVE_UP, SUCCESS, TIMEOUT, advance, at_goal
 
 TIE = 1e-9
 # The default variants scale the heuristic by this: among cells of equal f they expand those nearer the agent
@@ -46,9 +46,6 @@ TIE = 1e-9
 # than 1e-8 * 10^4 (|a + b sqrt 2| >= 1/(3 b) for integers a, b, b < 10^4), so it only breaks ties.
 HSCALE = 1.0 + 1e-8
 
-_DR = DROW.astype(np.int64)
-_DC = DCOL.astype(np.int64)
-_COST = STEP_COST.astype(np.float64)
 
 
 # ----------------------------------------------------------------------------- indexed binary heap
@@ -134,8 +131,8 @@ def _best_rhs(illegal, g, u, width):
     best = np.inf
     for k in range(8):
         if not (bits >> k) & 1:
-            v = u + _DR[k] * width + _DC[k]
-            best = min(best, _COST[k] + g[v])
+            v = u + DROW64[k] * width + DCOL64[k]
+            best = min(best, STEP_COST[k] + g[v])
     return best
 
 
@@ -173,17 +170,17 @@ def _compute(illegal, g, rhs, hk1, hk2, hn, pos, size, goal, width, sr, sc, km, 
             size = heap_remove(hk1, hk2, hn, pos, size, u)
             for k in range(8):
                 if not (bits >> k) & 1:
-                    v = u + _DR[k] * width + _DC[k]
-                    if v != goal and _COST[k] + g[u] < rhs[v]:
-                        rhs[v] = _COST[k] + g[u]
+                    v = u + DROW64[k] * width + DCOL64[k]
+                    if v != goal and STEP_COST[k] + g[u] < rhs[v]:
+                        rhs[v] = STEP_COST[k] + g[u]
                         size = _update_vertex(g, rhs, hk1, hk2, hn, pos, size, v, width, sr, sc, km, hscale)
         else:
             g_old = g[u]
             g[u] = np.inf
             for k in range(8):
                 if not (bits >> k) & 1:
-                    v = u + _DR[k] * width + _DC[k]
-                    if v != goal and rhs[v] == _COST[k] + g_old:
+                    v = u + DROW64[k] * width + DCOL64[k]
+                    if v != goal and rhs[v] == STEP_COST[k] + g_old:
                         rhs[v] = _best_rhs(illegal, g, v, width)
                         size = _update_vertex(g, rhs, hk1, hk2, hn, pos, size, v, width, sr, sc, km, hscale)
             if u != goal:
@@ -198,11 +195,11 @@ def choose_move(steps, g, r, c, width):
     best = np.inf
     for k in range(8):
         if steps[k, r, c] > 0:
-            best = min(best, _COST[k] + g[(r + _DR[k]) * width + c + _DC[k]])
+            best = min(best, STEP_COST[k] + g[(r + DROW64[k]) * width + c + DCOL64[k]])
     if not best < np.inf:
         return -1
     for k in range(8):
-        if steps[k, r, c] > 0 and _COST[k] + g[(r + _DR[k]) * width + c + _DC[k]] <= best + TIE:
+        if steps[k, r, c] > 0 and STEP_COST[k] + g[(r + DROW64[k]) * width + c + DCOL64[k]] <= best + TIE:
             return k
     return -1
 
@@ -235,8 +232,8 @@ def replan_after_sensing(restart, illegal, changed, changed_old, meta, g, rhs, h
             removed = illegal.flat[u] & ~changed_old[i]
             for kk in range(8):
                 if (removed >> kk) & 1 and u != goal:
-                    v = u + _DR[kk] * width + _DC[kk]
-                    if rhs[u] == _COST[kk] + g[v]:
+                    v = u + DROW64[kk] * width + DCOL64[kk]
+                    if rhs[u] == STEP_COST[kk] + g[v]:
                         rhs[u] = _best_rhs(illegal, g, u, width)
             size = _update_vertex(g, rhs, hk1, hk2, hn, pos, size, u, width, r, c, km, hscale)
     return size, km, last_r, last_c
@@ -327,10 +324,10 @@ def astar_back(illegal, g, pmove, stamp, base, hk1, hk2, hn, pos, goal, sr, sc, 
         bits = illegal.flat[u]
         for k in range(8):
             if not (bits >> k) & 1:
-                v = u + _DR[k] * width + _DC[k]
+                v = u + DROW64[k] * width + DCOL64[k]
                 if stamp[v] == base + 1:
                     continue
-                cand = g[u] + _COST[k]
+                cand = g[u] + STEP_COST[k]
                 if stamp[v] < base or cand < g[v]:
                     stamp[v] = base
                     g[v] = cand
@@ -354,7 +351,7 @@ def _astar_move(steps, g, gv, pmove, stamp, base, r, c, goal, width, settle):
         return k if steps[k, r, c] > 0 else -1
     for kk in range(8):  # g of the neighbours, inf where not reached in this search
         if steps[kk, r, c] > 0:
-            v = (r + _DR[kk]) * width + c + _DC[kk]
+            v = (r + DROW64[kk]) * width + c + DCOL64[kk]
             gv[v] = g[v] if stamp[v] >= base else np.inf
     return choose_move(steps, gv, r, c, width)
 

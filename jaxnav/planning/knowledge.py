@@ -47,14 +47,11 @@ import numba
 import numpy as np
 
 from jaxnav.errors import JaxnavError
-from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, NUM_MOVES, STEP_COST
+from jaxnav.moves import DCOL64, DROW64, IS_DIAGONAL, NUM_MOVES, STEP_COST
 
 UNKNOWN, FREE, BLOCKED = 0, 1, 2
 QUEUE = 8192  # scratch entries per agent; beyond, a sense falls back to a whole-map refresh
 
-_DR = DROW.astype(np.int64)
-_DC = DCOL.astype(np.int64)
-_DIAG = IS_DIAGONAL.copy()
 
 
 class Knowledge(NamedTuple):
@@ -120,8 +117,8 @@ def illegal_bits(cell, clause, r, c):
         return np.uint8(0xFF)
     bits = 0
     for k in range(8):
-        nr, nc = r + _DR[k], c + _DC[k]
-        if _DIAG[k]:
+        nr, nc = r + DROW64[k], c + DCOL64[k]
+        if IS_DIAGONAL[k]:
             if square_known_not_free(cell, clause, min(r, nr), min(c, nc)):
                 bits |= 1 << k
         elif nr < 0 or nc < 0 or nr >= height or nc >= width or cell[nr, nc] == BLOCKED:
@@ -219,17 +216,17 @@ def sense_steps(cell, illegal, clause, mark, queue, changed, changed_old, meta, 
     meta[1] = 0
     n = _set_state(cell, mark, queue, 0, r, c, FREE)
     for k in range(8):
-        dr, dc = _DR[k], _DC[k]
+        dr, dc = DROW64[k], DCOL64[k]
         pr, pc = r, c
         for _ in range(steps8[k]):
-            if _DIAG[k]:
+            if IS_DIAGONAL[k]:
                 n = _set_state(cell, mark, queue, n, pr + dr, pc, FREE)
                 n = _set_state(cell, mark, queue, n, pr, pc + dc, FREE)
             pr += dr
             pc += dc
             n = _set_state(cell, mark, queue, n, pr, pc, FREE)
         qr, qc = pr + dr, pc + dc
-        if not _DIAG[k]:
+        if not IS_DIAGONAL[k]:
             n = _set_state(cell, mark, queue, n, qr, qc, BLOCKED)
             continue
         sr, sc = min(pr, qr), min(pc, qc)

@@ -17,12 +17,19 @@ import numba
 import numpy as np
 
 from jaxnav.errors import InputError
-from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, SQRT2, STEP_COST, legal_moves_map, move_bits, move_legal
+from jaxnav.moves import (
+    DCOL64,
+    DROW64,
+    IS_DIAGONAL,
+    SQRT2,
+    STEP_COST,
+    legal_moves_map,
+    move_bits,
+    move_legal,
+    octile,
+)
 
 # Constants frozen into the compiled code.
-_DR = DROW.astype(np.int64)
-_DC = DCOL.astype(np.int64)
-_COST = STEP_COST.astype(np.float64)
 _INVNORM = np.where(IS_DIAGONAL, 1.0 / SQRT2, 1.0)  # 1 / |move k|, for the angle tie-break
 _G_EPS = 1e-12  # a g value is replaced only by one smaller by more than this (as in the reference)
 FIELD_RTOL = 1e-9  # relative tolerance of "field[cell] == STEP_COST[k] + field[next]"
@@ -186,14 +193,6 @@ def _next_base(stamp, counter):
 
 
 @numba.njit(cache=True)
-def _octile(r, c, gr, gc):
-    adr = abs(r - gr)
-    adc = abs(c - gc)
-    lo = min(adr, adc)
-    return float(adr + adc - 2 * lo) + SQRT2 * lo
-
-
-@numba.njit(cache=True)
 def _astar_kernel(legal, wp, start, goal, weight, g, pmove, stamp, counter, hf, hk, pos):
     """One A* search on padded flat indices (``legal``: u8[P] move bits); returns (length, expanded)."""
     base = _next_base(stamp, counter)
@@ -204,7 +203,7 @@ def _astar_kernel(legal, wp, start, goal, weight, g, pmove, stamp, counter, hf, 
     g[start] = 0.0
     pmove[start] = -1
     stamp[start] = base
-    hf[0] = weight * _octile(sr, start - sr * wp, gr, gc)
+    hf[0] = weight * octile(sr, start - sr * wp, gr, gc)
     hk[0] = start
     pos[start] = 0
     size = 1
@@ -224,13 +223,13 @@ def _astar_kernel(legal, wp, start, goal, weight, g, pmove, stamp, counter, hf, 
         for k in range(8):
             if not (bits >> k) & 1:
                 continue
-            dr = _DR[k]
-            dc = _DC[k]
+            dr = DROW64[k]
+            dc = DCOL64[k]
             m = n + dr * wp + dc
             st = stamp[m]
             if st == closed:
                 continue
-            ng = gn + _COST[k]
+            ng = gn + STEP_COST[k]
             if st == base:
                 if not ng < g[m] - _G_EPS:
                     continue
@@ -242,7 +241,7 @@ def _astar_kernel(legal, wp, start, goal, weight, g, pmove, stamp, counter, hf, 
             seq += 1
             g[m] = ng
             pmove[m] = k
-            hf[i] = ng + weight * _octile(r + dr, c + dc, gr, gc)
+            hf[i] = ng + weight * octile(r + dr, c + dc, gr, gc)
             hk[i] = (seq << 32) | m
             _sift_up(hf, hk, pos, i)
     return np.inf, expanded
@@ -255,7 +254,7 @@ def _trace(pmove, wp, start, goal):
     n = goal
     while n != start:
         k = pmove[n]
-        n -= _DR[k] * wp + _DC[k]
+        n -= DROW64[k] * wp + DCOL64[k]
         count += 1
     cells = np.empty((count + 1, 2), np.int32)
     actions = np.empty(count, np.int32)
@@ -267,7 +266,7 @@ def _trace(pmove, wp, start, goal):
         if i > 0:
             k = pmove[n]
             actions[i - 1] = k
-            n -= _DR[k] * wp + _DC[k]
+            n -= DROW64[k] * wp + DCOL64[k]
     return cells, actions
 
 
@@ -305,11 +304,11 @@ def _dijkstra_kernel(legal, wp, goal, dist, stamp, hf, hk, pos):
         for k in range(8):
             if not (bits >> k) & 1:
                 continue
-            m = n + _DR[k] * wp + _DC[k]
+            m = n + DROW64[k] * wp + DCOL64[k]
             st = stamp[m]
             if st == 2:
                 continue
-            nd = dn + _COST[k]
+            nd = dn + STEP_COST[k]
             if st == 1:
                 if not nd < dist[m]:
                     continue
@@ -343,10 +342,10 @@ def _best_move(blocked, field, r, c, gr, gc, cut_corners):
     for k in range(8):
         if not move_legal(blocked, r, c, k, cut_corners):
             continue
-        fn = field[r + _DR[k], c + _DC[k]]
-        if not np.isfinite(fn) or abs(fv - (_COST[k] + fn)) > tol:
+        fn = field[r + DROW64[k], c + DCOL64[k]]
+        if not np.isfinite(fn) or abs(fv - (STEP_COST[k] + fn)) > tol:
             continue
-        score = (_DR[k] * drow + _DC[k] * dcol) * _INVNORM[k]
+        score = (DROW64[k] * drow + DCOL64[k] * dcol) * _INVNORM[k]
         if score > best_score:
             best = k
             best_score = score
@@ -375,8 +374,8 @@ def _field_path_kernel(blocked, field, sr, sc, gr, gc, cut_corners):
         if k < 0 or count >= limit:
             return cells[: count + 1], actions[:count], False
         actions[count] = k
-        r += _DR[k]
-        c += _DC[k]
+        r += DROW64[k]
+        c += DCOL64[k]
         count += 1
         cells[count, 0], cells[count, 1] = r, c
     return cells[: count + 1].copy(), actions[:count].copy(), True

@@ -24,14 +24,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, SQRT2, STEP_COST
+from jaxnav.moves import DCOL64, DROW64, STEP_COST, octile
 
 SUCCESS, TIMEOUT, GAVE_UP = 1, 2, 3
 
-_DR = DROW.astype(np.int64)
-_DC = DCOL.astype(np.int64)
-_DIAG = IS_DIAGONAL.copy()
-_COST = STEP_COST.astype(np.float64)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -43,19 +39,11 @@ def at_goal(r, c, gr, gc, goal_r2):
 @numba.njit(cache=True, nogil=True)
 def advance(r, c, k, n, length, cells):
     """Take move ``k`` from (r, c): the new cell, step count and length, the cell recorded in ``cells[n]``."""
-    r, c = r + _DR[k], c + _DC[k]
+    r, c = r + DROW64[k], c + DCOL64[k]
     n += 1
-    length += _COST[k]
+    length += STEP_COST[k]
     cells[n, 0], cells[n, 1] = r, c
     return r, c, n, length
-
-
-@numba.njit(cache=True, nogil=True)
-def octile(r, c, gr, gc):
-    """The octile distance between two cells."""
-    adr, adc = abs(r - gr), abs(c - gc)
-    lo = min(adr, adc)
-    return (adr + adc - 2 * lo) + SQRT2 * lo
 
 
 @numba.njit(cache=True, nogil=True)
@@ -70,7 +58,7 @@ def greedy_kernel(steps, sr, sc, gr, gc, budget, goal_r2, trials, cells, trial_l
         best, best_d = -1, np.int64(1) << 62
         for k in range(8):
             if steps[k, r, c] > 0:
-                nr, nc = r + _DR[k], c + _DC[k]
+                nr, nc = r + DROW64[k], c + DCOL64[k]
                 d = (nr - gr) * (nr - gr) + (nc - gc) * (nc - gc)
                 if d < best_d:
                     best, best_d = k, d
@@ -104,7 +92,7 @@ def _mline_move(steps, r, c, sr, sc, gr, gc, legal_only):
     for k in range(8):
         if legal_only and steps[k, r, c] <= 0:
             continue
-        nr, nc = r + _DR[k], c + _DC[k]
+        nr, nc = r + DROW64[k], c + DCOL64[k]
         d = (nr - gr) * (nr - gr) + (nc - gc) * (nc - gc)
         if d < best_d and on_mline(nr, nc, sr, sc, gr, gc):
             best, best_d = k, d
@@ -178,9 +166,9 @@ def lrta_trial(steps, h, sr, sc, gr, gc, budget, goal_r2, cells, record):
         best, best_f = -1, np.inf
         for k in range(8):
             if steps[k, r, c] > 0:
-                nr, nc = r + _DR[k], c + _DC[k]
+                nr, nc = r + DROW64[k], c + DCOL64[k]
                 hv = h[nr, nc]
-                f = _COST[k] + (octile(nr, nc, gr, gc) if hv < 0 else hv)
+                f = STEP_COST[k] + (octile(nr, nc, gr, gc) if hv < 0 else hv)
                 if f < best_f:
                     best, best_f = k, f
         if best < 0:
@@ -189,9 +177,9 @@ def lrta_trial(steps, h, sr, sc, gr, gc, budget, goal_r2, cells, record):
         if here < 0:
             here = octile(r, c, gr, gc)
         h[r, c] = max(here, best_f)
-        r, c = r + _DR[best], c + _DC[best]
+        r, c = r + DROW64[best], c + DCOL64[best]
         n += 1
-        length += _COST[best]
+        length += STEP_COST[best]
         if record:
             cells[n, 0], cells[n, 1] = r, c
         if at_goal(r, c, gr, gc, goal_r2):
