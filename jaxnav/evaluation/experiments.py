@@ -25,7 +25,6 @@ import numpy as np
 
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.evaluation.problems import (
-    Problems,
     SamplingRule,
     discover_families,
     paper_sampling,
@@ -53,6 +52,7 @@ from jaxnav.evaluation.solvers import (
     timed_rollout,
 )
 from jaxnav.maps.mapio import GridMap
+from jaxnav.maps.problems import Problems
 from jaxnav.progress import progress_bar
 from jaxnav.reporting.stats import AgentStats, outcome_stats, solved_length_stats, wilson_interval
 from jaxnav.sim.env import describe_protocol, short_protocol

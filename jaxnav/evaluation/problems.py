@@ -3,7 +3,8 @@
 :func:`discover_families` groups the ``.map.scen`` files of the given folders into families
 (:func:`family_of`: ``maze-W``, ``random-P`` or the folder's name); :func:`select_maps` and
 :func:`sample_problems` draw the test problems, seeded, under a :class:`SamplingRule` (``strict``: optimal
-length in (0, L]; ``paper``: the first 400 lines of each file, optimal length 10..L).
+length in (0, L]; ``paper``: the first 400 lines of each file, optimal length 10..L), as
+:class:`jaxnav.maps.problems.Problems` (the one problem batch; re-exported here).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.maps.mapio import Scenarios, find_scenario_files
+from jaxnav.maps.problems import Problems
 
 _MAZE = re.compile(r"maze\d+-(\d+)-\d+")
 
@@ -104,38 +106,6 @@ def eligible(scen: Scenarios, rule: SamplingRule) -> np.ndarray:
     if rule.first_lines is not None:
         ok &= np.arange(len(scen)) < rule.first_lines
     return ok
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Problems:
-    """Test problems of one family, as arrays; ``map_index`` points into ``map_paths``.
-
-    ``start``, ``goal``: i32[N, 2] (row, col); ``optimal``: f64[N]; ``line``: i32[N] (1-based
-    line in its scenario file); ``map_index``: i32[N].
-    """
-
-    family: str
-    map_paths: tuple[str, ...]  # the scenario files, in map-index order
-    map_names: tuple[str, ...]
-    map_index: np.ndarray  # i32[N]
-    start: np.ndarray  # i32[N, 2]
-    goal: np.ndarray  # i32[N, 2]
-    optimal: np.ndarray  # f64[N]
-    line: np.ndarray  # i32[N]
-
-    def __len__(self) -> int:
-        return int(self.map_index.shape[0])
-
-    def keys(self) -> list[tuple[str, int]]:
-        """``(map name, line)`` of every problem: what identifies a problem across runs."""
-        return [(self.map_names[m], int(ln)) for m, ln in zip(self.map_index, self.line)]
-
-    def take(self, index) -> Problems:
-        """The problems at ``index`` (int array or bool mask), same maps."""
-        return dataclasses.replace(
-            self, map_index=self.map_index[index], start=self.start[index], goal=self.goal[index],
-            optimal=self.optimal[index], line=self.line[index],
-        )
 
 
 def _rng(seed: int, *words: str | int) -> np.random.Generator:

@@ -1,4 +1,4 @@
-"""Running A* and the agents on :class:`~jaxnav.evaluation.problems.Problems`: the map and bank caches, the
+"""Running A* and the agents on :class:`~jaxnav.maps.problems.Problems`: the map and bank caches, the
 per-problem :class:`Outcomes`, and the timers (one path alone, and amortized over a big batch).
 
 :func:`run_astar` solves the problems on the host with :func:`jaxnav.planning.optimal.solve_each`;
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.evaluation.problems import Problems
 from jaxnav.maps.mapio import GridMap, Scenarios, load_pair, read_scen
+from jaxnav.maps.problems import Problems
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,11 +151,11 @@ def astar_steps(problems: Problems, grids: Sequence[GridMap]) -> np.ndarray:
 
 
 def scenario_batch(problems: Problems, bank, steps: np.ndarray):
-    """The :class:`jaxnav.sim.bank.ScenarioBatch` of ``problems`` (maps by name in ``bank``)."""
-    from jaxnav.sim.bank import batch_of
+    """The :class:`jaxnav.sim.bank.ScenarioBatch` of ``problems`` (maps by name in ``bank``) with the step
+    budgets' base ``steps`` i32[N] (:func:`jaxnav.sim.bank.problem_batch`)."""
+    from jaxnav.sim.bank import problem_batch
 
-    return batch_of(bank, problems.map_names, problems.map_index, problems.start, problems.goal,
-                    problems.optimal, steps)
+    return problem_batch(bank, problems.with_astar_steps(steps))
 
 
 class BankCache:

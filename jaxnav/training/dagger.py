@@ -28,6 +28,7 @@ import numpy as np
 
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
+from jaxnav.maps.problems import Problems
 from jaxnav.moves import move_of_delta
 
 
@@ -67,19 +68,9 @@ def training_pairs(data, progress: bool = False) -> list[tuple[GridMap, Scenario
     return [load_pair(f) for f in files["train"]]
 
 
-class Problems(NamedTuple):
-    """N problems on the training maps."""
-
-    map_index: np.ndarray  # i64[N] into the pairs
-    start: np.ndarray  # i32[N, 2]
-    goal: np.ndarray  # i32[N, 2]
-    optimal: np.ndarray  # f32[N]
-    astar_steps: np.ndarray  # i32[N]
-
-
 def draw_problems(pairs, count: int, max_path_length: float, rng: np.random.Generator) -> Problems:
-    """``count`` problems drawn uniformly (with replacement) from the pairs' problems of optimal length in
-    (0, max_path_length], each with its A* step count."""
+    """``count`` problems (family ``train``, ``map_index`` into the pairs) drawn uniformly (with replacement) from
+    the pairs' problems of optimal length in (0, max_path_length], each with its A* step count."""
     from jaxnav.planning.optimal import step_counts
 
     pool = [(m, j) for m, (_, scen) in enumerate(pairs)
@@ -87,12 +78,15 @@ def draw_problems(pairs, count: int, max_path_length: float, rng: np.random.Gene
     if not pool:
         raise JaxnavError(f"no training problem of optimal length <= {max_path_length}")
     pick = [pool[i] for i in rng.integers(0, len(pool), count)]
-    index = np.array([m for m, _ in pick], np.int64)
+    index = np.array([m for m, _ in pick], np.int32)
     start = np.array([pairs[m][1].start[j] for m, j in pick], np.int32).reshape(-1, 2)
     goal = np.array([pairs[m][1].goal[j] for m, j in pick], np.int32).reshape(-1, 2)
-    optimal = np.array([pairs[m][1].optimal[j] for m, j in pick], np.float32)
+    optimal = np.array([pairs[m][1].optimal[j] for m, j in pick], np.float64)
+    line = np.array([pairs[m][1].lines[j] for m, j in pick], np.int32)
     steps = step_counts([g.blocked for g, _ in pairs], index, start, goal)
-    return Problems(index, start, goal, optimal, steps)
+    return Problems(family="train", map_paths=tuple(str(scen.path or "") for _, scen in pairs),
+                    map_names=tuple(g.name for g, _ in pairs), map_index=index, start=start, goal=goal,
+                    optimal=optimal, line=line, astar_steps=np.asarray(steps, np.int32))
 
 
 def walks(cells: np.ndarray, steps: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
@@ -109,14 +103,12 @@ def walks(cells: np.ndarray, steps: np.ndarray, goal: np.ndarray) -> list[np.nda
 def agent_walks(model_cfg, params, pairs, problems: Problems, bank=None) -> tuple[list[np.ndarray], np.ndarray]:
     """``(walks, success bool[N])`` of the agent on ``problems`` (batched JAX rollout, strict protocol)."""
     from jaxnav.agents.models import make_policy
-    from jaxnav.sim.bank import batch_of, build_bank
+    from jaxnav.sim.bank import build_bank, problem_batch
     from jaxnav.sim.env import Protocol
     from jaxnav.sim.rollout import rollout
 
-    grids = [g for g, _ in pairs]
-    bank = bank if bank is not None else build_bank(grids)
-    batch = batch_of(bank, [g.name for g in grids], problems.map_index, problems.start, problems.goal,
-                     problems.optimal, problems.astar_steps)
+    bank = bank if bank is not None else build_bank([g for g, _ in pairs])
+    batch = problem_batch(bank, problems)
     res = rollout(make_policy(model_cfg), params, bank, batch, Protocol.strict(), record_cells=True)
     return walks(res.cells, res.steps, problems.goal), np.asarray(res.success)
 
@@ -219,7 +211,7 @@ def collect(cfg, model_cfg, params, pairs, round_number: int, cache: dict) -> tu
     agent_success = float("nan")
     learner = np.flatnonzero(~by_teacher)
     if len(learner):
-        sub = Problems(*(x[learner] for x in problems))
+        sub = problems.take(learner)
         agent_cells, success = agent_walks(model_cfg, params, pairs, sub, cache["bank"])
         agent_success = float(np.mean(success))
         for j, i in enumerate(learner):
@@ -227,7 +219,7 @@ def collect(cfg, model_cfg, params, pairs, round_number: int, cache: dict) -> tu
     t_roll = time.perf_counter() - t0
     teach = np.flatnonzero(by_teacher)
     if len(teach):
-        sub = Problems(*(x[teach] for x in problems))
+        sub = problems.take(teach)
         for j, w in zip(teach, teacher_walks(d.teacher, pairs, sub, cache["steps_list"])):
             cells[j] = w
     steps = label_walks(d.teacher, pairs, problems, cells, cache["range_maps"], cache["steps_list"])
