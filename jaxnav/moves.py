@@ -37,16 +37,34 @@ DCOL = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int32)  # i32[8]
 IS_DIAGONAL = (DROW != 0) & (DCOL != 0)  # bool[8]
 SQRT2 = math.sqrt(2.0)
 STEP_COST = np.where(IS_DIAGONAL, SQRT2, 1.0)  # f64[8]: octile cost of each move
-_DR, _DC = DROW.astype(np.int64), DCOL.astype(np.int64)  # frozen into the Numba kernels
-_DIAG = IS_DIAGONAL.copy()
+DROW64, DCOL64 = DROW.astype(np.int64), DCOL.astype(np.int64)  # i64[8]: the Numba kernels' (frozen in as constants)
+MOVE_OF_DELTA = np.full((3, 3), -1, np.int32)  # i32[3, 3]: [drow + 1, dcol + 1] -> the move; -1 at (0, 0)
+MOVE_OF_DELTA[DROW + 1, DCOL + 1] = np.arange(NUM_MOVES)
+
+
+def move_of_delta(drow, dcol, xp=np):
+    """i32[...]: the move of each displacement ``(drow, dcol)`` (int arrays of one shape), -1 where it is
+    not one of the eight moves (``(0, 0)`` or a component outside -1..1). Pass ``xp=jax.numpy`` in traced code."""
+    drow, dcol = xp.asarray(drow), xp.asarray(dcol)
+    king = (xp.abs(drow) <= 1) & (xp.abs(dcol) <= 1)
+    move = xp.asarray(MOVE_OF_DELTA)[xp.clip(drow + 1, 0, 2), xp.clip(dcol + 1, 0, 2)]
+    return xp.where(king, move, -1).astype(xp.int32)
 
 
 def move_index(drow: int, dcol: int) -> int:
-    """The index of the move with displacement ``(drow, dcol)``; ValueError if there is none."""
-    for k in range(NUM_MOVES):
-        if DROW[k] == drow and DCOL[k] == dcol:
-            return k
-    raise InputError(f"({drow}, {dcol}) is not one of the eight moves")
+    """The index of the move with displacement ``(drow, dcol)``; InputError if there is none."""
+    k = int(move_of_delta(int(drow), int(dcol)))
+    if k < 0:
+        raise InputError(f"({drow}, {dcol}) is not one of the eight moves")
+    return k
+
+
+@numba.njit(cache=True, nogil=True)
+def octile(r, c, gr, gc):
+    """f64[]: the octile distance between cells ``(r, c)`` and ``(gr, gc)`` (Numba: from Python or njit)."""
+    adr, adc = abs(r - gr), abs(c - gc)
+    lo = min(adr, adc)
+    return float(adr + adc - 2 * lo) + SQRT2 * lo
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -64,10 +82,10 @@ def move_legal(blocked, row, col, k, cut_corners=False):
     Numba-compiled: call it from Python or from other njit kernels; :func:`legal_moves_map` is its
     vectorised form.
     """
-    dr, dc = _DR[k], _DC[k]
+    dr, dc = DROW64[k], DCOL64[k]
     if not is_free(blocked, row + dr, col + dc):
         return False
-    if _DIAG[k] and not cut_corners:
+    if IS_DIAGONAL[k] and not cut_corners:
         return is_free(blocked, row + dr, col) and is_free(blocked, row, col + dc)
     return True
 

@@ -42,9 +42,9 @@ import optax
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from jaxnav.agents.lstm import packed_lstm
 from jaxnav.agents.models import (
     ModelConfig,
-    _packed_lstm,
     has_memory,
     init_carry_for,
     init_params,
@@ -264,7 +264,7 @@ def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | Non
     if fused is None:
         fused = model.kind == "lstm"
     if fused:
-        w_in, w_h, bias = _packed_lstm(actor["lstm_0"])
+        w_in, w_h, bias = packed_lstm(actor["lstm_0"])
         t, n = obs.shape[:2]
         x = scale_obs(model, obs).reshape(t * n, -1)  # 2-D matmuls here and below: faster on XLA's CPU
         z_in = (x @ w_in + bias).reshape(t, n, -1)  # f32[T, N, 4H]
