@@ -1,19 +1,18 @@
 """The robot task's typed config: nested frozen dataclasses read from YAML at the entry point only.
 
-A preset names ``task: robot`` at the top (that is how ``python -m jaxnav.train`` and
-``python -m jaxnav.evaluate`` tell it from a grid preset); ``--set key.sub=value`` overrides a field.
+A preset names ``task: robot`` at the top (the discriminator ``python -m jaxnav.train`` and
+``python -m jaxnav.evaluate`` read from the parsed config); ``--set key.sub=value`` overrides a field. Files,
+``base:``, ``--set`` and errors go through the one loader, :mod:`jaxnav.training.presets`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
-
-import yaml
 
 from jaxnav.errors import ConfigError
 from jaxnav.robot.traces import HIDDEN_AIMS, LabelSettings, TeacherSettings
+from jaxnav.training import presets
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,47 +114,6 @@ class RobotConfig:
     eval: EvalConfig = EvalConfig()
 
 
-def _coerce(value: Any, default: Any, where: str) -> Any:
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where} = {value!r}: expected true or false")
-        return value
-    if isinstance(default, int) and not isinstance(default, bool):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where} = {value!r}: expected an integer")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where} = {value!r}: expected a number")
-        return float(value)
-    if isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)) or not all(isinstance(v, (int, float)) for v in value):
-            raise ConfigError(f"{where} = {value!r}: expected a list of numbers")
-        return tuple(float(v) for v in value)
-    if isinstance(default, str) or default is None:
-        if value is not None and not isinstance(value, str):
-            raise ConfigError(f"{where} = {value!r}: expected a string")
-        return value
-    raise ConfigError(f"{where}: unsupported value {value!r}")
-
-
-def _from_dict(obj: Any, data: Any, where: str) -> Any:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where or 'config'}: expected a mapping, got {data!r}")
-    names = {f.name for f in dataclasses.fields(obj)}
-    changes = {}
-    for key, value in data.items():
-        full = f"{where}.{key}" if where else str(key)
-        if key not in names:
-            raise ConfigError(f"unknown config key {full!r} (known: {', '.join(sorted(names))})")
-        current = getattr(obj, key)
-        if dataclasses.is_dataclass(current):
-            changes[key] = _from_dict(current, value, full)
-        else:
-            changes[key] = _coerce(value, current, full)
-    return dataclasses.replace(obj, **changes)
-
-
 def validate(cfg: RobotConfig) -> RobotConfig:
     """``cfg`` if its values make sense, else ConfigError naming the first bad one."""
     checks = [
@@ -197,74 +155,28 @@ def validate(cfg: RobotConfig) -> RobotConfig:
 
 def from_dict(data: dict, base: RobotConfig | None = None) -> RobotConfig:
     """A validated config from a (YAML) dict over ``base`` (the defaults)."""
-    return validate(_from_dict(base or RobotConfig(), data, ""))
-
-
-def read_yaml(path: str | Path) -> dict:
-    """The mapping in a YAML file; ConfigError naming the file on any problem."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read config: {err}") from None
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: unreadable YAML: {getattr(err, 'problem', None) or 'invalid YAML'}") from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping at the top")
-    return data
+    return validate(presets.build(RobotConfig, data, "", base))
 
 
 def is_robot_config(path: str | Path) -> bool:
-    """True where the YAML file at ``path`` has ``task: robot`` at the top (False if unreadable)."""
+    """True where the YAML file at ``path`` (its ``base:`` chain merged) has ``task: robot`` (False if unreadable)."""
     try:
-        return read_yaml(path).get("task") == "robot"
+        return presets.kind_of(presets.read_preset(path)[0]) == "robot"
     except ConfigError:
         return False
 
 
-def apply_set(data: dict, assignment: str) -> dict:
-    """``data`` with one ``key.sub=value`` override (value parsed as YAML)."""
-    key, _, text = assignment.partition("=")
-    parts = [p for p in key.strip().split(".") if p]
-    if not parts or not _:
-        raise ConfigError(f"--set {assignment!r}: expected key=value, e.g. train.epochs=3")
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
-        raise ConfigError(f"--set {assignment!r}: unreadable value") from None
-    out = dict(data)
-    node = out
-    for p in parts[:-1]:
-        node[p] = dict(node.get(p) or {})
-        node = node[p]
-    node[parts[-1]] = value
-    return out
-
-
-def load(path: str | Path | None, sets: list[str] | tuple[str, ...] = ()) -> RobotConfig:
-    """The config of a preset file plus ``--set`` overrides; ConfigError naming the file or key."""
-    data = read_yaml(path) if path is not None else {}
-    for s in sets:
-        data = apply_set(data, s)
-    try:
-        return from_dict(data)
-    except ConfigError as err:
-        raise ConfigError(f"{path}: {err}" if path is not None else str(err)) from None
+def load(path: str | Path | dict | None, sets: list[str] | tuple[str, ...] = ()) -> RobotConfig:
+    """The config of a preset (path, name or mapping; ``base:`` merged) plus ``--set`` overrides; ConfigError
+    naming the file or key (:func:`jaxnav.training.presets.load`)."""
+    return presets.load(RobotConfig, validate, path, sets)
 
 
 def to_dict(cfg: RobotConfig) -> dict:
     """A YAML-ready dict (tuples as lists)."""
-    def plain(v):
-        if isinstance(v, dict):
-            return {k: plain(x) for k, x in v.items()}
-        if isinstance(v, tuple):
-            return [plain(x) for x in v]
-        return v
-    return plain(dataclasses.asdict(cfg))
+    return presets.to_dict(cfg)
 
 
 def to_yaml(cfg: RobotConfig) -> str:
     """The config as YAML text (reads back with :func:`from_dict`)."""
-    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+    return presets.to_yaml(cfg)

@@ -1,24 +1,24 @@
-"""The typed configuration of a training run: dataclasses, YAML presets, ``--set`` overrides.
+"""The typed configurations of the grid trainers: supervised (+ DAgger) :class:`Config` and :class:`PPOConfig`.
 
 Read at the entry point only (``python -m jaxnav.train``); everything below it takes plain
-values. A preset YAML holds only the fields it changes; the rest keep the defaults here.
-Every bad key, type or value raises :class:`~jaxnav.errors.ConfigError` naming it.
+values. A preset YAML holds only the fields it changes (or starts from another with ``base:``); the rest keep
+the defaults here. Loading, ``base:``, ``--set`` and the errors are :mod:`jaxnav.training.presets`'s, shared
+with the robot's config. Every bad key, type or value raises :class:`~jaxnav.errors.ConfigError` naming it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import types
-import typing
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from jaxnav.agents.models import MODEL_KINDS, ModelConfig
+from jaxnav.agents.models import ModelConfig
 from jaxnav.data.streams import LABELS
 from jaxnav.errors import ConfigError
+from jaxnav.training import presets
+from jaxnav.training.ppo import PPOSettings
+from jaxnav.training.presets import differences, to_dict, to_yaml  # noqa: F401  (this module's names too)
 
 OPTIMIZERS = ("adadelta", "adam")
 SCHEDULES = ("constant", "cosine")
@@ -169,168 +169,18 @@ def _get(cfg: Any, dotted: str) -> Any:
     return cfg
 
 
-# ---------------------------------------------------------------------------- dict <-> dataclass
-
-
-def to_dict(cfg: Config) -> dict:
-    """Plain dict (lists, not tuples) of ``cfg``, as written to ``config.yaml``."""
-
-    def plain(v):
-        if dataclasses.is_dataclass(v):
-            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
-        if isinstance(v, (tuple, list)):
-            return [plain(x) for x in v]
-        return v
-
-    return plain(cfg)
-
-
-def to_yaml(cfg: Config) -> str:
-    """The YAML text of ``cfg``."""
-    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
-
-
-def _hints(cls) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
-def _coerce(value: Any, tp: Any, where: str) -> Any:
-    """``value`` (from YAML) checked against type ``tp``; ConfigError naming ``where``."""
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        options = typing.get_args(tp)
-        if value is None and type(None) in options:
-            return None
-        inner = [o for o in options if o is not type(None)]
-        return _coerce(value, inner[0], where)
-    if tp is bool:
-        if isinstance(value, bool):
-            return value
-        raise ConfigError(f"{where} = {value!r}: expected true or false")
-    if tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        raise ConfigError(f"{where} = {value!r}: expected an integer")
-    if tp is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-        if isinstance(value, str):
-            try:
-                return float(value)
-            except ValueError:
-                pass
-        raise ConfigError(f"{where} = {value!r}: expected a number")
-    if tp is str:
-        if isinstance(value, str):
-            return value
-        raise ConfigError(f"{where} = {value!r}: expected a string")
-    if origin is tuple:
-        (item,) = typing.get_args(tp)[:1]
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where} = {value!r}: expected a list")
-        return tuple(_coerce(v, item, f"{where}.{i}") for i, v in enumerate(value))
-    if dataclasses.is_dataclass(tp):
-        return _from_dict(tp, value, where)
-    raise ConfigError(f"{where}: unsupported field type {tp}")  # pragma: no cover
-
-
-def _from_dict(cls, data: Any, where: str, base=None):
-    """A ``cls`` from a mapping, starting from ``base`` (default ``cls()``)."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where or 'config'}: expected a mapping, got {data!r}")
-    hints = _hints(cls)
-    base = base if base is not None else cls()
-    changes = {}
-    for key, value in data.items():
-        path = f"{where}.{key}" if where else str(key)
-        if key not in hints:
-            raise ConfigError(f"unknown config key {path!r} (known: {', '.join(hints)})")
-        if cls is Config and key == "models":
-            changes[key] = _models_from(value, path)
-        else:
-            sub_base = getattr(base, key)
-            if dataclasses.is_dataclass(hints[key]):
-                changes[key] = _from_dict(hints[key], value, path, sub_base)
-            else:
-                changes[key] = _coerce(value, hints[key], path)
-    return dataclasses.replace(base, **changes)
-
-
-def _models_from(value: Any, where: str) -> tuple[ModelConfig, ...]:
-    """A models list: each entry a kind name or a mapping of ModelConfig fields."""
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{where} = {value!r}: expected a list of models")
-    out = []
-    for i, item in enumerate(value):
-        if isinstance(item, str):
-            item = {"kind": item}
-        out.append(_from_dict(ModelConfig, item, f"{where}.{i}"))
-    return tuple(out)
+# ---------------------------------------------------------------------------- loading
 
 
 def from_dict(data: dict, base: Config | None = None) -> Config:
     """A validated Config from a nested mapping over ``base`` (default: the defaults)."""
-    return validate(_from_dict(Config, data if data is not None else {}, "", base))
+    return validate(presets.build(Config, data if data is not None else {}, "", base))
 
 
 def load_yaml(path: str | Path, base: Config | None = None) -> Config:
-    """Read a preset or a run's ``config.yaml``; ConfigError naming the file on any problem."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: config file not found") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read config: {err}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        problem = getattr(err, "problem", None) or "invalid YAML"
-        raise ConfigError(f"{path}{line}: unreadable YAML: {problem}") from None
-    try:
-        return from_dict(data if data is not None else {}, base)
-    except ConfigError as err:
-        raise ConfigError(f"{path}: {err}") from None
-
-
-# ---------------------------------------------------------------------------- --set key=value
-
-
-def _parse_text(text: str, tp: Any, where: str) -> Any:
-    """A command-line string parsed by the field type ``tp``."""
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        if text.strip().lower() in ("none", "null", ""):
-            return None
-        inner = [o for o in typing.get_args(tp) if o is not type(None)]
-        return _parse_text(text, inner[0], where)
-    if tp is bool:
-        low = text.strip().lower()
-        if low in ("true", "yes", "on", "1"):
-            return True
-        if low in ("false", "no", "off", "0"):
-            return False
-        raise ConfigError(f"{where} = {text!r}: expected true or false")
-    if tp is int:
-        try:
-            return int(text)
-        except ValueError:
-            raise ConfigError(f"{where} = {text!r}: expected an integer") from None
-    if tp is float:
-        try:
-            return float(text)
-        except ValueError:
-            raise ConfigError(f"{where} = {text!r}: expected a number") from None
-    if tp is str:
-        return text
-    if origin is tuple:
-        item = typing.get_args(tp)[0]
-        body = text.strip().strip("[]()")
-        parts = [p.strip() for p in body.split(",") if p.strip()]
-        return tuple(_parse_text(p, item, f"{where}.{i}") for i, p in enumerate(parts))
-    raise ConfigError(f"{where}: cannot be set from the command line")  # pragma: no cover
+    """Read a preset (a path or a preset name; its ``base:`` chain merged) or a run's ``config.yaml``;
+    ConfigError naming the file on any problem."""
+    return presets.load(Config, validate, path, base=base)
 
 
 def apply_set(cfg: Config, assignment: str) -> Config:
@@ -339,87 +189,78 @@ def apply_set(cfg: Config, assignment: str) -> Config:
     Keys: ``train.epochs``, ``data.label``, ``name``; ``models=lstm,mlp`` (kinds with default
     settings); ``models.0.hidden`` or ``models.lstm.hidden`` (by position or by name).
     """
-    if "=" not in assignment:
-        raise ConfigError(f"--set {assignment!r}: expected key=value")
-    key, text = (s.strip() for s in assignment.split("=", 1))
-    parts = key.split(".")
-    if not all(parts):
-        raise ConfigError(f"--set {assignment!r}: bad key {key!r}")
-    if parts[0] == "models":
-        return validate(_set_models(cfg, parts[1:], text, key))
-    if parts[0] not in _hints(Config):
-        raise ConfigError(f"unknown config key {key!r} (known: {', '.join(_hints(Config))})")
-    return validate(_set_in(cfg, parts, text, key))
-
-
-def _set_in(obj: Any, parts: list[str], text: str, full: str) -> Any:
-    hints = _hints(type(obj))
-    head = parts[0]
-    if head not in hints:
-        prefix = full[: len(full) - len(".".join(parts))].rstrip(".")
-        where = f" in {prefix}" if prefix else ""
-        raise ConfigError(f"unknown config key {full!r}: no field {head!r}{where} (known: {', '.join(hints)})")
-    tp = hints[head]
-    if dataclasses.is_dataclass(tp):
-        if len(parts) == 1:
-            raise ConfigError(f"{full!r} is a section; set one of its fields ({', '.join(_hints(tp))})")
-        return dataclasses.replace(obj, **{head: _set_in(getattr(obj, head), parts[1:], text, full)})
-    if len(parts) > 1:
-        raise ConfigError(f"unknown config key {full!r}: {head!r} has no fields")
-    return dataclasses.replace(obj, **{head: _parse_text(text, tp, full)})
-
-
-def _set_models(cfg: Config, parts: list[str], text: str, full: str) -> Config:
-    if not parts:
-        kinds = [k.strip() for k in text.split(",") if k.strip()]
-        for k in kinds:
-            if k not in MODEL_KINDS:
-                raise ConfigError(f"models = {text!r}: {k!r} is not one of {', '.join(MODEL_KINDS)}")
-        return dataclasses.replace(cfg, models=tuple(ModelConfig(kind=k) for k in kinds))
-    selector, rest = parts[0], parts[1:]
-    keys = [m.model_key for m in cfg.models]
-    if selector.isdigit():
-        index = int(selector)
-        if index >= len(cfg.models):
-            raise ConfigError(f"{full!r}: there are only {len(cfg.models)} models")
-    elif selector in keys:
-        index = keys.index(selector)
-    else:
-        raise ConfigError(f"{full!r}: no model {selector!r} (models: {', '.join(keys)})")
-    if not rest:
-        raise ConfigError(f"{full!r}: name a model field, e.g. models.{selector}.hidden")
-    models = list(cfg.models)
-    models[index] = _set_in(models[index], rest, text, full)
-    return dataclasses.replace(cfg, models=tuple(models))
+    return validate(presets.apply_set(cfg, assignment))
 
 
 def resolve(config_path: str | Path | None = None, sets: list[str] | tuple[str, ...] = (),
             base: Config | None = None) -> Config:
     """The preset at ``config_path`` over the defaults (else ``base``, else the defaults), then each ``--set``."""
-    if config_path is not None:
-        cfg = load_yaml(config_path)
-    else:
-        cfg = validate(base if base is not None else Config())
-    for s in sets:
-        cfg = apply_set(cfg, s)
+    return presets.load(Config, validate, config_path, sets, base=None if config_path is not None else base)
+
+
+# ---------------------------------------------------------------------------- PPO
+
+
+@dataclasses.dataclass(frozen=True)
+class PPODataConfig:
+    """The PPO problem pool (:func:`jaxnav.training.rl_env.build_data`)."""
+
+    goals_per_map: int = 8
+    starts_per_goal: int = 512
+    min_length: float = 1.0
+    max_length: float = 300.0
+    field_dtype: str = "float32"
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """A recurrent PPO run (``algo: ppo``) from a supervised start (:mod:`jaxnav.training.ppo_adapter`)."""
+
+    algo: str = "ppo"
+    name: str = "ppo"
+    supervised: str = "configs/paper-lstm.yaml"  # the supervised preset (path or name) trained into RUN/supervised
+    init: str | None = None  # a supervised run folder to start from instead; 'scratch': fresh parameters of `model`
+    init_model: str | None = None  # which model of that run (default: its first recurrent one)
+    model: ModelConfig = ModelConfig(kind="lstm")  # the model from scratch
+    maps: str | None = None  # a Moving AI folder whose training split is used (None: the start's own maps)
+    protocol: str = "strict"  # strict | paper (masked moves)
+    seed: int = 0
+    chunk_updates: int = 10  # updates per jitted chunk: the checkpoint and log period
+    keep_checkpoints: int = 3
+    max_seconds: float | None = None  # stop (and write the run folder) after the first chunk past this wall time
+    data: PPODataConfig = PPODataConfig()
+    ppo: PPOSettings = PPOSettings()
+
+
+PROTOCOLS = ("strict", "paper")
+
+
+def validate_ppo(cfg: PPOConfig) -> PPOConfig:
+    """Check a PPO config; ConfigError naming the first bad field. Returns ``cfg``."""
+    if cfg.algo != "ppo":
+        raise ConfigError(f"algo = {cfg.algo!r}: this command runs algo: ppo")
+    cfg.ppo.validate()
+    try:
+        cfg.model.validate()
+    except ValueError as err:
+        raise ConfigError(f"model: {err}") from None
+    if cfg.model.kind == "mlp":
+        raise ConfigError("model.kind = 'mlp': PPO here trains the recurrent agents (an LSTM kind)")
+    if cfg.protocol not in PROTOCOLS:
+        raise ConfigError(f"protocol = {cfg.protocol!r}: expected strict or paper")
+    checks = [("chunk_updates", cfg.chunk_updates >= 1, "must be >= 1"),
+              ("keep_checkpoints", cfg.keep_checkpoints >= 1, "must be >= 1"),
+              ("max_seconds", cfg.max_seconds is None or cfg.max_seconds >= 0, "must be >= 0"),
+              ("data.goals_per_map", cfg.data.goals_per_map >= 1, "must be >= 1"),
+              ("data.starts_per_goal", cfg.data.starts_per_goal >= 1, "must be >= 1")]
+    for key, ok, rule in checks:
+        if not ok:
+            raise ConfigError(f"{key} = {_get(cfg, key)!r}: {rule}")
     return cfg
 
 
-def differences(a: Config, b: Config, ignore: tuple[str, ...] = ()) -> list[tuple[str, Any, Any]]:
-    """``[(dotted key, value in a, value in b)]`` where the two configs differ (``ignore`` skipped)."""
-    out: list[tuple[str, Any, Any]] = []
-
-    def walk(x, y, prefix):
-        if prefix in ignore:
-            return
-        if isinstance(x, dict) and isinstance(y, dict):
-            for k in dict.fromkeys([*x, *y]):
-                walk(x.get(k), y.get(k), f"{prefix}.{k}" if prefix else str(k))
-        elif isinstance(x, list) and isinstance(y, list) and len(x) == len(y):
-            for i, (u, v) in enumerate(zip(x, y)):
-                walk(u, v, f"{prefix}.{i}")
-        elif x != y:
-            out.append((prefix, x, y))
-
-    walk(to_dict(a), to_dict(b), "")
-    return out
+def resolve_ppo(source: str | Path | dict | None = None, sets: list[str] | tuple[str, ...] = (),
+                base: PPOConfig | None = None) -> PPOConfig:
+    """The PPO preset ``source`` (path, name or mapping) over ``base`` (else the defaults), then each ``--set``."""
+    return presets.load(PPOConfig, validate_ppo, source, sets, base=base)
