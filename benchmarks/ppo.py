@@ -45,7 +45,7 @@ from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import cli_main  # noqa: E402
 from jaxnav.sim.env import Protocol  # noqa: E402
 from jaxnav.training import ppo, rl_env  # noqa: E402
-from jaxnav.training.ppo_cli import training_grids  # noqa: E402
+from jaxnav.training.ppo_adapter import training_grids  # noqa: E402
 
 
 def _block(tree):

@@ -6,22 +6,9 @@
 # Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems): 90 / 32 / 71 %
 # (before DAgger 89 / 32 / 57 %; D* Lite on the same problems 96 / 39 / 99 %): target (b) is missed on every
 # family. Val accuracy 95.8 %. 938 s to train here (2 cores, load about 10; 702 s of it supervised).
+base: gamelike-heavy-lstm64  # configs/levers/: mixture B, 8x Table I's steps, 19 epochs; then these changes
 name: best-dagger
-data:
-  mix: maze:2,random:2,rooms:4,caves:4,open:4
-  mix_size: 256
-  label: wastar
-  train_steps: 819200  # 8x Table I
-  val_steps: 10240
-  max_path_length: 300
 train:
-  seq_len: 512
-  batch_size: 4
-  epochs: 19
-  optimizer: adam
-  learning_rate: 0.05
-  schedule: cosine
-  l1: 1.0e-5
   loss: masked
 models:
   - kind: lstm

@@ -1,5 +1,6 @@
 """``python -m jaxnav.evaluate``: the paper's online tests, curves, pictures and the report of a run folder
-(the library: :mod:`jaxnav.evaluation.experiments`)."""
+(the library: :mod:`jaxnav.evaluation.experiments`). A robot run folder (its parsed ``config.yaml`` says
+``task: robot``) goes to :func:`jaxnav.robot.commands.evaluate` instead."""
 
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from jaxnav.evaluation.problems import _map_name_of_file, discover_families
 from jaxnav.reporting.tables import json_summary, results_markdown, results_payload, write_results
 from jaxnav.robot import commands as robot_commands
 from jaxnav.sim.distributed import initialize
+from jaxnav.training.presets import kind_of, read_mapping
 
 
 def _lengths(text: str) -> tuple[float, ...]:
@@ -70,7 +72,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--maps-per-family", type=positive_int, default=10, metavar="M", help="maps per family (default 10)")
     p.add_argument("--max-length", type=positive_float, default=300.0, metavar="L",
                    help="longest optimal path length drawn (default 300)")
-    p.add_argument("--seed", type=nonneg_int, default=0, metavar="S", help="problem sampling seed (default 0)")
+    p.add_argument("--seed", type=nonneg_int, metavar="S",
+                   help="problem sampling seed (default 0; a robot run: its config's eval.seed)")
+    p.add_argument("--problems-per-bin", type=positive_int, metavar="N",
+                   help="a robot run: problems per distance bin (default: the config's eval.problems_per_bin)")
     p.add_argument("--protocol", choices=("strict", "paper", "both"), default="strict",
                    help="strict (default), paper (the authors' rules) or both side by side")
     p.add_argument("--curves", action="store_true", help="also success rate vs max path length (CSV + PNG)")
@@ -114,18 +119,36 @@ def _print_summary(ev: Evaluation) -> None:
                   f"{t['run_s']:.2f} s (+ {t['compile_s']:.2f} s compile)")
 
 
+def run_kind(run: Path) -> str:
+    """What a run folder holds, from its parsed ``config.yaml`` (:func:`jaxnav.training.presets.kind_of`);
+    ``supervised`` when there is none (the grid loader then names what is missing)."""
+    path = Path(run) / "config.yaml"
+    if not path.is_file():
+        return "supervised"
+    data = read_mapping(path)
+    try:
+        return kind_of(data)
+    except JaxnavError as err:
+        raise JaxnavError(f"{path}: {err}") from None
+
+
 @cli_main
 def main(argv: list[str] | None = None) -> int:
     """``python -m jaxnav.evaluate``: tables, curves, pictures and report into the run folder."""
-    if robot_commands.wants_robot_evaluate(argv):  # a `task: robot` config: the laser-scanner robot (issue 12)
-        return robot_commands.evaluate_main(argv)
     args = build_parser().parse_args(argv)
+    command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
+    if run_kind(args.run) == "robot":  # the laser-scanner robot (issue 12)
+        return robot_commands.evaluate(args.run, args.problems_per_bin, args.seed, plots=not args.no_plots,
+                                       as_json=args.json, command=command)
+    if args.problems_per_bin is not None:
+        raise JaxnavError("--problems-per-bin: only for a robot run (task: robot); a grid run takes --paths-per-map")
+    if args.seed is None:
+        args.seed = 0
     if args.num_processes > 1 or args.coordinator is not None:
         if args.coordinator is None:
             raise JaxnavError("--num-processes > 1 needs --coordinator HOST:PORT (process 0's address)")
         initialize(args.coordinator, args.num_processes, args.process_id)
     writer = args.process_id == 0  # every process computes the same report; process 0 writes it
-    command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     run, models = load_agents(args.run)
     agents = select_agents(models, args.agents)
     sources = args.maps if args.maps else default_test_maps()

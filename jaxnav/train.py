@@ -1,8 +1,11 @@
-"""``python -m jaxnav.train``: train the models of a config into a run folder, then a short online check.
+"""``python -m jaxnav.train``: train what a config says into a run folder, then a short online check.
 
-The command layer: it parses the command line, resolves the typed config, calls
-:func:`jaxnav.training.trainer.run` and, unless ``--no-eval``, the evaluator's
-:func:`jaxnav.evaluation.experiments.quick_evaluate` on the new run folder.
+The command layer: it parses the command line, reads the preset (``--config``: a path or a preset name; on
+``--resume`` without it, the run folder's own config), and dispatches on the parsed config's discriminator
+(:func:`jaxnav.training.presets.kind_of`: ``task: robot``, ``algo: ppo``, else supervised) through
+:data:`TRAINERS`: supervised and DAgger :func:`jaxnav.training.trainer.run`, PPO
+:func:`jaxnav.training.ppo_adapter.run`, the robot :func:`jaxnav.robot.commands.train`. Unless ``--no-eval``,
+the evaluator's :func:`jaxnav.evaluation.experiments.quick_evaluate` checks a new grid run folder.
 """
 
 from __future__ import annotations
@@ -10,49 +13,68 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from jaxnav.cli import ConfigArgumentParser, assignment, existing_folder
+from jaxnav.cli import ConfigArgumentParser, assignment, existing_folder, nonneg_int, positive_int
 from jaxnav.errors import ConfigError, cli_main
-from jaxnav.robot import commands as robot_commands
 from jaxnav.training import config as config_lib
-from jaxnav.training import ppo_cli
+from jaxnav.training import presets
 from jaxnav.training.config import Config
-from jaxnav.training.trainer import default_out, format_table, run
-
-
-def _existing_file(text: str) -> Path:
-    path = Path(text)
-    if not path.is_file():
-        raise argparse.ArgumentTypeError(f"{text}: no such config file")
-    return path
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``python -m jaxnav.train`` argument parser."""
+    """The ``python -m jaxnav.train`` argument parser (every kind of run: supervised, PPO, robot)."""
     p = ConfigArgumentParser(prog="python -m jaxnav.train",
-                             description="Train the paper's LSTM (and the MLP) on A* step streams.")
-    p.add_argument("--config", type=_existing_file, help="a preset YAML (default: configs/paper-lstm.yaml's settings)")
+                             description="Train the paper's LSTM (and the MLP) on A* step streams, or what the "
+                                         "preset says (algo: ppo: recurrent PPO; task: robot: the laser robot).")
+    p.add_argument("--config", help="a preset: a YAML path or a preset name under configs/ (best, ppo, robot, ...; "
+                                    "default: paper-lstm's settings)")
     p.add_argument("--set", dest="sets", action="append", default=[], type=assignment, metavar="KEY=VALUE",
                    help="override a config field, e.g. train.epochs=3 or models.lstm.hidden=16 (repeatable)")
     p.add_argument("--out", type=Path, help="run folder (default: runs/<name>-<timestamp>)")
     maps_folder = functools.partial(existing_folder, what="maps folder")
     p.add_argument("--maps", type=maps_folder, help="train on the Moving AI files in this folder")
     p.add_argument("--cache-dir", type=Path, help="dataset cache folder")
+    p.add_argument("--init", help="PPO: a supervised run folder to start from ('scratch': fresh parameters)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--no-eval", action="store_true", help="skip the short online evaluation after training")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="PPO: run as one of --num-processes processes (jax.distributed, on CPU over TCP): the "
+                        "environments are split over every process's ppo.num_devices devices, one gradient mean; "
+                        "process 0 listens here and writes the run folder (shared by all)")
+    p.add_argument("--num-processes", type=positive_int, default=1, metavar="N",
+                   help="processes in the program (default 1; needs --coordinator when > 1)")
+    p.add_argument("--process-id", type=nonneg_int, default=0, metavar="I", help="this process, 0..N-1 (default 0)")
     return p
 
 
-def resolve_cli(args) -> Config:
-    """The config of a parsed command line (the saved one when resuming without --config)."""
-    base = None
-    if args.resume and args.config is None and args.out is not None and (Path(args.out) / "config.yaml").is_file():
-        base = config_lib.load_yaml(Path(args.out) / "config.yaml")
-    cfg = config_lib.resolve(args.config, args.sets, base=base)
+def saved_config(out: Path | None) -> Path | None:
+    """The config a run folder was started with (``ppo.yaml`` of a PPO run, else ``config.yaml``), or None."""
+    if out is None:
+        return None
+    for name in ("ppo.yaml", "config.yaml"):
+        if (Path(out) / name).is_file():
+            return Path(out) / name
+    return None
+
+
+FLAG_DEFAULTS = {"--init": None, "--maps": None, "--coordinator": None, "--num-processes": 1, "--process-id": 0}
+
+
+def _refuse(args, kind: str, *flags: str) -> None:
+    """A one-line error for a flag (of :data:`FLAG_DEFAULTS`) given to a kind of run that does not take it."""
+    for flag in flags:
+        if getattr(args, flag.lstrip("-").replace("-", "_")) != FLAG_DEFAULTS[flag]:
+            raise ConfigError(f"{flag}: not for a {kind} run (the config says what runs; see configs/README.md)")
+
+
+def resolve_cli(args, source=None) -> Config:
+    """The supervised config of a parsed command line (``source``: the preset; the saved one when resuming)."""
+    cfg = config_lib.resolve(source if source is not None else args.config, args.sets)
     data_changes = {}
     if args.maps is not None:
         data_changes["maps"] = str(args.maps)
@@ -72,17 +94,12 @@ def _post_eval(out: Path, log: Callable[[str], None], progress: bool = True) -> 
     log(quick_evaluate(out, progress=progress))
 
 
-@cli_main
-def main(argv: list[str] | None = None) -> int:
-    """``python -m jaxnav.train``: see :func:`build_parser`."""
-    if robot_commands.wants_robot_train(argv):  # a `task: robot` config: the laser-scanner robot (issue 12)
-        return robot_commands.train_main(argv)
-    if ppo_cli.wants_ppo(argv):  # an `algo: ppo` config (or --resume of a PPO run): recurrent PPO (issue 11)
-        return ppo_cli.main(argv, post_eval=_post_eval)
-    args = build_parser().parse_args(argv)
-    if args.resume and args.out is None:
-        raise ConfigError("--resume needs --out RUN, the run folder to continue")
-    cfg = resolve_cli(args)
+def train_supervised(args, source) -> int:
+    """A supervised (and DAgger) run."""
+    from jaxnav.training.trainer import default_out, format_table, run
+
+    _refuse(args, "supervised", "--init", "--coordinator", "--num-processes", "--process-id")
+    cfg = resolve_cli(args, source)
     out = args.out if args.out is not None else default_out(cfg)
     summary = run(cfg, out, resume=args.resume, progress=not args.quiet)
     print(format_table(summary))
@@ -90,6 +107,87 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_eval:
         _post_eval(Path(out), lambda msg: print(msg), progress=not args.quiet)
     return 0
+
+
+def _split_cpu() -> None:
+    """One XLA CPU device per core (``ppo.num_devices: 0`` then uses them all), unless ``XLA_FLAGS`` already sets
+    a count: JAX reads the flag when it first starts its backends, which no command does before this point."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
+
+
+def train_ppo(args, source) -> int:
+    """A recurrent PPO run (``algo: ppo``), on one process or as one of ``--num-processes``."""
+    from jaxnav.training import ppo_adapter
+    from jaxnav.training.harness import default_out
+
+    if args.num_processes > 1 or args.coordinator is not None:
+        if args.coordinator is None:
+            raise ConfigError("--num-processes > 1 needs --coordinator HOST:PORT (process 0's address)")
+        if args.out is None:
+            raise ConfigError("--num-processes > 1 needs --out RUN: every process must name the same run folder")
+        from jaxnav.sim.distributed import initialize
+
+        initialize(args.coordinator, args.num_processes, args.process_id)
+    sets = list(args.sets)
+    if args.init is not None:
+        sets.append(f"init={args.init}")
+    if args.maps is not None:
+        sets.append(f"maps={args.maps}")
+    cfg = config_lib.resolve_ppo(source, sets)
+    if cfg.ppo.num_devices == 0:
+        _split_cpu()
+    out = args.out if args.out is not None else default_out(cfg.name)
+    summary = ppo_adapter.run(cfg, out, resume=args.resume, quiet=args.quiet)
+    if args.process_id == 0:
+        print(f"run folder: {out}  ({summary['updates']} updates, {summary['env_steps']} env steps, "
+              f"{summary['seconds']:.1f} s, last success {summary['final_success_rate']})")
+    if not args.no_eval:
+        if args.num_processes > 1:
+            if args.process_id == 0:
+                print(f"(no short online check with {args.num_processes} processes: python -m jaxnav.evaluate "
+                      f"--run {out})")
+        else:
+            _post_eval(Path(out), print)
+    return 0
+
+
+def train_robot(args, source) -> int:
+    """A laser-scanner robot run (``task: robot``)."""
+    from jaxnav.robot import commands as robot_commands
+    from jaxnav.robot import config as robot_config
+    from jaxnav.training.harness import default_out
+
+    _refuse(args, "robot", "--init", "--maps", "--coordinator", "--num-processes", "--process-id")
+    if args.resume:
+        raise ConfigError("--resume: a robot run keeps no checkpoints; train it again into a new --out")
+    sets = list(args.sets) + ([f"data.cache_dir={args.cache_dir}"] if args.cache_dir is not None else [])
+    cfg = robot_config.load(source, sets)
+    out = args.out if args.out is not None else default_out(cfg.name)
+    return robot_commands.train(cfg, out, quiet=args.quiet)
+
+
+TRAINERS: dict[str, Callable] = {"supervised": train_supervised, "ppo": train_ppo, "robot": train_robot}
+
+
+@cli_main
+def main(argv: list[str] | None = None) -> int:
+    """``python -m jaxnav.train``: see :func:`build_parser`."""
+    args = build_parser().parse_args(argv)
+    if args.resume and args.out is None:
+        raise ConfigError("--resume needs --out RUN, the run folder to continue")
+    source = args.config
+    if source is None and args.resume:
+        source = saved_config(args.out)
+    if source is None:
+        return TRAINERS["supervised"](args, None)
+    data, path = presets.read_preset(source)
+    try:
+        kind = presets.kind_of(data)
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}") from None
+    return TRAINERS[kind](args, path)
 
 
 if __name__ == "__main__":

@@ -8,24 +8,23 @@ The run folder holds ``config.yaml`` (the resolved config, ``task: robot``), ``m
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxnav.errors import JaxnavError
-from jaxnav.fileio import atomic_write_text
+from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.robot import config as C
 from jaxnav.robot import features as F
 from jaxnav.robot import lidar
 from jaxnav.robot import model as M
 from jaxnav.robot.traces import Dataset, build_dataset, cached_dataset
 from jaxnav.robot.world import World, load_movingai, office_floor
+from jaxnav.training import harness
 
 
 class Sequences(NamedTuple):
@@ -135,17 +134,21 @@ def noisy_inputs(key, x, noise: float):
     return x.at[..., :F.DISTANCE + 1].multiply(scale)
 
 
+def weight_matrices(params):
+    """bool pytree: True on the weight matrices (leaves named ``w*``), False on the biases: what decay touches."""
+    return jax.tree_util.tree_map_with_path(lambda k, _: "w" in str(k[-1]), params)
+
+
+def optimizer_spec(cfg: C.TrainConfig, steps: int = 1) -> harness.OptimizerSpec:
+    """The harness spec of a train config's optimizer (``steps`` updates in all, for the cosine schedule)."""
+    decay = cfg.weight_decay if cfg.optimizer == "adam" else 0.0
+    return harness.OptimizerSpec(cfg.optimizer, cfg.learning_rate, cfg.schedule, steps, cfg.rho,
+                                 weight_decay=decay, decay_mask=weight_matrices if decay > 0 else None)
+
+
 def make_optimizer(cfg: C.TrainConfig, steps: int = 1):
     """The optax optimizer a train config names (``steps`` updates in all, for the cosine schedule)."""
-    lr = cfg.learning_rate
-    if cfg.schedule == "cosine":
-        lr = optax.cosine_decay_schedule(cfg.learning_rate, max(steps, 1))
-    if cfg.optimizer == "adadelta":
-        return optax.adadelta(lr, rho=cfg.rho)
-    if cfg.weight_decay > 0:
-        return optax.adamw(lr, weight_decay=cfg.weight_decay,
-                           mask=lambda p: jax.tree_util.tree_map_with_path(lambda k, _: "w" in str(k[-1]), p))
-    return optax.adam(lr)
+    return harness.make_optimizer(optimizer_spec(cfg, steps))
 
 
 def turned_headings(key, x):
@@ -201,55 +204,70 @@ def _rates(stats) -> tuple[float, float]:
     return nll / max(count, 1.0), correct / max(count, 1.0)
 
 
-def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print) -> dict:
-    """Build the data, train, and write the run folder ``out``; the summary dict."""
+class Progress(NamedTuple):
+    """The robot run's state between epochs."""
+
+    params: Any
+    opt_state: Any
+    best_params: Any  # host copy of the parameters of the best validation epoch so far (None before the first)
+    best: tuple[float, int]  # (val accuracy, epoch) of that epoch
+
+
+def robot_plan(cfg: C.RobotConfig, tr: Sequences, va: Sequences, steps: int, t0: float) -> harness.Plan:
+    """The harness plan of the robot's epochs (no checkpoints: a robot run is minutes)."""
+    scaling = scaling_of(cfg)
+    optimizer = make_optimizer(cfg.train, steps)
+    k_init, k_epochs = jax.random.split(jax.random.key(cfg.seed))
+    k = cfg.train.ensemble if cfg.train.ensemble > 1 else 0
+    epoch, evaluate = train_programs(scaling, optimizer, cfg.train.l1, cfg.train.batch_size,
+                                     cfg.train.label_smoothing, cfg.train.input_noise, k, cfg.train.heading_jitter)
+    tr_dev, va_dev = jax.tree_util.tree_map(jnp.asarray, tr), jax.tree_util.tree_map(jnp.asarray, va)
+
+    def init() -> Progress:
+        if k:
+            params = jax.tree_util.tree_map(lambda *a: jnp.stack(a),
+                                            *[M.init_params(kk, cfg.model.hidden, M.input_size(scaling))
+                                              for kk in jax.random.split(k_init, k)])
+            return Progress(params, jax.vmap(optimizer.init)(params), None, (-1.0, 0))
+        params = M.init_params(k_init, cfg.model.hidden, M.input_size(scaling))
+        return Progress(params, optimizer.init(params), None, (-1.0, 0))
+
+    def advance(p: Progress, done: int, wall):
+        params, opt_state, st = epoch(p.params, p.opt_state, jax.random.fold_in(k_epochs, done), tr_dev)
+        tl, ta = _rates(st)
+        vl, vacc = _rates(evaluate(params, va_dev))
+        rec = {"epoch": done + 1, "train_loss": tl, "train_accuracy": ta, "val_loss": vl, "val_accuracy": vacc,
+               "seconds": time.perf_counter() - t0}
+        best_params, best = p.best_params, p.best
+        if vacc > best[0]:
+            best, best_params = (vacc, done + 1), jax.device_get(params)
+        return Progress(params, opt_state, best_params, best), 1, [rec], f"val_acc={vacc:.3f}"
+
+    return harness.Plan(
+        total=cfg.train.epochs, init=init, advance=advance, tree=lambda p: (p.params, p.opt_state),
+        untree=lambda p, tree, meta: p, meta=lambda p, done: {}, checkpoint_due=lambda done: False,
+        step_key="epoch", desc="epochs", unit="epoch", keep_checkpoints=0, files={"config.yaml": C.to_yaml(cfg)})
+
+
+def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print, resume: bool = False) -> dict:
+    """Build the data, train (:func:`robot_plan` through :func:`jaxnav.training.harness.train`), and write the
+    run folder ``out``; the summary dict."""
     out = Path(out)
-    if (out / "summary.json").exists():
-        raise JaxnavError(f"{out}: already holds a finished run; choose another --out")
+    if resume:
+        raise ConfigError("--resume: a robot run keeps no checkpoints; train it again into a new --out")
+    harness.guard(out, resume)
     t0 = time.perf_counter()
-    atomic_write_text(out / "config.yaml", C.to_yaml(cfg))
     train_ds, val_ds = datasets(cfg)
     t_data = time.perf_counter() - t0
     log(f"data: {len(train_ds.labels)} training and {len(val_ds.labels)} validation samples "
         f"({t_data:.1f} s); label counts {np.bincount(train_ds.labels, minlength=5).tolist()}")
     tr = training_sequences(train_ds, cfg.train.seq_len, cfg.train.windows, cfg.train.augment == "mirror")
     va = make_sequences(val_ds, cfg.train.seq_len)
-    scaling = scaling_of(cfg)
-    optimizer = make_optimizer(cfg.train, cfg.train.epochs * max(tr.y.shape[0] // cfg.train.batch_size, 1))
-    key = jax.random.key(cfg.seed)
-    k_init, k_epochs = jax.random.split(key)
-    k = cfg.train.ensemble if cfg.train.ensemble > 1 else 0
-    if k:
-        params = jax.tree_util.tree_map(lambda *a: jnp.stack(a),
-                                        *[M.init_params(kk, cfg.model.hidden, M.input_size(scaling))
-                                          for kk in jax.random.split(k_init, k)])
-        opt_state = jax.vmap(optimizer.init)(params)
-    else:
-        params = M.init_params(k_init, cfg.model.hidden, M.input_size(scaling))
-        opt_state = optimizer.init(params)
-    epoch, evaluate = train_programs(scaling, optimizer, cfg.train.l1, cfg.train.batch_size,
-                                     cfg.train.label_smoothing, cfg.train.input_noise, k, cfg.train.heading_jitter)
-    tr_dev, va_dev = jax.tree_util.tree_map(jnp.asarray, tr), jax.tree_util.tree_map(jnp.asarray, va)
-    records, best = [], (-1.0, 0)
-    bar = _bar(cfg.train.epochs, progress)
+    steps = cfg.train.epochs * max(tr.y.shape[0] // cfg.train.batch_size, 1)
     t1 = time.perf_counter()
-    for e in range(cfg.train.epochs):
-        params, opt_state, st = epoch(params, opt_state, jax.random.fold_in(k_epochs, e), tr_dev)
-        tl, ta = _rates(st)
-        vl, vacc = _rates(evaluate(params, va_dev))
-        rec = {"epoch": e + 1, "train_loss": tl, "train_accuracy": ta, "val_loss": vl, "val_accuracy": vacc,
-               "seconds": time.perf_counter() - t0}
-        records.append(rec)
-        if vacc > best[0]:
-            best = (vacc, e + 1)
-            best_params = jax.device_get(params)
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(val_acc=f"{vacc:.3f}")
-    if bar is not None:
-        bar.close()
-    atomic_write_text(out / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in records))
-    kept = best_params if cfg.train.keep == "best" else params
+    result = harness.train(robot_plan(cfg, tr, va, steps, t0), out, progress=progress, log=log)
+    records, best = result.lines, result.state.best
+    kept = result.state.best_params if cfg.train.keep == "best" else result.state.params
     M.save_params(out / "params.npz", kept)
     last = records[-1]
     kept_rec = records[best[1] - 1] if cfg.train.keep == "best" else last
@@ -262,16 +280,8 @@ def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print) -
                "data_seconds": t_data, "train_seconds": time.perf_counter() - t1,
                "seconds": time.perf_counter() - t0,
                "label_counts": np.bincount(train_ds.labels, minlength=5).tolist()}
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    harness.write_summary(out, summary)
     return summary
-
-
-def _bar(total: int, enabled: bool):
-    if not enabled:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc="epochs", unit="epoch")
 
 
 def load_run(run_dir: str | Path) -> tuple[C.RobotConfig, dict]:

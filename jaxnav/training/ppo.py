@@ -2,7 +2,7 @@
 
 ``make_train(settings, data)`` returns a pure ``train(key)``: one ``jax.jit`` runs the whole
 training and ``jax.vmap(train)(keys)`` runs seeds side by side. The pieces are exposed for a
-host loop that checkpoints between chunks (:mod:`jaxnav.training.ppo_cli`): ``init(key) ->
+host loop that checkpoints between chunks (:mod:`jaxnav.training.ppo_adapter`): ``init(key) ->
 Runner`` and ``run_updates(runner, n) -> (Runner, metrics)``.
 
 One update: ``num_steps`` steps of ``num_envs`` agents (:mod:`jaxnav.training.rl_env`,

@@ -9,9 +9,11 @@ is one optimizer step over a batch of sequences; :func:`train_epoch` is a ``lax.
 updates over a shuffled epoch; :func:`eval_stats` gives loss and accuracy. The caller jits
 (:func:`make_programs`), once per model.
 
-The entry point half (:func:`run`) reads the typed config, builds or loads the datasets, trains the models
-of the config one after the other (the first, the headline, first), checkpoints with Orbax, and writes the
-run folder (its format: ``docs/run-folder.md``; read back by :func:`jaxnav.training.runs.load_run`).
+The entry point half (:func:`run`) reads the typed config, builds or loads the datasets and hands
+:func:`supervised_plan` (the models of the config one after the other, the first, the headline, first) to the
+one host loop, :func:`jaxnav.training.harness.train` (checkpoints, resume, metrics, progress bar); then the
+DAgger rounds and the run folder (its format: ``docs/run-folder.md``; read back by
+:func:`jaxnav.training.runs.load_run`).
 
 Randomness: ``key = PRNGKey(train.seed)`` is split once into ``key_init`` (model ``i`` gets
 ``fold_in(key_init, i)``) and ``key_shuffle`` (epoch ``e`` shuffles with
@@ -20,9 +22,7 @@ Randomness: ``key = PRNGKey(train.seed)`` is split once into ``key_init`` (model
 
 from __future__ import annotations
 
-import datetime
 import functools
-import json
 import sys
 import time
 from collections.abc import Callable
@@ -36,13 +36,12 @@ import optax
 
 from jaxnav.agents.models import ModelConfig, init_params, param_count, sequence_logits
 from jaxnav.errors import ConfigError, InputError, JaxnavError
-from jaxnav.fileio import atomic_write_text
-from jaxnav.progress import progress_bar
 from jaxnav.sim.policy import Policy, restart_where
 from jaxnav.training import checkpoint as ckpt
 from jaxnav.training import config as config_lib
+from jaxnav.training import harness
 from jaxnav.training.config import Config
-from jaxnav.training.runs import model_file, read_metrics, save_params
+from jaxnav.training.runs import model_file, save_params
 
 PAPER_TABLE_III = {
     "lstm": {"params": 1256, "train_loss": 0.3208, "train_accuracy": 0.8997, "val_accuracy": 0.8860},
@@ -218,15 +217,9 @@ def loss_fn(forward: Callable, l1: float, params, seqs: Sequences):
 
 def make_optimizer(name: str, learning_rate: float, rho: float, schedule: str, total_updates: int,
                    adadelta_eps: float = 1e-6):
-    """The optax optimizer: ``adadelta`` (Table II: lr 0.1, rho 0.95) or ``adam``; optional cosine decay."""
-    lr = learning_rate
-    if schedule == "cosine":
-        lr = optax.cosine_decay_schedule(learning_rate, max(int(total_updates), 1))
-    if name == "adadelta":
-        return optax.adadelta(learning_rate=lr, rho=rho, eps=adadelta_eps)
-    if name == "adam":
-        return optax.adam(learning_rate=lr)
-    raise InputError(f"unknown optimizer {name!r}")
+    """The optax optimizer: ``adadelta`` (Table II: lr 0.1, rho 0.95) or ``adam``; optional cosine decay
+    (:func:`jaxnav.training.harness.make_optimizer` of :meth:`OptimizerSettings.spec`)."""
+    return OptimizerSettings(name, learning_rate, rho, schedule, total_updates, adadelta_eps).build()
 
 
 class TrainState(NamedTuple):
@@ -293,10 +286,16 @@ class OptimizerSettings(NamedTuple):
     total_updates: int
     adadelta_eps: float
 
+    def spec(self) -> harness.OptimizerSpec:
+        """The harness's optimizer spec (``adadelta_eps`` only for Adadelta: Adam keeps optax's epsilon)."""
+        if self.name not in harness.OPTIMIZERS:
+            raise InputError(f"unknown optimizer {self.name!r}")
+        return harness.OptimizerSpec(self.name, self.learning_rate, self.schedule, self.total_updates, self.rho,
+                                     self.adadelta_eps if self.name == "adadelta" else None)
+
     def build(self):
         """The optax optimizer."""
-        return make_optimizer(self.name, self.learning_rate, self.rho, self.schedule, self.total_updates,
-                              self.adadelta_eps)
+        return harness.make_optimizer(self.spec())
 
 
 @functools.lru_cache(maxsize=32)
@@ -344,20 +343,13 @@ def load_streams(data, progress: bool = True) -> Streams:
     return Streams(built.train, built.val)
 
 
-# ---------------------------------------------------------------------------- run folder
-
-
-def _write_metrics(path: Path, lines: list[dict]) -> None:
-    atomic_write_text(path, "".join(json.dumps(line) + "\n" for line in lines))
+# ---------------------------------------------------------------------------- the training run
 
 
 def default_out(cfg: Config) -> Path:
     """``runs/<name>-<timestamp>``."""
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return Path("runs") / f"{cfg.name}-{stamp}"
+    return harness.default_out(cfg.name)
 
-
-# ---------------------------------------------------------------------------- the training run
 
 # Fields that may differ between a checkpoint and the config resuming it (they change no parameter).
 RESUME_IGNORES = ("data.cache_dir", "train.checkpoint_every", "train.keep_checkpoints", "train.target_accuracy",
@@ -366,12 +358,15 @@ RESUME_IGNORES = ("data.cache_dir", "train.checkpoint_every", "train.keep_checkp
 
 def check_compatible(saved: Config, current: Config, where: str) -> None:
     """Raise JaxnavError naming both values when a checkpoint's config cannot be resumed by ``current``."""
-    diffs = config_lib.differences(saved, current, ignore=RESUME_IGNORES)
-    if diffs:
-        key, there, here = diffs[0]
-        more = f" (and {len(diffs) - 1} more)" if len(diffs) > 1 else ""
-        raise JaxnavError(f"{where}: checkpoint is from an incompatible config: {key} is {there!r} there "
-                          f"but {here!r} here{more}")
+    harness.check_compatible(saved, current, RESUME_IGNORES, where)
+
+
+class Progress(NamedTuple):
+    """The supervised run's state between epochs: every model's TrainState and the host-side clocks."""
+
+    states: dict[str, TrainState]
+    seconds: dict[str, float]  # per model: its own training seconds
+    reached: dict[str, float | None]  # per model: the run's wall seconds when val accuracy first reached the target
 
 
 def _state_tree(states: dict[str, TrainState]) -> dict:
@@ -382,27 +377,56 @@ def _from_tree(tree: dict) -> dict[str, TrainState]:
     return {k: TrainState(v["params"], v["opt_state"]) for k, v in tree.items()}
 
 
-def _last_readable_checkpoint(manager, ck_dir: Path, cfg: Config, states: dict, log: Callable[[str], None]):
-    """``(step, meta)`` of the newest checkpoint that reads back (meta["_states"]: its restored
-    states), skipping damaged ones with a one-line note; ``(None, None)`` when there is none.
-    A checkpoint from an incompatible config is an error, never skipped."""
-    steps = ckpt.steps_newest_first(manager)
-    for step in steps:
-        where = str(ck_dir / str(step))
+def supervised_plan(cfg: Config, programs: dict[str, Programs], inits: dict[str, Callable], train_seqs: Sequences,
+                    val_seqs: Sequences) -> harness.Plan:
+    """The harness plan of the supervised epochs: unit ``k`` (0-based) is model ``k // epochs``'s epoch
+    ``k % epochs``; checkpoints every ``train.checkpoint_every`` epochs and after each model's last."""
+    t = cfg.train
+    key_init, key_shuffle = jax.random.split(jax.random.key(t.seed))
+    models = list(cfg.models)
+
+    def init() -> Progress:
+        states = {m.model_key: inits[m.model_key](jax.random.fold_in(key_init, i)) for i, m in enumerate(models)}
+        return Progress(states, {m.model_key: 0.0 for m in models}, {m.model_key: None for m in models})
+
+    def advance(p: Progress, done: int, wall: Callable[[], float]):
+        m, epoch = models[done // t.epochs], done % t.epochs
+        name = m.model_key
+        tic = time.perf_counter()
+        state, train_stats = programs[name].epoch(p.states[name], jax.random.fold_in(key_shuffle, epoch), train_seqs)
+        val_stats = programs[name].eval_stats(state.params, val_seqs)
+        train_loss, train_acc = loss_accuracy(train_stats)
+        val_loss, val_acc = loss_accuracy(val_stats)
+        seconds = {**p.seconds, name: p.seconds[name] + time.perf_counter() - tic}
+        reached = dict(p.reached)
+        if reached[name] is None and val_acc >= t.target_accuracy:
+            reached[name] = wall()
+        line = {"model": name, "epoch": epoch + 1, "step": done + 1, "train_loss": train_loss,
+                "train_accuracy": train_acc, "val_loss": val_loss, "val_accuracy": val_acc,
+                "seconds": seconds[name], "wall_seconds": wall()}
+        text = f"{name} loss {train_loss:.4f} acc {train_acc:.4f} val {val_acc:.4f}"
+        return Progress({**p.states, name: state}, seconds, reached), 1, [line], text
+
+    def check(meta: dict, where: str) -> None:
         try:
-            meta = ckpt.read_meta(manager, step)
-            try:
-                saved_cfg = config_lib.from_dict(meta["config"])
-            except (ConfigError, KeyError, TypeError) as err:
-                raise ckpt.CheckpointUnreadable(f"{where}: checkpoint metadata unreadable: {err}") from None
-            check_compatible(saved_cfg, cfg, where)
-            meta["_states"] = _from_tree(ckpt.restore(manager, step, _state_tree(states)))
-            return step, meta
-        except ckpt.CheckpointUnreadable as err:
-            log(f"warning: {err}; trying the previous checkpoint")
-    if steps:
-        raise JaxnavError(f"{ck_dir}: no checkpoint could be read back ({len(steps)} damaged)")
-    return None, None
+            saved_cfg = config_lib.from_dict(meta["config"])
+        except (ConfigError, KeyError, TypeError) as err:
+            raise ckpt.CheckpointUnreadable(f"{where}: checkpoint metadata unreadable: {err}") from None
+        check_compatible(saved_cfg, cfg, where)
+
+    def untree(p: Progress, tree, meta: dict) -> Progress:
+        return Progress(_from_tree(tree), {k: float(v) for k, v in meta["seconds"].items()}, dict(meta["reached"]))
+
+    def due(done: int) -> bool:
+        epoch = (done - 1) % t.epochs + 1
+        return epoch % t.checkpoint_every == 0 or epoch == t.epochs
+
+    return harness.Plan(
+        total=len(models) * t.epochs, init=init, advance=advance, tree=lambda p: _state_tree(p.states),
+        untree=untree, meta=lambda p, done: {"config": config_lib.to_dict(cfg), "step": done, "seconds": p.seconds,
+                                             "reached": p.reached},
+        checkpoint_due=due, step_key="step", desc="training", unit="epoch", keep_checkpoints=t.keep_checkpoints,
+        check=check, files={"config.yaml": config_lib.to_yaml(cfg)})
 
 
 def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | None = None,
@@ -414,12 +438,9 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
     over all models: model ``i``'s epoch ``e`` (1-based) is step ``i * train.epochs + e``.
     """
     log = log or (lambda msg: print(msg, file=sys.stderr))
-    t_start = time.perf_counter()
     out = Path(out)
     t = cfg.train
-    ck_dir = out / "checkpoints"
-    if not resume and (ck_dir.exists() or (out / "summary.json").exists()):
-        raise JaxnavError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
+    harness.guard(out, resume)
     if streams is None:
         streams = load_streams(cfg.data, progress)
     train_seqs = jax.device_put(make_sequences(streams.train.obs, streams.train.action, streams.train.path_start,
@@ -431,72 +452,16 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
                           f"of {t.seq_len} steps")
     opt = OptimizerSettings(t.optimizer, t.learning_rate, t.rho, t.schedule, (num_train // t.batch_size) * t.epochs,
                             t.adadelta_eps)
-
-    key_init, key_shuffle = jax.random.split(jax.random.key(t.seed))
-    models = list(cfg.models)
-    compiled = {m.model_key: programs_for(m, opt, t.l1, t.batch_size, t.loss) for m in models}
+    compiled = {m.model_key: programs_for(m, opt, t.l1, t.batch_size, t.loss) for m in cfg.models}
     programs = {k: p for k, (p, _) in compiled.items()}
-    states = {m.model_key: compiled[m.model_key][1](jax.random.fold_in(key_init, i)) for i, m in enumerate(models)}
-    # per model: its own training seconds, and the run's wall seconds when val accuracy first reached the target
-    seconds = {m.model_key: 0.0 for m in models}
-    reached = {m.model_key: None for m in models}
-    wall_before = 0.0  # wall seconds spent by earlier processes of a resumed run
-
-    out.mkdir(parents=True, exist_ok=True)
-    manager = ckpt.open_manager(ck_dir, t.keep_checkpoints)
-    step = 0
-    metrics: list[dict] = []
-    last, meta = _last_readable_checkpoint(manager, ck_dir, cfg, states, log) if resume else (None, None)
-    if last is not None:
-        states = meta.pop("_states")
-        step = int(meta["step"])
-        seconds = {k: float(v) for k, v in meta["seconds"].items()}
-        reached = dict(meta["reached"])
-        wall_before = float(meta["wall_seconds"]) - (time.perf_counter() - t_start)
-        metrics = [m for m in read_metrics(out / "metrics.jsonl") if m["step"] <= step]
-        log(f"resuming {out} from checkpoint {last} (step {step} of {len(models) * t.epochs})")
-    atomic_write_text(out / "config.yaml", config_lib.to_yaml(cfg))
-    _write_metrics(out / "metrics.jsonl", metrics)
-
-    def wall() -> float:
-        return wall_before + time.perf_counter() - t_start
-
-    total = len(models) * t.epochs
-    bar = progress_bar(desc="training", total=total, initial=step, unit="epoch", enabled=progress,
-                       dynamic_ncols=True)
-    try:
-        for i, m in enumerate(models):
-            if step >= (i + 1) * t.epochs:
-                continue
-            for epoch in range(step - i * t.epochs, t.epochs):
-                tic = time.perf_counter()
-                key_epoch = jax.random.fold_in(key_shuffle, epoch)
-                name = m.model_key
-                states[name], train_stats = programs[name].epoch(states[name], key_epoch, train_seqs)
-                val_stats = programs[m.model_key].eval_stats(states[m.model_key].params, val_seqs)
-                train_loss, train_acc = loss_accuracy(train_stats)
-                val_loss, val_acc = loss_accuracy(val_stats)
-                seconds[m.model_key] += time.perf_counter() - tic
-                if reached[m.model_key] is None and val_acc >= t.target_accuracy:
-                    reached[m.model_key] = wall()
-                step += 1
-                metrics.append({"model": m.model_key, "epoch": epoch + 1, "step": step, "train_loss": train_loss,
-                                "train_accuracy": train_acc, "val_loss": val_loss, "val_accuracy": val_acc,
-                                "seconds": seconds[m.model_key], "wall_seconds": wall()})
-                _write_metrics(out / "metrics.jsonl", metrics)
-                if (epoch + 1) % t.checkpoint_every == 0 or epoch + 1 == t.epochs:
-                    meta = {"config": config_lib.to_dict(cfg), "step": step, "seconds": seconds,
-                            "reached": reached, "wall_seconds": wall()}
-                    ckpt.save(manager, step, _state_tree(states), meta)
-                bar.set_postfix_str(f"{m.model_key} loss {train_loss:.4f} acc {train_acc:.4f} val {val_acc:.4f}")
-                bar.update(1)
-    finally:
-        bar.close()
-        manager.close()
+    plan = supervised_plan(cfg, programs, {k: i for k, (_, i) in compiled.items()}, train_seqs, val_seqs)
+    result = harness.train(plan, out, resume=resume, progress=progress, log=log)
+    states, seconds = dict(result.state.states), dict(result.state.seconds)
     dagger_info = None
     if cfg.dagger.rounds > 0:
-        dagger_info = run_dagger(cfg, states, streams, val_seqs, seconds, metrics, out, wall, log)
-    return finish(cfg, out, states, programs, train_seqs, val_seqs, seconds, reached, wall(), dagger_info)
+        dagger_info = run_dagger(cfg, states, streams, val_seqs, seconds, result.lines, out, result.wall, log)
+    return finish(cfg, out, states, programs, train_seqs, val_seqs, seconds, result.state.reached, result.wall(),
+                  dagger_info)
 
 
 def run_dagger(cfg: Config, states: dict[str, TrainState], streams: Streams, val_seqs: Sequences, seconds: dict,
@@ -535,7 +500,7 @@ def run_dagger(cfg: Config, states: dict[str, TrainState], streams: Streams, val
                                 "step": (metrics[-1]["step"] + 1) if metrics else 1, "train_loss": train_loss,
                                 "train_accuracy": train_acc, "val_loss": val_loss, "val_accuracy": val_acc,
                                 "seconds": seconds[name], "wall_seconds": wall()})
-            _write_metrics(out / "metrics.jsonl", metrics)
+            harness.write_metrics(out / "metrics.jsonl", metrics)
             return state, {"train_accuracy": train_acc, "val_accuracy": val_acc}
 
         tic = time.perf_counter()
@@ -584,7 +549,7 @@ def finish(cfg: Config, out: Path, states: dict[str, TrainState], programs: dict
     }
     if dagger_info is not None:
         summary["dagger"] = dagger_info
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
+    harness.write_summary(out, summary)
     return summary
 
 

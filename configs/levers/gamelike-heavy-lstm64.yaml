@@ -10,22 +10,12 @@
 # 350 random-25 problems): LSTM-64 82 / 32 / 51 %; with 4x steps and 38 epochs 76 / 31 / 54 %;
 # 2x and 75: 71 / 30 / 43 %; Table I's 102,400 steps and 150 epochs 61 / 24 / 29 %; on the
 # default data 16 / 10 / 31 %. 409 s to train here (2 loaded cores), maps and datasets included.
+base: gamelike-heavy.yaml
 name: gamelike-heavy-lstm64
 data:
-  mix: maze:2,random:2,rooms:4,caves:4,open:4
-  mix_size: 256
-  label: wastar
   train_steps: 819200  # 8x Table I
-  val_steps: 10240
-  max_path_length: 300
 train:
-  seq_len: 512
-  batch_size: 4
   epochs: 19
-  optimizer: adam
-  learning_rate: 0.05
-  schedule: cosine
-  l1: 1.0e-5
 models:
   - kind: lstm
     name: lstm64

@@ -9,23 +9,10 @@
 # Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems): 87 / 31 / 78 %
 # (best-dagger.yaml: 90 / 32 / 71 %; D* Lite on the same problems 96 / 39 / 99 %). Val accuracy 95.4 %. 1,165 s to
 # train here (2 cores, load 9-14, other jobs running; about 540 s at load 6).
+base: best-dagger  # configs/best-dagger.yaml: its data, training and DAgger rounds, but these
 name: memory
-data:
-  mix: maze:2,random:2,rooms:4,caves:4,open:4
-  mix_size: 256
-  label: wastar
-  train_steps: 819200  # 8x Table I
-  val_steps: 10240
-  max_path_length: 300
 train:
-  seq_len: 512
-  batch_size: 4
   epochs: 10
-  optimizer: adam
-  learning_rate: 0.05
-  schedule: cosine
-  l1: 1.0e-5
-  loss: masked
   align_paths: true  # no path cut by a sequence start (20 % of the steps otherwise)
 models:
   - kind: memory-lstm
@@ -38,11 +25,3 @@ models:
       radius: 5
       visit_cap: 4
       goal_channel: true
-dagger:
-  rounds: 2
-  problems: 1000
-  beta: 0.5
-  beta_decay: 0.5
-  teacher: dstar-lite
-  epochs: 3
-  learning_rate: 0.005

@@ -6,22 +6,8 @@
 # This preset trains one 64-cell LSTM (19,976 weights) instead of the paper's 12-cell one.
 # Measured (strict, held-apart Moving AI maps, 500 dao / 350 maze-8 / 350 random-25 problems):
 # LSTM-64 51 / 17 / 26 % (on the default data: 16 / 10 / 31 %).
+base: gamelike-mix.yaml
 name: gamelike-mix-lstm64
-data:
-  mix: maze:2,random:2,rooms:2,caves:2,open:2
-  mix_size: 256
-  label: wastar
-  train_steps: 102400
-  val_steps: 10240
-  max_path_length: 300
-train:
-  seq_len: 512
-  batch_size: 4
-  epochs: 150
-  optimizer: adam
-  learning_rate: 0.05
-  schedule: cosine
-  l1: 1.0e-5
 models:
   - kind: lstm
     name: lstm64

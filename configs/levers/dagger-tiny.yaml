@@ -1,15 +1,8 @@
 # A seconds-long DAgger run for the tests: tiny.yaml's data and one LSTM, then one DAgger round of 64 problems.
+base: tiny  # configs/tiny.yaml's data, then one LSTM and one DAgger round
 name: dagger-tiny
-data:
-  train_steps: 2048
-  val_steps: 512
 train:
-  seq_len: 128
-  batch_size: 4
   epochs: 2
-  optimizer: adam
-  learning_rate: 0.03
-  checkpoint_every: 1
   loss: masked
 dagger:
   rounds: 1

@@ -4,7 +4,7 @@
 # under the strict protocol. Evaluate the run folder like any other: python -m jaxnav.evaluate --run RUN.
 algo: ppo
 name: ppo
-supervised: configs/paper-lstm.yaml
+supervised: configs/paper-lstm.yaml  # an old path: found by its name (configs/paper/paper-lstm.yaml)
 init: null  # a supervised run folder to start from instead; 'scratch' = fresh parameters
 protocol: strict
 seed: 0

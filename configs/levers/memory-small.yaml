@@ -7,23 +7,9 @@
 # (best-small.yaml, 1,496 weights, 4 DAgger rounds: 86 / 20 / 34 %; greedy 61 / 11 / 5 %; the paper's
 # 68 / 26 / 82 %). Val accuracy 81.8 %. 301 s to train here (2 cores, load about 5).
 # Without goal_channel and align_paths (hidden 7, 1,492 weights): 84 / 21 / 45 %, 520 s at load about 10.
+base: inputs-masked.yaml
 name: memory-small
-data:
-  mix: maze:2,random:2,rooms:4,caves:4,open:4
-  mix_size: 256
-  label: wastar
-  train_steps: 102400
-  val_steps: 10240
-  max_path_length: 300
 train:
-  seq_len: 512
-  batch_size: 4
-  epochs: 150
-  optimizer: adam
-  learning_rate: 0.05
-  schedule: cosine
-  l1: 1.0e-5
-  loss: masked
   align_paths: true  # no path cut by a sequence start
 models:
   - kind: memory-lstm
