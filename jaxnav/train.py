@@ -182,11 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         source = saved_config(args.out)
     if source is None:
         return TRAINERS["supervised"](args, None)
-    data, path = presets.read_preset(source)
-    try:
-        kind = presets.kind_of(data)
-    except ConfigError as err:
-        raise ConfigError(f"{path}: {err}") from None
+    kind, _, path = presets.read_kind(source)
     return TRAINERS[kind](args, path)
 
 

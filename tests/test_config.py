@@ -6,7 +6,6 @@ import dataclasses
 from pathlib import Path
 
 import pytest
-import yaml
 
 import jaxnav.train as train
 from jaxnav.agents.models import ModelConfig, input_size, param_count, param_shapes
@@ -14,9 +13,9 @@ from jaxnav.errors import ConfigError
 from jaxnav.training import config as C
 
 REPO = Path(__file__).resolve().parents[1]
-ALL_PRESETS = sorted((REPO / "configs").glob("*.yaml"))
+ALL_PRESETS = sorted((REPO / "configs").rglob("*.yaml"))
 ROBOT_PRESETS = [p for p in ALL_PRESETS if p.stem.startswith("robot")]  # task: robot (jaxnav.robot.config)
-PPO_PRESETS = [p for p in ALL_PRESETS if (yaml.safe_load(p.read_text()) or {}).get("algo") == "ppo"]  # ppo_cli
+PPO_PRESETS = [p for p in ALL_PRESETS if p.stem in ("best", "ppo", "ppo-tiny")]  # algo: ppo (config.PPOConfig)
 PRESETS = [p for p in ALL_PRESETS if p not in ROBOT_PRESETS and p not in PPO_PRESETS]  # supervised grid runs
 EXPECTED_PRESETS = {"paper-lstm", "paper-adadelta", "mlp", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "tiny"}
 
@@ -57,7 +56,7 @@ def test_all_presets_exist():
 
 
 def test_default_config_is_the_paper_preset():
-    assert C.load_yaml(REPO / "configs" / "paper-lstm.yaml") == C.Config()
+    assert C.load_yaml(REPO / "configs" / "paper" / "paper-lstm.yaml") == C.Config()
 
 
 @pytest.mark.parametrize("path", PRESETS, ids=lambda p: p.stem)
@@ -76,25 +75,25 @@ def test_every_preset_loads_and_has_the_right_parameter_counts(path):
 @pytest.mark.parametrize("path", ROBOT_PRESETS + PPO_PRESETS, ids=lambda p: p.stem)
 def test_robot_and_ppo_presets_load_with_their_own_readers(path):
     from jaxnav.robot import config as robot_config
-    from jaxnav.training import ppo_cli
+    from jaxnav.training import presets
 
     assert robot_config.is_robot_config(path) == (path in ROBOT_PRESETS)
-    assert ppo_cli.wants_ppo(["--config", str(path)]) == (path in PPO_PRESETS)
+    assert (presets.kind_of(presets.read_preset(path)[0]) == "ppo") == (path in PPO_PRESETS)
     if path in ROBOT_PRESETS:
         assert robot_config.load(path).name == path.stem
     else:
-        cfg = ppo_cli.resolve(path)
-        assert cfg["name"] == path.stem
-        assert C.resolve(REPO / cfg["supervised"]).models  # its supervised stage is a preset that loads
+        cfg = C.resolve_ppo(path)
+        assert cfg.name == path.stem
+        assert C.resolve(cfg.supervised).models  # its supervised stage is a preset that loads
 
 
 def test_paper_presets_hold_tables_i_and_ii():
     for name in ("paper-lstm", "paper-adadelta"):
-        cfg = C.load_yaml(REPO / "configs" / f"{name}.yaml")
+        cfg = C.load_yaml(REPO / "configs" / "paper" / f"{name}.yaml")
         assert (cfg.train.l1, cfg.train.seq_len) == (1e-5, 512)
         assert [m.kind for m in cfg.models] == ["lstm", "mlp"]
         assert (cfg.data.train_steps, cfg.data.val_steps, cfg.data.max_path_length) == (102400, 10240, 300.0)
-    t = C.load_yaml(REPO / "configs" / "paper-adadelta.yaml").train
+    t = C.load_yaml(REPO / "configs" / "paper" / "paper-adadelta.yaml").train
     assert (t.optimizer, t.learning_rate, t.rho, t.schedule) == ("adadelta", 0.1, 0.95, "constant")
 
 

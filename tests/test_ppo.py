@@ -337,20 +337,23 @@ def test_two_devices_give_the_same_update_as_one():
 
 
 def test_train_dispatches_ppo_presets_and_rejects_bad_keys(tmp_path):
-    from jaxnav.training import ppo_cli
+    from jaxnav.training import config as config_lib
+    from jaxnav.training import presets
 
-    assert ppo_cli.wants_ppo(["--config", str(REPO / "configs/ppo-tiny.yaml"), "--out", "x"])
-    assert ppo_cli.wants_ppo(["--config", str(REPO / "configs/ppo.yaml")])
-    assert not ppo_cli.wants_ppo(["--config", str(REPO / "configs/tiny.yaml")])
-    assert not ppo_cli.wants_ppo(["--out", str(tmp_path), "--resume"])
-    cfg = ppo_cli.resolve(REPO / "configs/ppo-tiny.yaml", ["ppo.num_updates=3"])
-    assert cfg["ppo"]["num_updates"] == 3 and ppo_cli.settings(cfg).num_envs == 64
+    def kind(source):
+        return presets.kind_of(presets.read_preset(source)[0])
+
+    assert kind(REPO / "configs/ppo-tiny.yaml") == "ppo"  # an old path: the preset of that name
+    assert kind("ppo") == kind(REPO / "configs/ppo/ppo.yaml") == kind("best") == "ppo"  # best: base: ppo
+    assert kind(REPO / "configs/tiny.yaml") == "supervised"
+    cfg = config_lib.resolve_ppo(REPO / "configs/ppo-tiny.yaml", ["ppo.num_updates=3"])
+    assert cfg.ppo.num_updates == 3 and cfg.ppo.num_envs == 64
     with pytest.raises(ConfigError, match="ppo.no_such_key"):
-        ppo_cli.resolve(REPO / "configs/ppo-tiny.yaml", ["ppo.no_such_key=1"])
+        config_lib.resolve_ppo(REPO / "configs/ppo-tiny.yaml", ["ppo.no_such_key=1"])
     with pytest.raises(ConfigError, match="num_minibatches"):
-        ppo_cli.resolve(None, ["ppo.num_envs=30", "ppo.num_minibatches=4"])
-    with pytest.raises(ConfigError, match=r"^ppo\.learning_rate = 'abc': expected float$"):
-        ppo_cli.resolve(None, ["ppo.learning_rate=abc"])
+        config_lib.resolve_ppo(None, ["ppo.num_envs=30", "ppo.num_minibatches=4"])
+    with pytest.raises(ConfigError, match=r"^ppo\.learning_rate = 'abc': expected a number$"):
+        config_lib.resolve_ppo(None, ["ppo.learning_rate=abc"])
 
 
 def test_speed_settings_keep_the_numbers_and_extra_inputs_reach_the_critic():

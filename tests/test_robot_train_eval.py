@@ -67,9 +67,9 @@ def test_config_errors_name_the_key(tmp_path):
     assert C.load(None, ["eval.turn_sign=-1"]).eval.turn_sign == -1.0
     with pytest.raises(ConfigError, match="train.augment = 'flip'"):
         C.load(None, ["train.augment=flip"])
-    assert C.load("configs/robot.yaml").train.augment == "mirror"
+    assert C.load("configs/robot/robot.yaml").train.augment == "mirror"
     assert C.load("configs/robot-faithful.yaml").train.augment == "none"
-    for preset in ("configs/robot.yaml", "configs/robot-faithful.yaml", "configs/robot-large.yaml"):
+    for preset in ("configs/robot/robot.yaml", "configs/robot-faithful.yaml", "robot-large"):  # old path, name
         assert C.load(preset).task == "robot" and C.is_robot_config(preset)
     faithful = C.load("configs/robot-faithful.yaml")
     assert (faithful.labels.lag, faithful.labels.wrap_yaw, faithful.labels.round_ranges, faithful.eval.turn_sign,
@@ -106,23 +106,27 @@ def test_train_then_evaluate_through_the_commands(tmp_path, capsys):
 
 
 def test_evaluate_missing_run_is_one_line_error(tmp_path, capsys):
-    from jaxnav.robot.commands import evaluate_main
+    import jaxnav.evaluate as grid_evaluate
 
-    assert evaluate_main(["--run", str(tmp_path / "nope")]) == 2
+    (tmp_path / "config.yaml").write_text("task: robot\n")  # a robot run folder without its parameters
+    assert grid_evaluate.main(["--run", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: ") and "config.yaml" in err and err.count("\n") == 1
+    assert err.startswith("error: ") and "params.npz" in err and err.count("\n") == 1
 
 
 def test_dispatch_only_takes_robot_configs(tmp_path):
-    from jaxnav.robot.commands import wants_robot_evaluate, wants_robot_train
+    from jaxnav.evaluate import run_kind
+    from jaxnav.training.presets import kind_of, read_preset
 
-    assert wants_robot_train(["--config", "configs/robot.yaml", "--quiet"])
-    assert wants_robot_train(["--config=configs/robot-faithful.yaml"])
-    assert not wants_robot_train(["--config", "configs/tiny.yaml"])
-    assert not wants_robot_train(["--set", "train.epochs=1"])
-    assert not wants_robot_evaluate(["--run", str(tmp_path)])
+    assert kind_of(read_preset("configs/robot.yaml")[0]) == "robot"  # an old path: the preset of that name
+    assert kind_of(read_preset("configs/robot/robot-faithful.yaml")[0]) == "robot"
+    assert kind_of(read_preset("configs/tiny.yaml")[0]) == "supervised"
+    assert run_kind(tmp_path) == "supervised"  # no config.yaml: the grid loader names what is missing
     (tmp_path / "config.yaml").write_text("task: robot\n")
-    assert wants_robot_evaluate(["--run", str(tmp_path)]) and wants_robot_evaluate([f"--run={tmp_path}"])
+    assert run_kind(tmp_path) == "robot"
+    (tmp_path / "config.yaml").write_text("task: boat\n")
+    with pytest.raises(ConfigError, match="task = 'boat'"):
+        run_kind(tmp_path)
 
 
 def test_weight_decay_spares_biases_and_cosine_ends_at_zero():

@@ -132,6 +132,15 @@ def kind_of(data: dict) -> str:
     return "ppo" if algo == "ppo" else "supervised"
 
 
+def read_kind(source: str | Path) -> tuple[str, dict, Path]:
+    """``(kind, mapping, file)`` of a preset path or name (:func:`read_preset`, then :func:`kind_of`)."""
+    data, path = read_preset(source)
+    try:
+        return kind_of(data), data, path
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}") from None
+
+
 # ---------------------------------------------------------------------------- mapping -> dataclass
 
 

@@ -1,0 +1,120 @@
+"""The one config loader: preset names and folders, ``base:`` chains, the discriminator, every preset unchanged."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from jaxnav.errors import ConfigError
+from jaxnav.robot import config as robot_config
+from jaxnav.training import config as C
+from jaxnav.training import presets
+
+REPO = Path(__file__).resolve().parents[1]
+# Every preset's resolved config, computed from the files as they were before the folders and base: chains
+# (git show e178227:configs/NAME.yaml, read by this loader, which the old readers agreed with key for key).
+RESOLVED = json.loads((REPO / "tests" / "data" / "presets_resolved.json").read_text())
+LOADERS = {"supervised": C.load_yaml, "ppo": C.resolve_ppo, "robot": robot_config.load}
+
+
+def _resolved(source) -> tuple[str, dict]:
+    kind = presets.read_kind(source)[0]
+    return kind, presets.to_dict(LOADERS[kind](source))
+
+
+def test_preset_names_are_unique_and_every_old_one_is_there():
+    files = presets.preset_files()  # raises on a name used twice
+    assert set(files) == set(RESOLVED)
+    assert {p.parent.name for p in files.values()} == {"configs", "paper", "levers", "ppo", "robot"}
+
+
+@pytest.mark.parametrize("name", sorted(RESOLVED))
+def test_every_preset_resolves_to_its_old_config(name):
+    kind, cfg = _resolved(name)
+    assert kind == RESOLVED[name]["kind"]
+    assert presets.differences(RESOLVED[name]["config"], cfg) == []
+
+
+@pytest.mark.parametrize("name", ["best", "ppo", "robot-large", "gamelike-mix", "tiny"])
+def test_old_path_new_path_and_name_are_the_same_preset(name):
+    new = presets.preset_files()[name]
+    old = REPO / "configs" / f"{name}.yaml"  # the layout before the folders
+    found = {presets.find_preset(text).resolve() for text in (name, old, f"configs/{name}.yaml", f"{name}.yaml")}
+    assert found == {new.resolve()}
+    assert _resolved(old) == _resolved(new)
+
+
+def test_base_values_written_here():
+    best = C.resolve_ppo("best")  # base: ppo, four changes
+    assert (best.name, best.supervised, best.ppo.num_updates, best.ppo.learning_rate) == (
+        "best", "configs/best-dagger.yaml", 1000, 0.003)
+    assert (best.ppo.num_envs, best.max_seconds, best.ppo.num_devices) == (1024, 1200.0, 0)  # from ppo.yaml
+    field = C.load_yaml("dagger-field")  # dagger-field -> dagger -> inputs-masked: a chain of three
+    assert (field.dagger.teacher, field.dagger.rounds, field.train.loss, field.data.train_steps) == (
+        "field", 4, "masked", 102400)
+    assert C.load_yaml("best-small").models == C.load_yaml("memory-small").models
+
+
+def test_base_merges_mappings_and_replaces_lists(tmp_path):
+    (tmp_path / "a.yaml").write_text("name: a\ntrain:\n  epochs: 3\n  l1: 0.5\nmodels: [lstm, mlp]\n")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "b.yaml").write_text("base: ../a.yaml\nname: b\ntrain:\n  epochs: 5\nmodels: [mlp]\n")
+    (tmp_path / "c.yaml").write_text("base: sub/b.yaml\ntrain:\n  batch_size: 2\n")
+    cfg = C.resolve(tmp_path / "c.yaml", ["train.l1=0.25"])
+    assert (cfg.name, cfg.train.epochs, cfg.train.batch_size, cfg.train.l1) == ("b", 5, 2, 0.25)
+    assert [m.kind for m in cfg.models] == ["mlp"]
+    (tmp_path / "d.yaml").write_text("base: paper-lstm\nname: d\n")  # a preset name
+    assert C.resolve(tmp_path / "d.yaml") == C.Config(name="d")
+
+
+@pytest.mark.parametrize("files, fragment", [
+    ({"a.yaml": "base: b.yaml\n", "b.yaml": "base: a.yaml\n"}, "makes a cycle (a.yaml -> b.yaml -> a.yaml)"),
+    ({"a.yaml": "base: a.yaml\n"}, "makes a cycle (a.yaml -> a.yaml)"),
+    ({"a.yaml": "base: nowhere.yaml\n"}, "base = 'nowhere.yaml': no such preset"),
+    ({"a.yaml": "base: [1]\n"}, "base = [1]: expected a preset file or name"),
+    ({"a.yaml": "base: b.yaml\n", "b.yaml": "train:\n  epochz: 1\n"}, "unknown config key 'train.epochz'"),
+    ({"a.yaml": "algo: sac\n"}, "algo = 'sac'"),
+])
+def test_bad_base_is_one_line_naming_the_file(tmp_path, files, fragment):
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    with pytest.raises(ConfigError) as info:
+        kind, _, _ = presets.read_kind(tmp_path / "a.yaml")
+        LOADERS[kind](tmp_path / "a.yaml")
+    msg = str(info.value)
+    assert fragment in msg and "a.yaml" in msg and "\n" not in msg
+
+
+def test_kind_of_reads_the_discriminator():
+    assert presets.kind_of({}) == presets.kind_of({"algo": "supervised"}) == "supervised"
+    assert presets.kind_of({"algo": "ppo"}) == "ppo" and presets.kind_of({"task": "robot"}) == "robot"
+    for bad in ({"task": "boat"}, {"algo": "sac"}, {"task": "robot", "algo": "ppo"}):
+        with pytest.raises(ConfigError):
+            presets.kind_of(bad)
+
+
+def test_a_missing_file_outside_configs_is_not_taken_for_a_preset(tmp_path):
+    with pytest.raises(ConfigError, match="no such config file"):
+        presets.find_preset(tmp_path / "tiny.yaml")  # same name as a preset, but a path elsewhere: an error
+
+
+def test_preset_names_must_be_unique(tmp_path):
+    (tmp_path / "x").mkdir()
+    (tmp_path / "y").mkdir()
+    (tmp_path / "x" / "p.yaml").write_text("name: p\n")
+    (tmp_path / "y" / "p.yaml").write_text("name: p\n")
+    with pytest.raises(ConfigError, match="preset name 'p' is also"):
+        presets.preset_files(tmp_path)
+
+
+def test_one_set_syntax_for_every_config():
+    assert C.resolve(None, ["models.lstm.hidden=16"]).model("lstm").hidden == 16
+    ppo = C.resolve_ppo("ppo-tiny", ["model.hidden=8", "init=scratch", "max_seconds=none", "ppo.anneal_lr=false"])
+    assert (ppo.model.hidden, ppo.init, ppo.max_seconds, ppo.ppo.anneal_lr) == (8, "scratch", None, False)
+    robot = robot_config.load("robot", ["eval.bins=[0.5,2,4]", "train.keep=final"])
+    assert (robot.eval.bins, robot.train.keep) == ((0.5, 2.0, 4.0), "final")
+    for load, key in ((C.resolve, "train.epochz"), (C.resolve_ppo, "ppo.epochz"), (robot_config.load, "map.sizes")):
+        with pytest.raises(ConfigError, match=f"unknown config key '{key}'"):
+            load(None, [f"{key}=1"])
