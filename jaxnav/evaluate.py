@@ -28,7 +28,7 @@ from jaxnav.evaluation.problems import _map_name_of_file, discover_families
 from jaxnav.reporting.tables import json_summary, results_markdown, results_payload, write_results
 from jaxnav.robot import commands as robot_commands
 from jaxnav.sim.distributed import initialize
-from jaxnav.training.presets import kind_of, read_mapping
+from jaxnav.training.presets import read_kind
 
 
 def _lengths(text: str) -> tuple[float, ...]:
@@ -120,16 +120,12 @@ def _print_summary(ev: Evaluation) -> None:
 
 
 def run_kind(run: Path) -> str:
-    """What a run folder holds, from its parsed ``config.yaml`` (:func:`jaxnav.training.presets.kind_of`);
+    """What a run folder holds, from its parsed ``config.yaml`` (:func:`jaxnav.training.presets.read_kind`);
     ``supervised`` when there is none (the grid loader then names what is missing)."""
     path = Path(run) / "config.yaml"
     if not path.is_file():
         return "supervised"
-    data = read_mapping(path)
-    try:
-        return kind_of(data)
-    except JaxnavError as err:
-        raise JaxnavError(f"{path}: {err}") from None
+    return read_kind(path)[0]
 
 
 @cli_main
