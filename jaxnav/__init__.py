@@ -12,7 +12,8 @@ Layout (one room per concern; a room imports only rooms above it in this list, s
 - ``data``        the on-disk cache and the Table I datasets
 - ``agents``      the networks (one layer description); ``agents.policy`` re-exports ``sim.policy``
 - ``robot``       the robot simulator
-- ``training``    the typed config, the train program, checkpoints, the run folder (``runs``)
+- ``training``    the one config loader (``presets``) and the typed configs, the one host loop (``harness``), the
+  supervised, DAgger and PPO programs, checkpoints, the run folder (``runs``)
 - ``reporting``   statistics, Markdown/JSON tables, pictures
 - ``evaluation``  problems, solvers and timers, experiments, diagnostics
 - commands    ``python -m jaxnav.train`` / ``evaluate`` / ``astar`` / ``generate`` / ``dataset`` / ``diagnose``
