@@ -161,3 +161,9 @@ def test_resume_without_config_reads_the_run_folders_own(tmp_path, capsys):
     (tmp_path / "ppo.yaml").write_text("algo: ppo\nname: x\nppo:\n  num_envs: 30\n  num_minibatches: 4\n")
     assert train_cmd.main(["--resume", "--out", str(tmp_path)]) == 2  # read as PPO: its own validation speaks
     assert "ppo.num_envs = 30" in capsys.readouterr().err
+
+
+def test_every_kind_has_a_trainer():
+    from jaxnav.training import presets
+
+    assert set(train_cmd.TRAINERS) == set(presets.KINDS)
