@@ -1,5 +1,5 @@
-# Recurrent PPO (issue 11) after the paper's supervised recipe: `python -m jaxnav.train --config configs/ppo.yaml`
-# trains configs/paper-lstm.yaml into RUN/supervised first (about 2 minutes), then fine-tunes its LSTM
+# Recurrent PPO (issue 11) after the paper's supervised recipe: `python -m jaxnav.train --config ppo`
+# trains configs/paper/paper-lstm.yaml into RUN/supervised first (about 2 minutes), then fine-tunes its LSTM
 # (1,256 weights; the critic is separate and not deployed) by acting on the generated training maps
 # under the strict protocol. Evaluate the run folder like any other: python -m jaxnav.evaluate --run RUN.
 algo: ppo

@@ -1,5 +1,5 @@
 # The authors' robot code (nikfio/LSTM_on_Create2, branch out-direction), its choices and bugs kept
-# as explicit switches, on the same simulated lab as configs/robot.yaml.
+# as explicit switches, on the same simulated lab as configs/robot/robot.yaml.
 task: robot
 name: robot-faithful
 labels:

@@ -1,7 +1,7 @@
 # The laser-scanner robot of the paper's Section V, simulated (jaxnav.robot): a 720-beam scanner over
 # [-90, +90) deg, 8 section averages + goal distance/angle + heading + previous action -> 5 actions.
 # Table VII's sizes: 3,000 training and 1,000 validation samples; sequences of 30 steps.
-# The authors' bugs are fixed here; configs/robot-faithful.yaml keeps them as switches.
+# The authors' bugs are fixed here; configs/robot/robot-faithful.yaml keeps them as switches.
 task: robot
 name: robot
 seed: 0
