@@ -242,6 +242,25 @@ def collect(cfg, model_cfg, params, pairs, round_number: int, cache: dict) -> tu
     return steps, info
 
 
+def empty_steps() -> Steps:
+    """No steps (the aggregate before round 1)."""
+    return Steps(np.zeros((0, 11), np.float32), np.zeros(0, np.int32), np.zeros(0, bool))
+
+
+def run_round(cfg, model_cfg, state, base: Steps, extra: Steps, pairs, round_number: int, train_epochs: Callable,
+              log: Callable[[str], None], cache: dict):
+    """Round ``round_number`` of ``cfg.dagger`` for one model: ``(state, extra, info)``, ``extra`` the DAgger steps
+    aggregated so far (the supervised ``base`` not included; the newest ``dagger.max_steps`` kept)."""
+    new, info = collect(cfg, model_cfg, jax.device_get(state.params), pairs, round_number, cache)
+    extra = last_paths(concat(extra, new), cfg.dagger.max_steps)
+    state, train_info = train_epochs(state, concat(base, extra), round_number)
+    info.update(train_info, aggregate_steps=int(len(base.action) + len(extra.action)))
+    log(f"dagger round {round_number}: beta {info['beta']:.3f}, agent success {info['agent_success']:.3f} on "
+        f"{info['agent_problems']} problems, +{info['new_steps']} steps ({info['collect_seconds']:.1f} s), "
+        f"aggregate {info['aggregate_steps']}")
+    return state, extra, info
+
+
 def run_rounds(cfg, model_cfg, state, base: Steps, pairs, train_epochs: Callable, log: Callable[[str], None],
                cache: dict | None = None):
     """Run every DAgger round of ``cfg.dagger`` for one model: ``(state, aggregate Steps, per-round info)``.
@@ -249,19 +268,13 @@ def run_rounds(cfg, model_cfg, state, base: Steps, pairs, train_epochs: Callable
     ``train_epochs(state, steps, round_number) -> (state, info dict)`` trains on the aggregate (the trainer's).
     """
     cache = {} if cache is None else cache
-    extra = Steps(np.zeros((0, 11), np.float32), np.zeros(0, np.int32), np.zeros(0, bool))
-    infos = []
+    extra, infos = empty_steps(), []
     for r in range(1, cfg.dagger.rounds + 1):
-        new, info = collect(cfg, model_cfg, jax.device_get(state.params), pairs, r, cache)
-        extra = last_paths(concat(extra, new), cfg.dagger.max_steps)
-        state, train_info = train_epochs(state, concat(base, extra), r)
-        info.update(train_info, aggregate_steps=int(len(base.action) + len(extra.action)))
+        state, extra, info = run_round(cfg, model_cfg, state, base, extra, pairs, r, train_epochs, log, cache)
         infos.append(info)
-        log(f"dagger round {r}: beta {info['beta']:.3f}, agent success {info['agent_success']:.3f} on "
-            f"{info['agent_problems']} problems, +{info['new_steps']} steps ({info['collect_seconds']:.1f} s), "
-            f"aggregate {info['aggregate_steps']}")
     return state, concat(base, extra), infos
 
 
-__all__ = ["Problems", "Steps", "agent_walks", "collect", "concat", "draw_problems", "label_walks", "last_paths",
-           "moves_of", "round_beta", "run_rounds", "teacher_walks", "training_pairs", "walks"]
+__all__ = ["Problems", "Steps", "agent_walks", "collect", "concat", "draw_problems", "empty_steps", "label_walks",
+           "last_paths", "moves_of", "round_beta", "run_round", "run_rounds", "teacher_walks", "training_pairs",
+           "walks"]

@@ -378,9 +378,10 @@ def _from_tree(tree: dict) -> dict[str, TrainState]:
 
 
 def supervised_plan(cfg: Config, programs: dict[str, Programs], inits: dict[str, Callable], train_seqs: Sequences,
-                    val_seqs: Sequences) -> harness.Plan:
+                    val_seqs: Sequences, rounds: DaggerRounds | None = None) -> harness.Plan:
     """The harness plan of the supervised epochs: unit ``k`` (0-based) is model ``k // epochs``'s epoch
-    ``k % epochs``; checkpoints every ``train.checkpoint_every`` epochs and after each model's last."""
+    ``k % epochs``; checkpoints every ``train.checkpoint_every`` epochs and after each model's last. ``rounds``:
+    the DAgger rounds, the units after those (never checkpointed)."""
     t = cfg.train
     key_init, key_shuffle = jax.random.split(jax.random.key(t.seed))
     models = list(cfg.models)
@@ -390,6 +391,8 @@ def supervised_plan(cfg: Config, programs: dict[str, Programs], inits: dict[str,
         return Progress(states, {m.model_key: 0.0 for m in models}, {m.model_key: None for m in models})
 
     def advance(p: Progress, done: int, wall: Callable[[], float]):
+        if done >= len(models) * t.epochs:
+            return rounds.advance(p, done, wall)
         m, epoch = models[done // t.epochs], done % t.epochs
         name = m.model_key
         tic = time.perf_counter()
@@ -418,11 +421,14 @@ def supervised_plan(cfg: Config, programs: dict[str, Programs], inits: dict[str,
         return Progress(_from_tree(tree), {k: float(v) for k, v in meta["seconds"].items()}, dict(meta["reached"]))
 
     def due(done: int) -> bool:
+        if done > len(models) * t.epochs:  # a DAgger round
+            return False
         epoch = (done - 1) % t.epochs + 1
         return epoch % t.checkpoint_every == 0 or epoch == t.epochs
 
     return harness.Plan(
-        total=len(models) * t.epochs, init=init, advance=advance, tree=lambda p: _state_tree(p.states),
+        total=len(models) * t.epochs + (rounds.units if rounds is not None else 0), init=init, advance=advance,
+        tree=lambda p: _state_tree(p.states),
         untree=untree, meta=lambda p, done: {"config": config_lib.to_dict(cfg), "step": done, "seconds": p.seconds,
                                              "reached": p.reached},
         checkpoint_due=due, step_key="step", desc="training", unit="epoch", keep_checkpoints=t.keep_checkpoints,
@@ -454,35 +460,49 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
                             t.adadelta_eps)
     compiled = {m.model_key: programs_for(m, opt, t.l1, t.batch_size, t.loss) for m in cfg.models}
     programs = {k: p for k, (p, _) in compiled.items()}
-    plan = supervised_plan(cfg, programs, {k: i for k, (_, i) in compiled.items()}, train_seqs, val_seqs)
+    rounds = DaggerRounds(cfg, streams, val_seqs, log) if cfg.dagger.rounds > 0 else None
+    plan = supervised_plan(cfg, programs, {k: i for k, (_, i) in compiled.items()}, train_seqs, val_seqs, rounds)
     result = harness.train(plan, out, resume=resume, progress=progress, log=log)
-    states, seconds = dict(result.state.states), dict(result.state.seconds)
-    dagger_info = None
-    if cfg.dagger.rounds > 0:
-        dagger_info = run_dagger(cfg, states, streams, val_seqs, seconds, result.lines, out, result.wall, log)
-    return finish(cfg, out, states, programs, train_seqs, val_seqs, seconds, result.state.reached, result.wall(),
-                  dagger_info)
+    return finish(cfg, out, result.state.states, programs, train_seqs, val_seqs, result.state.seconds,
+                  result.state.reached, result.wall(), rounds.info if rounds is not None else None)
 
 
-def run_dagger(cfg: Config, states: dict[str, TrainState], streams: Streams, val_seqs: Sequences, seconds: dict,
-               metrics: list[dict], out: Path, wall: Callable[[], float], log: Callable[[str], None]) -> dict:
-    """The DAgger rounds of ``cfg.dagger`` for every model after its supervised epochs (:mod:`jaxnav.training.dagger`);
-    updates ``states``, ``seconds`` and ``metrics`` in place; returns per model the list of round records.
+class DaggerRounds:
+    """The DAgger rounds after the supervised epochs as harness units (:mod:`jaxnav.training.dagger`): model ``i``'s
+    round ``r`` (1-based) is ``dagger.epochs`` epochs at units ``S + ((i * rounds) + r - 1) * dagger.epochs`` on,
+    ``S`` = the supervised epochs of every model. Host-side and never checkpointed: a resumed run repeats the
+    rounds from the supervised end (a finished run can take them on: ``dagger`` is a resume-ignored section)."""
 
-    Not checkpointed: a resumed run repeats the rounds from the supervised end."""
-    from jaxnav.training import dagger
+    def __init__(self, cfg: Config, streams: Streams, val_seqs: Sequences, log: Callable[[str], None]):
+        self.cfg, self.val_seqs, self.log = cfg, val_seqs, log
+        self.first = len(cfg.models) * cfg.train.epochs  # the first DAgger unit
+        self.units = len(cfg.models) * cfg.dagger.rounds * cfg.dagger.epochs
+        self.base = streams.train
+        self.key_shuffle = jax.random.fold_in(jax.random.key(cfg.train.seed), 7919)
+        self.pairs = None  # the training maps, loaded at the first round
+        self.cache: dict = {}
+        self.extra: dict = {}  # model -> the DAgger steps aggregated so far
+        self.info: dict = {m.model_key: {"rounds": [], "seconds": 0.0} for m in cfg.models}
+        self.collect_seconds: dict = {m.model_key: 0.0 for m in cfg.models}
 
-    t, d = cfg.train, cfg.dagger
-    pairs = dagger.training_pairs(cfg.data)
-    base = dagger.Steps(np.asarray(streams.train.obs), np.asarray(streams.train.action),
-                        np.asarray(streams.train.path_start))
-    cache: dict = {}
-    result = {}
-    key_shuffle = jax.random.fold_in(jax.random.key(t.seed), 7919)
-    for i, m in enumerate(cfg.models):
+    def advance(self, p: Progress, done: int, wall: Callable[[], float]):
+        """The next round from unit ``done``: ``(progress, dagger.epochs, metric lines, bar text)``."""
+        from jaxnav.training import dagger
+
+        cfg, t, d = self.cfg, self.cfg.train, self.cfg.dagger
+        k = (done - self.first) // d.epochs
+        i, round_number = k // d.rounds, k % d.rounds + 1
+        m = cfg.models[i]
         name = m.model_key
+        tic = time.perf_counter()
+        if self.pairs is None:
+            self.pairs = dagger.training_pairs(cfg.data)
+            self.base = dagger.Steps(np.asarray(self.base.obs), np.asarray(self.base.action),
+                                     np.asarray(self.base.path_start))
+        seconds = dict(p.seconds)
+        lines: list[dict] = []
 
-        def train_epochs(state, steps, round_number, m=m, name=name, i=i):
+        def train_epochs(state, steps, round_number):
             seqs = jax.device_put(make_sequences(steps.obs, steps.action, steps.path_start, t.seq_len,
                                                  t.align_paths))
             nb = int(seqs.action.shape[0]) // t.batch_size
@@ -490,25 +510,28 @@ def run_dagger(cfg: Config, states: dict[str, TrainState], streams: Streams, val
             programs, _ = programs_for(m, opt, t.l1, t.batch_size, t.loss)
             state = TrainState(state.params, opt.build().init(state.params))
             for epoch in range(d.epochs):
-                tic = time.perf_counter()
-                key = jax.random.fold_in(jax.random.fold_in(key_shuffle, i), round_number * 10_000 + epoch)
+                tic_epoch = time.perf_counter()
+                key = jax.random.fold_in(jax.random.fold_in(self.key_shuffle, i), round_number * 10_000 + epoch)
                 state, train_stats = programs.epoch(state, key, seqs)
-                val_loss, val_acc = loss_accuracy(programs.eval_stats(state.params, val_seqs))
+                val_loss, val_acc = loss_accuracy(programs.eval_stats(state.params, self.val_seqs))
                 train_loss, train_acc = loss_accuracy(train_stats)
-                seconds[name] += time.perf_counter() - tic
-                metrics.append({"model": name, "dagger_round": round_number, "epoch": epoch + 1,
-                                "step": (metrics[-1]["step"] + 1) if metrics else 1, "train_loss": train_loss,
-                                "train_accuracy": train_acc, "val_loss": val_loss, "val_accuracy": val_acc,
-                                "seconds": seconds[name], "wall_seconds": wall()})
-            harness.write_metrics(out / "metrics.jsonl", metrics)
+                seconds[name] += time.perf_counter() - tic_epoch
+                lines.append({"model": name, "dagger_round": round_number, "epoch": epoch + 1,
+                              "step": done + len(lines) + 1, "train_loss": train_loss, "train_accuracy": train_acc,
+                              "val_loss": val_loss, "val_accuracy": val_acc, "seconds": seconds[name],
+                              "wall_seconds": wall()})
             return state, {"train_accuracy": train_acc, "val_accuracy": val_acc}
 
-        tic = time.perf_counter()
-        states[name], _, infos = dagger.run_rounds(cfg, m, states[name], base, pairs, train_epochs,
-                                                   lambda msg, name=name: log(f"{name}: {msg}"), cache)
-        seconds[name] += sum(r["collect_seconds"] for r in infos)
-        result[name] = {"rounds": infos, "seconds": time.perf_counter() - tic}
-    return result
+        state, self.extra[name], info = dagger.run_round(
+            cfg, m, p.states[name], self.base, self.extra.get(name, dagger.empty_steps()), self.pairs, round_number,
+            train_epochs, lambda msg: self.log(f"{name}: {msg}"), self.cache)
+        self.info[name]["rounds"].append(info)
+        self.info[name]["seconds"] += time.perf_counter() - tic
+        self.collect_seconds[name] += info["collect_seconds"]
+        if round_number == d.rounds:  # the model's collection time joins its training seconds at its end
+            seconds[name] += self.collect_seconds[name]
+        text = f"{name} dagger round {round_number} val {info['val_accuracy']:.4f}"
+        return p._replace(states={**p.states, name: state}, seconds=seconds), d.epochs, lines, text
 
 
 def finish(cfg: Config, out: Path, states: dict[str, TrainState], programs: dict[str, Programs],
