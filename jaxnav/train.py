@@ -160,12 +160,10 @@ def train_robot(args, source) -> int:
     from jaxnav.training.harness import default_out
 
     _refuse(args, "robot", "--init", "--maps", "--coordinator", "--num-processes", "--process-id")
-    if args.resume:
-        raise ConfigError("--resume: a robot run keeps no checkpoints; train it again into a new --out")
     sets = list(args.sets) + ([f"data.cache_dir={args.cache_dir}"] if args.cache_dir is not None else [])
     cfg = robot_config.load(source, sets)
     out = args.out if args.out is not None else default_out(cfg.name)
-    return robot_commands.train(cfg, out, quiet=args.quiet)
+    return robot_commands.train(cfg, out, resume=args.resume, quiet=args.quiet)
 
 
 TRAINERS: dict[str, Callable] = {"supervised": train_supervised, "ppo": train_ppo, "robot": train_robot}

@@ -147,7 +147,6 @@ def test_guard_refuses_a_folder_holding_a_run(tmp_path):
 @pytest.mark.parametrize("argv, fragment", [
     (["--config", "robot", "--init", "scratch"], "--init: not for a robot run"),
     (["--config", "tiny", "--coordinator", "localhost:1"], "--coordinator: not for a supervised run"),
-    (["--config", "robot", "--resume", "--out", "x"], "a robot run keeps no checkpoints"),
     (["--config", "ppo-tiny", "--num-processes", "2"], "needs --coordinator"),
     (["--config", "no-such-preset"], "no-such-preset: no such config file"),
 ])

@@ -77,14 +77,26 @@ def test_config_errors_name_the_key(tmp_path):
     assert C.from_dict(yaml.safe_load(C.to_yaml(faithful))) == faithful
 
 
-def test_train_then_evaluate_through_the_commands(tmp_path, capsys):
+def test_train_then_evaluate_through_the_commands(tmp_path, capsys, monkeypatch):
+    import shutil
+
     import jaxnav.evaluate as grid_evaluate
     import jaxnav.train as grid_train
+    from jaxnav.robot import training
 
+    monkeypatch.setattr(training, "CHECKPOINT_EVERY", 3)  # checkpoints after epochs 3, 6 and 8 (the last 2 kept)
     cfg_path = tmp_path / "tiny.yaml"
     cfg_path.write_text(yaml.safe_dump(TINY))
     run = tmp_path / "run"
     assert grid_train.main(["--config", str(cfg_path), "--out", str(run), "--quiet"]) == 0
+    killed = tmp_path / "killed"  # the run as a kill after epoch 7 leaves it: checkpoint 6, no summary
+    shutil.copytree(run, killed)
+    for name in ("summary.json", "params.npz", "checkpoints/8"):
+        shutil.rmtree(killed / name) if (killed / name).is_dir() else (killed / name).unlink()
+    assert grid_train.main(["--out", str(killed), "--resume", "--quiet"]) == 0  # its own config.yaml
+    a, b = np.load(run / "params.npz"), np.load(killed / "params.npz")
+    assert sorted(a) == sorted(b) and all(np.array_equal(a[k], b[k]) for k in a)
+    assert (killed / "metrics.jsonl").read_text().count("\n") == 8
     assert "validation accuracy" in capsys.readouterr().out
     records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     assert len(records) == 8

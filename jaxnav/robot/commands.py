@@ -9,11 +9,12 @@ from pathlib import Path
 from jaxnav.robot.config import RobotConfig
 
 
-def train(cfg: RobotConfig, out: Path, quiet: bool = False) -> int:
-    """Train a robot run: data, LSTM, run folder; prints the accuracy."""
+def train(cfg: RobotConfig, out: Path, resume: bool = False, quiet: bool = False) -> int:
+    """Train a robot run (``resume``: from the last checkpoint in ``out``): data, LSTM, run folder; prints the
+    accuracy."""
     from jaxnav.robot.training import accuracy_line, run
 
-    summary = run(cfg, out, progress=not quiet)
+    summary = run(cfg, out, progress=not quiet, resume=resume)
     print(accuracy_line(summary))
     print(f"run folder: {out}  ({summary['seconds']:.1f} s); next: python -m jaxnav.evaluate --run {out}")
     return 0

@@ -1,9 +1,10 @@
 """Training the robot's LSTM on trace datasets: sequences of 30 steps, seeded, one run folder.
 
 The run folder holds ``config.yaml`` (the resolved config, ``task: robot``), ``metrics.jsonl``
-(one line an epoch), ``summary.json`` (final and best accuracies, data sizes, seconds) and
-``params.npz`` (the parameters of the best validation epoch, or the final ones with
-``train.keep: final``; written atomically).
+(one line an epoch), ``checkpoints/`` (Orbax, every 10 epochs: ``--resume`` continues bitwise),
+``summary.json`` (final and best accuracies, data sizes, seconds) and ``params.npz`` (the parameters of the
+best validation epoch, or the final ones with ``train.keep: final``; written atomically). The host loop is
+:func:`jaxnav.training.harness.train`'s.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxnav.errors import ConfigError, JaxnavError
+from jaxnav.errors import CheckpointUnreadable, ConfigError, JaxnavError
 from jaxnav.robot import config as C
 from jaxnav.robot import features as F
 from jaxnav.robot import lidar
@@ -209,12 +210,16 @@ class Progress(NamedTuple):
 
     params: Any
     opt_state: Any
-    best_params: Any  # host copy of the parameters of the best validation epoch so far (None before the first)
-    best: tuple[float, int]  # (val accuracy, epoch) of that epoch
+    best_params: Any  # the parameters of the best validation epoch so far (the initial ones before the first)
+    best: tuple[float, int]  # (val accuracy, epoch) of that epoch; (-1, 0) before the first
+
+
+CHECKPOINT_EVERY = 10  # epochs between checkpoints (and after the last)
+RESUME_IGNORES = ("data.cache_dir", "eval")  # what a resumed robot run may change (no parameter depends on it)
 
 
 def robot_plan(cfg: C.RobotConfig, tr: Sequences, va: Sequences, steps: int, t0: float) -> harness.Plan:
-    """The harness plan of the robot's epochs (no checkpoints: a robot run is minutes)."""
+    """The harness plan of the robot's epochs: a checkpoint every :data:`CHECKPOINT_EVERY` epochs and after the last."""
     scaling = scaling_of(cfg)
     optimizer = make_optimizer(cfg.train, steps)
     k_init, k_epochs = jax.random.split(jax.random.key(cfg.seed))
@@ -228,9 +233,9 @@ def robot_plan(cfg: C.RobotConfig, tr: Sequences, va: Sequences, steps: int, t0:
             params = jax.tree_util.tree_map(lambda *a: jnp.stack(a),
                                             *[M.init_params(kk, cfg.model.hidden, M.input_size(scaling))
                                               for kk in jax.random.split(k_init, k)])
-            return Progress(params, jax.vmap(optimizer.init)(params), None, (-1.0, 0))
+            return Progress(params, jax.vmap(optimizer.init)(params), params, (-1.0, 0))
         params = M.init_params(k_init, cfg.model.hidden, M.input_size(scaling))
-        return Progress(params, optimizer.init(params), None, (-1.0, 0))
+        return Progress(params, optimizer.init(params), params, (-1.0, 0))
 
     def advance(p: Progress, done: int, wall):
         params, opt_state, st = epoch(p.params, p.opt_state, jax.random.fold_in(k_epochs, done), tr_dev)
@@ -243,18 +248,29 @@ def robot_plan(cfg: C.RobotConfig, tr: Sequences, va: Sequences, steps: int, t0:
             best, best_params = (vacc, done + 1), jax.device_get(params)
         return Progress(params, opt_state, best_params, best), 1, [rec], f"val_acc={vacc:.3f}"
 
+    def check(meta: dict, where: str) -> None:
+        try:
+            saved = C.from_dict(meta["config"])
+        except (ConfigError, KeyError, TypeError) as err:
+            raise CheckpointUnreadable(f"{where}: checkpoint metadata unreadable: {err}") from None
+        harness.check_compatible(saved, cfg, RESUME_IGNORES, where)
+
+    def untree(p: Progress, tree: dict, meta: dict) -> Progress:
+        return Progress(tree["params"], tree["opt_state"], tree["best_params"],
+                        (float(meta["best"][0]), int(meta["best"][1])))
+
     return harness.Plan(
-        total=cfg.train.epochs, init=init, advance=advance, tree=lambda p: (p.params, p.opt_state),
-        untree=lambda p, tree, meta: p, meta=lambda p, done: {}, checkpoint_due=lambda done: False,
-        step_key="epoch", desc="epochs", unit="epoch", keep_checkpoints=0, files={"config.yaml": C.to_yaml(cfg)})
+        total=cfg.train.epochs, init=init, advance=advance,
+        tree=lambda p: {"params": p.params, "opt_state": p.opt_state, "best_params": p.best_params}, untree=untree,
+        meta=lambda p, done: {"config": C.to_dict(cfg), "best": list(p.best)},
+        checkpoint_due=lambda done: done % CHECKPOINT_EVERY == 0 or done == cfg.train.epochs, step_key="epoch",
+        desc="epochs", unit="epoch", keep_checkpoints=2, check=check, files={"config.yaml": C.to_yaml(cfg)})
 
 
 def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print, resume: bool = False) -> dict:
     """Build the data, train (:func:`robot_plan` through :func:`jaxnav.training.harness.train`), and write the
     run folder ``out``; the summary dict."""
     out = Path(out)
-    if resume:
-        raise ConfigError("--resume: a robot run keeps no checkpoints; train it again into a new --out")
     harness.guard(out, resume)
     t0 = time.perf_counter()
     train_ds, val_ds = datasets(cfg)
@@ -265,7 +281,7 @@ def run(cfg: C.RobotConfig, out: str | Path, progress: bool = True, log=print, r
     va = make_sequences(val_ds, cfg.train.seq_len)
     steps = cfg.train.epochs * max(tr.y.shape[0] // cfg.train.batch_size, 1)
     t1 = time.perf_counter()
-    result = harness.train(robot_plan(cfg, tr, va, steps, t0), out, progress=progress, log=log)
+    result = harness.train(robot_plan(cfg, tr, va, steps, t0), out, resume=resume, progress=progress, log=log)
     records, best = result.lines, result.state.best
     kept = result.state.best_params if cfg.train.keep == "best" else result.state.params
     M.save_params(out / "params.npz", kept)
