@@ -26,8 +26,8 @@ def _resolved(source) -> tuple[str, dict]:
 
 def test_preset_names_are_unique_and_every_old_one_is_there():
     files = presets.preset_files()  # raises on a name used twice
-    assert set(files) == set(RESOLVED)
-    assert {p.parent.name for p in files.values()} == {"configs", "paper", "levers", "ppo", "robot"}
+    assert set(RESOLVED) <= set(files)  # new presets may come (a planner's); none of the old ones may go
+    assert {p.parent.name for p in files.values()} >= {"configs", "paper", "levers", "ppo", "robot"}
 
 
 @pytest.mark.parametrize("name", sorted(RESOLVED))
