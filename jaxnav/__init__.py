@@ -19,7 +19,8 @@ Layout (one room per concern; a room imports only rooms above it in this list, s
 - ``planning``    the classic online planners
 - ``data``        the on-disk cache and the Table I datasets
 - ``agents``      the networks (one layer description); ``agents.policy`` re-exports ``sim.policy``
-- ``training``    the typed config, the train programs, checkpoints, the run folder (``runs``)
+- ``training``    the one config loader (``presets``) and the typed configs, the one host loop (``harness``), the
+  supervised, DAgger and PPO programs, checkpoints, the run folder (``runs``)
 - ``reporting``   statistics, Markdown/JSON tables, pictures
 - ``evaluation``  problems, solvers and timers, experiments, diagnostics
 - ``robot``       the laser-scanner robot

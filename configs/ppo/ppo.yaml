@@ -1,10 +1,10 @@
-# Recurrent PPO (issue 11) after the paper's supervised recipe: `python -m jaxnav.train --config configs/ppo.yaml`
-# trains configs/paper-lstm.yaml into RUN/supervised first (about 2 minutes), then fine-tunes its LSTM
+# Recurrent PPO (issue 11) after the paper's supervised recipe: `python -m jaxnav.train --config ppo`
+# trains configs/paper/paper-lstm.yaml into RUN/supervised first (about 2 minutes), then fine-tunes its LSTM
 # (1,256 weights; the critic is separate and not deployed) by acting on the generated training maps
 # under the strict protocol. Evaluate the run folder like any other: python -m jaxnav.evaluate --run RUN.
 algo: ppo
 name: ppo
-supervised: configs/paper-lstm.yaml
+supervised: configs/paper-lstm.yaml  # an old path: found by its name (configs/paper/paper-lstm.yaml)
 init: null  # a supervised run folder to start from instead; 'scratch' = fresh parameters
 protocol: strict
 seed: 0
