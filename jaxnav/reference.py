@@ -376,3 +376,128 @@ def bfs_component_count(free: np.ndarray) -> int:
                     seen[nr, nc] = True
                     queue.append((nr, nc))
     return count
+
+
+# ---------------------------------------------------------------------------- the knowledge window and its field
+
+
+def _leaving_bits(size: int) -> np.ndarray:
+    """u8[M, M]: bit ``k`` where move ``k`` from the window's cell at ``[i, j]`` (offset ``(i - M/2, j - M/2)`` from
+    the agent) leaves the window."""
+    bits = np.zeros((size, size), np.uint8)
+    for k in range(NUM_MOVES):
+        out = np.ones((size, size), bool)
+        dr, dc = int(DROW[k]), int(DCOL[k])
+        out[max(0, -dr): size - max(0, dr), max(0, -dc): size - max(0, dc)] = False
+        bits |= (out.astype(np.uint8) << np.uint8(k))
+    return bits
+
+
+class NumpyWindow:
+    """The slow twin of :mod:`jaxnav.agents.window`, in goal-relative cells (dicts, no ring): each step forgets
+    what left the window, takes the observation's facts from :func:`jaxnav.planning.knowledge.sense` on a fresh
+    knowledge map of the window's own cells, and closes the clause deduction and computes the illegal bits with
+    :mod:`jaxnav.planning.knowledge`'s own kernels on a crop of the window padded with one ring of unknown cells.
+
+    ``cells()`` / ``illegal()`` are u8[M, M] in map order (index ``[i, j]`` = offset ``(i - M/2, j - M/2)``
+    from the agent); ``illegal`` also sets the bits of moves leaving the window, as the device does."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.cell: dict = {}  # goal-relative cell -> FREE / BLOCKED
+        self.clause: set = set()  # top-left cells of the clause squares
+        self.centre = (0, 0)
+        self._illegal = np.zeros((size, size), np.uint8)
+        self.forgotten = 0  # known cells dropped by the last update (they left the window)
+
+    def _inside(self, q) -> bool:
+        h = self.size // 2
+        return -h <= q[0] - self.centre[0] < h and -h <= q[1] - self.centre[1] < h
+
+    def _cell_of(self, i: int, j: int):
+        h = self.size // 2
+        return (self.centre[0] + i - h, self.centre[1] + j - h)
+
+    def update(self, obs) -> None:
+        """Sense ``obs`` (f32[11], raw) at the agent's cell."""
+        from jaxnav.planning import knowledge as kn
+
+        m = self.size
+        self.centre = memory_offset_np(obs)
+        known = len(self.cell)
+        self.cell = {q: s for q, s in self.cell.items() if self._inside(q)}
+        self.forgotten = known - len(self.cell)
+        self.clause = {q for q in self.clause if self._inside(q) and self._inside((q[0] + 1, q[1] + 1))}
+        fresh = kn.new_knowledge(m, m)
+        kn.sense(fresh, np.asarray(obs, np.float32)[:8], m // 2, m // 2)
+        for i, j in zip(*np.nonzero(fresh.cell)):
+            q = self._cell_of(i, j)
+            self.cell[q] = max(self.cell.get(q, 0), int(fresh.cell[i, j]))
+        self.clause |= {self._cell_of(i, j) for i, j in zip(*np.nonzero(fresh.clause))}
+        # the deduction and the illegal bits, by knowledge.py's kernels on the window padded with unknown cells
+        buffers = list(kn.knowledge_buffers(m + 2, m + 2))
+        cell, illegal, clause = buffers[0], buffers[1], buffers[2]
+        for i in range(m):
+            for j in range(m):
+                q = self._cell_of(i, j)
+                cell[i + 1, j + 1] = self.cell.get(q, 0)
+                clause[i + 1, j + 1] = q in self.clause
+        kn._refresh_all(*buffers)
+        for i, j in zip(*np.nonzero(cell[1:-1, 1:-1])):
+            self.cell[self._cell_of(i, j)] = int(cell[i + 1, j + 1])
+        self._illegal = illegal[1:-1, 1:-1] | _leaving_bits(m)
+
+    def cells(self) -> np.ndarray:
+        """u8[M, M]: UNKNOWN / FREE / BLOCKED of the window's cells, map order."""
+        m = self.size
+        return np.array([[self.cell.get(self._cell_of(i, j), 0) for j in range(m)] for i in range(m)], np.uint8)
+
+    def illegal(self) -> np.ndarray:
+        """u8[M, M]: the known-illegal (or window-leaving) moves of the window's cells, map order."""
+        return self._illegal.copy()
+
+    def sources(self, border: str = "all") -> np.ndarray:
+        """f64[M, M]: the field's sources (:func:`jaxnav.agents.field.sources`), map order."""
+        m, h = self.size, self.size // 2
+        goal = (-self.centre[0], -self.centre[1])  # the goal's offset from the agent
+        near = (min(max(goal[0], -h), h - 1), min(max(goal[1], -h), h - 1))
+        src = np.full((m, m), np.inf)
+        for i in range(m):
+            for j in range(m):
+                q = self._cell_of(i, j)
+                on_border = i in (0, m - 1) or j in (0, m - 1)
+                if (i - h, j - h) == near or (border == "all" and near != goal and on_border):
+                    src[i, j] = octile_heuristic(q, (0, 0))
+        src[self.cells() == 2] = np.inf
+        return src
+
+    def field(self, border: str = "all") -> np.ndarray:
+        """f64[M, M]: the distance transform of the window's graph to the sources, by plain Dijkstra, map order."""
+        m = self.size
+        dist = self.sources(border)
+        bits = self._illegal
+        heap = [(dist[i, j], i, j) for i in range(m) for j in range(m) if np.isfinite(dist[i, j])]
+        heapq.heapify(heap)
+        while heap:
+            d, i, j = heapq.heappop(heap)
+            if d > dist[i, j]:
+                continue
+            for k in range(NUM_MOVES):  # the graph is symmetric: relax the neighbours that can move here
+                if bits[i, j] >> k & 1:
+                    continue
+                ni, nj = i + int(DROW[k]), j + int(DCOL[k])
+                nd = d + STEP_COST[k]
+                if nd < dist[ni, nj]:
+                    dist[ni, nj] = nd
+                    heapq.heappush(heap, (nd, ni, nj))
+        return dist
+
+    def move(self, border: str = "all", tie: float = 1e-3) -> tuple[np.ndarray, int]:
+        """``(neighbour distances f64[8], move)``: the field's move from the agent's cell, lowest ``k`` within tie."""
+        h = self.size // 2
+        dist = self.field(border)
+        near = np.full(NUM_MOVES, np.inf)
+        for k in range(NUM_MOVES):
+            if not self._illegal[h, h] >> k & 1:
+                near[k] = STEP_COST[k] + dist[h + int(DROW[k]), h + int(DCOL[k])]
+        return near, int(np.argmax(near <= near.min() + tie))

@@ -1,0 +1,173 @@
+"""Planning in the carry: a free-space distance-to-goal field over the knowledge window, repaired by sweeps.
+
+The window's graph (:func:`jaxnav.agents.window.edge_masks`): every cell of the window is a node, unknown
+cells count as free (the free-space assumption of :mod:`jaxnav.planning.dstar`), move ``k`` is an edge of
+octile cost unless it is known illegal (so no corner cutting through known-blocked cells) or leaves the
+window. The sources: the goal cell (0) when it lies inside the window; otherwise the goal is projected onto
+the window's border, each source starting at its octile distance to the goal: with ``border="nearest"`` the
+one border cell nearest the goal (the goal's offset clamped to the window), with ``border="all"`` (default)
+every border cell, so a known wall on the nearest border cell is routed around instead of cutting every
+path. Known-blocked cells are never sources.
+
+The field ``D`` f32[M, M] lives in the window's ring slots and is repaired by ``K`` Jacobi sweeps of the
+Bellman operator per step::
+
+    D'(u) = min(src(u), min over edges u -k-> v of cost_k + D(v)),   D' = inf where D' > bound
+
+Not ``min(D(u), ...)``: the operator forgets the old value, so values *rise* as well as fall. From any
+start ``T^n(D0)(u)`` is the least of the sources' costs over paths of fewer than ``n`` edges and of
+``D0`` plus the cost of ``n``-edge walks, and every edge costs at least 1; so after enough sweeps the field is
+exactly the distance transform of the window's graph, whatever walls appeared or cells were forgotten
+(tested against a Dijkstra twin). A stale value that lost its support rises by at least one per sweep
+("count to infinity") until the true value or ``bound`` (the largest finite source plus ``sqrt 2 M^2``, more
+than any simple path in the window) is reached; beyond ``bound`` a cell is unreachable (inf). Forgotten
+slots restart at inf (:func:`jaxnav.agents.window.shift`). D* Lite instead raises an underconsistent cell
+to inf at once and then lowers it; that converges in fewer sweeps after a big rise but needs the queue
+order to be correct, which a fixed number of parallel sweeps does not keep; the plain operator is exact in
+the limit and, per step, close to it where the agent is (the region that changed is small).
+
+:func:`neighbour_distances` (cost to each neighbour plus its field value, inf for a known-illegal move) are
+the agent's extra inputs; :func:`field_move` (the lowest ``k`` within :data:`TIE` of their minimum) is the
+free-space planner's move on the window: the device teacher's label.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav.agents.window import (
+    BLOCKED,
+    WindowConfig,
+    WindowState,
+    edge_masks,
+    empty_window,
+    move_open,
+    sense,
+    slot_offsets,
+)
+from jaxnav.moves import DCOL, DROW, NUM_MOVES, SQRT2, STEP_COST
+from jaxnav.sim.policy import Policy
+
+TIE = 1e-3  # field_move: the lowest move within this of the best (distinct octile lengths below ~300 differ more)
+_COST = np.asarray(STEP_COST, np.float32)
+_LOGIT_FLOOR = -1e30  # the logit of a move with no path (finite, so masked argmaxes stay well defined)
+
+
+def octile_to_goal(q_row, q_col):
+    """f32[...]: octile distance from goal-relative cells ``(q_row, q_col)`` to the goal (0, 0)."""
+    a, b = jnp.abs(q_row).astype(jnp.float32), jnp.abs(q_col).astype(jnp.float32)
+    return jnp.maximum(a, b) + jnp.float32(SQRT2 - 1.0) * jnp.minimum(a, b)
+
+
+def sources(cfg: WindowConfig, state: WindowState):
+    """f32[M, M]: each slot's source value (module docstring): 0 on the goal inside the window, else the octile
+    distance to the goal on the border cell(s) the goal is projected on; inf elsewhere and on known-blocked cells."""
+    m, half = cfg.size, cfg.size // 2
+    centre = state.centre
+    orow, ocol = slot_offsets(m, centre)
+    oct_ = octile_to_goal((orow + centre[0])[:, None], (ocol + centre[1])[None, :])
+    goal = -centre  # the goal's offset from the agent
+    near = jnp.clip(goal, -half, half - 1)
+    src = jnp.where((orow == near[0])[:, None] & (ocol == near[1])[None, :], oct_, jnp.inf)
+    if cfg.border == "all":
+        inside = jnp.all(near == goal)
+        edge = ((orow == -half) | (orow == half - 1))[:, None] | ((ocol == -half) | (ocol == half - 1))[None, :]
+        src = jnp.where(inside, src, jnp.where(edge, oct_, jnp.inf))
+    return jnp.where(state.cell == BLOCKED, jnp.inf, src).astype(jnp.float32)
+
+
+def _sweep_fn(cfg: WindowConfig, state: WindowState):
+    """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges and sources fixed."""
+    edges = edge_masks(state)
+    src = sources(cfg, state)
+    finite = jnp.where(jnp.isfinite(src), src, 0.0)
+    bound = jnp.max(finite) + jnp.float32(SQRT2 * cfg.size * cfg.size)
+
+    def sweep(d):
+        best = src
+        for k in range(NUM_MOVES):
+            nxt = jnp.roll(d, (-int(DROW[k]), -int(DCOL[k])), axis=(0, 1))
+            best = jnp.minimum(best, jnp.where(edges[k], _COST[k] + nxt, jnp.inf))
+        return jnp.where(best > bound, jnp.inf, best)
+
+    return sweep
+
+
+def relax(cfg: WindowConfig, state: WindowState, sweeps: int | None = None) -> WindowState:
+    """``state`` with ``sweeps`` (static, default ``cfg.sweeps``) Jacobi sweeps applied to its field."""
+    sweep = _sweep_fn(cfg, state)
+    d = state.field
+    for _ in range(cfg.sweeps if sweeps is None else sweeps):
+        d = sweep(d)
+    return state._replace(field=d)
+
+
+def converge(cfg: WindowConfig, state: WindowState, max_sweeps: int | None = None) -> WindowState:
+    """``state`` with its field swept until it no longer changes (at most ``max_sweeps``, default ``4 M^2``): the
+    exact distance transform of the window's graph (tests, and a reference for the incremental field)."""
+    sweep = _sweep_fn(cfg, state)
+    limit = 4 * cfg.size * cfg.size if max_sweeps is None else max_sweeps
+
+    def cond(carry):
+        i, d, prev = carry
+        return (i < limit) & jnp.any(d != prev)
+
+    def body(carry):
+        i, d, _ = carry
+        return i + 1, sweep(d), d
+
+    d0 = state.field
+    _, d, _ = jax.lax.while_loop(cond, body, (jnp.int32(1), sweep(d0), d0))
+    return state._replace(field=d)
+
+
+def step(cfg: WindowConfig, state: WindowState, obs) -> WindowState:
+    """One step of the planner in the carry: sense ``obs`` (f32[11], raw) into the window, then ``cfg.sweeps`` sweeps
+    of the field. One agent; vmap it."""
+    return relax(cfg, sense(cfg, state, obs))
+
+
+def neighbour_distances(state: WindowState):
+    """f32[8]: for each move ``k`` from the agent's cell, ``cost_k`` plus the field at its end; inf where the move is
+    known illegal (or no path is known from there)."""
+    m = state.cell.shape[0]
+    near = jnp.mod(state.centre[:, None] + jnp.arange(-2, 3, dtype=jnp.int32)[None, :], m)  # i32[2, 5]
+    cells = state.cell[near[0][:, None], near[1][None, :]]  # u8[5, 5] around the agent
+    clauses = state.clause[near[0][:, None], near[1][None, :]]
+    open_ = jnp.stack(move_open(lambda a, b: cells[2 + a, 2 + b], lambda a, b: clauses[2 + a, 2 + b]))
+    ends = state.field[near[0][2 + DROW], near[1][2 + DCOL]]  # f32[8]
+    return jnp.where(open_, jnp.asarray(_COST) + ends, jnp.inf)
+
+
+def field_move(state: WindowState):
+    """i32[]: the free-space planner's move: the lowest ``k`` whose neighbour distance is within :data:`TIE` of the
+    least (0 when none is finite)."""
+    dist = neighbour_distances(state)
+    best = jnp.min(dist)
+    return jnp.argmax(dist <= best + jnp.float32(TIE)).astype(jnp.int32)
+
+
+def field_logits(state: WindowState):
+    """f32[8]: ``-neighbour_distances`` (a floor for inf) with :data:`TIE` added on :func:`field_move`, so the plain or
+    masked argmax is the field's move."""
+    dist = neighbour_distances(state)
+    logits = jnp.where(jnp.isfinite(dist), -dist, jnp.float32(_LOGIT_FLOOR))
+    return logits + jnp.where(jnp.arange(NUM_MOVES) == field_move(state), jnp.float32(TIE), 0.0)
+
+
+def field_policy(cfg: WindowConfig) -> Policy:
+    """The free-space planner on the window as a :class:`~jaxnav.sim.policy.Policy`: the carry is the
+    :class:`WindowState`, the logits :func:`field_logits` (its argmax is :func:`field_move`); no parameters."""
+    cfg.validate()
+
+    def apply(params, carry, obs, key):
+        carry = step(cfg, carry, obs)
+        return carry, field_logits(carry)
+
+    return Policy(name=f"window-field-m{cfg.size}-k{cfg.sweeps}", init_carry=lambda: empty_window(cfg), apply=apply)
+
+
+__all__ = ["TIE", "converge", "field_logits", "field_move", "field_policy", "neighbour_distances", "octile_to_goal",
+           "relax", "sources", "step"]

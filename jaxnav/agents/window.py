@@ -1,0 +1,266 @@
+"""The knowledge window: what the eight ranges proved about the cells around the agent, in its JAX carry.
+
+The agent's cell relative to its goal, ``p = pos - goal``, is recovered from the observation alone
+(:func:`jaxnav.agents.memory.offset_from_obs`; exact for offsets up to 1,000). The window is the ``M x M``
+block of goal-relative cells ``q`` with ``q - p`` in ``[-M/2, M/2 - 1]^2`` (the agent at offset ``(0, 0)``,
+``M`` a power of two, :class:`WindowConfig`). It is stored as a ring (toroidal) buffer: cell ``q`` lives in
+slot ``q mod M``, so a move never copies the window; the goal is slot ``(0, 0)``.
+
+What a slot holds is exactly the knowledge of :mod:`jaxnav.planning.knowledge`, restricted to the window:
+
+- *facts* are what an observation proves about cells and 2x2 squares lying inside the window when it is
+  made: the own cell and the ray cells (and the two side cells of every diagonal step) FREE, the stop cell
+  of an orthogonal ray BLOCKED, the stopped square of a diagonal ray a *clause* ("not all four free"; kept
+  only when the whole square is inside the window), and the clause deduction (the only non-free cell of a
+  clause square is BLOCKED, once derived a fact of that cell);
+- a fact is kept while its cell (or every cell of its square) stays inside the window; a cell that leaves
+  the window is *forgotten* (its slot is reset when the window moves; a clause is dropped when any cell of
+  its square leaves) -- the window's "overflow". Facts about cells outside the window are never recorded;
+- the known-illegal moves are :mod:`jaxnav.planning.knowledge`'s rule on these facts, every cell outside
+  the window counting as UNKNOWN with no clause. Moves that leave the window are not edges of the
+  window's graph (:func:`edge_masks`; :func:`window_illegal` sets their bit too).
+
+With no forgetting (a map smaller than ``M/2 - 1`` cells a side, padded with blocked cells) the window is the
+knowledge map of :mod:`jaxnav.planning.knowledge` cropped to the window (tested); with forgetting it equals
+the slow twin :class:`jaxnav.reference.NumpyWindow` (tested). Everything is dense ``M x M`` array work
+(rolls and compares, no scatter), one agent per call: vmap it.
+
+The ranges must be uncapped within the window (a protocol's ``range_cap``, if any, must exceed
+``M/2 * sqrt 2``): a capped ray proves no stop.
+
+Memory per agent: ``cell`` and ``clause`` u8[M, M], the distance field f32[M, M] (:mod:`jaxnav.agents.field`)
+and the centre i32[2]: ``6 M^2 + 8`` bytes (6,152 B at M = 32, 24,584 B at M = 64).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav.agents.memory import offset_from_obs, ray_steps
+from jaxnav.errors import ConfigError
+from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, NUM_MOVES
+
+UNKNOWN, FREE, BLOCKED = 0, 1, 2  # the cell states of jaxnav.planning.knowledge
+BORDERS = ("all", "nearest")
+MIN_SIZE, MAX_SIZE = 16, 512
+
+
+@dataclasses.dataclass(frozen=True)
+class WindowConfig:
+    """Static settings of the window and its field (hashable)."""
+
+    size: int = 64  # M: the window is M x M cells around the agent (a power of two, 16 .. 512)
+    sweeps: int = 2  # K: relaxation sweeps of the distance field per step (>= 1)
+    border: str = "all"  # goal outside the window: "all" border cells or the "nearest" one start at their octile
+
+    def validate(self) -> WindowConfig:
+        """Raise a one-line ConfigError naming the first bad key; return self."""
+        m = self.size
+        if isinstance(m, bool) or not isinstance(m, int) or not MIN_SIZE <= m <= MAX_SIZE or m & (m - 1):
+            raise ConfigError(f"window.size must be a power of two in [{MIN_SIZE}, {MAX_SIZE}], got {m!r}")
+        if isinstance(self.sweeps, bool) or not isinstance(self.sweeps, int) or self.sweeps < 1:
+            raise ConfigError(f"window.sweeps must be an integer >= 1, got {self.sweeps!r}")
+        if self.border not in BORDERS:
+            raise ConfigError(f"window.border must be one of {', '.join(BORDERS)}, got {self.border!r}")
+        return self
+
+    def bytes_per_agent(self) -> int:
+        """Bytes of one agent's :class:`WindowState`."""
+        return 6 * self.size * self.size + 8
+
+
+class WindowState(NamedTuple):
+    """One agent's window (see the module docstring); batched agents add a leading axis."""
+
+    cell: jax.Array  # u8[M, M]: UNKNOWN / FREE / BLOCKED of the cell in each slot
+    clause: jax.Array  # u8[M, M]: 1 = the square with this slot's cell as top-left is known not all free (a stop)
+    field: jax.Array  # f32[M, M]: the distance-to-goal field (jaxnav.agents.field); inf = no path known
+    centre: jax.Array  # i32[2]: the agent's goal-relative cell at the last update (the window's centre)
+
+
+def empty_window(cfg: WindowConfig) -> WindowState:
+    """The window at a path start: everything unknown, no distance known."""
+    m = cfg.size
+    zeros = jnp.zeros((m, m), jnp.uint8)
+    return WindowState(zeros, zeros, jnp.full((m, m), jnp.inf, jnp.float32), jnp.zeros(2, jnp.int32))
+
+
+# ---------------------------------------------------------------------------- ring geometry
+
+
+def slot_offsets(size: int, centre):
+    """``(row i32[M], col i32[M])``: the offset from ``centre`` (i32[2]) of the cell in each slot row / column,
+    in ``[-M/2, M/2 - 1]``."""
+    half = size // 2
+    idx = jnp.arange(size, dtype=jnp.int32)
+    return (jnp.mod(idx - centre[0] + half, size) - half, jnp.mod(idx - centre[1] + half, size) - half)
+
+
+def shifted(x, a: int, b: int):
+    """``x`` [M, M] read at slot ``s + (a, b)`` for every slot ``s`` (toroidal)."""
+    return jnp.roll(x, (-a, -b), axis=(0, 1))
+
+
+def _inside(orow, ocol, a: int, b: int, half: int):
+    """bool[M, M]: whether the cell at offset (a, b) from each slot's cell lies inside the window."""
+    r, c = orow + a, ocol + b
+    return ((r >= -half) & (r < half))[:, None] & ((c >= -half) & (c < half))[None, :]
+
+
+# ---------------------------------------------------------------------------- the knowledge rule
+
+
+def square_known_not_free(cell_at, clause_at, a: int, b: int):
+    """bool[...]: the square with top-left ``u + (a, b)`` is known not all free (knowledge.py's rule).
+
+    ``cell_at(a, b)`` / ``clause_at(a, b)`` read the cell state / clause flag at ``u + (a, b)`` for every
+    ``u``. The reads are correct for squares inside the window: a read that crosses the window's edge is
+    always masked by a clause flag, and the window stores no clause of a square reaching outside it."""
+    blocked = _any([cell_at(a + i, b + j) == BLOCKED for i in (0, 1) for j in (0, 1)])
+    up = (clause_at(a - 1, b) != 0) & (cell_at(a - 1, b) == FREE) & (cell_at(a - 1, b + 1) == FREE)
+    down = (clause_at(a + 1, b) != 0) & (cell_at(a + 2, b) == FREE) & (cell_at(a + 2, b + 1) == FREE)
+    left = (clause_at(a, b - 1) != 0) & (cell_at(a, b - 1) == FREE) & (cell_at(a + 1, b - 1) == FREE)
+    right = (clause_at(a, b + 1) != 0) & (cell_at(a, b + 2) == FREE) & (cell_at(a + 1, b + 2) == FREE)
+    return blocked | (clause_at(a, b) != 0) | up | down | left | right
+
+
+def _any(parts):
+    """The elementwise OR of a list of bool arrays."""
+    out = parts[0]
+    for p in parts[1:]:
+        out = out | p
+    return out
+
+
+def move_open(cell_at, clause_at) -> list:
+    """8 bool[...]: move ``k`` from ``u`` is not known illegal (knowledge.py's rule; no window bounds)."""
+    own_free = cell_at(0, 0) != BLOCKED
+    out = []
+    for k in range(NUM_MOVES):
+        dr, dc = int(DROW[k]), int(DCOL[k])
+        if IS_DIAGONAL[k]:
+            out.append(~square_known_not_free(cell_at, clause_at, min(0, dr), min(0, dc)))
+        else:
+            out.append(own_free & (cell_at(dr, dc) != BLOCKED))
+    return out
+
+
+def _cached(fn):
+    memo = {}
+
+    def read(a, b):
+        if (a, b) not in memo:
+            memo[(a, b)] = fn(a, b)
+        return memo[(a, b)]
+    return read
+
+
+def edge_masks(state: WindowState):
+    """bool[8, M, M]: move ``k`` from the cell in each slot is an edge of the window's graph (both ends inside the
+    window, not known illegal)."""
+    m = state.cell.shape[0]
+    orow, ocol = slot_offsets(m, state.centre)
+    open_ = move_open(_cached(lambda a, b: shifted(state.cell, a, b)),
+                      _cached(lambda a, b: shifted(state.clause, a, b)))
+    return jnp.stack([open_[k] & _inside(orow, ocol, int(DROW[k]), int(DCOL[k]), m // 2) for k in range(NUM_MOVES)])
+
+
+def window_illegal(state: WindowState):
+    """u8[M, M]: bit ``k`` set where move ``k`` from the slot's cell is known illegal or leaves the window."""
+    edges = edge_masks(state)
+    bits = jnp.zeros(state.cell.shape, jnp.uint8)
+    for k in range(NUM_MOVES):
+        bits = bits | jnp.where(edges[k], jnp.uint8(0), jnp.uint8(1 << k))
+    return bits
+
+
+# ---------------------------------------------------------------------------- one update
+
+
+def shift(state: WindowState, centre) -> WindowState:
+    """The window recentred on ``centre`` (i32[2]): every slot whose cell changed is forgotten (UNKNOWN, no clause,
+    field inf); a clause is kept only while its whole square is inside."""
+    m = state.cell.shape[0]
+    half = m // 2
+    new_r, new_c = slot_offsets(m, centre)
+    old_r, old_c = slot_offsets(m, state.centre)
+    keep_r = new_r + centre[0] == old_r + state.centre[0]  # the slot row describes the same cell row
+    keep_c = new_c + centre[1] == old_c + state.centre[1]
+    keep = keep_r[:, None] & keep_c[None, :]
+    square = keep & (new_r < half - 1)[:, None] & (new_c < half - 1)[None, :]
+    return WindowState(cell=jnp.where(keep, state.cell, jnp.uint8(UNKNOWN)),
+                       clause=jnp.where(square, state.clause, jnp.uint8(0)),
+                       field=jnp.where(keep, state.field, jnp.float32(jnp.inf)),
+                       centre=jnp.asarray(centre, jnp.int32))
+
+
+def observation_facts(size: int, centre, steps):
+    """``(cell u8[M, M], clause u8[M, M])``: what ``steps`` (i32[8], the legal moves along each ray) sensed at the
+    window's centre prove about the window's cells (ring layout; before the clause deduction)."""
+    half = size // 2
+    orow, ocol = slot_offsets(size, centre)
+    r, c = orow[:, None], ocol[None, :]
+    free = (r == 0) & (c == 0)
+    blocked = jnp.zeros_like(free)
+    clause = jnp.zeros_like(free)
+    for k in range(NUM_MOVES):
+        dr, dc, n = int(DROW[k]), int(DCOL[k]), steps[k]
+        if IS_DIAGONAL[k]:  # the ray cells and the side cells: |a - b| <= 1, min(a, b) >= 0, 1 <= max(a, b) <= n
+            a, b = r * dr, c * dc
+            hi = jnp.maximum(a, b)
+            free = free | ((jnp.abs(a - b) <= 1) & (jnp.minimum(a, b) >= 0) & (hi >= 1) & (hi <= n))
+            top, left = jnp.minimum(n * dr, (n + 1) * dr), jnp.minimum(n * dc, (n + 1) * dc)
+            whole = (top < half - 1) & (left < half - 1) & (top >= -half) & (left >= -half)
+            clause = clause | ((r == top) & (c == left) & whole)
+        else:
+            on_line = (r * dc == c * dr)
+            t = r * dr + c * dc
+            free = free | (on_line & (t >= 1) & (t <= n))
+            blocked = blocked | (on_line & (t == n + 1))
+    cell = jnp.where(blocked, jnp.uint8(BLOCKED), jnp.where(free, jnp.uint8(FREE), jnp.uint8(UNKNOWN)))
+    return cell, clause.astype(jnp.uint8)
+
+
+def deduce(cell, clause):
+    """u8[M, M]: ``cell`` after the clause deduction: in a clause square whose cells are all FREE but one UNKNOWN
+    cell, that cell is BLOCKED (one pass is the closure: a new BLOCKED cell never enables another)."""
+    corners = [(0, 0), (0, 1), (1, 0), (1, 1)]
+    states = [shifted(cell, a, b) for a, b in corners]
+    nonfree = sum((s != FREE).astype(jnp.int32) for s in states)
+    trigger = (clause != 0) & (nonfree == 1)
+    newly = jnp.zeros(cell.shape, bool)
+    for (a, b), s in zip(corners, states):
+        newly = newly | shifted(trigger & (s == UNKNOWN), -a, -b)
+    return jnp.where(newly, jnp.uint8(BLOCKED), cell)
+
+
+def sense(cfg: WindowConfig, state: WindowState, obs) -> WindowState:
+    """The window after the observation ``obs`` (f32[11], raw): recentred on the agent (forgetting what left),
+    the observation's facts added, the clause deduction closed. The field is only reset where slots were
+    forgotten (:func:`jaxnav.agents.field.relax` repairs it). One agent; vmap it."""
+    centre = offset_from_obs(obs)
+    state = shift(state, centre)
+    cell, clause = observation_facts(cfg.size, centre, ray_steps(obs))
+    cell = deduce(jnp.maximum(state.cell, cell), state.clause | clause)
+    return state._replace(cell=cell, clause=state.clause | clause)
+
+
+def unrolled(state: WindowState, x=None) -> np.ndarray:
+    """``x`` (default ``state.cell``) [M, M] re-laid (host side) so that index ``[i, j]`` is the window's cell at
+    offset ``(i - M/2, j - M/2)`` from the agent: the window in map order, for tests and pictures."""
+    x = np.asarray(state.cell if x is None else x)
+    m = x.shape[0]
+    centre = np.asarray(state.centre)
+    rows = np.mod(centre[0] - m // 2 + np.arange(m), m)
+    cols = np.mod(centre[1] - m // 2 + np.arange(m), m)
+    return x[np.ix_(rows, cols)]
+
+
+__all__ = ["BLOCKED", "FREE", "UNKNOWN", "WindowConfig", "WindowState", "deduce", "edge_masks", "empty_window",
+           "move_open", "observation_facts", "sense", "shift", "slot_offsets", "square_known_not_free", "unrolled",
+           "window_illegal"]
