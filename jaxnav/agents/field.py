@@ -46,6 +46,7 @@ from jaxnav.agents.window import (
     move_open,
     sense,
     slot_offsets,
+    wrap_reader,
 )
 from jaxnav.moves import DCOL, DROW, NUM_MOVES, SQRT2, STEP_COST
 from jaxnav.sim.policy import Policy
@@ -80,15 +81,16 @@ def sources(cfg: WindowConfig, state: WindowState):
 
 def _sweep_fn(cfg: WindowConfig, state: WindowState):
     """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges and sources fixed."""
-    edges = edge_masks(state)
+    edges = jax.lax.optimization_barrier(edge_masks(state))
     src = sources(cfg, state)
     finite = jnp.where(jnp.isfinite(src), src, 0.0)
     bound = jnp.max(finite) + jnp.float32(SQRT2 * cfg.size * cfg.size)
 
     def sweep(d):
+        read = wrap_reader(d, 1)  # materialised once, read by eight slices
         best = src
         for k in range(NUM_MOVES):
-            nxt = jnp.roll(d, (-int(DROW[k]), -int(DCOL[k])), axis=(0, 1))
+            nxt = read(int(DROW[k]), int(DCOL[k]))
             best = jnp.minimum(best, jnp.where(edges[k], _COST[k] + nxt, jnp.inf))
         return jnp.where(best > bound, jnp.inf, best)
 
@@ -98,10 +100,8 @@ def _sweep_fn(cfg: WindowConfig, state: WindowState):
 def relax(cfg: WindowConfig, state: WindowState, sweeps: int | None = None) -> WindowState:
     """``state`` with ``sweeps`` (static, default ``cfg.sweeps``) Jacobi sweeps applied to its field."""
     sweep = _sweep_fn(cfg, state)
-    d = state.field
-    for _ in range(cfg.sweeps if sweeps is None else sweeps):
-        d = sweep(d)
-    return state._replace(field=d)
+    count = cfg.sweeps if sweeps is None else sweeps
+    return state._replace(field=jax.lax.fori_loop(0, count, lambda _, d: sweep(d), state.field))
 
 
 def converge(cfg: WindowConfig, state: WindowState, max_sweeps: int | None = None) -> WindowState:

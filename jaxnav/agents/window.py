@@ -23,7 +23,7 @@ What a slot holds is exactly the knowledge of :mod:`jaxnav.planning.knowledge`, 
 With no forgetting (a map smaller than ``M/2 - 1`` cells a side, padded with blocked cells) the window is the
 knowledge map of :mod:`jaxnav.planning.knowledge` cropped to the window (tested); with forgetting it equals
 the slow twin :class:`jaxnav.reference.NumpyWindow` (tested). Everything is dense ``M x M`` array work
-(rolls and compares, no scatter), one agent per call: vmap it.
+(wrapped slices and compares, no scatter), one agent per call: vmap it.
 
 The ranges must be uncapped within the window (a protocol's ``range_cap``, if any, must exceed
 ``M/2 * sqrt 2``): a capped ray proves no stop.
@@ -101,9 +101,22 @@ def slot_offsets(size: int, centre):
     return (jnp.mod(idx - centre[0] + half, size) - half, jnp.mod(idx - centre[1] + half, size) - half)
 
 
+def wrap_reader(x, reach: int):
+    """``read(a, b)``: ``x`` [M, M] read at slot ``s + (a, b)`` for every slot ``s`` (toroidal, ``|a|, |b| <= reach``).
+
+    ``x`` is padded once by wrapping and materialised; each read is a static slice of it (XLA fuses slices into
+    their consumers as plain offsets, much faster on CPU than ``jnp.roll``'s concatenations)."""
+    m0, m1 = x.shape
+    padded = _materialised(jnp.pad(x, reach, mode="wrap"))
+
+    def read(a: int, b: int):
+        return padded[reach + a: reach + a + m0, reach + b: reach + b + m1]
+    return read
+
+
 def shifted(x, a: int, b: int):
     """``x`` [M, M] read at slot ``s + (a, b)`` for every slot ``s`` (toroidal)."""
-    return jnp.roll(x, (-a, -b), axis=(0, 1))
+    return wrap_reader(x, max(abs(a), abs(b)))(a, b)
 
 
 def _inside(orow, ocol, a: int, b: int, half: int):
@@ -150,14 +163,17 @@ def move_open(cell_at, clause_at) -> list:
     return out
 
 
-def _cached(fn):
-    memo = {}
+def _materialised(x):
+    """``x`` computed once into memory: XLA would otherwise fuse it into each of its shifted reads and recompute it
+    there (exponentially so across chains of them)."""
+    return jax.lax.optimization_barrier(x)
 
-    def read(a, b):
-        if (a, b) not in memo:
-            memo[(a, b)] = fn(a, b)
-        return memo[(a, b)]
-    return read
+
+def squares_known_not_free(cell, clause):
+    """bool[M, M]: the square with each slot's cell as top-left is known not all free (exact for the squares inside
+    the window, the only ones the graph's edges use)."""
+    cell, clause = _materialised((cell, clause))
+    return _materialised(square_known_not_free(wrap_reader(cell, 2), wrap_reader(clause, 2), 0, 0))
 
 
 def edge_masks(state: WindowState):
@@ -165,9 +181,17 @@ def edge_masks(state: WindowState):
     window, not known illegal)."""
     m = state.cell.shape[0]
     orow, ocol = slot_offsets(m, state.centre)
-    open_ = move_open(_cached(lambda a, b: shifted(state.cell, a, b)),
-                      _cached(lambda a, b: shifted(state.clause, a, b)))
-    return jnp.stack([open_[k] & _inside(orow, ocol, int(DROW[k]), int(DCOL[k]), m // 2) for k in range(NUM_MOVES)])
+    square = wrap_reader(squares_known_not_free(state.cell, state.clause), 1)
+    free = wrap_reader(state.cell != BLOCKED, 1)
+    edges = []
+    for k in range(NUM_MOVES):
+        dr, dc = int(DROW[k]), int(DCOL[k])
+        if IS_DIAGONAL[k]:
+            open_k = ~square(min(0, dr), min(0, dc))
+        else:
+            open_k = free(0, 0) & free(dr, dc)
+        edges.append(open_k & _inside(orow, ocol, dr, dc, m // 2))
+    return jnp.stack(edges)
 
 
 def window_illegal(state: WindowState):
@@ -230,12 +254,13 @@ def deduce(cell, clause):
     """u8[M, M]: ``cell`` after the clause deduction: in a clause square whose cells are all FREE but one UNKNOWN
     cell, that cell is BLOCKED (one pass is the closure: a new BLOCKED cell never enables another)."""
     corners = [(0, 0), (0, 1), (1, 0), (1, 1)]
-    states = [shifted(cell, a, b) for a, b in corners]
+    read = wrap_reader(cell, 1)
+    states = [read(a, b) for a, b in corners]
     nonfree = sum((s != FREE).astype(jnp.int32) for s in states)
     trigger = (clause != 0) & (nonfree == 1)
     newly = jnp.zeros(cell.shape, bool)
     for (a, b), s in zip(corners, states):
-        newly = newly | shifted(trigger & (s == UNKNOWN), -a, -b)
+        newly = newly | wrap_reader(trigger & (s == UNKNOWN), 1)(-a, -b)
     return jnp.where(newly, jnp.uint8(BLOCKED), cell)
 
 
