@@ -466,7 +466,7 @@ class NumpyWindow:
             for j in range(m):
                 q = self._cell_of(i, j)
                 on_border = i in (0, m - 1) or j in (0, m - 1)
-                if (i - h, j - h) == near or (border == "all" and near != goal and on_border):
+                if (i - h, j - h) == near or (border == "all" and on_border):
                     src[i, j] = octile_heuristic(q, (0, 0))
         src[self.cells() == 2] = np.inf
         return src

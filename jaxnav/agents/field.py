@@ -3,11 +3,19 @@
 The window's graph (:func:`jaxnav.agents.window.edge_masks`): every cell of the window is a node, unknown
 cells count as free (the free-space assumption of :mod:`jaxnav.planning.dstar`), move ``k`` is an edge of
 octile cost unless it is known illegal (so no corner cutting through known-blocked cells) or leaves the
-window. The sources: the goal cell (0) when it lies inside the window; otherwise the goal is projected onto
-the window's border, each source starting at its octile distance to the goal: with ``border="nearest"`` the
-one border cell nearest the goal (the goal's offset clamped to the window), with ``border="all"`` (default)
-every border cell, so a known wall on the nearest border cell is routed around instead of cutting every
-path. Known-blocked cells are never sources.
+window. The sources: the goal cell (0) when it lies inside the window, and the goal projected onto the window's
+border, each border source starting at its octile distance to the goal:
+
+- ``border="nearest"`` (the design of issue 18): only when the goal lies outside, the one border cell nearest
+  the goal (the goal's offset clamped to the window);
+- ``border="all"`` (default): always, every border cell. This is the free-space assumption carried past the
+  window's edge: the cells outside are unknown (never seen or forgotten), hence free, and a path leaving the
+  window at border cell ``b`` costs at least ``octile(b, goal)`` more, so the field is the exact distance in
+  the window's graph where it stays inside and a lower bound (admissible) of the free-space distance with
+  everything outside free. It keeps a path when the nearest border cell is a known wall, and when the goal
+  lies inside but every path to it inside the window is known blocked (a maze's detour leaving the window).
+
+Known-blocked cells are never sources.
 
 The field ``D`` f32[M, M] lives in the window's ring slots and is repaired by ``K`` Jacobi sweeps of the
 Bellman operator per step::
@@ -63,8 +71,8 @@ def octile_to_goal(q_row, q_col):
 
 
 def sources(cfg: WindowConfig, state: WindowState):
-    """f32[M, M]: each slot's source value (module docstring): 0 on the goal inside the window, else the octile
-    distance to the goal on the border cell(s) the goal is projected on; inf elsewhere and on known-blocked cells."""
+    """f32[M, M]: each slot's source value (module docstring): 0 on the goal inside the window, the octile distance
+    to the goal on the border cell(s) the goal is projected on; inf elsewhere and on known-blocked cells."""
     m, half = cfg.size, cfg.size // 2
     centre = state.centre
     orow, ocol = slot_offsets(m, centre)
@@ -73,9 +81,8 @@ def sources(cfg: WindowConfig, state: WindowState):
     near = jnp.clip(goal, -half, half - 1)
     src = jnp.where((orow == near[0])[:, None] & (ocol == near[1])[None, :], oct_, jnp.inf)
     if cfg.border == "all":
-        inside = jnp.all(near == goal)
         edge = ((orow == -half) | (orow == half - 1))[:, None] | ((ocol == -half) | (ocol == half - 1))[None, :]
-        src = jnp.where(inside, src, jnp.where(edge, oct_, jnp.inf))
+        src = jnp.where(edge, oct_, src)  # a goal on the border keeps 0 (its octile)
     return jnp.where(state.cell == BLOCKED, jnp.inf, src).astype(jnp.float32)
 
 

@@ -252,16 +252,19 @@ def observation_facts(size: int, centre, steps):
 
 def deduce(cell, clause):
     """u8[M, M]: ``cell`` after the clause deduction: in a clause square whose cells are all FREE but one UNKNOWN
-    cell, that cell is BLOCKED (one pass is the closure: a new BLOCKED cell never enables another)."""
-    corners = [(0, 0), (0, 1), (1, 0), (1, 1)]
-    read = wrap_reader(cell, 1)
-    states = [read(a, b) for a, b in corners]
-    nonfree = sum((s != FREE).astype(jnp.int32) for s in states)
-    trigger = (clause != 0) & (nonfree == 1)
+    cell, that cell is BLOCKED (one pass is the closure: a new BLOCKED cell never enables another).
+
+    Read from each cell ``u``: ``u`` is UNKNOWN and one of the four squares holding it has a clause and its three
+    other cells FREE (the window stores no clause of a square reaching outside it, so no read crosses its edge
+    unmasked)."""
+    free = wrap_reader(cell == FREE, 1)
+    has = wrap_reader(clause != 0, 1)
     newly = jnp.zeros(cell.shape, bool)
-    for (a, b), s in zip(corners, states):
-        newly = newly | wrap_reader(trigger & (s == UNKNOWN), 1)(-a, -b)
-    return jnp.where(newly, jnp.uint8(BLOCKED), cell)
+    for a in (0, 1):  # u is corner (a, b) of the square with top-left u - (a, b)
+        for b in (0, 1):
+            others = [free(i - a, j - b) for i in (0, 1) for j in (0, 1) if (i, j) != (a, b)]
+            newly = newly | (has(-a, -b) & others[0] & others[1] & others[2])
+    return jnp.where(newly & (cell == UNKNOWN), jnp.uint8(BLOCKED), cell)
 
 
 def sense(cfg: WindowConfig, state: WindowState, obs) -> WindowState:
