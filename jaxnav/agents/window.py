@@ -101,6 +101,12 @@ def slot_offsets(size: int, centre):
     return (jnp.mod(idx - centre[0] + half, size) - half, jnp.mod(idx - centre[1] + half, size) - half)
 
 
+def _materialised(x):
+    """``x`` computed once into memory: XLA would otherwise fuse it into each of its shifted reads and recompute it
+    there (exponentially so across chains of them)."""
+    return jax.lax.optimization_barrier(x)
+
+
 def wrap_reader(x, reach: int):
     """``read(a, b)``: ``x`` [M, M] read at slot ``s + (a, b)`` for every slot ``s`` (toroidal, ``|a|, |b| <= reach``).
 
@@ -112,11 +118,6 @@ def wrap_reader(x, reach: int):
     def read(a: int, b: int):
         return padded[reach + a: reach + a + m0, reach + b: reach + b + m1]
     return read
-
-
-def shifted(x, a: int, b: int):
-    """``x`` [M, M] read at slot ``s + (a, b)`` for every slot ``s`` (toroidal)."""
-    return wrap_reader(x, max(abs(a), abs(b)))(a, b)
 
 
 def _inside(orow, ocol, a: int, b: int, half: int):
@@ -163,16 +164,9 @@ def move_open(cell_at, clause_at) -> list:
     return out
 
 
-def _materialised(x):
-    """``x`` computed once into memory: XLA would otherwise fuse it into each of its shifted reads and recompute it
-    there (exponentially so across chains of them)."""
-    return jax.lax.optimization_barrier(x)
-
-
 def squares_known_not_free(cell, clause):
     """bool[M, M]: the square with each slot's cell as top-left is known not all free (exact for the squares inside
     the window, the only ones the graph's edges use)."""
-    cell, clause = _materialised((cell, clause))
     return _materialised(square_known_not_free(wrap_reader(cell, 2), wrap_reader(clause, 2), 0, 0))
 
 
@@ -290,5 +284,5 @@ def unrolled(state: WindowState, x=None) -> np.ndarray:
 
 
 __all__ = ["BLOCKED", "FREE", "UNKNOWN", "WindowConfig", "WindowState", "deduce", "edge_masks", "empty_window",
-           "move_open", "observation_facts", "sense", "shift", "slot_offsets", "square_known_not_free", "unrolled",
-           "window_illegal"]
+           "move_open", "observation_facts", "sense", "shift", "slot_offsets", "square_known_not_free",
+           "squares_known_not_free", "unrolled", "window_illegal", "wrap_reader"]
