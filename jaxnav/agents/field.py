@@ -59,7 +59,7 @@ from jaxnav.agents.window import (
 from jaxnav.moves import DCOL, DROW, NUM_MOVES, SQRT2, STEP_COST
 from jaxnav.sim.policy import Policy
 
-TIE = 1e-3  # field_move: the lowest move within this of the best (distinct octile lengths below ~300 differ more)
+TIE = 1e-3  # field_move: the lowest move within this of the best (f32 sums of a few hundred steps err ~1e-4)
 _COST = np.asarray(STEP_COST, np.float32)
 _LOGIT_FLOOR = -1e30  # the logit of a move with no path (finite, so masked argmaxes stay well defined)
 
