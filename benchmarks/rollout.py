@@ -25,6 +25,7 @@ import resource
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import host_devices  # noqa: E402,F401  (--host-devices sets XLA_FLAGS: before jax is imported)
 
@@ -76,6 +77,8 @@ def load_problems(folder: Path, count: int, seed: int):
         source = f"generated ({', '.join(s.name for s in specs)}; {folder} not found)"
     if not pairs:
         raise JaxnavError(f"{folder}: no scenario files")
+    if count < len(pairs):
+        raise JaxnavError(f"{folder}: {count} scenarios cannot be spread over its {len(pairs)} maps (ask for more)")
     per_map = -(-count // len(pairs))
     chosen = []
     for grid, scen in pairs:
@@ -91,14 +94,42 @@ def load_problems(folder: Path, count: int, seed: int):
     return chosen, source
 
 
-def timed(fn, repeats: int) -> float:
-    """The best of ``repeats`` wall times of ``fn()`` (blocking on its result)."""
-    best = float("inf")
+def run_times(fn, repeats: int) -> list[float]:
+    """The ``repeats`` wall times of ``fn()`` (each blocking on its result)."""
+    times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         jax.block_until_ready(fn())
-        best = min(best, time.perf_counter() - t0)
-    return best
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def timed(fn, repeats: int) -> float:
+    """The best of ``repeats`` wall times of ``fn()`` (blocking on its result)."""
+    return min(run_times(fn, repeats))
+
+
+class RolloutTiming(NamedTuple):
+    """One compiled rollout timed: compile seconds, the wall times of the runs after a warm-up, what they did."""
+
+    compile_s: float
+    times: list[float]  # seconds per run, ``repeats`` of them
+    agent_steps: int  # steps taken by agents still running, summed (the same every run)
+    outcomes: dict[str, int]  # success / collision / timeout counts
+
+
+def measure_rollout(policy: Policy, params, bank, batch, protocol: Protocol, repeats: int, **options) -> RolloutTiming:
+    """``sim.rollout.lower_rollout`` of ``policy`` on ``batch`` compiled (timed apart), run once to warm up, then
+    ``repeats`` timed runs. ``options``: lower_rollout's (``loop``, ``unroll``, ``chunk``, ``key``, ``devices``)."""
+    t0 = time.perf_counter()
+    compiled, call_args = lower_rollout(policy, params, bank, batch, protocol, **options)
+    compile_s = time.perf_counter() - t0
+    out = jax.block_until_ready(compiled(*call_args))  # first run: allocations
+    times = run_times(lambda: compiled(*call_args), repeats)
+    n = len(batch)
+    agent_steps = int(np.asarray(out.steps)[:n].sum())
+    outcomes = {k: int(np.asarray(getattr(out, k))[:n].sum()) for k in ("success", "collision", "timeout")}
+    return RolloutTiming(compile_s, times, agent_steps, outcomes)
 
 
 def plausible_obs(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -116,8 +147,9 @@ def max_logit_difference(a: Policy, b: Policy, params, steps: int = 20) -> float
     obs = jnp.asarray(plausible_obs(np.random.default_rng(1), steps))
     ca, cb, worst = a.init_carry(), b.init_carry(), 0.0
     for t in range(steps):
-        ca, la = a.apply(params, ca, obs[t])
-        cb, lb = b.apply(params, cb, obs[t])
+        key = jax.random.fold_in(jax.random.PRNGKey(0), t)  # both deterministic: the key is unused
+        ca, la = a.apply(params, ca, obs[t], key)
+        cb, lb = b.apply(params, cb, obs[t], key)
         gap = float(jnp.max(jnp.abs(la - lb)))
         worst = max(worst, gap if np.isfinite(gap) else float("inf"))
     return worst
@@ -131,14 +163,15 @@ def bare_lstm_rate(policy, params, n: int, steps: int, repeats: int, barrier: bo
     whole network."""
     obs = jnp.asarray(plausible_obs(np.random.default_rng(0), n))
     carry0 = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), policy.init_carry())
-    apply = jax.vmap(policy.apply, in_axes=(None, 0, 0))
+    apply = jax.vmap(policy.apply, in_axes=(None, 0, 0, None))
+    key = jax.random.PRNGKey(0)  # the paper's LSTM is deterministic: the key is unused
 
     def run(params, carry, obs):
         def body(loop_carry, _):
             carry, x = loop_carry
             if barrier:
                 x = jax.lax.optimization_barrier(x)
-            carry, _ = apply(params, carry, x)
+            carry, _ = apply(params, carry, x, key)
             return (carry, x), None
 
         (carry, _), _ = jax.lax.scan(body, (carry, obs), None, length=steps)
@@ -192,15 +225,10 @@ def main(argv: list[str] | None = None) -> int:
         policy = flax_policy(cfg)
     n = len(batch)
 
-    t0 = time.perf_counter()
-    compiled, call_args = lower_rollout(policy, params, bank, batch, protocol, loop=args.loop, unroll=args.unroll,
-                                       chunk=args.chunk)
-    compile_s = time.perf_counter() - t0
-    out = jax.block_until_ready(compiled(*call_args))  # first run: allocations
-    run_s = timed(lambda: compiled(*call_args), args.repeats)
-    agent_steps = int(np.asarray(out.steps)[:n].sum())
+    timing = measure_rollout(policy, params, bank, batch, protocol, args.repeats, loop=args.loop, unroll=args.unroll,
+                             chunk=args.chunk)
+    compile_s, run_s, agent_steps, outcome = timing.compile_s, min(timing.times), timing.agent_steps, timing.outcomes
     rate = agent_steps / run_s
-    outcome = {k: int(np.asarray(getattr(out, k))[:n].sum()) for k in ("success", "collision", "timeout")}
 
     # the sequential reference on a sample of the same scenarios, with precomputed NumPy range maps
     init_np, apply_np = numpy_policy(cfg, params)

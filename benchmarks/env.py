@@ -1,0 +1,270 @@
+"""Throughput of the environment (``jaxnav.make``'s ``NavEnv``) beside the rollout, measured in the same process.
+
+    python benchmarks/env.py [--folder ../shared/movingai/dao] [--envs 4096] [--steps 512]
+                             [--actions legal|all|both] [--repeats 5] [--host-devices N] [--json]
+
+The env: one ``jax.jit`` program of a ``lax.scan`` over ``--steps`` steps of ``jax.vmap(env.step)`` over
+``--envs`` environments (auto-resetting inside ``step``), each taking a random integer move drawn inside the
+scan from its own key (``fold_in(fold_in(key, env), t)``, split into the action's key and the step's key):
+``legal`` = uniform among the legal moves of the previous step's ``info["action_mask"]``, ``all`` = uniform
+over the 8 moves (an illegal one leaves the agent in place and costs the step under ``strict``). Every
+output of ``step`` is consumed (a running sum of the observations, the final observations, the rewards and
+the episode ends), so XLA drops none of the work. The envs are split over the local devices on a 1-D mesh
+(``shard_map``) and each device's slice runs in chunks of at most ``--chunk`` envs (``lax.map``), the way
+``jaxnav.sim.rollout`` does. Env steps/s = envs x steps / run time: every env steps every step.
+
+The rollout, in the same run, on the same maps and devices (``benchmarks/rollout.py``'s ``measure_rollout``):
+``--envs`` scenarios of those maps through ``jaxnav.sim.rollout`` with a ``--steps`` budget, (1) the paper's
+LSTM with random weights (``benchmarks/rollout.py``'s figure) and (2) a random-action policy whose logits are
+uniform noise from its per-agent per-step key, so the masked argmax is a uniform legal move: like for like with
+the env's ``legal`` rule. Agent-steps/s = steps taken by agents still running / run time.
+
+Compile time (``.lower().compile()``) is apart from run time; each figure is the median of ``--repeats``
+runs after a warm-up. Prints the devices, the machine and the 1-minute load average before and after; with
+``--json`` the last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import host_devices  # noqa: F401  (--host-devices sets XLA_FLAGS: before jax is imported)
+
+# isort: split
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from jax.sharding import NamedSharding  # noqa: E402
+from jax.sharding import PartitionSpec as P  # noqa: E402
+from rollout import default_folder, load_problems, measure_rollout, run_times  # noqa: E402
+
+import jaxnav  # noqa: E402
+from jaxnav.agents.models import ModelConfig, init_params, make_policy  # noqa: E402
+from jaxnav.cli import positive_int  # noqa: E402
+from jaxnav.errors import cli_main  # noqa: E402
+from jaxnav.moves import NUM_MOVES  # noqa: E402
+from jaxnav.sim.bank import pack  # noqa: E402
+from jaxnav.sim.env import Protocol  # noqa: E402
+from jaxnav.sim.environment import observe_episode  # noqa: E402
+from jaxnav.sim.policy import Policy  # noqa: E402
+from jaxnav.sim.rollout import AXIS, CHUNK, agent_keys, make_mesh  # noqa: E402
+
+ACTION_RULES = ("legal", "all")
+
+
+# ---------------------------------------------------------------------------- the random actions
+
+
+def random_action(key, mask, rule: str):
+    """i32[]: a random move of one env: uniform among the ``True`` moves of ``mask`` (bool[8]; move 0 when none is)
+    under ``legal``, uniform over the 8 moves under ``all``."""
+    if rule == "all":
+        return jax.random.randint(key, (), 0, NUM_MOVES, jnp.int32)
+    noise = jax.random.uniform(key, (NUM_MOVES,))
+    return jnp.argmax(jnp.where(mask, noise, -1.0)).astype(jnp.int32)
+
+
+def step_keys(env_key, t):
+    """``(action key, step key)`` of one env (``env_key`` u32[2]) at step ``t`` (i32[])."""
+    keys = jax.random.split(jax.random.fold_in(env_key, t))
+    return keys[0], keys[1]
+
+
+def _random_logits(params, carry, obs, key):
+    """A :class:`Policy` ``apply``: uniform noise f32[8] from the key (its masked argmax: a uniform legal move)."""
+    del params, obs
+    return carry, jax.random.uniform(key, (NUM_MOVES,))
+
+
+RANDOM_POLICY = Policy(name="random-logits", init_carry=lambda: (), apply=_random_logits)
+
+
+# ---------------------------------------------------------------------------- the env program
+
+
+class Totals(NamedTuple):
+    """What a run of the env program sums per env (every output of ``step`` goes into one of these)."""
+
+    reward: jnp.ndarray  # f32[N]: rewards
+    episodes: jnp.ndarray  # i32[N]: episodes ended (terminated or truncated)
+    successes: jnp.ndarray  # i32[N]
+    checksum: jnp.ndarray  # f32[N]: sum of every observation and final observation (keeps them alive)
+
+
+def env_chunk(env, steps: int, rule: str, params, chunk):
+    """``(state, mask, totals)`` after ``steps`` steps of ``vmap(env.step)`` from ``chunk = (keys u32[N, 2], state,
+    mask bool[N, 8])``, each env taking :func:`random_action` of its mask."""
+    keys, state, mask = chunk
+    step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    pick = jax.vmap(functools.partial(random_action, rule=rule))
+    n = keys.shape[0]
+    zeros = Totals(jnp.zeros(n, jnp.float32), jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32),
+                   jnp.zeros(n, jnp.float32))
+
+    def body(carry, t):
+        state, mask, totals = carry
+        action_key, step_key = jax.vmap(step_keys, in_axes=(0, None))(keys, t)
+        obs, state, reward, terminated, truncated, info = step(step_key, state, pick(action_key, mask), params)
+        ended = terminated | truncated
+        seen = jnp.sum(obs, axis=-1) + jnp.sum(info["final_observation"], axis=-1)
+        totals = Totals(totals.reward + reward, totals.episodes + ended.astype(jnp.int32),
+                        totals.successes + info["success"].astype(jnp.int32), totals.checksum + seen)
+        return (state, info["action_mask"], totals), None
+
+    (state, mask, totals), _ = jax.lax.scan(body, (state, mask, zeros), jnp.arange(steps, dtype=jnp.int32))
+    return state, mask, totals
+
+
+def _env_shard(env, steps, rule, chunks, params, keys, state, mask):
+    """One device's slice: ``chunks`` equal chunks one after another (``lax.map``), like the rollout's."""
+    run = functools.partial(env_chunk, env, steps, rule, params)
+    if chunks == 1:
+        return run((keys, state, mask))
+    split = jax.tree_util.tree_map(lambda a: a.reshape((chunks, -1) + a.shape[1:]), (keys, state, mask))
+    out = jax.lax.map(run, split)
+    return jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
+
+
+def initial_envs(env, params, n: int, seed: int):
+    """``(keys u32[n, 2], state, mask bool[n, 8])``: ``n`` envs reset with their own keys (host-side setup)."""
+    base, rows = jax.random.PRNGKey(seed), jnp.arange(n, dtype=jnp.int32)
+    keys, reset_keys = agent_keys(jax.random.fold_in(base, 0), rows), agent_keys(jax.random.fold_in(base, 1), rows)
+    _, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(reset_keys, params)
+    _, mask = jax.jit(jax.vmap(observe_episode, in_axes=(None, None, 0)), static_argnums=1)(
+        params, env.protocol, state)
+    return keys, state, mask
+
+
+def lower_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: int = CHUNK, devices=None):
+    """``(compiled, args, compile_s)``: the env program over ``n`` envs (``n`` a multiple of the device count) for
+    ``steps`` steps under ``rule``, compiled ahead of time; ``compiled(*args)`` returns ``(state, mask, totals)``."""
+    if rule not in ACTION_RULES:
+        raise ValueError(f"rule {rule!r} is not one of {', '.join(ACTION_RULES)}")
+    mesh = make_mesh(devices)
+    if n % mesh.size:
+        raise ValueError(f"{n} envs do not split evenly over {mesh.size} devices")
+    per_device = n // mesh.size
+    chunks = max(1, -(-per_device // int(chunk)))
+    while per_device % chunks:  # equal chunks
+        chunks += 1
+    sharded, replicated = NamedSharding(mesh, P(AXIS)), NamedSharding(mesh, P())
+    args = (jax.device_put(params, replicated), *jax.device_put(initial_envs(env, params, n, seed), sharded))
+    shard = functools.partial(_env_shard, env, steps, rule, chunks)
+    program = jax.jit(jax.shard_map(shard, mesh=mesh, in_specs=(P(), P(AXIS), P(AXIS), P(AXIS)),
+                                    out_specs=P(AXIS), check_vma=False))
+    t0 = time.perf_counter()
+    compiled = program.lower(*args).compile()
+    return compiled, args, time.perf_counter() - t0
+
+
+def measure_env(env, params, n: int, steps: int, rule: str, repeats: int, seed: int = 0, chunk: int = CHUNK):
+    """A dict: compile seconds, median run seconds and env steps/s of the env program, what the envs did."""
+    compiled, args, compile_s = lower_env(env, params, n, steps, rule, seed, chunk)
+    _, _, totals = jax.block_until_ready(compiled(*args))  # first run: allocations
+    times = run_times(lambda: compiled(*args), repeats)
+    run_s = statistics.median(times)
+    return {"rule": rule, "compile_s": compile_s, "run_s": run_s, "times": times, "env_steps": n * steps,
+            "env_steps_per_s": n * steps / run_s, "episodes": int(np.asarray(totals.episodes).sum()),
+            "successes": int(np.asarray(totals.successes).sum()),
+            "reward_mean": float(np.asarray(totals.reward).mean()),
+            "checksum_finite": bool(np.isfinite(np.asarray(totals.checksum)).all())}
+
+
+# ---------------------------------------------------------------------------- the command
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--folder", type=Path, default=default_folder(), help="Moving AI folder (default: shared dao)")
+    p.add_argument("--envs", type=positive_int, default=4096, help="environments (and rollout scenarios)")
+    p.add_argument("--steps", type=positive_int, default=512, help="env steps (and the rollout's step budget)")
+    p.add_argument("--actions", choices=(*ACTION_RULES, "both"), default="both",
+                   help="legal: uniform among the legal moves (info['action_mask']); all: uniform over 8")
+    p.add_argument("--goals-per-map", type=positive_int, default=8, help="jaxnav.make's goals_per_map")
+    p.add_argument("--repeats", type=positive_int, default=5, help="timed runs (median kept)")
+    p.add_argument("--chunk", type=positive_int, default=CHUNK, help="most envs a device steps at once")
+    p.add_argument("--no-rollout", action="store_true", help="the env only (no rollout rows, no ratios)")
+    p.add_argument("--host-devices", type=positive_int, default=None,
+                   help="split the CPU into N XLA host devices (one thread each; e.g. the core count)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    return p
+
+
+@cli_main
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    load_before = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    pairs, source = load_problems(args.folder, args.envs, args.seed)
+    protocol = Protocol.strict(name="bench", budget_steps=args.steps)
+    env, params = jaxnav.make(maps=[grid for grid, _ in pairs], protocol=protocol,
+                              goals_per_map=args.goals_per_map, seed=args.seed)
+    setup_s = time.perf_counter() - t0
+    devices = jax.local_devices()
+    n = -(-args.envs // len(devices)) * len(devices)
+    rules = ACTION_RULES if args.actions == "both" else (args.actions,)
+    envs = [measure_env(env, params, n, args.steps, rule, args.repeats, args.seed, args.chunk) for rule in rules]
+
+    rollouts = []
+    if not args.no_rollout:
+        steps0 = [np.zeros(len(s), np.int32) for _, s in pairs]  # the budget is absolute: A* steps unused
+        bank, batch = pack(pairs, astar_steps=steps0)
+        cfg = ModelConfig()
+        lstm = (make_policy(cfg), init_params(cfg, jax.random.key(args.seed)))
+        for name, (policy, weights) in (("paper LSTM, random weights", lstm), ("random logits", (RANDOM_POLICY, {}))):
+            timing = measure_rollout(policy, weights, bank, batch, protocol, args.repeats, chunk=args.chunk,
+                                     key=jax.random.PRNGKey(args.seed))
+            run_s = statistics.median(timing.times)
+            rollouts.append({"policy": name, "compile_s": timing.compile_s, "run_s": run_s, "times": timing.times,
+                             "agent_steps": timing.agent_steps, "agent_steps_per_s": timing.agent_steps / run_s,
+                             "outcomes": timing.outcomes})
+    ratios = {f"{e['rule']} / {r['policy']}": e["env_steps_per_s"] / r["agent_steps_per_s"]
+              for e in envs for r in rollouts}
+    load_after = os.getloadavg()[0]
+
+    result = {
+        "envs": envs, "rollouts": rollouts, "ratios": ratios, "num_envs": n, "steps": args.steps,
+        "chunk": args.chunk, "goals_per_map": args.goals_per_map, "maps": len(pairs),
+        "pool": int(params.pool.map_index.shape[0]), "field_mb": params.field_nbytes() / 2**20,
+        "protocol": "strict, budget_steps = --steps", "repeats": args.repeats, "setup_s": setup_s,
+        "devices": len(devices), "device_kind": devices[0].device_kind, "source": source,
+        "load_average_1min_before": load_before, "load_average_1min_after": load_after,
+        "jax": jax.__version__, "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
+    }
+    print(f"source            {source}")
+    print(f"env               {n} envs x {args.steps} steps on {len(pairs)} maps, pool {result['pool']} problems, "
+          f"{args.goals_per_map} goal fields per map ({result['field_mb']:.0f} MiB), chunk {args.chunk}")
+    print(f"devices           {len(devices)} x {devices[0].device_kind} ({os.cpu_count()} CPU cores, "
+          f"{result['machine']}, jax {jax.__version__})")
+    print(f"load average      {load_before:.1f} before, {load_after:.1f} after (1 min)")
+    for e in envs:
+        print(f"env ({e['rule']:5})       {e['env_steps_per_s'] / 1e6:6.2f} M env-steps/s   run {e['run_s']:.3f} s "
+              f"(median of {args.repeats}), compile {e['compile_s']:.2f} s, {e['episodes']} episodes ended")
+    for r in rollouts:
+        print(f"rollout           {r['agent_steps_per_s'] / 1e6:6.2f} M agent-steps/s run {r['run_s']:.3f} s "
+              f"(median of {args.repeats}), compile {r['compile_s']:.2f} s: {r['policy']}, "
+              f"{r['agent_steps']:,} agent-steps, {r['outcomes']}")
+    for name, ratio in ratios.items():
+        print(f"ratio             env {name}: {ratio:.3f} per agent-step")
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
