@@ -55,8 +55,9 @@ from rollout import default_folder, load_problems, measure_rollout, run_times  #
 import jaxnav  # noqa: E402
 from jaxnav.agents.models import ModelConfig, init_params, make_policy  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
-from jaxnav.errors import cli_main  # noqa: E402
+from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.moves import NUM_MOVES  # noqa: E402
+from jaxnav.sim import environment as E  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402
 from jaxnav.sim.env import Protocol  # noqa: E402
 from jaxnav.sim.environment import observe_episode  # noqa: E402
@@ -105,11 +106,19 @@ class Totals(NamedTuple):
     checksum: jnp.ndarray  # f32[N]: sum of every observation and final observation (keeps them alive)
 
 
-def env_chunk(env, steps: int, rule: str, params, chunk):
+def env_chunk(env, steps: int, rule: str, step_fn, params, chunk):
     """``(state, mask, totals)`` after ``steps`` steps of ``vmap(env.step)`` from ``chunk = (keys u32[N, 2], state,
-    mask bool[N, 8])``, each env taking :func:`random_action` of its mask."""
+    mask bool[N, 8])``, each env taking :func:`random_action` of its mask. ``step_fn``: None (``env.step``) or a
+    variant of it from :func:`ablated_step` (which also receives the mask)."""
     keys, state, mask = chunk
-    step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    if step_fn is None:
+        env_step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+
+        def step(key, state, action, params, mask):
+            del mask  # env.step finds the legal moves itself
+            return env_step(key, state, action, params)
+    else:
+        step = jax.vmap(step_fn, in_axes=(0, 0, 0, None, 0))
     pick = jax.vmap(functools.partial(random_action, rule=rule))
     n = keys.shape[0]
     zeros = Totals(jnp.zeros(n, jnp.float32), jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32),
@@ -118,7 +127,7 @@ def env_chunk(env, steps: int, rule: str, params, chunk):
     def body(carry, t):
         state, mask, totals = carry
         action_key, step_key = jax.vmap(step_keys, in_axes=(0, None))(keys, t)
-        obs, state, reward, terminated, truncated, info = step(step_key, state, pick(action_key, mask), params)
+        obs, state, reward, terminated, truncated, info = step(step_key, state, pick(action_key, mask), params, mask)
         ended = terminated | truncated
         seen = jnp.sum(obs, axis=-1) + jnp.sum(info["final_observation"], axis=-1)
         totals = Totals(totals.reward + reward, totals.episodes + ended.astype(jnp.int32),
@@ -129,9 +138,9 @@ def env_chunk(env, steps: int, rule: str, params, chunk):
     return state, mask, totals
 
 
-def _env_shard(env, steps, rule, chunks, params, keys, state, mask):
+def _env_shard(env, steps, rule, step_fn, chunks, params, keys, state, mask):
     """One device's slice: ``chunks`` equal chunks one after another (``lax.map``), like the rollout's."""
-    run = functools.partial(env_chunk, env, steps, rule, params)
+    run = functools.partial(env_chunk, env, steps, rule, step_fn, params)
     if chunks == 1:
         return run((keys, state, mask))
     split = jax.tree_util.tree_map(lambda a: a.reshape((chunks, -1) + a.shape[1:]), (keys, state, mask))
@@ -149,9 +158,11 @@ def initial_envs(env, params, n: int, seed: int):
     return keys, state, mask
 
 
-def lower_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: int = CHUNK, devices=None):
+def lower_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: int = CHUNK, devices=None,
+              step_fn=None):
     """``(compiled, args, compile_s)``: the env program over ``n`` envs (``n`` a multiple of the device count) for
-    ``steps`` steps under ``rule``, compiled ahead of time; ``compiled(*args)`` returns ``(state, mask, totals)``."""
+    ``steps`` steps under ``rule``, compiled ahead of time; ``compiled(*args)`` returns ``(state, mask, totals)``.
+    ``step_fn``: None (``env.step``) or an :func:`ablated_step`."""
     if rule not in ACTION_RULES:
         raise ValueError(f"rule {rule!r} is not one of {', '.join(ACTION_RULES)}")
     mesh = make_mesh(devices)
@@ -163,7 +174,7 @@ def lower_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: 
         chunks += 1
     sharded, replicated = NamedSharding(mesh, P(AXIS)), NamedSharding(mesh, P())
     args = (jax.device_put(params, replicated), *jax.device_put(initial_envs(env, params, n, seed), sharded))
-    shard = functools.partial(_env_shard, env, steps, rule, chunks)
+    shard = functools.partial(_env_shard, env, steps, rule, step_fn, chunks)
     program = jax.jit(jax.shard_map(shard, mesh=mesh, in_specs=(P(), P(AXIS), P(AXIS), P(AXIS)),
                                     out_specs=P(AXIS), check_vma=False))
     t0 = time.perf_counter()
@@ -171,17 +182,81 @@ def lower_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: 
     return compiled, args, time.perf_counter() - t0
 
 
-def measure_env(env, params, n: int, steps: int, rule: str, repeats: int, seed: int = 0, chunk: int = CHUNK):
-    """A dict: compile seconds, median run seconds and env steps/s of the env program, what the envs did."""
-    compiled, args, compile_s = lower_env(env, params, n, steps, rule, seed, chunk)
-    _, _, totals = jax.block_until_ready(compiled(*args))  # first run: allocations
+def measure_env(env, params, n: int, steps: int, rule: str, repeats: int, seed: int = 0, chunk: int = CHUNK,
+                step_fn=None):
+    """``(result, out)``: a dict (compile seconds, median run seconds and env steps/s of the env program, what the
+    envs did) and the program's output ``(state, mask, totals)``."""
+    compiled, args, compile_s = lower_env(env, params, n, steps, rule, seed, chunk, step_fn=step_fn)
+    out = jax.block_until_ready(compiled(*args))  # first run: allocations
+    totals = out[2]
     times = run_times(lambda: compiled(*args), repeats)
     run_s = statistics.median(times)
     return {"rule": rule, "compile_s": compile_s, "run_s": run_s, "times": times, "env_steps": n * steps,
             "env_steps_per_s": n * steps / run_s, "episodes": int(np.asarray(totals.episodes).sum()),
             "successes": int(np.asarray(totals.successes).sum()),
             "reward_mean": float(np.asarray(totals.reward).mean()),
-            "checksum_finite": bool(np.isfinite(np.asarray(totals.checksum)).all())}
+            "checksum_finite": bool(np.isfinite(np.asarray(totals.checksum)).all())}, out
+
+
+# ---------------------------------------------------------------------------- profiling: env.step with parts changed
+
+
+ABLATIONS = {  # name -> the parts of env.step changed (see ablated_step)
+    "as env.step (rebuilt; checked equal)": {},
+    "final observation not computed": {"no_final": True},
+    "legal mask carried, not recomputed": {"carry_mask": True},
+    "reset: pool index = bits % count": {"draw": "bits"},
+    "reset: no draw (fixed problem)": {"draw": "fixed"},
+    "no auto-reset": {"no_reset": True},
+    "no reward (no distance-field gathers)": {"no_reward": True},
+}
+
+
+def ablated_step(env, flags: dict):
+    """``step(key, state, action, params, mask)``: ``env.step`` rebuilt from :mod:`jaxnav.sim.environment`'s pieces
+    (same order, same arithmetic) with the parts named in ``flags`` removed or replaced; ``flags = {}`` gives
+    env.step's outputs exactly (checked by ``--ablations``). Only ``info``'s action_mask, final_observation and
+    success are returned. ``mask``: the legal moves of ``state`` as the previous step reported them."""
+    protocol, settings = env.protocol, env.rewards
+
+    def step(key, state, action, params, mask):
+        key = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
+        legal = mask if flags.get("carry_mask") else E.observe_episode(params, protocol, state)[1]
+        inside = (action >= 0) & (action < NUM_MOVES)
+        action, legal = jnp.clip(action, 0, NUM_MOVES - 1), legal & inside
+        if flags.get("no_reward"):
+            moved = E.transition(state.env, action, legal, protocol)
+            stepped = state.replace(env=moved)
+            reward, success, collision, done = jnp.float32(0), moved.success, moved.collision, moved.done
+        else:
+            stepped, report = E.advance(params, protocol, settings, state, action, legal)
+            reward, success, collision, done = report.reward, report.success, report.collision, report.done
+        if flags.get("no_reset"):
+            new = stepped
+        elif flags.get("draw"):
+            if flags["draw"] == "fixed":
+                index = jnp.zeros((), jnp.int32)
+            else:
+                count = jnp.searchsorted(params.pool.distance, params.max_distance, side="right")
+                bits = jax.random.bits(key, (), jnp.uint32)
+                index = (bits % jnp.maximum(count, 1).astype(jnp.uint32)).astype(jnp.int32)
+            fresh = E.start_episode(params, protocol, settings, index)
+            new = jax.tree_util.tree_map(lambda a, b: jnp.where(stepped.env.done, a, b), fresh, stepped)
+        else:
+            new = E.auto_reset(params, protocol, settings, stepped, key, params.max_distance)
+        terminated = success | collision
+        obs, new_mask = E.observe_episode(params, protocol, new)
+        final = jnp.zeros_like(obs) if flags.get("no_final") else E.observe_episode(params, protocol, stepped)[0]
+        info = {"action_mask": new_mask, "final_observation": final, "success": success}
+        return obs, new, reward, terminated, done & ~terminated, info
+
+    return step
+
+
+def same_run(a, b) -> bool:
+    """Whether two env program outputs ``(state, mask, totals)`` are bitwise equal."""
+    return all(np.array_equal(np.asarray(x), np.asarray(y))
+               for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True))
 
 
 # ---------------------------------------------------------------------------- the command
@@ -198,6 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=positive_int, default=5, help="timed runs (median kept)")
     p.add_argument("--chunk", type=positive_int, default=CHUNK, help="most envs a device steps at once")
     p.add_argument("--no-rollout", action="store_true", help="the env only (no rollout rows, no ratios)")
+    p.add_argument("--ablations", action="store_true",
+                   help="also time env.step with one part changed at a time (legal actions; see ABLATIONS)")
     p.add_argument("--host-devices", type=positive_int, default=None,
                    help="split the CPU into N XLA host devices (one thread each; e.g. the core count)")
     p.add_argument("--seed", type=int, default=0)
@@ -218,7 +295,18 @@ def main(argv: list[str] | None = None) -> int:
     devices = jax.local_devices()
     n = -(-args.envs // len(devices)) * len(devices)
     rules = ACTION_RULES if args.actions == "both" else (args.actions,)
-    envs = [measure_env(env, params, n, args.steps, rule, args.repeats, args.seed, args.chunk) for rule in rules]
+    envs, outs = [], {}
+    for rule in rules:
+        result, outs[rule] = measure_env(env, params, n, args.steps, rule, args.repeats, args.seed, args.chunk)
+        envs.append(result)
+    ablations = []
+    if args.ablations:
+        for name, flags in ABLATIONS.items():
+            result, out = measure_env(env, params, n, args.steps, "legal", args.repeats, args.seed, args.chunk,
+                                      step_fn=ablated_step(env, flags))
+            if not flags and "legal" in outs and not same_run(out, outs["legal"]):
+                raise JaxnavError("the rebuilt step (ablated_step with no change) differs from env.step")
+            ablations.append({"ablation": name, **result})
 
     rollouts = []
     if not args.no_rollout:
@@ -238,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     load_after = os.getloadavg()[0]
 
     result = {
-        "envs": envs, "rollouts": rollouts, "ratios": ratios, "num_envs": n, "steps": args.steps,
+        "envs": envs, "rollouts": rollouts, "ratios": ratios, "ablations": ablations, "num_envs": n, "steps": args.steps,
         "chunk": args.chunk, "goals_per_map": args.goals_per_map, "maps": len(pairs),
         "pool": int(params.pool.map_index.shape[0]), "field_mb": params.field_nbytes() / 2**20,
         "protocol": "strict, budget_steps = --steps", "repeats": args.repeats, "setup_s": setup_s,
@@ -259,6 +347,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rollout           {r['agent_steps_per_s'] / 1e6:6.2f} M agent-steps/s run {r['run_s']:.3f} s "
               f"(median of {args.repeats}), compile {r['compile_s']:.2f} s: {r['policy']}, "
               f"{r['agent_steps']:,} agent-steps, {r['outcomes']}")
+    for a in ablations:
+        print(f"ablation (legal)  {a['env_steps_per_s'] / 1e6:6.2f} M env-steps/s   run {a['run_s']:.3f} s: "
+              f"{a['ablation']}")
     for name, ratio in ratios.items():
         print(f"ratio             env {name}: {ratio:.3f} per agent-step")
     if args.json:
