@@ -50,7 +50,7 @@ sys.path.insert(0, str(REPO))
 
 from jax.sharding import NamedSharding  # noqa: E402
 from jax.sharding import PartitionSpec as P  # noqa: E402
-from rollout import default_folder, load_problems, measure_rollout, run_times  # noqa: E402
+from rollout import default_folder, load_problems, prepare_rollout, run_times  # noqa: E402
 
 import jaxnav  # noqa: E402
 from jaxnav.agents.models import ModelConfig, init_params, make_policy  # noqa: E402
@@ -182,20 +182,26 @@ def lower_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: 
     return compiled, args, time.perf_counter() - t0
 
 
-def measure_env(env, params, n: int, steps: int, rule: str, repeats: int, seed: int = 0, chunk: int = CHUNK,
-                step_fn=None):
-    """``(result, out)``: a dict (compile seconds, median run seconds and env steps/s of the env program, what the
-    envs did) and the program's output ``(state, mask, totals)``."""
+def prepare_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: int = CHUNK, step_fn=None):
+    """``(run, row, out)``: the env program compiled (timed apart) and run once (the warm-up); ``run()`` runs it
+    again; ``row`` says what it is and what the envs did; ``out`` is its output ``(state, mask, totals)``."""
     compiled, args, compile_s = lower_env(env, params, n, steps, rule, seed, chunk, step_fn=step_fn)
     out = jax.block_until_ready(compiled(*args))  # first run: allocations
     totals = out[2]
-    times = run_times(lambda: compiled(*args), repeats)
-    run_s = statistics.median(times)
-    return {"rule": rule, "compile_s": compile_s, "run_s": run_s, "times": times, "env_steps": n * steps,
-            "env_steps_per_s": n * steps / run_s, "episodes": int(np.asarray(totals.episodes).sum()),
-            "successes": int(np.asarray(totals.successes).sum()),
-            "reward_mean": float(np.asarray(totals.reward).mean()),
-            "checksum_finite": bool(np.isfinite(np.asarray(totals.checksum)).all())}, out
+    row = {"rule": rule, "compile_s": compile_s, "work": n * steps, "episodes": int(np.asarray(totals.episodes).sum()),
+           "successes": int(np.asarray(totals.successes).sum()), "reward_mean": float(np.asarray(totals.reward).mean()),
+           "checksum_finite": bool(np.isfinite(np.asarray(totals.checksum)).all())}
+    return (lambda: compiled(*args)), row, out
+
+
+def time_interleaved(runs: list, repeats: int) -> list[list[float]]:
+    """Per run, ``repeats`` wall times, taken round-robin (run 0, 1, ..., then again) so that every program sees
+    the same spells of a shared machine's load."""
+    times = [[] for _ in runs]
+    for _ in range(repeats):
+        for i, run in enumerate(runs):
+            times[i].extend(run_times(run, 1))
+    return times
 
 
 # ---------------------------------------------------------------------------- profiling: env.step with parts changed
@@ -295,38 +301,43 @@ def main(argv: list[str] | None = None) -> int:
     devices = jax.local_devices()
     n = -(-args.envs // len(devices)) * len(devices)
     rules = ACTION_RULES if args.actions == "both" else (args.actions,)
-    envs, outs = [], {}
+    rows, runs = [], []  # every program: its row (what it is, the work of one run) and its run()
+    outs = {}
     for rule in rules:
-        result, outs[rule] = measure_env(env, params, n, args.steps, rule, args.repeats, args.seed, args.chunk)
-        envs.append(result)
-    ablations = []
+        run, row, outs[rule] = prepare_env(env, params, n, args.steps, rule, args.seed, args.chunk)
+        rows.append({"kind": "env", "name": f"env, {rule} actions", **row})
+        runs.append(run)
     if args.ablations:
         for name, flags in ABLATIONS.items():
-            result, out = measure_env(env, params, n, args.steps, "legal", args.repeats, args.seed, args.chunk,
-                                      step_fn=ablated_step(env, flags))
+            run, row, out = prepare_env(env, params, n, args.steps, "legal", args.seed, args.chunk,
+                                        step_fn=ablated_step(env, flags))
             if not flags and "legal" in outs and not same_run(out, outs["legal"]):
                 raise JaxnavError("the rebuilt step (ablated_step with no change) differs from env.step")
-            ablations.append({"ablation": name, **result})
-
-    rollouts = []
+            rows.append({"kind": "ablation", "name": name, **row})
+            runs.append(run)
     if not args.no_rollout:
         steps0 = [np.zeros(len(s), np.int32) for _, s in pairs]  # the budget is absolute: A* steps unused
         bank, batch = pack(pairs, astar_steps=steps0)
         cfg = ModelConfig()
         lstm = (make_policy(cfg), init_params(cfg, jax.random.key(args.seed)))
         for name, (policy, weights) in (("paper LSTM, random weights", lstm), ("random logits", (RANDOM_POLICY, {}))):
-            timing = measure_rollout(policy, weights, bank, batch, protocol, args.repeats, chunk=args.chunk,
-                                     key=jax.random.PRNGKey(args.seed))
-            run_s = statistics.median(timing.times)
-            rollouts.append({"policy": name, "compile_s": timing.compile_s, "run_s": run_s, "times": timing.times,
-                             "agent_steps": timing.agent_steps, "agent_steps_per_s": timing.agent_steps / run_s,
-                             "outcomes": timing.outcomes})
-    ratios = {f"{e['rule']} / {r['policy']}": e["env_steps_per_s"] / r["agent_steps_per_s"]
-              for e in envs for r in rollouts}
+            prepared = prepare_rollout(policy, weights, bank, batch, protocol, chunk=args.chunk,
+                                       key=jax.random.PRNGKey(args.seed))
+            rows.append({"kind": "rollout", "name": f"rollout, {name}", "compile_s": prepared.compile_s,
+                         "work": prepared.agent_steps, "outcomes": prepared.outcomes})
+            runs.append(prepared.run)
+    for row, times in zip(rows, time_interleaved(runs, args.repeats), strict=True):
+        row.update(times=times, run_s=statistics.median(times), per_s=row["work"] / statistics.median(times))
+    ratios = {}  # env / rollout per agent-step: of the medians, and the median of the same round's ratios
+    for e in (r for r in rows if r["kind"] == "env"):
+        for r in (r for r in rows if r["kind"] == "rollout"):
+            paired = [(e["work"] / te) / (r["work"] / tr) for te, tr in zip(e["times"], r["times"], strict=True)]
+            ratios[f"{e['name']} / {r['name']}"] = {"of_medians": e["per_s"] / r["per_s"],
+                                                    "median_paired": statistics.median(paired)}
     load_after = os.getloadavg()[0]
 
     result = {
-        "envs": envs, "rollouts": rollouts, "ratios": ratios, "ablations": ablations, "num_envs": n, "steps": args.steps,
+        "rows": rows, "ratios": ratios, "num_envs": n, "steps": args.steps,
         "chunk": args.chunk, "goals_per_map": args.goals_per_map, "maps": len(pairs),
         "pool": int(params.pool.map_index.shape[0]), "field_mb": params.field_nbytes() / 2**20,
         "protocol": "strict, budget_steps = --steps", "repeats": args.repeats, "setup_s": setup_s,
@@ -340,18 +351,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"devices           {len(devices)} x {devices[0].device_kind} ({os.cpu_count()} CPU cores, "
           f"{result['machine']}, jax {jax.__version__})")
     print(f"load average      {load_before:.1f} before, {load_after:.1f} after (1 min)")
-    for e in envs:
-        print(f"env ({e['rule']:5})       {e['env_steps_per_s'] / 1e6:6.2f} M env-steps/s   run {e['run_s']:.3f} s "
-              f"(median of {args.repeats}), compile {e['compile_s']:.2f} s, {e['episodes']} episodes ended")
-    for r in rollouts:
-        print(f"rollout           {r['agent_steps_per_s'] / 1e6:6.2f} M agent-steps/s run {r['run_s']:.3f} s "
-              f"(median of {args.repeats}), compile {r['compile_s']:.2f} s: {r['policy']}, "
-              f"{r['agent_steps']:,} agent-steps, {r['outcomes']}")
-    for a in ablations:
-        print(f"ablation (legal)  {a['env_steps_per_s'] / 1e6:6.2f} M env-steps/s   run {a['run_s']:.3f} s: "
-              f"{a['ablation']}")
+    print(f"timing            median of {args.repeats} runs each, programs interleaved round-robin")
+    for r in rows:
+        unit = "agent-steps/s" if r["kind"] == "rollout" else "env-steps/s"
+        extra = (f"{r['work']:,} agent-steps, {r['outcomes']}" if r["kind"] == "rollout"
+                 else f"{r['episodes']} episodes ended")
+        print(f"{r['kind']:9} {r['per_s'] / 1e6:6.2f} M {unit:13} run {r['run_s']:.3f} s, compile {r['compile_s']:.2f} s"
+              f"  {r['name']} ({extra})")
     for name, ratio in ratios.items():
-        print(f"ratio             env {name}: {ratio:.3f} per agent-step")
+        print(f"ratio     {ratio['of_medians']:.3f} per agent-step (median of paired rounds {ratio['median_paired']:.3f})"
+              f"  {name}")
     if args.json:
         print(json.dumps(result))
     return 0

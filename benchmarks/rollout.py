@@ -24,8 +24,9 @@ import platform
 import resource
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import host_devices  # noqa: E402,F401  (--host-devices sets XLA_FLAGS: before jax is imported)
 
@@ -109,27 +110,42 @@ def timed(fn, repeats: int) -> float:
     return min(run_times(fn, repeats))
 
 
+class PreparedRollout(NamedTuple):
+    """One compiled rollout, warmed up: ``run()`` runs it once more (device-resident result)."""
+
+    run: Callable[[], Any]
+    compile_s: float
+    agent_steps: int  # steps taken by agents still running, summed (the same every run)
+    outcomes: dict[str, int]  # success / collision / timeout counts
+
+
 class RolloutTiming(NamedTuple):
     """One compiled rollout timed: compile seconds, the wall times of the runs after a warm-up, what they did."""
 
     compile_s: float
     times: list[float]  # seconds per run, ``repeats`` of them
-    agent_steps: int  # steps taken by agents still running, summed (the same every run)
-    outcomes: dict[str, int]  # success / collision / timeout counts
+    agent_steps: int
+    outcomes: dict[str, int]
 
 
-def measure_rollout(policy: Policy, params, bank, batch, protocol: Protocol, repeats: int, **options) -> RolloutTiming:
-    """``sim.rollout.lower_rollout`` of ``policy`` on ``batch`` compiled (timed apart), run once to warm up, then
-    ``repeats`` timed runs. ``options``: lower_rollout's (``loop``, ``unroll``, ``chunk``, ``key``, ``devices``)."""
+def prepare_rollout(policy: Policy, params, bank, batch, protocol: Protocol, **options) -> PreparedRollout:
+    """``sim.rollout.lower_rollout`` of ``policy`` on ``batch`` compiled (timed apart) and run once (the warm-up).
+    ``options``: lower_rollout's (``loop``, ``unroll``, ``chunk``, ``key``, ``devices``)."""
     t0 = time.perf_counter()
     compiled, call_args = lower_rollout(policy, params, bank, batch, protocol, **options)
     compile_s = time.perf_counter() - t0
     out = jax.block_until_ready(compiled(*call_args))  # first run: allocations
-    times = run_times(lambda: compiled(*call_args), repeats)
     n = len(batch)
     agent_steps = int(np.asarray(out.steps)[:n].sum())
     outcomes = {k: int(np.asarray(getattr(out, k))[:n].sum()) for k in ("success", "collision", "timeout")}
-    return RolloutTiming(compile_s, times, agent_steps, outcomes)
+    return PreparedRollout(lambda: compiled(*call_args), compile_s, agent_steps, outcomes)
+
+
+def measure_rollout(policy: Policy, params, bank, batch, protocol: Protocol, repeats: int, **options) -> RolloutTiming:
+    """:func:`prepare_rollout`, then ``repeats`` timed runs."""
+    prepared = prepare_rollout(policy, params, bank, batch, protocol, **options)
+    return RolloutTiming(prepared.compile_s, run_times(prepared.run, repeats), prepared.agent_steps,
+                         prepared.outcomes)
 
 
 def plausible_obs(rng: np.random.Generator, n: int) -> np.ndarray:

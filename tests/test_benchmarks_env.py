@@ -83,8 +83,22 @@ def test_command_end_to_end(bench, tiny_maze, tmp_path, capsys):
                        "--actions", "legal", "--goals-per-map", "1", "--json"])
     assert code == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert [e["rule"] for e in result["envs"]] == ["legal"]
-    assert result["envs"][0]["env_steps"] == 16 and result["envs"][0]["checksum_finite"]
-    assert [r["policy"] for r in result["rollouts"]] == ["paper LSTM, random weights", "random logits"]
-    assert set(result["ratios"]) == {"legal / paper LSTM, random weights", "legal / random logits"}
-    assert all(r > 0 for r in result["ratios"].values())
+    assert [r["name"] for r in result["rows"]] == ["env, legal actions", "rollout, paper LSTM, random weights",
+                                                    "rollout, random logits"]
+    env_row = result["rows"][0]
+    assert env_row["work"] == 16 and env_row["checksum_finite"] and len(env_row["times"]) == 1
+    assert set(result["ratios"]) == {"env, legal actions / rollout, paper LSTM, random weights",
+                                     "env, legal actions / rollout, random logits"}
+    assert all(r["of_medians"] > 0 and r["median_paired"] > 0 for r in result["ratios"].values())
+
+
+def test_rebuilt_step_equals_env_step_and_an_ablation_differs(bench, tiny_maze):
+    env, params = jaxnav.make(maps=[tiny_maze], protocol=Protocol.strict(budget_steps=3), goals_per_map=2,
+                              starts_per_goal=4, max_length=6)
+    outs = {}
+    for name, flags in (("env.step", None), ("rebuilt", {}), ("no final", {"no_final": True})):
+        step_fn = None if flags is None else bench.ablated_step(env, flags)
+        compiled, args, _ = bench.lower_env(env, params, 4, 5, "legal", seed=2, step_fn=step_fn)
+        outs[name] = compiled(*args)
+    assert bench.same_run(outs["rebuilt"], outs["env.step"])
+    assert not bench.same_run(outs["no final"], outs["env.step"])  # the checksum sees the final observations
