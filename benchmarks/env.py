@@ -1,7 +1,7 @@
 """Throughput of the environment (``jaxnav.make``'s ``NavEnv``) beside the rollout, measured in the same process.
 
     python benchmarks/env.py [--folder ../shared/movingai/dao] [--envs 4096] [--steps 512]
-                             [--actions legal|all|both] [--repeats 5] [--host-devices N] [--json]
+                             [--actions legal|all|both] [--repeats 5] [--host-devices N] [--ablations] [--json]
 
 The env: one ``jax.jit`` program of a ``lax.scan`` over ``--steps`` steps of ``jax.vmap(env.step)`` over
 ``--envs`` environments (auto-resetting inside ``step``), each taking a random integer move drawn inside the
@@ -19,9 +19,17 @@ LSTM with random weights (``benchmarks/rollout.py``'s figure) and (2) a random-a
 uniform noise from its per-agent per-step key, so the masked argmax is a uniform legal move: like for like with
 the env's ``legal`` rule. Agent-steps/s = steps taken by agents still running / run time.
 
-Compile time (``.lower().compile()``) is apart from run time; each figure is the median of ``--repeats``
-runs after a warm-up. Prints the devices, the machine and the 1-minute load average before and after; with
-``--json`` the last line is one JSON object.
+Printed ratio: env steps/s / rollout agent-steps/s, for each env rule and rollout policy (the issue's goal: at
+least 0.9 against the LSTM rollout); the ratio of the medians and the median of each round's ratio.
+
+``--ablations`` also times ``env.step`` rebuilt from :mod:`jaxnav.sim.environment`'s pieces (checked bitwise equal
+to ``env.step``; an error otherwise) with one part removed or cheapened at a time (:data:`ABLATIONS`): where the
+step's time goes.
+
+Compile time (``.lower().compile()``) is apart from run time; after one warm-up run each, the ``--repeats`` timed
+runs of all programs are interleaved round-robin (every program sees the same spells of a shared machine's load),
+and each figure is the median. Prints the devices, the machine and the 1-minute load average before and after;
+with ``--json`` the last line is one JSON object.
 """
 
 from __future__ import annotations
