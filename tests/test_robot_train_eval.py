@@ -195,7 +195,7 @@ def test_rollout_sections_come_from_the_chosen_scanner():
 
 
 def test_evaluate_with_several_scanners(tmp_path, capsys):
-    from jaxnav.robot.commands import evaluate_main
+    from jaxnav.evaluate import main as evaluate_main
     from jaxnav.robot.training import run
 
     cfg = C.from_dict({**TINY, "data": {"train_samples": 60, "val_samples": 30}, "train": {**TINY["train"], "epochs": 1},
