@@ -45,10 +45,9 @@ def state_at(env, params, start, goal, astar_steps):
     """A state of ``env`` on the problem (start, goal) (built like reset builds one)."""
     from jaxnav.sim.environment import start_episode
 
-    pool = params.pool.replace(start=jnp.asarray([start], jnp.int32), goal=jnp.asarray([goal], jnp.int32),
-                               astar_steps=jnp.asarray([astar_steps], jnp.int32),
-                               map_index=jnp.zeros(1, jnp.int32), slot=jnp.zeros(1, jnp.int32),
-                               distance=jnp.zeros(1, jnp.float32))
+    rows = jnp.asarray([[0, *start, *goal, astar_steps, 0]], jnp.int32)
+    pool = params.pool.replace(start=rows[:, 1:3], goal=rows[:, 3:5], astar_steps=rows[:, 5], map_index=rows[:, 0],
+                               slot=rows[:, 6], distance=jnp.zeros(1, jnp.float32), rows=rows)
     return start_episode(params.replace(pool=pool), env.protocol, env.rewards, jnp.int32(0))
 
 
@@ -390,3 +389,47 @@ def test_load_agent_of_a_trained_run(tmp_path):
     with pytest.raises(JaxnavError, match="not found"):
         jaxnav.load_agent(run)
 
+
+
+def test_reset_observation_from_the_pool_equals_observing_the_bank():
+    from jaxnav.sim.environment import observe_episode, start_episode, start_observation
+
+    for protocol in ("strict", "paper"):
+        env, params = jaxnav.make(maps=[wall_map(), corridor()], protocol=protocol, goals_per_map=2,
+                                  starts_per_goal=16)
+
+        def both(i, env=env, params=params):
+            state = start_episode(params, env.protocol, env.rewards, i)
+            return start_observation(params, env.protocol, state, i), observe_episode(params, env.protocol, state)
+
+        (obs, legal), (want_obs, want_legal) = jax.jit(jax.vmap(both))(jnp.arange(len(params.pool.distance)))
+        np.testing.assert_array_equal(obs, want_obs)
+        np.testing.assert_array_equal(legal, want_legal)
+
+
+def test_env_step_equals_the_functional_core(small_env):
+    """NavEnv.step (the reset's observation from the pool) = step_episode + observe_episode, the pieces PPO runs."""
+    from jaxnav.sim.environment import observe_episode, step_episode
+
+    env, params = small_env
+    keys = jax.random.split(jax.random.key(1), 32)
+    _, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+
+    def core(key, state, action):
+        _, legal = observe_episode(params, env.protocol, state)
+        new, info = step_episode(params, env.protocol, env.rewards, state, action, legal, key, params.max_distance)
+        return observe_episode(params, env.protocol, new) + (new, info.reward)
+
+    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
+    ref = jax.jit(jax.vmap(core))
+    for t in range(40):
+        keys = jax.random.split(jax.random.key(100 + t), 32)
+        actions = jax.random.randint(jax.random.key(t), (32,), 0, 8)
+        obs, new, reward, terminated, truncated, info = step(keys, state, actions, params)
+        want_obs, want_mask, want_state, want_reward = ref(keys, state, actions)
+        np.testing.assert_array_equal(obs, want_obs)
+        np.testing.assert_array_equal(info["action_mask"], want_mask)
+        np.testing.assert_array_equal(reward, want_reward)
+        chex.assert_trees_all_equal(new, want_state)
+        state = new
+    assert int(np.asarray(state.env.steps).min()) < 40  # episodes ended and were reset on the way

@@ -56,11 +56,12 @@ from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
 from jaxnav.sim import spaces
 from jaxnav.sim.bank import MapBank, build_bank
 from jaxnav.sim.env import EnvState, Protocol, at_goal, legal_moves, observe_state, step_budget, transition
-from jaxnav.sim.sensing import OBS_SIZE, initial_prev_action
+from jaxnav.sim.sensing import OBS_SIZE, initial_prev_action, observe
 
 FIELD_DTYPES = ("float32", "float16")
 _DELTA = np.stack([DROW, DCOL], axis=1).astype(np.int32)  # i32[8, 2]
 _SQRT2 = math.sqrt(2.0)
+_BITS = (1 << np.arange(NUM_MOVES)).astype(np.uint8)  # u8[8]: bit k = move k
 
 
 class Pool(struct.PyTreeNode):
@@ -72,6 +73,9 @@ class Pool(struct.PyTreeNode):
     astar_steps: jnp.ndarray  # i32[P]: moves of an optimal path (no corner cutting)
     distance: jnp.ndarray  # f32[P]: optimal octile length
     slot: jnp.ndarray  # i32[P]: the distance field of the problem's goal
+    rows: jnp.ndarray  # i32[P, 7]: (map_index, start row, start col, goal row, goal col, astar_steps, slot): one gather
+    start_ranges: jnp.ndarray  # f32[P, 8]: the eight ranges at the start (the bank's row), for the reset's observation
+    start_free: jnp.ndarray  # u8[P]: the bank's free-move bits at the start (corner-cutting legality)
 
 
 class EnvParams(struct.PyTreeNode):
@@ -199,9 +203,14 @@ def build_params(grids: Sequence[GridMap], goals_per_map: int = 8, starts_per_go
     table = np.array(rows, dtype=np.float64)
     table = table[np.argsort(table[:, 5], kind="stable")]
     distance = table[:, 5]
-    pool = Pool(map_index=jnp.asarray(table[:, 0], jnp.int32), start=jnp.asarray(table[:, 1:3], jnp.int32),
-                goal=jnp.asarray(table[:, 3:5], jnp.int32), astar_steps=jnp.asarray(octile_steps(distance)),
-                distance=jnp.asarray(distance, jnp.float32), slot=jnp.asarray(table[:, 6], jnp.int32))
+    steps = octile_steps(distance)
+    rows = np.concatenate([table[:, 0:5], steps[:, None], table[:, 6:7]], axis=1).astype(np.int32)
+    cells = np.asarray(bank.offset)[rows[:, 0]] + rows[:, 1] * np.asarray(bank.width)[rows[:, 0]] + rows[:, 2]
+    pool = Pool(map_index=jnp.asarray(rows[:, 0]), start=jnp.asarray(rows[:, 1:3]), goal=jnp.asarray(rows[:, 3:5]),
+                astar_steps=jnp.asarray(steps), distance=jnp.asarray(distance, jnp.float32),
+                slot=jnp.asarray(rows[:, 6]), rows=jnp.asarray(rows),
+                start_ranges=jnp.asarray(np.asarray(bank.ranges)[cells]),
+                start_free=jnp.asarray(np.asarray(bank.free_moves)[cells]))
     return EnvParams(bank=bank, field=jnp.asarray(np.concatenate(fields)),
                      field_offset=jnp.asarray(np.array(offsets, np.int32)), pool=pool,
                      max_distance=jnp.float32(np.inf))
@@ -217,17 +226,30 @@ def draw_problem(pool: Pool, key, max_distance):
 
 
 def start_episode(params: EnvParams, protocol: Protocol, settings: RewardSettings, index) -> NavState:
-    """The :class:`NavState` at the start of pool problem ``index`` (i32[])."""
-    p = params.pool
-    pos, goal = p.start[index], p.goal[index]
-    budget = step_budget(protocol, p.astar_steps[index])
+    """The :class:`NavState` at the start of pool problem ``index`` (i32[]; one gather of its row)."""
+    row = params.pool.rows[index]
+    pos, goal, map_index, astar_steps, slot = row[1:3], row[3:5], row[0], row[5], row[6]
+    budget = step_budget(protocol, astar_steps)
     success = at_goal(pos, goal, protocol)
     false = jnp.zeros((), bool)
     env = EnvState(pos=pos, goal=goal, prev_action=initial_prev_action(pos, goal, xp=jnp),
                    steps=jnp.zeros((), jnp.int32), done=success, success=success, collision=false, timeout=false,
-                   length=jnp.zeros((), jnp.float32), map_index=p.map_index[index], budget=budget)
+                   length=jnp.zeros((), jnp.float32), map_index=map_index, budget=budget)
     recent = jnp.full((settings.revisit_window, 2), -1, jnp.int32).at[0].set(pos)  # the start cell counts
-    return NavState(env=env, slot=p.slot[index], recent=recent, ret=jnp.zeros((), jnp.float32))
+    return NavState(env=env, slot=slot, recent=recent, ret=jnp.zeros((), jnp.float32))
+
+
+def start_observation(params: EnvParams, protocol: Protocol, state: NavState, index):
+    """``(obs f32[11], legal bool[8])`` of :func:`start_episode` ``(index)``: :func:`observe_episode`'s values, from
+    the pool's start ranges and free-move bits instead of the bank (no second lookup of the start cell)."""
+    ranges = params.pool.start_ranges[index]
+    obs = observe(ranges, state.env.pos, state.env.goal, state.env.prev_action, protocol.range_cap)
+    if protocol.cut_corners:
+        bits = params.pool.start_free[index]
+        legal = (bits & jnp.asarray(_BITS)) != 0
+    else:
+        legal = obs[:NUM_MOVES] > 0
+    return obs, legal
 
 
 def goal_distance(params: EnvParams, state: NavState, pos=None):
@@ -389,14 +411,19 @@ class NavEnv:
         inside = (action >= 0) & (action < NUM_MOVES)  # a traced move outside 0..7 is an illegal move
         action, legal = jnp.clip(action, 0, NUM_MOVES - 1), legal & inside
         stepped, report = advance(params, self.protocol, self.rewards, state, action, legal)
-        new = auto_reset(params, self.protocol, self.rewards, stepped, key, params.max_distance)
+        final, final_mask = observe_episode(params, self.protocol, stepped)
+        index = draw_problem(params.pool, key, params.max_distance)
+        fresh = start_episode(params, self.protocol, self.rewards, index)
+        fresh_obs, fresh_mask = start_observation(params, self.protocol, fresh, index)
+        done = stepped.env.done
+        new = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, stepped)  # = auto_reset(...)
+        obs, mask = jnp.where(done, fresh_obs, final), jnp.where(done, fresh_mask, final_mask)
         terminated = report.success | report.collision
         truncated = report.done & ~terminated
-        obs, mask = observe_episode(params, self.protocol, new)
         info = {"action_mask": mask, "success": report.success, "collision": report.collision,
                 "steps": report.steps, "budget": report.budget, "length": report.length,
                 "episode_return": report.ret, "terminated": terminated, "truncated": truncated,
-                "final_observation": self._observation(*observe_episode(params, self.protocol, stepped))}
+                "final_observation": self._observation(final, final_mask)}
         return self._observation(obs, mask), new, report.reward, terminated, truncated, info
 
 
