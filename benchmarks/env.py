@@ -217,7 +217,6 @@ def time_interleaved(runs: list, repeats: int) -> list[list[float]]:
 
 ABLATIONS = {  # name -> the parts of env.step changed (see ablated_step)
     "as env.step (rebuilt; checked equal)": {},
-    "final observation not computed": {"no_final": True},
     "legal mask carried, not recomputed": {"carry_mask": True},
     "reset: pool index = bits % count": {"draw": "bits"},
     "reset: no draw (fixed problem)": {"draw": "fixed"},
@@ -245,22 +244,24 @@ def ablated_step(env, flags: dict):
         else:
             stepped, report = E.advance(params, protocol, settings, state, action, legal)
             reward, success, collision, done = report.reward, report.success, report.collision, report.done
+        final, final_mask = E.observe_episode(params, protocol, stepped)  # also the next obs of a running env
         if flags.get("no_reset"):
-            new = stepped
-        elif flags.get("draw"):
-            if flags["draw"] == "fixed":
+            new, obs, new_mask = stepped, final, final_mask
+        else:
+            if flags.get("draw") == "fixed":
                 index = jnp.zeros((), jnp.int32)
-            else:
+            elif flags.get("draw") == "bits":
                 count = jnp.searchsorted(params.pool.distance, params.max_distance, side="right")
                 bits = jax.random.bits(key, (), jnp.uint32)
                 index = (bits % jnp.maximum(count, 1).astype(jnp.uint32)).astype(jnp.int32)
+            else:
+                index = E.draw_problem(params.pool, key, params.max_distance)
             fresh = E.start_episode(params, protocol, settings, index)
-            new = jax.tree_util.tree_map(lambda a, b: jnp.where(stepped.env.done, a, b), fresh, stepped)
-        else:
-            new = E.auto_reset(params, protocol, settings, stepped, key, params.max_distance)
+            fresh_obs, fresh_mask = E.start_observation(params, protocol, fresh, index)
+            done = stepped.env.done
+            new = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, stepped)
+            obs, new_mask = jnp.where(done, fresh_obs, final), jnp.where(done, fresh_mask, final_mask)
         terminated = success | collision
-        obs, new_mask = E.observe_episode(params, protocol, new)
-        final = jnp.zeros_like(obs) if flags.get("no_final") else E.observe_episode(params, protocol, stepped)[0]
         info = {"action_mask": new_mask, "final_observation": final, "success": success}
         return obs, new, reward, terminated, done & ~terminated, info
 

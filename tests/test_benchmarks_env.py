@@ -96,9 +96,9 @@ def test_rebuilt_step_equals_env_step_and_an_ablation_differs(bench, tiny_maze):
     env, params = jaxnav.make(maps=[tiny_maze], protocol=Protocol.strict(budget_steps=3), goals_per_map=2,
                               starts_per_goal=4, max_length=6)
     outs = {}
-    for name, flags in (("env.step", None), ("rebuilt", {}), ("no final", {"no_final": True})):
+    for name, flags in (("env.step", None), ("rebuilt", {}), ("fixed reset", {"draw": "fixed"})):
         step_fn = None if flags is None else bench.ablated_step(env, flags)
         compiled, args, _ = bench.lower_env(env, params, 4, 5, "legal", seed=2, step_fn=step_fn)
         outs[name] = compiled(*args)
     assert bench.same_run(outs["rebuilt"], outs["env.step"])
-    assert not bench.same_run(outs["no final"], outs["env.step"])  # the checksum sees the final observations
+    assert not bench.same_run(outs["fixed reset"], outs["env.step"])  # the checksum sees the new episodes
