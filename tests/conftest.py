@@ -2,13 +2,27 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+# One XLA compilation cache for the whole test session: the first pytest process (the xdist controller) makes an
+# empty folder, its workers and every subprocess a test starts (commands, notebooks, jax.distributed processes)
+# inherit it through the environment, so a program compiled by one of them is loaded, not compiled again, by the
+# others. It starts empty on every run (a clean machine's timing) and goes with the session. Compiled programs
+# are the same either way: only compile time changes.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _cache = tempfile.mkdtemp(prefix="jaxnav-test-xla-cache-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
 
 
 def movingai_root() -> Path:

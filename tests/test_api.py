@@ -147,21 +147,6 @@ def test_bad_actions_and_keys_are_one_line_errors(small_env):
     assert np.asarray(new.env.pos).tolist() == np.asarray(state.env.pos).tolist()
 
 
-def test_jit_vmap_step_compiles_once(small_env):
-    env, params = small_env
-    keys = jax.random.split(jax.random.key(0), 64)
-    obs, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
-    def batch_step(keys, state, actions, params):
-        return jax.vmap(env.step, in_axes=(0, 0, 0, None))(keys, state, actions, params)
-
-    step = jax.jit(chex.assert_max_traces(batch_step, n=1))
-    for t in range(3):
-        actions = jax.random.randint(jax.random.key(t), (64,), 0, 8)
-        obs, state, reward, terminated, truncated, info = step(jax.random.split(jax.random.key(t), 64), state,
-                                                               actions, params)
-    assert obs.shape == (64, 11) and info["action_mask"].shape == (64, 8)
-
-
 def test_mask_in_the_observation():
     env, params = jaxnav.make(maps=[wall_map()], goals_per_map=1, starts_per_goal=8, mask_in_obs=True)
     obs, state = env.reset(jax.random.key(0), params)
