@@ -46,8 +46,7 @@ def state_at(env, params, start, goal, astar_steps):
     from jaxnav.sim.environment import start_episode
 
     rows = jnp.asarray([[0, *start, *goal, astar_steps, 0]], jnp.int32)
-    pool = params.pool.replace(start=rows[:, 1:3], goal=rows[:, 3:5], astar_steps=rows[:, 5], map_index=rows[:, 0],
-                               slot=rows[:, 6], distance=jnp.zeros(1, jnp.float32), rows=rows)
+    pool = params.pool.replace(rows=rows, distance=jnp.zeros(1, jnp.float32))
     return start_episode(params.replace(pool=pool), env.protocol, env.rewards, jnp.int32(0))
 
 

@@ -56,6 +56,7 @@ from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
 from jaxnav.sim import spaces
 from jaxnav.sim.bank import MapBank, build_bank
 from jaxnav.sim.env import EnvState, Protocol, at_goal, legal_moves, observe_state, step_budget, transition
+from jaxnav.sim.policy import key_data
 from jaxnav.sim.sensing import OBS_SIZE, initial_prev_action, observe
 
 FIELD_DTYPES = ("float32", "float16")
@@ -67,15 +68,35 @@ _BITS = (1 << np.arange(NUM_MOVES)).astype(np.uint8)  # u8[8]: bit k = move k
 class Pool(struct.PyTreeNode):
     """``P`` training problems, sorted by A* distance (ascending)."""
 
-    map_index: jnp.ndarray  # i32[P]
-    start: jnp.ndarray  # i32[P, 2] (row, col)
-    goal: jnp.ndarray  # i32[P, 2] (row, col)
-    astar_steps: jnp.ndarray  # i32[P]: moves of an optimal path (no corner cutting)
-    distance: jnp.ndarray  # f32[P]: optimal octile length
-    slot: jnp.ndarray  # i32[P]: the distance field of the problem's goal
     rows: jnp.ndarray  # i32[P, 7]: (map_index, start row, start col, goal row, goal col, astar_steps, slot): one gather
+    distance: jnp.ndarray  # f32[P]: optimal octile length
     start_ranges: jnp.ndarray  # f32[P, 8]: the eight ranges at the start (the bank's row), for the reset's observation
     start_free: jnp.ndarray  # u8[P]: the bank's free-move bits at the start (corner-cutting legality)
+
+    @property
+    def map_index(self):
+        """i32[P]"""
+        return self.rows[:, 0]
+
+    @property
+    def start(self):
+        """i32[P, 2] (row, col)"""
+        return self.rows[:, 1:3]
+
+    @property
+    def goal(self):
+        """i32[P, 2] (row, col)"""
+        return self.rows[:, 3:5]
+
+    @property
+    def astar_steps(self):
+        """i32[P]: moves of an optimal path (no corner cutting)"""
+        return self.rows[:, 5]
+
+    @property
+    def slot(self):
+        """i32[P]: the distance field of the problem's goal"""
+        return self.rows[:, 6]
 
 
 class EnvParams(struct.PyTreeNode):
@@ -206,9 +227,7 @@ def build_params(grids: Sequence[GridMap], goals_per_map: int = 8, starts_per_go
     steps = octile_steps(distance)
     rows = np.concatenate([table[:, 0:5], steps[:, None], table[:, 6:7]], axis=1).astype(np.int32)
     cells = np.asarray(bank.offset)[rows[:, 0]] + rows[:, 1] * np.asarray(bank.width)[rows[:, 0]] + rows[:, 2]
-    pool = Pool(map_index=jnp.asarray(rows[:, 0]), start=jnp.asarray(rows[:, 1:3]), goal=jnp.asarray(rows[:, 3:5]),
-                astar_steps=jnp.asarray(steps), distance=jnp.asarray(distance, jnp.float32),
-                slot=jnp.asarray(rows[:, 6]), rows=jnp.asarray(rows),
+    pool = Pool(rows=jnp.asarray(rows), distance=jnp.asarray(distance, jnp.float32),
                 start_ranges=jnp.asarray(np.asarray(bank.ranges)[cells]),
                 start_free=jnp.asarray(np.asarray(bank.free_moves)[cells]))
     return EnvParams(bank=bank, field=jnp.asarray(np.concatenate(fields)),
@@ -299,6 +318,11 @@ def auto_reset(params: EnvParams, protocol: Protocol, settings: RewardSettings, 
                max_distance) -> NavState:
     """``stepped``, or where its episode has ended a new problem drawn with ``key`` (distance <= ``max_distance``)."""
     fresh = start_episode(params, protocol, settings, draw_problem(params.pool, key, max_distance))
+    return restart_done(stepped, fresh)
+
+
+def restart_done(stepped: NavState, fresh: NavState) -> NavState:
+    """``fresh`` where ``stepped``'s episode has ended, else ``stepped``."""
     return jax.tree_util.tree_map(lambda a, b: jnp.where(stepped.env.done, a, b), fresh, stepped)
 
 
@@ -316,18 +340,6 @@ def observe_episode(params: EnvParams, protocol: Protocol, state: NavState):
 
 
 # ---------------------------------------------------------------------------- the gymnax-style environment
-
-
-def _check_key(key, what: str):
-    """A one-line :class:`~jaxnav.errors.InputError` unless ``key`` is one PRNG key (raw u32[2] or typed)."""
-    dtype = getattr(key, "dtype", None)
-    if dtype is not None and jnp.issubdtype(dtype, jax.dtypes.prng_key) and jnp.shape(key) == ():
-        return jax.random.key_data(key)
-    if dtype is None or dtype != jnp.uint32 or jnp.shape(key) != (2,):
-        shown = f"{type(key).__name__} {key!r}" if dtype is None else f"{dtype}{list(jnp.shape(key))}"
-        raise InputError(f"{what}: key must be one jax.random key (jax.random.key(seed) or PRNGKey(seed); vmap over "
-                         f"environments for many), got {shown}")
-    return key
 
 
 def _check_action(action):
@@ -395,7 +407,7 @@ class NavEnv:
     def reset(self, key, params: EnvParams | None = None):
         """``(obs, state)``: a problem drawn from ``params.pool`` with ``key`` (distance <= ``params.max_distance``)."""
         params = self.default_params if params is None else params
-        key = _check_key(key, "NavEnv.reset")
+        key = key_data(key, "NavEnv.reset")
         state = start_episode(params, self.protocol, self.rewards, draw_problem(params.pool, key, params.max_distance))
         obs, legal = observe_episode(params, self.protocol, state)
         return self._observation(obs, legal), state
@@ -405,7 +417,7 @@ class NavEnv:
         is replaced by a new one drawn with ``key`` (``obs`` is then its first observation; the finished episode's
         last one is ``info["final_observation"]``)."""
         params = self.default_params if params is None else params
-        key = _check_key(key, "NavEnv.step")
+        key = key_data(key, "NavEnv.step")
         action = _check_action(action)
         _, legal = observe_episode(params, self.protocol, state)
         inside = (action >= 0) & (action < NUM_MOVES)  # a traced move outside 0..7 is an illegal move
@@ -415,8 +427,8 @@ class NavEnv:
         index = draw_problem(params.pool, key, params.max_distance)
         fresh = start_episode(params, self.protocol, self.rewards, index)
         fresh_obs, fresh_mask = start_observation(params, self.protocol, fresh, index)
+        new = restart_done(stepped, fresh)  # auto_reset, with the drawn index kept for the start's observation
         done = stepped.env.done
-        new = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, stepped)  # = auto_reset(...)
         obs, mask = jnp.where(done, fresh_obs, final), jnp.where(done, fresh_mask, final_mask)
         terminated = report.success | report.collision
         truncated = report.done & ~terminated

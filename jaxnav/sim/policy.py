@@ -26,6 +26,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from jaxnav.errors import InputError
+
 Params = Any
 Carry = Any
 
@@ -37,6 +39,19 @@ class Policy:
     name: str
     init_carry: Callable[[], Carry]
     apply: Callable[[Params, Carry, Any, Any], tuple[Carry, Any]]
+
+
+def key_data(key, what: str):
+    """u32[2]: ``key`` (one raw u32[2] PRNG key or one typed ``jax.random.key``, concrete or traced) as raw key data;
+    anything else is a one-line :class:`~jaxnav.errors.InputError` naming ``what`` and the value."""
+    dtype = getattr(key, "dtype", None)
+    if dtype is not None and jnp.issubdtype(dtype, jax.dtypes.prng_key) and jnp.shape(key) == ():
+        return jax.random.key_data(key)
+    if dtype is None or dtype != jnp.uint32 or jnp.shape(key) != (2,):
+        shown = f"{type(key).__name__} {key!r}" if dtype is None else f"{dtype}{list(jnp.shape(key))}"
+        raise InputError(f"{what}: key must be one jax.random key (jax.random.key(seed) or PRNGKey(seed); vmap over "
+                         f"environments for many), got {shown}")
+    return key
 
 
 def sampling(policy: Policy, temperature: float = 1.0) -> Policy:

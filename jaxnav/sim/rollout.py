@@ -36,10 +36,10 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from jaxnav.errors import InputError, JaxnavError
+from jaxnav.errors import JaxnavError
 from jaxnav.sim.bank import MapBank, ScenarioBatch
 from jaxnav.sim.env import EnvState, Protocol, choose_action, legal_moves, observe_state, reset, step, step_budget
-from jaxnav.sim.policy import Policy
+from jaxnav.sim.policy import Policy, key_data
 
 STEP_BUCKET = 64  # the loop length is rounded up to a multiple of this
 CHUNK = 2048  # a device rolls out at most this many agents at once (sequential chunks beyond)
@@ -191,19 +191,6 @@ def _layout(n: int, devices: int, chunk: int) -> tuple[int, int]:
     return chunks, devices * chunks * size
 
 
-def raw_key(key) -> np.ndarray:
-    """u32[2]: ``key`` (None = ``PRNGKey(0)``, a raw u32[2] key or a typed ``jax.random.key``) as raw key data;
-    anything else is a one-line :class:`~jaxnav.errors.InputError` naming it."""
-    if key is None:
-        return np.zeros(2, np.uint32)
-    if isinstance(key, jax.Array) and jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        key = jax.random.key_data(key)
-    arr = np.asarray(key) if isinstance(key, np.ndarray | jax.Array) else None
-    if arr is None or arr.shape != (2,) or arr.dtype != np.uint32:
-        raise InputError(f"key must be one jax.random key (jax.random.key(seed) or PRNGKey(seed)), got {key!r}")
-    return arr
-
-
 def _pad(scenarios: ScenarioBatch, total: int) -> ScenarioBatch:
     """``scenarios`` padded to ``total`` rows with copies of row 0 (their results are dropped)."""
     n = len(scenarios)
@@ -282,8 +269,9 @@ def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatc
     rows = np.arange(n, dtype=np.int32) if rows is None else np.asarray(rows, np.int32).reshape(n)
     rows = np.concatenate([rows, np.full(total - n, rows[0], np.int32)])
     sharded = NamedSharding(mesh, P(AXIS))
+    key = np.zeros(2, np.uint32) if key is None else key_data(key, "rollout")
     args = (jax.device_put(params, replicated), jax.device_put(bank, replicated),
-            jax.device_put(raw_key(key), replicated), jax.device_put(_pad(scenarios, total), sharded),
+            jax.device_put(key, replicated), jax.device_put(_pad(scenarios, total), sharded),
             jax.device_put(rows, sharded))
     program = functools.partial(_rollout_program, policy=policy, protocol=protocol, num_steps=num_steps,
                                 record_cells=record_cells, loop=loop, unroll=int(unroll), chunks=chunks, mesh=mesh)
