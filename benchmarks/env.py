@@ -5,8 +5,8 @@
 
 The env: one ``jax.jit`` program of a ``lax.scan`` over ``--steps`` steps of ``jax.vmap(env.step)`` over
 ``--envs`` environments (auto-resetting inside ``step``), each taking a random integer move drawn inside the
-scan from its own key (``fold_in(fold_in(key, env), t)``, split into the action's key and the step's key):
-``legal`` = uniform among the legal moves of the previous step's ``info["action_mask"]``, ``all`` = uniform
+scan from its own key (:func:`step_keys`: ``fold_in(fold_in(key, env), 2t)`` is the step's key, the first word
+of ``fold_in(.., 2t + 1)`` the action's 32 bits): ``legal`` = uniform among the legal moves of the previous step's ``info["action_mask"]``, ``all`` = uniform
 over the 8 moves (an illegal one leaves the agent in place and costs the step under ``strict``). Every
 output of ``step`` is consumed (a running sum of the observations, the final observations, the rewards and
 the episode ends), so XLA drops none of the work. The envs are split over the local devices on a 1-D mesh
@@ -24,7 +24,8 @@ least 0.9 against the LSTM rollout); the ratio of the medians and the median of 
 
 ``--ablations`` also times ``env.step`` rebuilt from :mod:`jaxnav.sim.environment`'s pieces (checked bitwise equal
 to ``env.step``; an error otherwise) with one part removed or cheapened at a time (:data:`ABLATIONS`): where the
-step's time goes.
+step's time goes; and ``env.step`` itself with the benchmark's keys made by ``jax.random.fold_in`` instead of
+:mod:`jaxnav.sim.threefry` (the same keys, checked equal): what the harness's own randomness costs.
 
 Compile time (``.lower().compile()``) is apart from run time; after one warm-up run each, the ``--repeats`` timed
 runs of all programs are interleaved round-robin (every program sees the same spells of a shared machine's load),
@@ -66,8 +67,9 @@ from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.moves import NUM_MOVES  # noqa: E402
 from jaxnav.sim import environment as E  # noqa: E402
+from jaxnav.sim import threefry  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402
-from jaxnav.sim.env import Protocol  # noqa: E402
+from jaxnav.sim.env import Protocol, legal_moves  # noqa: E402
 from jaxnav.sim.environment import observe_episode  # noqa: E402
 from jaxnav.sim.policy import Policy  # noqa: E402
 from jaxnav.sim.rollout import AXIS, CHUNK, agent_keys, make_mesh  # noqa: E402
@@ -78,19 +80,27 @@ ACTION_RULES = ("legal", "all")
 # ---------------------------------------------------------------------------- the random actions
 
 
-def random_action(key, mask, rule: str):
-    """i32[]: a random move of one env: uniform among the ``True`` moves of ``mask`` (bool[8]; move 0 when none is)
-    under ``legal``, uniform over the 8 moves under ``all``."""
+def random_action(bits, mask, rule: str):
+    """i32[]: a random move of one env from 32 random ``bits`` (u32[]): uniform among the ``True`` moves of ``mask``
+    (bool[8]; move 0 when none is) under ``legal`` (the ``bits % count``-th legal move), uniform over the 8 moves
+    under ``all`` (the low 3 bits)."""
     if rule == "all":
-        return jax.random.randint(key, (), 0, NUM_MOVES, jnp.int32)
-    noise = jax.random.uniform(key, (NUM_MOVES,))
-    return jnp.argmax(jnp.where(mask, noise, -1.0)).astype(jnp.int32)
+        return (bits & jnp.uint32(NUM_MOVES - 1)).astype(jnp.int32)
+    count = jnp.sum(mask.astype(jnp.uint32))
+    k = (bits % jnp.maximum(count, jnp.uint32(1))).astype(jnp.int32)  # the k-th legal move (0-based)
+    rank = jnp.cumsum(mask.astype(jnp.int32)) - 1
+    return jnp.argmax(mask & (rank == k)).astype(jnp.int32)
 
 
 def step_keys(env_key, t):
-    """``(action key, step key)`` of one env (``env_key`` u32[2]) at step ``t`` (i32[])."""
-    keys = jax.random.split(jax.random.fold_in(env_key, t))
-    return keys[0], keys[1]
+    """``(action bits u32[], step key u32[2])`` of one env (``env_key`` u32[2]) at step ``t`` (i32[]): the step's key
+    is ``fold_in(env_key, 2t)``, the action's 32 bits the first word of ``fold_in(env_key, 2t + 1)`` (independent:
+    a key's words are random words, as ``split`` makes them), with :mod:`jaxnav.sim.threefry`'s unrolled hash (the
+    same bits as ``jax.random.fold_in``). Cheap on purpose: the figure is the env's, not the random number
+    generator's (``split`` and ``uniform`` on CPU cost a third of a step)."""
+    t = jnp.asarray(t, jnp.uint32)
+    step_key = threefry.fold_in(env_key, 2 * t)
+    return threefry.fold_in(env_key, 2 * t + 1)[0], step_key
 
 
 def _random_logits(params, carry, obs, key):
@@ -114,7 +124,13 @@ class Totals(NamedTuple):
     checksum: jnp.ndarray  # f32[N]: sum of every observation and final observation (keeps them alive)
 
 
-def env_chunk(env, steps: int, rule: str, step_fn, params, chunk):
+def jax_step_keys(env_key, t):
+    """:func:`step_keys` with ``jax.random.fold_in`` (its rolled threefry loop on CPU): the same keys and bits."""
+    t = jnp.asarray(t, jnp.uint32)
+    return jax.random.fold_in(env_key, 2 * t + 1)[0], jax.random.fold_in(env_key, 2 * t)
+
+
+def env_chunk(env, steps: int, rule: str, step_fn, params, chunk, keys_fn=step_keys):
     """``(state, mask, totals)`` after ``steps`` steps of ``vmap(env.step)`` from ``chunk = (keys u32[N, 2], state,
     mask bool[N, 8])``, each env taking :func:`random_action` of its mask. ``step_fn``: None (``env.step``) or a
     variant of it from :func:`ablated_step` (which also receives the mask)."""
@@ -134,8 +150,8 @@ def env_chunk(env, steps: int, rule: str, step_fn, params, chunk):
 
     def body(carry, t):
         state, mask, totals = carry
-        action_key, step_key = jax.vmap(step_keys, in_axes=(0, None))(keys, t)
-        obs, state, reward, terminated, truncated, info = step(step_key, state, pick(action_key, mask), params, mask)
+        action_bits, step_key = jax.vmap(keys_fn, in_axes=(0, None))(keys, t)
+        obs, state, reward, terminated, truncated, info = step(step_key, state, pick(action_bits, mask), params, mask)
         ended = terminated | truncated
         seen = jnp.sum(obs, axis=-1) + jnp.sum(info["final_observation"], axis=-1)
         totals = Totals(totals.reward + reward, totals.episodes + ended.astype(jnp.int32),
@@ -146,9 +162,9 @@ def env_chunk(env, steps: int, rule: str, step_fn, params, chunk):
     return state, mask, totals
 
 
-def _env_shard(env, steps, rule, step_fn, chunks, params, keys, state, mask):
+def _env_shard(env, steps, rule, step_fn, keys_fn, chunks, params, keys, state, mask):
     """One device's slice: ``chunks`` equal chunks one after another (``lax.map``), like the rollout's."""
-    run = functools.partial(env_chunk, env, steps, rule, step_fn, params)
+    run = functools.partial(env_chunk, env, steps, rule, step_fn, params, keys_fn=keys_fn)
     if chunks == 1:
         return run((keys, state, mask))
     split = jax.tree_util.tree_map(lambda a: a.reshape((chunks, -1) + a.shape[1:]), (keys, state, mask))
@@ -167,7 +183,7 @@ def initial_envs(env, params, n: int, seed: int):
 
 
 def lower_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: int = CHUNK, devices=None,
-              step_fn=None):
+              step_fn=None, keys_fn=step_keys):
     """``(compiled, args, compile_s)``: the env program over ``n`` envs (``n`` a multiple of the device count) for
     ``steps`` steps under ``rule``, compiled ahead of time; ``compiled(*args)`` returns ``(state, mask, totals)``.
     ``step_fn``: None (``env.step``) or an :func:`ablated_step`."""
@@ -182,7 +198,7 @@ def lower_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: 
         chunks += 1
     sharded, replicated = NamedSharding(mesh, P(AXIS)), NamedSharding(mesh, P())
     args = (jax.device_put(params, replicated), *jax.device_put(initial_envs(env, params, n, seed), sharded))
-    shard = functools.partial(_env_shard, env, steps, rule, step_fn, chunks)
+    shard = functools.partial(_env_shard, env, steps, rule, step_fn, keys_fn, chunks)
     program = jax.jit(jax.shard_map(shard, mesh=mesh, in_specs=(P(), P(AXIS), P(AXIS), P(AXIS)),
                                     out_specs=P(AXIS), check_vma=False))
     t0 = time.perf_counter()
@@ -190,10 +206,11 @@ def lower_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: 
     return compiled, args, time.perf_counter() - t0
 
 
-def prepare_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: int = CHUNK, step_fn=None):
+def prepare_env(env, params, n: int, steps: int, rule: str, seed: int = 0, chunk: int = CHUNK, step_fn=None,
+                keys_fn=step_keys):
     """``(run, row, out)``: the env program compiled (timed apart) and run once (the warm-up); ``run()`` runs it
     again; ``row`` says what it is and what the envs did; ``out`` is its output ``(state, mask, totals)``."""
-    compiled, args, compile_s = lower_env(env, params, n, steps, rule, seed, chunk, step_fn=step_fn)
+    compiled, args, compile_s = lower_env(env, params, n, steps, rule, seed, chunk, step_fn=step_fn, keys_fn=keys_fn)
     out = jax.block_until_ready(compiled(*args))  # first run: allocations
     totals = out[2]
     row = {"rule": rule, "compile_s": compile_s, "work": n * steps, "episodes": int(np.asarray(totals.episodes).sum()),
@@ -217,8 +234,9 @@ def time_interleaved(runs: list, repeats: int) -> list[list[float]]:
 
 ABLATIONS = {  # name -> the parts of env.step changed (see ablated_step)
     "as env.step (rebuilt; checked equal)": {},
-    "legal mask carried, not recomputed": {"carry_mask": True},
-    "reset: pool index = bits % count": {"draw": "bits"},
+    "legal mask recomputed from the bank (not carried)": {"recompute_mask": True},
+    "reset: jax.random.randint draw (a split and two draws)": {"draw": "randint"},
+    "reset: the same draw by jaxnav.sim.threefry (unrolled)": {"draw": "unrolled"},
     "reset: no draw (fixed problem)": {"draw": "fixed"},
     "no auto-reset": {"no_reset": True},
     "no reward (no distance-field gathers)": {"no_reward": True},
@@ -234,12 +252,12 @@ def ablated_step(env, flags: dict):
 
     def step(key, state, action, params, mask):
         key = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
-        legal = mask if flags.get("carry_mask") else E.observe_episode(params, protocol, state)[1]
+        legal = legal_moves(params.bank, state.env, protocol) if flags.get("recompute_mask") else state.legal
         inside = (action >= 0) & (action < NUM_MOVES)
         action, legal = jnp.clip(action, 0, NUM_MOVES - 1), legal & inside
         if flags.get("no_reward"):
             moved = E.transition(state.env, action, legal, protocol)
-            stepped = state.replace(env=moved)
+            stepped = state.replace(env=moved, legal=legal_moves(params.bank, moved, protocol))
             reward, success, collision, done = jnp.float32(0), moved.success, moved.collision, moved.done
         else:
             stepped, report = E.advance(params, protocol, settings, state, action, legal)
@@ -250,10 +268,13 @@ def ablated_step(env, flags: dict):
         else:
             if flags.get("draw") == "fixed":
                 index = jnp.zeros((), jnp.int32)
-            elif flags.get("draw") == "bits":
+            elif flags.get("draw") == "unrolled":
                 count = jnp.searchsorted(params.pool.distance, params.max_distance, side="right")
-                bits = jax.random.bits(key, (), jnp.uint32)
+                bits = threefry.bits32(key)
                 index = (bits % jnp.maximum(count, 1).astype(jnp.uint32)).astype(jnp.int32)
+            elif flags.get("draw") == "randint":
+                count = jnp.searchsorted(params.pool.distance, params.max_distance, side="right")
+                index = jax.random.randint(key, (), 0, jnp.maximum(count, 1)).astype(jnp.int32)
             else:
                 index = E.draw_problem(params.pool, key, params.max_distance)
             fresh = E.start_episode(params, protocol, settings, index)
@@ -324,6 +345,11 @@ def main(argv: list[str] | None = None) -> int:
                 raise JaxnavError("the rebuilt step (ablated_step with no change) differs from env.step")
             rows.append({"kind": "ablation", "name": name, **row})
             runs.append(run)
+        run, row, out = prepare_env(env, params, n, args.steps, "legal", args.seed, args.chunk, keys_fn=jax_step_keys)
+        if "legal" in outs and not same_run(out, outs["legal"]):
+            raise JaxnavError("the benchmark's keys by jax.random.fold_in differ from jaxnav.sim.threefry's")
+        rows.append({"kind": "ablation", "name": "env.step; the benchmark's keys by jax.random.fold_in", **row})
+        runs.append(run)
     if not args.no_rollout:
         steps0 = [np.zeros(len(s), np.int32) for _, s in pairs]  # the budget is absolute: A* steps unused
         bank, batch = pack(pairs, astar_steps=steps0)

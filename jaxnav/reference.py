@@ -542,3 +542,87 @@ class NumpyWindow:
             if not self._illegal[h, h] >> k & 1:
                 near[k] = STEP_COST[k] + dist[h + int(DROW[k]), h + int(DCOL[k])]
         return near, int(np.argmax(near <= near.min() + tie))
+
+
+class NumpyFieldPlanner:
+    """The slow twin of :func:`jaxnav.agents.field.field_policy` (the free-space planner on the window, the device
+    teacher): a :class:`NumpyWindow` and the distance field it carries, one step at a time, in map order.
+
+    Each step: the window senses ``obs`` (forgetting what left it), the field keeps its values on the cells still
+    inside (a new cell starts at inf), then ``sweeps`` Jacobi sweeps of the Bellman operator of
+    :mod:`jaxnav.agents.field` in float32, written out cell by cell (sources, edges from the window's illegal
+    bits, the bound); the move is the lowest ``k`` within ``TIE`` of the least neighbour distance. ``apply(carry,
+    obs) -> (carry, logits)`` for :func:`rollout_one`, with the policy's logits."""
+
+    TIE = np.float32(1e-3)
+    FLOOR = np.float32(-1e8)  # jaxnav.agents.field's: above ILLEGAL_LOGIT (-1e9), below any -distance
+
+    def __init__(self, size: int, sweeps: int, border: str = "all"):
+        self.size, self.sweeps, self.border = size, sweeps, border
+        self.window = NumpyWindow(size)
+        self.values: dict = {}  # goal-relative cell -> f32 distance (absent: inf)
+
+    def _sources32(self) -> np.ndarray:
+        m, h = self.size, self.size // 2
+        goal = (-self.window.centre[0], -self.window.centre[1])
+        near = (min(max(goal[0], -h), h - 1), min(max(goal[1], -h), h - 1))
+        src = np.full((m, m), np.inf, np.float32)
+        cells = self.window.cells()
+        for i in range(m):
+            for j in range(m):
+                q = self.window._cell_of(i, j)
+                if (i - h, j - h) == near or (self.border == "all" and (i in (0, m - 1) or j in (0, m - 1))):
+                    a, b = np.float32(abs(q[0])), np.float32(abs(q[1]))
+                    src[i, j] = max(a, b) + np.float32(SQRT2 - 1.0) * min(a, b)
+                if cells[i, j] == 2:
+                    src[i, j] = np.inf
+        return src
+
+    def step(self, obs) -> None:
+        """Sense ``obs`` (f32[11], raw) and sweep the field."""
+        m = self.size
+        self.window.update(obs)
+        dist = np.full((m, m), np.inf, np.float32)
+        for i in range(m):
+            for j in range(m):
+                dist[i, j] = self.values.get(self.window._cell_of(i, j), np.inf)
+        src = self._sources32()
+        finite = src[np.isfinite(src)]
+        bound = np.float32(finite.max() if finite.size else 0.0) + np.float32(SQRT2 * m * m)
+        bits = self.window.illegal()
+        cost = np.asarray(STEP_COST, np.float32)
+        for _ in range(self.sweeps):
+            new = src.copy()
+            for i in range(m):
+                for j in range(m):
+                    for k in range(NUM_MOVES):
+                        if not bits[i, j] >> k & 1:  # an edge: not known illegal, not leaving the window
+                            new[i, j] = min(new[i, j], cost[k] + dist[i + int(DROW[k]), j + int(DCOL[k])])
+            dist = np.where(new > bound, np.float32(np.inf), new).astype(np.float32)
+        self.values = {self.window._cell_of(i, j): dist[i, j] for i in range(m) for j in range(m)
+                       if np.isfinite(dist[i, j])}
+        self.dist = dist
+
+    def neighbour_distances(self) -> np.ndarray:
+        """f32[8]: cost plus the field at each neighbour of the agent, inf where the move is known illegal."""
+        h = self.size // 2
+        bits = self.window.illegal()[h, h]
+        cost = np.asarray(STEP_COST, np.float32)
+        return np.array([np.float32(cost[k] + self.dist[h + int(DROW[k]), h + int(DCOL[k])])
+                         if not bits >> k & 1 else np.inf for k in range(NUM_MOVES)], np.float32)
+
+    def logits(self) -> np.ndarray:
+        """f32[8]: the policy's logits: minus the neighbour distances (a floor for inf), ``TIE`` added on the move."""
+        near = self.neighbour_distances()
+        move = int(np.argmax(near <= near.min() + self.TIE)) if np.isfinite(near).any() else 0
+        logits = np.where(np.isfinite(near), -near, self.FLOOR).astype(np.float32)
+        logits[move] += self.TIE
+        return logits
+
+    @classmethod
+    def as_policy(cls, size: int, sweeps: int, border: str = "all"):
+        """``(init_carry, apply_np)`` for :func:`rollout_one`: a fresh planner per episode."""
+        def apply_np(carry, obs):
+            carry.step(obs)
+            return carry, carry.logits()
+        return (lambda: cls(size, sweeps, border)), apply_np

@@ -43,11 +43,15 @@ def small_env():
 
 def state_at(env, params, start, goal, astar_steps):
     """A state of ``env`` on the problem (start, goal) (built like reset builds one)."""
-    from jaxnav.sim.environment import start_episode
+    from jaxnav.sim.environment import goal_distance, start_episode
 
-    rows = jnp.asarray([[0, *start, *goal, astar_steps, 0]], jnp.int32)
+    rows = jnp.asarray([[0, *start, *goal, astar_steps, 0] + [0] * 13], jnp.int32)  # the rest: filled in below
     pool = params.pool.replace(rows=rows, distance=jnp.zeros(1, jnp.float32))
-    return start_episode(params.replace(pool=pool), env.protocol, env.rewards, jnp.int32(0))
+    from jaxnav.sim.env import legal_moves
+
+    state = start_episode(params.replace(pool=pool), env.protocol, env.rewards, jnp.int32(0))
+    # the potential and the legal moves of the start, as the pool's row would hold them
+    return state.replace(phi=-goal_distance(params, state), legal=legal_moves(params.bank, state.env, env.protocol))
 
 
 def test_front_door_names():
@@ -376,26 +380,32 @@ def test_load_agent_of_a_trained_run(tmp_path):
 
 
 def test_reset_observation_from_the_pool_equals_observing_the_bank():
-    from jaxnav.sim.environment import observe_episode, start_episode, start_observation
+    from jaxnav.sim.env import legal_moves, observe_state
+    from jaxnav.sim.environment import start_episode, start_observation
 
-    for protocol in ("strict", "paper"):
+    for protocol in ("strict", "paper", jaxnav.Protocol.strict(range_cap=2.0)):
         env, params = jaxnav.make(maps=[wall_map(), corridor()], protocol=protocol, goals_per_map=2,
                                   starts_per_goal=16)
 
         def both(i, env=env, params=params):
             state = start_episode(params, env.protocol, env.rewards, i)
-            return start_observation(params, env.protocol, state, i), observe_episode(params, env.protocol, state)
+            bank = (observe_state(params.bank, state.env, env.protocol.range_cap),
+                    legal_moves(params.bank, state.env, env.protocol))
+            return start_observation(params, env.protocol, state, i), bank
 
         (obs, legal), (want_obs, want_legal) = jax.jit(jax.vmap(both))(jnp.arange(len(params.pool.distance)))
         np.testing.assert_array_equal(obs, want_obs)
         np.testing.assert_array_equal(legal, want_legal)
 
 
-def test_env_step_equals_the_functional_core(small_env):
+@pytest.mark.parametrize("protocol", ["strict", "paper"])
+def test_env_step_equals_the_functional_core(protocol):
     """NavEnv.step (the reset's observation from the pool) = step_episode + observe_episode, the pieces PPO runs."""
+    from jaxnav.sim.env import legal_moves
     from jaxnav.sim.environment import observe_episode, step_episode
 
-    env, params = small_env
+    env, params = jaxnav.make(maps=[wall_map()], protocol=protocol, goals_per_map=3, starts_per_goal=16,
+                              max_length=20.0, seed=3)
     keys = jax.random.split(jax.random.key(1), 32)
     _, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
 
@@ -415,5 +425,7 @@ def test_env_step_equals_the_functional_core(small_env):
         np.testing.assert_array_equal(info["action_mask"], want_mask)
         np.testing.assert_array_equal(reward, want_reward)
         chex.assert_trees_all_equal(new, want_state)
+        # the legal moves the state carries are those of its cell (the bank's, recomputed)
+        np.testing.assert_array_equal(new.legal, jax.vmap(lambda e: legal_moves(params.bank, e, env.protocol))(new.env))
         state = new
     assert int(np.asarray(state.env.steps).min()) < 40  # episodes ended and were reset on the way

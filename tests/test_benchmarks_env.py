@@ -33,7 +33,7 @@ def bench():
 
 
 def test_random_action_rules(bench):
-    keys = jax.random.split(jax.random.PRNGKey(3), 400)
+    keys = jax.random.bits(jax.random.PRNGKey(3), (400,), jnp.uint32)  # 32 random bits an action
     only_five = jnp.zeros(8, bool).at[5].set(True)
     legal = jax.vmap(bench.random_action, in_axes=(0, None, None))(keys, only_five, "legal")
     assert set(np.asarray(legal).tolist()) == {5}
@@ -44,6 +44,10 @@ def test_random_action_rules(bench):
     assert int(none) == 0
     every = np.asarray(jax.vmap(bench.random_action, in_axes=(0, None, None))(keys, only_five, "all"))
     assert set(every.tolist()) == set(range(8))
+    three = jnp.zeros(8, bool).at[jnp.array([0, 3, 7])].set(True)
+    counts = np.bincount(np.asarray(jax.vmap(bench.random_action, in_axes=(0, None, None))(keys, three, "legal")),
+                         minlength=8)
+    assert counts[[1, 2, 4, 5, 6]].sum() == 0 and all(90 < c < 180 for c in counts[[0, 3, 7]])
 
 
 @pytest.mark.parametrize("rule", ["legal", "all"])

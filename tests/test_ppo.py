@@ -112,6 +112,18 @@ def test_curriculum_draws_short_problems_first(data):
     assert float(np.max(np.asarray(data.pool.distance)[np.asarray(drawn)])) <= 3.0
 
 
+def test_draw_problem_is_uniform_over_the_allowed_prefix(data):
+    distance = np.asarray(data.pool.distance)
+    limit = float(distance[4])  # the allowed prefix: problems 0 .. count - 1
+    count = int(np.searchsorted(distance, limit, side="right"))
+    keys = jax.random.split(jax.random.PRNGKey(1), 4000)
+    drawn = np.asarray(jax.vmap(environment.draw_problem, in_axes=(None, 0, None))(data.pool, keys, limit))
+    hist = np.bincount(drawn, minlength=count)
+    assert hist.size == count and hist.min() > 0.6 * 4000 / count and hist.max() < 1.4 * 4000 / count
+    below = jax.vmap(environment.draw_problem, in_axes=(None, 0, None))(data.pool, keys[:50], -1.0)
+    assert set(np.asarray(below).tolist()) == {0}  # nothing allowed: the shortest problem
+
+
 def test_gae_matches_numpy():
     rng = np.random.default_rng(0)
     t, n, gamma, lam = 6, 3, 0.9, 0.8
@@ -206,6 +218,7 @@ def test_shaping_sums_to_the_potential_difference(data):
         agent = environment.start_episode(data, PROTOCOL, rewards, jnp.int32(index))
         agent = agent.replace(env=agent.env.replace(budget=jnp.int32(10_000)))
         phi0 = -float(environment.goal_distance(data, agent))
+        assert float(agent.phi) == phi0  # the carried potential is the field's value (the pool's start_phi)
         total, t = 0.0, 0
         for _ in range(15):  # a random legal walk (no goal check needed: phi is defined everywhere)
             _, legal = environment.observe_episode(data, PROTOCOL, agent)
@@ -221,6 +234,7 @@ def test_shaping_sums_to_the_potential_difference(data):
             t += 1
             agent = new
             phi_t = -float(environment.goal_distance(data, agent))
+            assert float(agent.phi) == phi_t  # carried, not gathered again
         np.testing.assert_allclose(total, gamma**t * phi_t - phi0, rtol=1e-5, atol=1e-5)
 
 
@@ -442,3 +456,13 @@ def test_num_devices_zero_takes_the_most_local_devices_that_split_the_envs(monke
     assert ppo.device_count(small_settings(num_envs=64, num_minibatches=2, num_devices=3)) == 3  # as set
     with pytest.raises(ConfigError, match="num_devices"):
         small_settings(num_devices=-1).validate()
+
+
+def test_a_checkpoint_of_an_earlier_runner_format_is_a_one_line_error():
+    from jaxnav.errors import ConfigError
+    from jaxnav.training import ppo_adapter
+
+    ppo_adapter.check_runner_format({"update": 3, "runner_format": ppo_adapter.RUNNER_FORMAT}, "RUN/checkpoints/3")
+    with pytest.raises(ConfigError, match=r"RUN/checkpoints/3: a PPO checkpoint of runner format 1 ") as err:
+        ppo_adapter.check_runner_format({"update": 3}, "RUN/checkpoints/3")  # written before the format was kept
+    assert "\n" not in str(err.value)

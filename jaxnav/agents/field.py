@@ -61,7 +61,11 @@ from jaxnav.sim.policy import Policy
 
 TIE = 1e-3  # field_move: the lowest move within this of the best (f32 sums of a few hundred steps err ~1e-4)
 _COST = np.asarray(STEP_COST, np.float32)
-_LOGIT_FLOOR = -1e30  # the logit of a move with no path (finite, so masked argmaxes stay well defined)
+# The logit of a move with no known path: finite, below minus any distance (the field's bound is under
+# sqrt2 * 512^2 + the largest source) and ABOVE the masking rule's ILLEGAL_LOGIT (-1e9), so a masked argmax takes a
+# legal move with no known path before an illegal one (with -1e30 it took the illegal move and stood still; found by
+# the cell-for-cell test against jaxnav.reference.NumpyFieldPlanner).
+_LOGIT_FLOOR = -1e8
 
 
 def octile_to_goal(q_row, q_col):

@@ -66,37 +66,64 @@ _BITS = (1 << np.arange(NUM_MOVES)).astype(np.uint8)  # u8[8]: bit k = move k
 
 
 class Pool(struct.PyTreeNode):
-    """``P`` training problems, sorted by A* distance (ascending)."""
+    """``P`` training problems, sorted by A* distance (ascending), each one packed row: a reset is one gather.
 
-    rows: jnp.ndarray  # i32[P, 7]: (map_index, start row, start col, goal row, goal col, astar_steps, slot): one gather
-    distance: jnp.ndarray  # f32[P]: optimal octile length
-    start_ranges: jnp.ndarray  # f32[P, 8]: the eight ranges at the start (the bank's row), for the reset's observation
-    start_free: jnp.ndarray  # u8[P]: the bank's free-move bits at the start (corner-cutting legality)
+    Columns of ``rows`` (i32[P, 20]; the f32 columns stored bitwise): 0 map index, 1-2 start (row, col), 3-4 goal,
+    5 A* steps, 6 field slot, 7 the bank's free-move bits at the start (corner-cutting legality), 8 the shaping
+    potential at the start (f32: minus its goal field's value as stored), 9-19 the observation at the start
+    (f32[11], uncapped ranges: a reset computes no atan2).
+    """
+
+    rows: jnp.ndarray  # i32[P, 20]: see above
+    distance: jnp.ndarray  # f32[P]: optimal octile length (the curriculum's count of allowed problems)
 
     @property
     def map_index(self):
         """i32[P]"""
-        return self.rows[:, 0]
+        return self.rows[..., 0]
 
     @property
     def start(self):
         """i32[P, 2] (row, col)"""
-        return self.rows[:, 1:3]
+        return self.rows[..., 1:3]
 
     @property
     def goal(self):
         """i32[P, 2] (row, col)"""
-        return self.rows[:, 3:5]
+        return self.rows[..., 3:5]
 
     @property
     def astar_steps(self):
         """i32[P]: moves of an optimal path (no corner cutting)"""
-        return self.rows[:, 5]
+        return self.rows[..., 5]
 
     @property
     def slot(self):
         """i32[P]: the distance field of the problem's goal"""
-        return self.rows[:, 6]
+        return self.rows[..., 6]
+
+    @property
+    def start_free(self):
+        """i32[P]: the bank's free-move bits at the start (bit k: move k's destination is free)"""
+        return self.rows[..., 7]
+
+    @property
+    def start_phi(self):
+        """f32[P]: the shaping potential at the start"""
+        return jax.lax.bitcast_convert_type(self.rows[..., 8], jnp.float32)
+
+    @property
+    def start_obs(self):
+        """f32[P, 11]: the observation at the start (uncapped ranges)"""
+        return jax.lax.bitcast_convert_type(self.rows[..., 9:20], jnp.float32)
+
+
+def pack_pool_rows(table, free_bits, phi, obs) -> np.ndarray:
+    """i32[P, 20]: :class:`Pool` rows from ``table`` (i32[P, 7]: map, start, goal, A* steps, slot), ``free_bits``
+    (u8[P]), ``phi`` (f32[P]) and ``obs`` (f32[P, 11])."""
+    phi = np.asarray(phi, np.float32).view(np.int32)[:, None]
+    obs = np.ascontiguousarray(np.asarray(obs, np.float32)).view(np.int32)
+    return np.concatenate([np.asarray(table, np.int32), np.asarray(free_bits, np.int32)[:, None], phi, obs], axis=1)
 
 
 class EnvParams(struct.PyTreeNode):
@@ -139,6 +166,8 @@ class NavState(struct.PyTreeNode):
     slot: jnp.ndarray  # i32[]: field slot of the goal
     recent: jnp.ndarray  # i32[K, 2]: the last K cells visited, the start included (revisit penalty), -1 = empty
     ret: jnp.ndarray  # f32[]: undiscounted return of the episode so far
+    phi: jnp.ndarray  # f32[]: the shaping potential of the agent's cell, -(A* distance to the goal): one gather a step
+    legal: jnp.ndarray  # bool[8]: the legal moves from the agent's cell (the protocol's rule; info["action_mask"])
 
 
 class StepInfo(struct.PyTreeNode):
@@ -227,21 +256,42 @@ def build_params(grids: Sequence[GridMap], goals_per_map: int = 8, starts_per_go
     steps = octile_steps(distance)
     rows = np.concatenate([table[:, 0:5], steps[:, None], table[:, 6:7]], axis=1).astype(np.int32)
     cells = np.asarray(bank.offset)[rows[:, 0]] + rows[:, 1] * np.asarray(bank.width)[rows[:, 0]] + rows[:, 2]
-    pool = Pool(rows=jnp.asarray(rows), distance=jnp.asarray(distance, jnp.float32),
-                start_ranges=jnp.asarray(np.asarray(bank.ranges)[cells]),
-                start_free=jnp.asarray(np.asarray(bank.free_moves)[cells]))
-    return EnvParams(bank=bank, field=jnp.asarray(np.concatenate(fields)),
-                     field_offset=jnp.asarray(np.array(offsets, np.int32)), pool=pool,
+    field = np.concatenate(fields)
+    field_offset = np.array(offsets, np.int32)
+    start_cells = field_offset[rows[:, 6]] + rows[:, 1] * np.asarray(bank.width)[rows[:, 0]] + rows[:, 2]
+    obs = np.asarray(_start_observations(np.asarray(bank.ranges)[cells], rows[:, 1:3], rows[:, 3:5]))
+    packed = pack_pool_rows(rows, np.asarray(bank.free_moves)[cells], -field[start_cells].astype(np.float32), obs)
+    pool = Pool(rows=jnp.asarray(packed), distance=jnp.asarray(distance, jnp.float32))
+    return EnvParams(bank=bank, field=jnp.asarray(field), field_offset=jnp.asarray(field_offset), pool=pool,
                      max_distance=jnp.float32(np.inf))
+
+
+def _start_observations(ranges, start, goal):
+    """f32[P, 11]: :func:`~jaxnav.sim.sensing.observe` at each start (uncapped), computed by the device's own
+    arithmetic (one jitted vmap), so a reset's observation is bitwise the one a step computes."""
+    start, goal = jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32)
+
+    def one(r, p, g):
+        return observe(r, p, g, initial_prev_action(p, g, xp=jnp))
+
+    return jax.jit(jax.vmap(one))(jnp.asarray(ranges, jnp.float32), start, goal)
 
 
 # ---------------------------------------------------------------------------- device: one agent
 
 
 def draw_problem(pool: Pool, key, max_distance):
-    """i32[]: a pool index drawn uniformly among problems of distance <= ``max_distance`` (at least the first)."""
+    """i32[]: a pool index drawn uniformly among problems of distance <= ``max_distance`` (at least the first).
+
+    One 32-bit draw (one threefry block) modulo the count: the modulo's bias is below ``count / 2**32`` (5e-5 for a
+    pool of 200,000 problems). Auto-reset draws for every env at every step (vmap computes both sides of
+    ``where(done, fresh, stepped)``); ``jax.random.randint`` (a split and two draws) made the whole step 1.5x
+    slower (``benchmarks/env.py --ablations``). :func:`jaxnav.sim.threefry.bits32` (the same bits, unrolled) was
+    not consistently faster here (one measurement 6 % slower, another 15 % faster: this machine's noise).
+    """
     count = jnp.searchsorted(pool.distance, jnp.asarray(max_distance, jnp.float32), side="right")
-    return jax.random.randint(key, (), 0, jnp.maximum(count, 1)).astype(jnp.int32)
+    bits = jax.random.bits(key, (), jnp.uint32)
+    return (bits % jnp.maximum(count, 1).astype(jnp.uint32)).astype(jnp.int32)
 
 
 def start_episode(params: EnvParams, protocol: Protocol, settings: RewardSettings, index) -> NavState:
@@ -255,20 +305,26 @@ def start_episode(params: EnvParams, protocol: Protocol, settings: RewardSetting
                    steps=jnp.zeros((), jnp.int32), done=success, success=success, collision=false, timeout=false,
                    length=jnp.zeros((), jnp.float32), map_index=map_index, budget=budget)
     recent = jnp.full((settings.revisit_window, 2), -1, jnp.int32).at[0].set(pos)  # the start cell counts
-    return NavState(env=env, slot=slot, recent=recent, ret=jnp.zeros((), jnp.float32))
+    return NavState(env=env, slot=slot, recent=recent, ret=jnp.zeros((), jnp.float32),
+                    phi=jax.lax.bitcast_convert_type(row[8], jnp.float32), legal=_row_legal(row, protocol))
+
+
+def _row_legal(row, protocol: Protocol):
+    """bool[8]: the legal moves at a pool row's start: its free-move bits (corner cutting) or its ranges > 0 (a cap
+    is positive, so capped or not gives the same)."""
+    if protocol.cut_corners:
+        return (row[7] & jnp.asarray(_BITS, jnp.int32)) != 0
+    return jax.lax.bitcast_convert_type(row[9:9 + NUM_MOVES], jnp.float32) > 0
 
 
 def start_observation(params: EnvParams, protocol: Protocol, state: NavState, index):
     """``(obs f32[11], legal bool[8])`` of :func:`start_episode` ``(index)``: :func:`observe_episode`'s values, from
-    the pool's start ranges and free-move bits instead of the bank (no second lookup of the start cell)."""
-    ranges = params.pool.start_ranges[index]
-    obs = observe(ranges, state.env.pos, state.env.goal, state.env.prev_action, protocol.range_cap)
-    if protocol.cut_corners:
-        bits = params.pool.start_free[index]
-        legal = (bits & jnp.asarray(_BITS)) != 0
-    else:
-        legal = obs[:NUM_MOVES] > 0
-    return obs, legal
+    the pool's start observations and free-move bits instead of the bank (no lookup of the start cell, no atan2)."""
+    row = params.pool.rows[index]  # the same gather as start_episode's (XLA keeps one)
+    obs = jax.lax.bitcast_convert_type(row[9:20], jnp.float32)
+    if protocol.range_cap is not None:
+        obs = jnp.concatenate([jnp.minimum(obs[:NUM_MOVES], jnp.float32(protocol.range_cap)), obs[NUM_MOVES:]])
+    return obs, state.legal
 
 
 def goal_distance(params: EnvParams, state: NavState, pos=None):
@@ -303,12 +359,13 @@ def advance(params: EnvParams, protocol: Protocol, settings: RewardSettings, sta
     """One step of ONE agent taking ``action`` (i32[]) with the ``legal`` moves (bool[8]) of ``state``: the new state
     (before any reset) and what the step reports."""
     env = transition(state.env, action, legal, protocol)
-    phi_old = -goal_distance(params, state)
+    phi_old = state.phi  # = -goal_distance(params, state), carried (tested)
     phi_new = -goal_distance(params, state, env.pos)
     revisited = jnp.any(jnp.all(state.recent == env.pos[None, :], axis=1))
     r = reward(settings, phi_old, phi_new, env.success, revisited)
     recent = jnp.concatenate([env.pos[None, :], state.recent[:-1]], axis=0)
-    stepped = NavState(env=env, slot=state.slot, recent=recent, ret=state.ret + r)
+    stepped = NavState(env=env, slot=state.slot, recent=recent, ret=state.ret + r, phi=phi_new,
+                       legal=legal_moves(params.bank, env, protocol))  # the ranges' gather the next observation makes
     info = StepInfo(reward=r, done=env.done, success=env.success, ret=stepped.ret, steps=env.steps,
                     budget=env.budget, collision=env.collision, length=env.length)
     return stepped, info
@@ -334,9 +391,8 @@ def step_episode(params: EnvParams, protocol: Protocol, settings: RewardSettings
 
 
 def observe_episode(params: EnvParams, protocol: Protocol, state: NavState):
-    """``(obs f32[11], legal bool[8])`` of one agent."""
-    obs = observe_state(params.bank, state.env, protocol.range_cap)
-    return obs, legal_moves(params.bank, state.env, protocol, obs)
+    """``(obs f32[11], legal bool[8])`` of one agent (``legal``: the state's own, kept by every step)."""
+    return observe_state(params.bank, state.env, protocol.range_cap), state.legal
 
 
 # ---------------------------------------------------------------------------- the gymnax-style environment
@@ -419,7 +475,7 @@ class NavEnv:
         params = self.default_params if params is None else params
         key = key_data(key, "NavEnv.step")
         action = _check_action(action)
-        _, legal = observe_episode(params, self.protocol, state)
+        legal = state.legal
         inside = (action >= 0) & (action < NUM_MOVES)  # a traced move outside 0..7 is an illegal move
         action, legal = jnp.clip(action, 0, NUM_MOVES - 1), legal & inside
         stepped, report = advance(params, self.protocol, self.rewards, state, action, legal)

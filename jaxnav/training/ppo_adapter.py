@@ -130,6 +130,18 @@ def metric_lines(metrics: ppo_lib.Metrics, first_update: int, s: ppo_lib.PPOSett
 # ---------------------------------------------------------------------------- the plan and the run
 
 
+RUNNER_FORMAT = 2  # 2: the environment state carries its cell's potential and legal moves (NavState.phi, .legal)
+
+
+def check_runner_format(meta: dict, where: str) -> None:
+    """A one-line error for a PPO checkpoint whose runner this code cannot read (written by an earlier jaxnav)."""
+    found = int(meta.get("runner_format", 1))
+    if found != RUNNER_FORMAT:
+        raise ConfigError(f"{where}: a PPO checkpoint of runner format {found} (this jaxnav writes {RUNNER_FORMAT}: "
+                          f"the environment state changed); resume it with the jaxnav that wrote it, or train into "
+                          f"a new run folder")
+
+
 def ppo_plan(cfg: PPOConfig, program: ppo_lib.Program, files: dict[str, str]) -> harness.Plan:
     """The harness plan of PPO: units are updates, ``chunk_updates`` per jitted call, a checkpoint after each."""
     from jaxnav.sim import distributed
@@ -146,7 +158,8 @@ def ppo_plan(cfg: PPOConfig, program: ppo_lib.Program, files: dict[str, str]) ->
 
     return harness.Plan(
         total=s.num_updates, init=lambda: init(jax.random.PRNGKey(cfg.seed)), advance=advance, tree=tuple,
-        untree=lambda runner, tree, meta: ppo_lib.Runner(*tree), meta=lambda runner, done: {"update": done},
+        untree=lambda runner, tree, meta: ppo_lib.Runner(*tree),
+        meta=lambda runner, done: {"update": done, "runner_format": RUNNER_FORMAT}, check=check_runner_format,
         checkpoint_due=lambda done: True, step_key="update", desc="ppo", unit="update",
         keep_checkpoints=cfg.keep_checkpoints, max_seconds=cfg.max_seconds, agree=distributed.agree, files=files)
 
