@@ -69,7 +69,7 @@ from jaxnav.moves import NUM_MOVES  # noqa: E402
 from jaxnav.sim import environment as E  # noqa: E402
 from jaxnav.sim import threefry  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402
-from jaxnav.sim.env import Protocol, legal_moves  # noqa: E402
+from jaxnav.sim.env import Protocol, legal_moves, observe_state  # noqa: E402
 from jaxnav.sim.environment import observe_episode  # noqa: E402
 from jaxnav.sim.policy import Policy  # noqa: E402
 from jaxnav.sim.rollout import AXIS, CHUNK, agent_keys, make_mesh  # noqa: E402
@@ -257,7 +257,8 @@ def ablated_step(env, flags: dict):
         action, legal = jnp.clip(action, 0, NUM_MOVES - 1), legal & inside
         if flags.get("no_reward"):
             moved = E.transition(state.env, action, legal, protocol)
-            stepped = state.replace(env=moved, legal=legal_moves(params.bank, moved, protocol))
+            obs_moved = observe_state(params.bank, moved, protocol.range_cap)
+            stepped = state.replace(env=moved, legal=legal_moves(params.bank, moved, protocol, obs_moved), obs=obs_moved)
             reward, success, collision, done = jnp.float32(0), moved.success, moved.collision, moved.done
         else:
             stepped, report = E.advance(params, protocol, settings, state, action, legal)

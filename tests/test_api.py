@@ -47,11 +47,12 @@ def state_at(env, params, start, goal, astar_steps):
 
     rows = jnp.asarray([[0, *start, *goal, astar_steps, 0] + [0] * 13], jnp.int32)  # the rest: filled in below
     pool = params.pool.replace(rows=rows, distance=jnp.zeros(1, jnp.float32))
-    from jaxnav.sim.env import legal_moves
+    from jaxnav.sim.env import legal_moves, observe_state
 
     state = start_episode(params.replace(pool=pool), env.protocol, env.rewards, jnp.int32(0))
-    # the potential and the legal moves of the start, as the pool's row would hold them
-    return state.replace(phi=-goal_distance(params, state), legal=legal_moves(params.bank, state.env, env.protocol))
+    # the potential, the legal moves and the observation of the start, as the pool's row would hold them
+    return state.replace(phi=-goal_distance(params, state), legal=legal_moves(params.bank, state.env, env.protocol),
+                         obs=observe_state(params.bank, state.env, env.protocol.range_cap))
 
 
 def test_front_door_names():
@@ -401,7 +402,7 @@ def test_reset_observation_from_the_pool_equals_observing_the_bank():
 @pytest.mark.parametrize("protocol", ["strict", "paper"])
 def test_env_step_equals_the_functional_core(protocol):
     """NavEnv.step (the reset's observation from the pool) = step_episode + observe_episode, the pieces PPO runs."""
-    from jaxnav.sim.env import legal_moves
+    from jaxnav.sim.env import legal_moves, observe_state
     from jaxnav.sim.environment import observe_episode, step_episode
 
     env, params = jaxnav.make(maps=[wall_map()], protocol=protocol, goals_per_map=3, starts_per_goal=16,
@@ -425,7 +426,9 @@ def test_env_step_equals_the_functional_core(protocol):
         np.testing.assert_array_equal(info["action_mask"], want_mask)
         np.testing.assert_array_equal(reward, want_reward)
         chex.assert_trees_all_equal(new, want_state)
-        # the legal moves the state carries are those of its cell (the bank's, recomputed)
+        # the legal moves and the observation the state carries are those of its cell (the bank's, recomputed)
         np.testing.assert_array_equal(new.legal, jax.vmap(lambda e: legal_moves(params.bank, e, env.protocol))(new.env))
+        np.testing.assert_array_equal(new.obs, jax.vmap(lambda e: observe_state(params.bank, e))(new.env))
+        np.testing.assert_array_equal(obs, new.obs)
         state = new
     assert int(np.asarray(state.env.steps).min()) < 40  # episodes ended and were reset on the way

@@ -27,7 +27,9 @@ timeout is a truncation, so ``phi(s')`` is kept there: the discounted shaping of
 
 The observation: f32[11] (:func:`jaxnav.sim.sensing.observe`: 8 ranges, angle and distance to the goal, previous
 move); with ``mask_in_obs`` an :class:`Observation` ``(vector f32[11], action_mask bool[8])`` as Jumanji has it.
-The legal-move mask is always ``info["action_mask"]`` (of the returned observation).
+The legal-move mask is always ``info["action_mask"]`` (of the returned observation). The state carries its cell's
+observation, legal moves and shaping potential (:class:`NavState`), kept by every step and reset: a step looks the
+new cell's ranges up once and gathers one distance-field value, and a reset gathers one packed :class:`Pool` row.
 
 Memory of the fields: a fixed set of ``G`` goals per map (``goals_per_map``), each with one
 distance field of its map's cells packed flat like the bank (:class:`TrainData`), stored as
@@ -168,6 +170,7 @@ class NavState(struct.PyTreeNode):
     ret: jnp.ndarray  # f32[]: undiscounted return of the episode so far
     phi: jnp.ndarray  # f32[]: the shaping potential of the agent's cell, -(A* distance to the goal): one gather a step
     legal: jnp.ndarray  # bool[8]: the legal moves from the agent's cell (the protocol's rule; info["action_mask"])
+    obs: jnp.ndarray  # f32[11]: the agent's observation at its cell (the protocol's range cap applied)
 
 
 class StepInfo(struct.PyTreeNode):
@@ -306,7 +309,16 @@ def start_episode(params: EnvParams, protocol: Protocol, settings: RewardSetting
                    length=jnp.zeros((), jnp.float32), map_index=map_index, budget=budget)
     recent = jnp.full((settings.revisit_window, 2), -1, jnp.int32).at[0].set(pos)  # the start cell counts
     return NavState(env=env, slot=slot, recent=recent, ret=jnp.zeros((), jnp.float32),
-                    phi=jax.lax.bitcast_convert_type(row[8], jnp.float32), legal=_row_legal(row, protocol))
+                    phi=jax.lax.bitcast_convert_type(row[8], jnp.float32), legal=_row_legal(row, protocol),
+                    obs=_row_observation(row, protocol))
+
+
+def _row_observation(row, protocol: Protocol):
+    """f32[11]: the observation at a pool row's start (its stored observation, the protocol's range cap applied)."""
+    obs = jax.lax.bitcast_convert_type(row[9:20], jnp.float32)
+    if protocol.range_cap is not None:
+        obs = jnp.concatenate([jnp.minimum(obs[:NUM_MOVES], jnp.float32(protocol.range_cap)), obs[NUM_MOVES:]])
+    return obs
 
 
 def _row_legal(row, protocol: Protocol):
@@ -318,13 +330,10 @@ def _row_legal(row, protocol: Protocol):
 
 
 def start_observation(params: EnvParams, protocol: Protocol, state: NavState, index):
-    """``(obs f32[11], legal bool[8])`` of :func:`start_episode` ``(index)``: :func:`observe_episode`'s values, from
-    the pool's start observations and free-move bits instead of the bank (no lookup of the start cell, no atan2)."""
-    row = params.pool.rows[index]  # the same gather as start_episode's (XLA keeps one)
-    obs = jax.lax.bitcast_convert_type(row[9:20], jnp.float32)
-    if protocol.range_cap is not None:
-        obs = jnp.concatenate([jnp.minimum(obs[:NUM_MOVES], jnp.float32(protocol.range_cap)), obs[NUM_MOVES:]])
-    return obs, state.legal
+    """``(obs f32[11], legal bool[8])`` of :func:`start_episode` ``(index)``: what it carries, from the pool's row
+    (its stored start observation and free-move bits: no lookup of the start cell, no atan2)."""
+    del params, protocol, index  # kept in the state by start_episode
+    return state.obs, state.legal
 
 
 def goal_distance(params: EnvParams, state: NavState, pos=None):
@@ -364,8 +373,9 @@ def advance(params: EnvParams, protocol: Protocol, settings: RewardSettings, sta
     revisited = jnp.any(jnp.all(state.recent == env.pos[None, :], axis=1))
     r = reward(settings, phi_old, phi_new, env.success, revisited)
     recent = jnp.concatenate([env.pos[None, :], state.recent[:-1]], axis=0)
+    obs = observe_state(params.bank, env, protocol.range_cap)  # one lookup of the new cell's ranges, for both
     stepped = NavState(env=env, slot=state.slot, recent=recent, ret=state.ret + r, phi=phi_new,
-                       legal=legal_moves(params.bank, env, protocol))  # the ranges' gather the next observation makes
+                       legal=legal_moves(params.bank, env, protocol, obs), obs=obs)
     info = StepInfo(reward=r, done=env.done, success=env.success, ret=stepped.ret, steps=env.steps,
                     budget=env.budget, collision=env.collision, length=env.length)
     return stepped, info
@@ -391,8 +401,9 @@ def step_episode(params: EnvParams, protocol: Protocol, settings: RewardSettings
 
 
 def observe_episode(params: EnvParams, protocol: Protocol, state: NavState):
-    """``(obs f32[11], legal bool[8])`` of one agent (``legal``: the state's own, kept by every step)."""
-    return observe_state(params.bank, state.env, protocol.range_cap), state.legal
+    """``(obs f32[11], legal bool[8])`` of one agent: what its state carries (every step and reset keeps them)."""
+    del params, protocol
+    return state.obs, state.legal
 
 
 # ---------------------------------------------------------------------------- the gymnax-style environment

@@ -130,7 +130,7 @@ def metric_lines(metrics: ppo_lib.Metrics, first_update: int, s: ppo_lib.PPOSett
 # ---------------------------------------------------------------------------- the plan and the run
 
 
-RUNNER_FORMAT = 2  # 2: the environment state carries its cell's potential and legal moves (NavState.phi, .legal)
+RUNNER_FORMAT = 2  # 2: the environment state carries its cell's potential, legal moves and observation (NavState)
 
 
 def check_runner_format(meta: dict, where: str) -> None:
