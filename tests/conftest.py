@@ -72,6 +72,29 @@ TERRAIN_ROWS = [
 WATER_PROBLEMS = [((1, 6), (3, 6)), ((0, 5), (4, 6)), ((4, 5), (0, 6))]
 
 
+def random_scenarios(maps, per_map: int, rng: np.random.Generator, accept=lambda length, cells: True):
+    """A :class:`~jaxnav.sim.bank.ScenarioBatch` of ``per_map`` random reachable problems on each of ``maps``
+    (bool[H, W] each), A* solved by the slow :func:`jaxnav.reference.astar_python`; a drawn (start, goal) is kept
+    when ``accept(length, cells)`` holds."""
+    import math
+
+    from jaxnav.reference import astar_python
+    from jaxnav.sim.bank import ScenarioBatch
+
+    rows = []
+    for m, blocked in enumerate(maps):
+        free = np.argwhere(~blocked)
+        while sum(r[0] == m for r in rows) < per_map:
+            s, g = free[rng.integers(len(free))], free[rng.integers(len(free))]
+            length, _, cells = astar_python(blocked, s, g)
+            if math.isfinite(length) and accept(length, cells):
+                rows.append((m, s, g, length, len(cells) - 1))
+    return ScenarioBatch(map_index=np.array([r[0] for r in rows], np.int32),
+                         start=np.array([r[1] for r in rows], np.int32), goal=np.array([r[2] for r in rows], np.int32),
+                         optimal=np.array([r[3] for r in rows], np.float32),
+                         astar_steps=np.array([r[4] for r in rows], np.int32))
+
+
 def legacy_problems(rows, water_problems=(), count: int = 24, seed: int = 0):
     """``[(start, goal, length)]``: ``count`` seeded land problems (start != goal, reachable) and
     ``water_problems``, lengths from :func:`jaxnav.reference.terrain_dijkstra` (the slow character rule)."""

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 
 import jax
 import jax.numpy as jnp
@@ -174,20 +173,9 @@ def test_param_count_grows_by_the_crop_only():
 def test_rollout_equals_the_numpy_reference_rollout():
     rng = np.random.default_rng(7)
     maps = [rng.random((14, 17)) < 0.2, rng.random((20, 11)) < 0.25]
-    from jaxnav.reference import astar_python
-    from jaxnav.sim.bank import ScenarioBatch
+    from conftest import random_scenarios
 
-    rows = []
-    for m, blocked in enumerate(maps):
-        free = np.argwhere(~blocked)
-        while sum(r[0] == m for r in rows) < 6:
-            s, g = free[rng.integers(len(free))], free[rng.integers(len(free))]
-            length, _, cells = astar_python(blocked, s, g)
-            if math.isfinite(length) and len(cells) > 3:
-                rows.append((m, s, g, length, len(cells) - 1))
-    batch = ScenarioBatch(np.array([r[0] for r in rows], np.int32), np.array([r[1] for r in rows], np.int32),
-                          np.array([r[2] for r in rows], np.int32), np.array([r[3] for r in rows], np.float32),
-                          np.array([r[4] for r in rows], np.int32))
+    batch = random_scenarios(maps, 6, rng, accept=lambda length, cells: len(cells) > 3)
     bank = build_bank([GridMap(f"m{i}", b) for i, b in enumerate(maps)])
     params = jax.tree_util.tree_map(lambda a: a * 4.0, init_params(CFG, jax.random.key(2)))
     proto = Protocol.strict(budget_factor=4.0)

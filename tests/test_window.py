@@ -239,30 +239,19 @@ def test_memory_per_agent():
 def test_field_planner_rollout_equals_the_numpy_twin_cell_for_cell():
     """The device teacher (field_policy) through the batched rollout = NumpyFieldPlanner one step at a time through
     the NumPy reference rollout: the same cells, outcome and steps, on maps larger than the window (forgetting)."""
-    import math
+    from conftest import random_scenarios
 
     from jaxnav.maps.mapio import GridMap
-    from jaxnav.reference import NumpyFieldPlanner, astar_python, rollout_reference
-    from jaxnav.sim.bank import ScenarioBatch, build_bank
+    from jaxnav.reference import NumpyFieldPlanner, rollout_reference
+    from jaxnav.sim.bank import build_bank
     from jaxnav.sim.env import Protocol
     from jaxnav.sim.rollout import rollout
 
     cfg = W.WindowConfig(size=16, sweeps=2)
     rng = np.random.default_rng(5)
     maps = [small_map(21, size=26, density=0.22), small_map(22, size=24, density=0.3)]
-    rows = []
-    for m, blocked in enumerate(maps):
-        free = np.argwhere(~blocked)
-        while sum(r[0] == m for r in rows) < 4:
-            s, g = free[rng.integers(len(free))], free[rng.integers(len(free))]
-            length, _, cells = astar_python(blocked, s, g)
-            if math.isfinite(length) and length > 8:
-                rows.append((m, s, g, length, len(cells) - 1))
+    batch = random_scenarios(maps, 4, rng, accept=lambda length, cells: length > 8)
     bank = build_bank([GridMap(f"w{m}", b) for m, b in enumerate(maps)])
-    batch = ScenarioBatch(map_index=np.array([r[0] for r in rows], np.int32),
-                          start=np.array([r[1] for r in rows], np.int32), goal=np.array([r[2] for r in rows], np.int32),
-                          optimal=np.array([r[3] for r in rows], np.float32),
-                          astar_steps=np.array([r[4] for r in rows], np.int32))
     protocol = Protocol.strict()
     res = rollout(F.field_policy(cfg), {}, bank, batch, protocol, record_cells=True)
     init_np, apply_np = NumpyFieldPlanner.as_policy(cfg.size, cfg.sweeps, cfg.border)
