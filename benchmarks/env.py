@@ -278,11 +278,8 @@ def ablated_step(env, flags: dict):
                 index = jax.random.randint(key, (), 0, jnp.maximum(count, 1)).astype(jnp.int32)
             else:
                 index = E.draw_problem(params.pool, key, params.max_distance)
-            fresh = E.start_episode(params, protocol, settings, index)
-            fresh_obs, fresh_mask = E.start_observation(params, protocol, fresh, index)
-            done = stepped.env.done
-            new = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, stepped)
-            obs, new_mask = jnp.where(done, fresh_obs, final), jnp.where(done, fresh_mask, final_mask)
+            new = E.restart_done(stepped, E.start_episode(params, protocol, settings, index))
+            obs, new_mask = E.observe_episode(params, protocol, new)
         terminated = success | collision
         info = {"action_mask": new_mask, "final_observation": final, "success": success}
         return obs, new, reward, terminated, done & ~terminated, info

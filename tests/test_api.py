@@ -382,7 +382,7 @@ def test_load_agent_of_a_trained_run(tmp_path):
 
 def test_reset_observation_from_the_pool_equals_observing_the_bank():
     from jaxnav.sim.env import legal_moves, observe_state
-    from jaxnav.sim.environment import start_episode, start_observation
+    from jaxnav.sim.environment import start_episode
 
     for protocol in ("strict", "paper", jaxnav.Protocol.strict(range_cap=2.0)):
         env, params = jaxnav.make(maps=[wall_map(), corridor()], protocol=protocol, goals_per_map=2,
@@ -392,7 +392,7 @@ def test_reset_observation_from_the_pool_equals_observing_the_bank():
             state = start_episode(params, env.protocol, env.rewards, i)
             bank = (observe_state(params.bank, state.env, env.protocol.range_cap),
                     legal_moves(params.bank, state.env, env.protocol))
-            return start_observation(params, env.protocol, state, i), bank
+            return (state.obs, state.legal), bank  # what the reset carries, from the pool's row
 
         (obs, legal), (want_obs, want_legal) = jax.jit(jax.vmap(both))(jnp.arange(len(params.pool.distance)))
         np.testing.assert_array_equal(obs, want_obs)

@@ -329,13 +329,6 @@ def _row_legal(row, protocol: Protocol):
     return jax.lax.bitcast_convert_type(row[9:9 + NUM_MOVES], jnp.float32) > 0
 
 
-def start_observation(params: EnvParams, protocol: Protocol, state: NavState, index):
-    """``(obs f32[11], legal bool[8])`` of :func:`start_episode` ``(index)``: what it carries, from the pool's row
-    (its stored start observation and free-move bits: no lookup of the start cell, no atan2)."""
-    del params, protocol, index  # kept in the state by start_episode
-    return state.obs, state.legal
-
-
 def goal_distance(params: EnvParams, state: NavState, pos=None):
     """f32[]: the A* distance from ``pos`` (default the agent's cell) to its goal (privileged)."""
     pos = state.env.pos if pos is None else pos
@@ -490,13 +483,9 @@ class NavEnv:
         inside = (action >= 0) & (action < NUM_MOVES)  # a traced move outside 0..7 is an illegal move
         action, legal = jnp.clip(action, 0, NUM_MOVES - 1), legal & inside
         stepped, report = advance(params, self.protocol, self.rewards, state, action, legal)
+        new = auto_reset(params, self.protocol, self.rewards, stepped, key, params.max_distance)
         final, final_mask = observe_episode(params, self.protocol, stepped)
-        index = draw_problem(params.pool, key, params.max_distance)
-        fresh = start_episode(params, self.protocol, self.rewards, index)
-        fresh_obs, fresh_mask = start_observation(params, self.protocol, fresh, index)
-        new = restart_done(stepped, fresh)  # auto_reset, with the drawn index kept for the start's observation
-        done = stepped.env.done
-        obs, mask = jnp.where(done, fresh_obs, final), jnp.where(done, fresh_mask, final_mask)
+        obs, mask = observe_episode(params, self.protocol, new)  # a new episode's first observation where one ended
         terminated = report.success | report.collision
         truncated = report.done & ~terminated
         info = {"action_mask": mask, "success": report.success, "collision": report.collision,
