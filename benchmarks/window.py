@@ -1,7 +1,8 @@
 """Speed of the knowledge window plus its field sweeps, and the success of its greedy planner beside D* Lite.
 
     python benchmarks/window.py [--agents 2048] [--steps 16] [--sizes 32,64] [--sweeps 1,2,4] [--repeats 5]
-                                [--success] [--maps 10] [--problems 20] [--success-configs 64:4:all,...] [--json]
+                                [--success] [--maps 10] [--problems 20] [--success-configs 64:4:all,...]
+                                [--split all|dev|test] [--json]
 
 Speed: ``--agents`` agents each walk ``--steps`` random legal moves on one Moving AI map (the first map of
 ``$JAXNAV_MOVINGAI/dao``, else a generated one); one jitted ``lax.scan`` of ``vmap(field.step)`` (window update +
@@ -12,7 +13,9 @@ median gives agent-steps/s for every window size M and sweep count K. The same r
 ``--success``: the greedy policy "take field_move" (:func:`jaxnav.agents.field.field_policy`) through
 :func:`jaxnav.sim.rollout.rollout` on ``--problems`` problems on each of ``--maps`` maps of each family
 (dao, maze, random; the evaluation's own sampling, strict, L <= 300, 2x the A* steps), beside the host
-``dstar-lite`` on the same problems. With ``--json`` the last line is one JSON object.
+``dstar-lite`` on the same problems; ``--split dev|test`` first keeps one part of the evaluation's dev / test
+split of each family's maps (:func:`jaxnav.evaluation.problems.split_of`; default ``all``). With ``--json``
+the last line is one JSON object.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from jaxnav.agents import field as F  # noqa: E402
 from jaxnav.agents import window as W  # noqa: E402
 from jaxnav.agents.models import ModelConfig, init_params, make_policy  # noqa: E402
 from jaxnav.errors import ConfigError, cli_main  # noqa: E402
+from jaxnav.evaluation.problems import SPLITS  # noqa: E402
 from jaxnav.moves import DCOL, DROW  # noqa: E402
 from jaxnav.sim.sensing import range_maps  # noqa: E402
 
@@ -127,7 +131,7 @@ def parse_config(text: str) -> W.WindowConfig:
 
 
 def success(args) -> dict:
-    from jaxnav.evaluation.problems import sample_problems, strict_sampling
+    from jaxnav.evaluation.problems import discover_families, sample_problems, split_families, strict_sampling
     from jaxnav.evaluation.solvers import MapCache, astar_steps, run_planner_agent, scenario_batch
     from jaxnav.maps.mapio import find_scenario_files
     from jaxnav.sim.bank import build_bank
@@ -139,7 +143,11 @@ def success(args) -> dict:
     out = {}
     for family in ("dao", "maze", "random"):
         folder = movingai_root() / family
-        scens = cache.scenarios(find_scenario_files(folder))
+        files = find_scenario_files(folder)
+        if args.split != "all":  # the same dev / test split as python -m jaxnav.evaluate --split
+            kept = {p for paths in split_families(discover_families([folder]), args.split).values() for p in paths}
+            files = [f for f in files if f in kept]
+        scens = cache.scenarios(files)
         probs = sample_problems(family, scens, strict_sampling(300.0), args.problems, args.maps, args.seed)
         grids = cache.grids(probs)
         steps = astar_steps(probs, grids)
@@ -187,6 +195,8 @@ def main(argv=None) -> int:
     ap.add_argument("--problems", type=int, default=20)
     ap.add_argument("--success-configs", type=lambda s: [parse_config(x) for x in s.split(",")],
                     default=[W.WindowConfig(64, 4, "all"), W.WindowConfig(32, 4, "all")])
+    ap.add_argument("--split", choices=SPLITS, default="all",
+                    help="--success: only this part of each family's maps (the evaluation's dev / test split)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     for size in args.sizes:
@@ -212,6 +222,7 @@ def main(argv=None) -> int:
         result["load_average_1min"] = os.getloadavg()[0]
     if args.success:
         result["success"] = success(args)
+        result["split"] = args.split
     if args.json:
         print(json.dumps(result))
     return 0

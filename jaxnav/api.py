@@ -201,17 +201,22 @@ def _trimmed(cells: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, ...]:
 
 def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome:
     """``agent`` (an :class:`Agent` or a classic planner's name: "dstar-lite", "lrta", "bug2", "greedy",
-    "replan-astar") on every problem of ``problems`` at once under ``protocol`` ("strict", "paper" or a
-    :class:`~jaxnav.sim.env.Protocol`); ``key`` seeds a sampling agent (one key per agent per step)."""
+    "replan-astar" on the host, or "window-field-mM-kK", the free-space planner on an M-cell knowledge window with K
+    sweeps a step, batched on the device) on every problem of ``problems`` at once under ``protocol`` ("strict",
+    "paper" or a :class:`~jaxnav.sim.env.Protocol`); ``key`` seeds a sampling agent (one key per agent per step)."""
+    from jaxnav.evaluation.experiments import window_field_agent
     from jaxnav.sim.rollout import rollout as batched_rollout
 
     if not isinstance(problems, ProblemSet):
         raise InputError(f"rollout: problems must come from jaxnav.problems(...), got {type(problems).__name__}")
     proto = protocol_of(protocol)
+    device_planner = window_field_agent(agent) if isinstance(agent, str) else None
+    if device_planner is not None:
+        agent = Agent(name=agent, policy=device_planner[0], params=device_planner[1])
     if isinstance(agent, str):
         if agent not in PLANNER_NAMES:
-            raise InputError(f"rollout: unknown planner {agent!r} (planners: {', '.join(PLANNER_NAMES)}; or an "
-                             f"agent from jaxnav.load_agent)")
+            raise InputError(f"rollout: unknown planner {agent!r} (planners: {', '.join(PLANNER_NAMES)}, "
+                             f"window-field-mM-kK; or an agent from jaxnav.load_agent)")
         from jaxnav.planning.online import as_rollout_result, run_problems
 
         b = problems.batch

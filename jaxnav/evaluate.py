@@ -24,7 +24,13 @@ from jaxnav.evaluation.experiments import (
     write_curves_csv,
     write_pictures,
 )
-from jaxnav.evaluation.problems import _map_name_of_file, discover_families
+from jaxnav.evaluation.problems import (
+    SPLITS,
+    _map_name_of_file,
+    discover_families,
+    keep_families,
+    split_families,
+)
 from jaxnav.reporting.tables import json_summary, results_markdown, results_payload, write_results
 from jaxnav.robot import commands as robot_commands
 from jaxnav.sim.distributed import initialize
@@ -45,6 +51,13 @@ def _names(text: str) -> tuple[str, ...]:
     return tuple(dict.fromkeys(parts))
 
 
+def _families(text: str) -> tuple[str, ...]:
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    if not parts:
+        raise argparse.ArgumentTypeError(f"{text!r}: give comma-separated family names, e.g. dao,maze-8,random-25")
+    return tuple(dict.fromkeys(parts))
+
+
 def _factor(text: str) -> float:
     value = float(text) if text.replace(".", "", 1).isdigit() else -1.0
     if value < 0:
@@ -62,6 +75,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run", required=True, type=Path, help="the training run folder (python -m jaxnav.train)")
     p.add_argument("--maps", nargs="+", type=Path, metavar="DIR",
                    help="Moving AI folders or .map.scen files (default: freshly generated test maps maze-8, random-25)")
+    p.add_argument("--families", type=_families, metavar="NAME,NAME,...",
+                   help="keep only these families of the given maps, e.g. dao,maze-8,random-25 (default: all found)")
+    p.add_argument("--split", choices=SPLITS, default="all",
+                   help="which maps of each family: all (default), dev (sorted by map name, even positions: for "
+                        "choosing settings) or test (odd positions: for reporting); see docs/protocols.md")
     p.add_argument("--agents", type=_names, metavar="A1,A2,...",
                    help="agents to run beside A* (always the reference): the run's models (lstm, mlp) and the "
                         "classic online planners greedy, bug2, lrta, dstar-lite, replan-astar "
@@ -131,12 +149,29 @@ def run_kind(run: Path) -> str:
     return read_kind(path)[0]
 
 
+def with_split_note(markdown: str, split: str) -> str:
+    """``results.md`` with one line under its header saying which part of the dev / test split the figures
+    come from; unchanged for ``all``."""
+    if split == "all":
+        return markdown
+    note = (f"Maps: the **{split}** part of the dev / test split only (each family's maps sorted by name, "
+            f"{'even' if split == 'dev' else 'odd'} positions; `docs/protocols.md`): "
+            + ("figures for choosing settings, not for reporting." if split == "dev" else
+               "figures to report, on maps not used to choose settings."))
+    lines = markdown.split("\n")
+    at = next((i + 1 for i, line in enumerate(lines) if line.startswith("Run `")), 1)
+    return "\n".join(lines[:at] + ["", note] + lines[at:])
+
+
 @cli_main
 def main(argv: list[str] | None = None) -> int:
     """``python -m jaxnav.evaluate``: tables, curves, pictures and report into the run folder."""
     args = build_parser().parse_args(argv)
     command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     if run_kind(args.run) == "robot":  # the laser-scanner robot (issue 12)
+        for flag, given in (("--split", args.split != "all"), ("--families", args.families is not None)):
+            if given:
+                raise JaxnavError(f"{flag}: only for a grid run; a robot run (task: robot) draws its own problems")
         return robot_commands.evaluate(args.run, args.problems_per_bin, args.seed, plots=not args.no_plots,
                                        as_json=args.json, command=command, beams=args.beams)
     if args.problems_per_bin is not None:
@@ -153,7 +188,10 @@ def main(argv: list[str] | None = None) -> int:
     run, models = load_agents(args.run)
     agents = select_agents(models, args.agents)
     sources = args.maps if args.maps else default_test_maps()
-    families, dropped = drop_training_maps(discover_families(sources), training_scenario_files(run))
+    # the dev / test split is made on the maps as given (before the run's own maps are dropped), so the same
+    # folders always give the same parts
+    chosen = split_families(keep_families(discover_families(sources), args.families), args.split)
+    families, dropped = drop_training_maps(chosen, training_scenario_files(run))
     if dropped:
         print(f"note: left out {len(dropped)} map(s) the run trained or validated on: "
               + ", ".join(_map_name_of_file(Path(p)) for p in dropped), file=sys.stderr)
@@ -164,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed, time_paths=max(args.time_paths, 1), timing_batch=args.timing_batch,
         curve_lengths=tuple(args.curve_lengths), curve_paths=args.curve_paths, piece_paths=args.piece_paths,
         planner_curve_paths=args.planner_curve_paths,
-        generous_factor=args.generous_factor,
+        generous_factor=args.generous_factor, split=args.split,
     )
     protocols = PROTOCOL_NAMES if args.protocol == "both" else (args.protocol,)
     ev = evaluate(agents, families, protocols, settings, curves=args.curves, pieces=args.pieces,
@@ -182,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     elif args.curves:
         ev.files.update(write_curves_csv(ev, run_dir / "eval"))
 
-    md, js = write_results(run_dir, results_markdown(ev, settings, command, run_dir),
+    md, js = write_results(run_dir, with_split_note(results_markdown(ev, settings, command, run_dir), args.split),
                            results_payload(ev, settings, command, run_dir))
     _print_summary(ev)
     print(f"wrote {md} and {js}" + (f" and {len(ev.files)} more files under {run_dir / 'eval'}" if ev.files else ""))

@@ -361,6 +361,7 @@ def numpy_policy(cfg, params):
     plan = layer_plan(cfg)
 
     memory = cfg.kind.startswith("memory-")
+    planner = cfg.kind.startswith("planner-")
 
     def init_net():
         zeros = np.zeros((cfg.hidden,), np.float32)
@@ -368,6 +369,9 @@ def numpy_policy(cfg, params):
                      for layer in plan if layer.kind in ("lstm", "gru"))
 
     def init_carry():
+        if planner:
+            w = cfg.window
+            return (NumpyFieldPlanner(w.size, w.sweeps, w.border), init_net())
         if memory:
             m = cfg.memory
             return (NumpyMemory(m.grid, m.crop, m.radius, m.visit_cap, m.goal_channel), init_net())
@@ -375,6 +379,15 @@ def numpy_policy(cfg, params):
 
     def apply_np(carry, obs):
         x = scale_obs_np(cfg, obs)
+        if planner:  # the window and field are updated in place, as the memory is
+            carry[0].step(obs)
+            near = carry[0].neighbour_distances()
+            finite = np.isfinite(near)
+            best = near[finite].min() if finite.any() else np.float32(0)
+            rel = np.where(finite, near - best, np.float32(cfg.field_scale))
+            features = (np.minimum(rel, np.float32(cfg.field_scale)) / np.float32(cfg.field_scale)).astype(np.float32)
+            net, logits = apply_net(carry[1], np.concatenate([x, features]).astype(np.float32))
+            return (carry[0], net), logits
         if memory:  # the memory object is updated in place (the carry is never reused by the caller)
             carry[0].update(obs)
             x = np.concatenate([x, carry[0].read(obs)]).astype(np.float32)
@@ -384,8 +397,11 @@ def numpy_policy(cfg, params):
 
     def apply_net(carry, x):
         new_carry = []
+        inp = x
         for layer in plan:
-            if layer.kind == "lstm":
+            if layer.kind == "prior":
+                x = (x - p[layer.name] * inp[-layer.width:]).astype(np.float32)
+            elif layer.kind == "lstm":
                 layer_carry, x = _lstm_np(p[layer.name], carry[len(new_carry)], x)
                 new_carry.append(layer_carry)
             elif layer.kind == "gru":

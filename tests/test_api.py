@@ -14,7 +14,7 @@ import pytest
 
 import jaxnav
 from jaxnav.agents.models import ModelConfig, init_params, make_policy
-from jaxnav.errors import InputError, JaxnavError
+from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.moves import DCOL, DROW, NUM_MOVES
 from jaxnav.planning.optimal import distance_field
 from jaxnav.reference import numpy_policy, rollout_reference
@@ -262,6 +262,10 @@ def test_rollout_of_the_planners_by_name():
     assert jaxnav.rollout("dstar-lite", probs).success.all()
     with pytest.raises(InputError, match="unknown planner 'astar'"):
         jaxnav.rollout("astar", probs)
+    window = jaxnav.rollout("window-field-m16-k4", probs)  # the device planner on a 16-cell knowledge window
+    assert window.agent == "window-field-m16-k4" and window.success.all()
+    with pytest.raises(ConfigError, match="window.size"):
+        jaxnav.rollout("window-field-m24-k4", probs)
     with pytest.raises(InputError, match="jaxnav.problems"):
         jaxnav.rollout("greedy", [(0, 0)])
 

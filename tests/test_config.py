@@ -33,6 +33,13 @@ def expected_count(m: ModelConfig) -> int:
     n_in = input_size(m)  # memory kinds: the crop features count as inputs of the same layers
     if m.kind.startswith("memory-"):
         m = dataclasses.replace(m, kind=m.kind.removeprefix("memory-"))
+    prior = int(m.kind.startswith("planner-") and m.field_prior > 0)  # the planner's prior gain: one scalar
+    if m.kind.startswith("planner-"):  # the field's 8 features count as inputs (in n_in) of the same layers
+        return _by_layers(dataclasses.replace(m, kind=m.kind.removeprefix("planner-")), n_in) + prior
+    return _by_layers(m, n_in)
+
+
+def _by_layers(m: ModelConfig, n_in: int) -> int:
     if m.kind == "mlp":
         sizes = (n_in, *m.mlp_hidden, 8)
         return sum(_dense(a, b) for a, b in zip(sizes[:-1], sizes[1:]))

@@ -15,6 +15,8 @@ from jaxnav.training import presets
 REPO = Path(__file__).resolve().parents[1]
 # Every preset's resolved config, computed from the files as they were before the folders and base: chains
 # (git show e178227:configs/NAME.yaml, read by this loader, which the old readers agreed with key for key).
+# One entry was changed on purpose since: best-small points at the best agent of its size, planner-small (issue 18;
+# the agent it named before is still memory-small).
 RESOLVED = json.loads((REPO / "tests" / "data" / "presets_resolved.json").read_text())
 LOADERS = {"supervised": C.load_yaml, "ppo": C.resolve_ppo, "robot": robot_config.load}
 
@@ -30,11 +32,23 @@ def test_preset_names_are_unique_and_every_old_one_is_there():
     assert {p.parent.name for p in files.values()} >= {"configs", "paper", "levers", "ppo", "robot"}
 
 
+# Settings added after the snapshot (issue 18: the planner kinds and the device teacher): absent from the old configs,
+# they must resolve to their defaults there, so no old preset changes meaning.
+NEW_SETTINGS = {"dagger.mixing": "problem", "dagger.window": {"size": 32, "sweeps": 4, "border": "all"},
+                "window": {"size": 64, "sweeps": 2, "border": "all"}, "field_scale": 4.0, "field_prior": 0.0}
+
+
+def _is_new_default(key: str, old, new) -> bool:
+    short = key if key.startswith("dagger.") else key.split(".")[-1]
+    return old is None and short in NEW_SETTINGS and new == NEW_SETTINGS[short]
+
+
 @pytest.mark.parametrize("name", sorted(RESOLVED))
 def test_every_preset_resolves_to_its_old_config(name):
     kind, cfg = _resolved(name)
     assert kind == RESOLVED[name]["kind"]
-    assert presets.differences(RESOLVED[name]["config"], cfg) == []
+    diffs = presets.differences(RESOLVED[name]["config"], cfg)
+    assert [d for d in diffs if not _is_new_default(*d)] == []
 
 
 @pytest.mark.parametrize("name", ["best", "ppo", "robot-large", "gamelike-mix", "tiny"])
@@ -54,7 +68,7 @@ def test_base_values_written_here():
     field = C.load_yaml("dagger-field")  # dagger-field -> dagger -> inputs-masked: a chain of three
     assert (field.dagger.teacher, field.dagger.rounds, field.train.loss, field.data.train_steps) == (
         "field", 4, "masked", 102400)
-    assert C.load_yaml("best-small").models == C.load_yaml("memory-small").models
+    assert C.load_yaml("best-small").models == C.load_yaml("planner-small").models
 
 
 def test_base_merges_mappings_and_replaces_lists(tmp_path):

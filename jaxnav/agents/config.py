@@ -24,7 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.agents.memory import MemoryConfig
-from jaxnav.errors import InputError
+from jaxnav.agents.planner import FEATURES as FIELD_FEATURES
+from jaxnav.agents.window import WindowConfig
+from jaxnav.errors import ConfigError, InputError
 from jaxnav.moves import NUM_MOVES
 from jaxnav.sim.sensing import ANGLE, DISTANCE, OBS_SIZE, PREV_ACTION, RANGE_SLICE
 
@@ -58,6 +60,9 @@ class ModelConfig:
     extra_inputs: tuple[str, ...] = ()  # names of EXTRA_INPUTS appended to the 11 inputs (default: none)
     distance_scale: float = 20.0  # the c of the distance-bounded input d / (d + c)
     memory: MemoryConfig = MemoryConfig()  # memory-* kinds: the map memory's grid, crop and ray radius
+    window: WindowConfig = WindowConfig()  # planner-* kinds: the knowledge window and its field's sweeps
+    field_scale: float = 4.0  # planner-* kinds: the relative neighbour distances are capped here and divided by it
+    field_prior: float = 0.0  # planner-* kinds: > 0 adds -gain * features to the logits, gain learned from this
 
     @property
     def model_key(self) -> str:
@@ -88,6 +93,15 @@ class ModelConfig:
             raise InputError(f"distance_scale must be positive and finite, got {self.distance_scale}")
         if self.kind in MEMORY_KINDS:
             self.memory.validate()
+        if self.kind in PLANNER_KINDS:
+            try:
+                self.window.validate()
+            except ConfigError as err:  # re-raised as the models' error kind, so the caller prefixes models.i
+                raise InputError(str(err)) from None
+            if not (self.field_scale > 0 and math.isfinite(self.field_scale)):
+                raise InputError(f"field_scale must be positive and finite, got {self.field_scale}")
+            if not (self.field_prior >= 0 and math.isfinite(self.field_prior)):
+                raise InputError(f"field_prior must be >= 0 and finite, got {self.field_prior}")
         if self.activation not in ACTIVATIONS:
             raise InputError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
         if self.hidden < 1:
@@ -119,6 +133,8 @@ class Layer(NamedTuple):
 
 
 _HEAD = Layer("dense", "head", NUM_MOVES)
+# planner kinds with field_prior > 0: logits + gain * (-features), one learned scalar (jaxnav.agents.planner)
+_PRIOR = Layer("prior", "prior", NUM_MOVES)
 
 
 def _dense(prefix: str, widths) -> tuple[Layer, ...]:
@@ -127,6 +143,10 @@ def _dense(prefix: str, widths) -> tuple[Layer, ...]:
 
 def _lstms(cfg: ModelConfig, count: int = 1) -> tuple[Layer, ...]:
     return tuple(Layer("lstm", f"lstm_{i}", cfg.hidden) for i in range(count))
+
+
+def _prior(cfg: ModelConfig) -> tuple[Layer, ...]:
+    return (_PRIOR,) if cfg.field_prior > 0 else ()
 
 
 def _grus(cfg: ModelConfig, count: int = 1) -> tuple[Layer, ...]:
@@ -146,8 +166,13 @@ MODEL_PLANS: dict[str, Callable[[ModelConfig], tuple[Layer, ...]]] = {
     "memory-lstm": lambda cfg: _lstms(cfg) + (_HEAD,),
     "memory-gru": lambda cfg: _grus(cfg) + (_HEAD,),
     "memory-mlp": lambda cfg: _dense("dense", cfg.mlp_hidden) + (_HEAD,),
+    # the same networks fed the field's relative neighbour distances (jaxnav.agents.planner)
+    "planner-lstm": lambda cfg: _lstms(cfg) + (_HEAD,) + _prior(cfg),
+    "planner-gru": lambda cfg: _grus(cfg) + (_HEAD,) + _prior(cfg),
+    "planner-mlp": lambda cfg: _dense("dense", cfg.mlp_hidden) + (_HEAD,) + _prior(cfg),
 }
 MEMORY_KINDS = ("memory-lstm", "memory-gru", "memory-mlp")  # the kinds whose carry holds a map memory
+PLANNER_KINDS = ("planner-lstm", "planner-gru", "planner-mlp")  # the kinds whose carry holds a knowledge window
 RECURRENT = ("lstm", "gru")  # the layer kinds with a carry
 MODEL_KINDS = tuple(MODEL_PLANS)
 
@@ -200,8 +225,21 @@ def _scale_obs(cfg: ModelConfig, obs, xp):
 
 
 def has_memory(cfg: ModelConfig) -> bool:
-    """Whether ``cfg``'s carry holds a map memory (a ``memory-*`` kind)."""
-    return cfg.kind in MEMORY_KINDS
+    """Whether ``cfg``'s carry holds a state beside the network's: a map memory (``memory-*``) or a knowledge window
+    (``planner-*``); the carry is then ``(that state, network carry)``."""
+    return cfg.kind in MEMORY_KINDS or cfg.kind in PLANNER_KINDS
+
+
+def is_planner(cfg: ModelConfig) -> bool:
+    """Whether ``cfg``'s carry holds a knowledge window and its field (a ``planner-*`` kind)."""
+    return cfg.kind in PLANNER_KINDS
+
+
+def feature_size(cfg: ModelConfig) -> int:
+    """The width of the carried state's features appended to the scaled inputs (0 without one)."""
+    if cfg.kind in PLANNER_KINDS:
+        return FIELD_FEATURES
+    return cfg.memory.feature_size() if cfg.kind in MEMORY_KINDS else 0
 
 
 def scaled_size(cfg: ModelConfig) -> int:
@@ -210,8 +248,9 @@ def scaled_size(cfg: ModelConfig) -> int:
 
 
 def input_size(cfg: ModelConfig) -> int:
-    """The width of the network's input: :func:`scaled_size`, plus the memory crop (memory kinds)."""
-    return scaled_size(cfg) + (cfg.memory.feature_size() if has_memory(cfg) else 0)
+    """The width of the network's input: :func:`scaled_size`, plus the memory crop (memory kinds) or the field's
+    features (planner kinds)."""
+    return scaled_size(cfg) + feature_size(cfg)
 
 
 def scale_obs(cfg: ModelConfig, obs):

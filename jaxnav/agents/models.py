@@ -12,7 +12,10 @@ Flax module, its reference). The kinds (``ModelConfig.kind``):
 - ``mlp``            11-110-80-40-8 (``mlp_hidden``): 13,768 parameters, no memory (carry ``()``);
 - ``memory-lstm``, ``memory-gru``, ``memory-mlp``: the ``lstm`` / ``gru`` / ``mlp`` layers fed, beside the
   scaled inputs, an egocentric crop of a map memory kept in the carry (:mod:`jaxnav.agents.memory`,
-  settings ``memory``); the carry is ``(MemoryState, the network's carry)``.
+  settings ``memory``); the carry is ``(MemoryState, the network's carry)``;
+- ``planner-lstm``, ``planner-gru``, ``planner-mlp``: the same layers fed the free-space field's relative
+  neighbour distances from a knowledge window kept in the carry (:mod:`jaxnav.agents.planner`, settings
+  ``window``, ``field_scale``, ``field_prior``); the carry is ``(WindowState, the network's carry)``.
 
 The pieces live by concern: :mod:`jaxnav.agents.config` (the config, the kinds' layer plans, the input
 scaling), :mod:`jaxnav.agents.networks` (the Flax module, the parameters, the fast step and the sequence pass),
@@ -32,13 +35,16 @@ from jaxnav.agents.config import (
     MEMORY_KINDS,
     MODEL_KINDS,
     MODEL_PLANS,
+    PLANNER_KINDS,
     PREV_ENCODINGS,
     RANGE_TRANSFORMS,
     RECURRENT,
     Layer,
     ModelConfig,
+    feature_size,
     has_memory,
     input_size,
+    is_planner,
     layer_plan,
     scale_obs,
     scale_obs_np,
@@ -60,8 +66,10 @@ from jaxnav.agents.networks import (
 from jaxnav.sim.policy import Policy
 
 __all__ = [
-    "ACTIVATIONS", "EXTRA_INPUTS", "MEMORY_KINDS", "MODEL_KINDS", "MODEL_PLANS", "PREV_ENCODINGS", "RANGE_TRANSFORMS",
-    "RECURRENT", "Layer", "ModelConfig", "PlanNet", "build_module", "flax_policy", "has_memory", "init_carry_for",
+    "ACTIVATIONS", "EXTRA_INPUTS", "MEMORY_KINDS", "MODEL_KINDS", "MODEL_PLANS", "PLANNER_KINDS", "PREV_ENCODINGS",
+    "RANGE_TRANSFORMS",
+    "RECURRENT", "Layer", "ModelConfig", "PlanNet", "build_module", "feature_size", "flax_policy", "has_memory",
+    "init_carry_for", "is_planner",
     "init_params", "input_size", "layer_plan", "lstm_gates", "lstm_layer_sequence", "lstm_scan", "lstm_update",
     "make_policy", "net_carry_for", "packed_lstm", "param_count", "param_shapes", "scale_obs", "scale_obs_np",
     "scaled_size", "sequence_logits", "step_logits", "step_with_memory",

@@ -9,7 +9,9 @@
 
 The carry of an LSTM layer is ``(c, h)``, two f32[hidden] (Flax's order), of a GRU layer ``h``; a model's
 network carry is a tuple of those, one per recurrent layer (``()`` for the MLP). Memory kinds keep
-``(MemoryState, network carry)`` (:mod:`jaxnav.agents.memory`).
+``(MemoryState, network carry)`` (:mod:`jaxnav.agents.memory`), planner kinds ``(WindowState, network carry)``
+(:mod:`jaxnav.agents.planner`). A ``prior`` layer (planner kinds with ``field_prior > 0``) is one learned scalar
+``gain``: ``logits - gain * features``, the features being the last 8 network inputs.
 """
 
 from __future__ import annotations
@@ -23,8 +25,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.agents import memory as memory_lib
-from jaxnav.agents.config import RECURRENT, Layer, ModelConfig, has_memory, input_size, layer_plan, scale_obs
+from jaxnav.agents import planner as planner_lib
+from jaxnav.agents.config import (
+    RECURRENT,
+    Layer,
+    ModelConfig,
+    has_memory,
+    input_size,
+    is_planner,
+    layer_plan,
+    scale_obs,
+)
 from jaxnav.agents.lstm import lstm_layer_sequence, lstm_update, packed_lstm
+from jaxnav.agents.window import empty_window
+from jaxnav.sim.sensing import OBS_SIZE
 
 # ---------------------------------------------------------------------------- the Flax module
 
@@ -38,11 +52,13 @@ class PlanNet(nn.Module):
 
     plan: tuple[Layer, ...]
     activation: str = "tanh"
+    prior_init: float = 0.0  # the prior layer's initial gain
 
     @nn.compact
     def __call__(self, carry, x):
         act = _act(self.activation)
         new_carry = []
+        inp = x
         for layer in self.plan:
             if layer.kind == "lstm":
                 layer_carry, x = nn.LSTMCell(layer.width, name=layer.name)(carry[len(new_carry)], x)
@@ -50,6 +66,9 @@ class PlanNet(nn.Module):
             elif layer.kind == "gru":
                 layer_carry, x = nn.GRUCell(layer.width, name=layer.name)(carry[len(new_carry)], x)
                 new_carry.append(layer_carry)
+            elif layer.kind == "prior":
+                gain = self.param(layer.name, nn.initializers.constant(self.prior_init), (), jnp.float32)
+                x = x - gain * inp[..., -layer.width:]
             else:
                 x = nn.Dense(layer.width, name=layer.name)(x)
                 x = act(x) if layer.activate else x
@@ -59,7 +78,7 @@ class PlanNet(nn.Module):
 def build_module(cfg: ModelConfig) -> nn.Module:
     """The Flax module of ``cfg``."""
     cfg.validate()
-    return PlanNet(plan=layer_plan(cfg), activation=cfg.activation)
+    return PlanNet(plan=layer_plan(cfg), activation=cfg.activation, prior_init=float(cfg.field_prior))
 
 
 def net_carry_for(cfg: ModelConfig):
@@ -72,7 +91,9 @@ def net_carry_for(cfg: ModelConfig):
 
 def init_carry_for(cfg: ModelConfig):
     """One agent's carry at a path start: :func:`net_carry_for`, and for the memory kinds
-    ``(memory_lib.empty_memory, net carry)``."""
+    ``(memory_lib.empty_memory, net carry)``, for the planner kinds ``(window.empty_window, net carry)``."""
+    if is_planner(cfg):
+        return (empty_window(cfg.window), net_carry_for(cfg))
     if has_memory(cfg):
         return (memory_lib.empty_memory(cfg.memory), net_carry_for(cfg))
     return net_carry_for(cfg)
@@ -143,7 +164,10 @@ def step_with_memory(cfg: ModelConfig, carry, obs, net_step):
     x = scale_obs(cfg, obs)
     if not has_memory(cfg):
         return net_step(carry, x)
-    mem, features = memory_lib.step_features(cfg.memory, carry[0], obs)
+    if is_planner(cfg):
+        mem, features = planner_lib.step_features(cfg.window, cfg.field_scale, carry[0], obs)
+    else:
+        mem, features = memory_lib.step_features(cfg.memory, carry[0], obs)
     net, logits = net_step(carry[1], jnp.concatenate([x, features], axis=-1))
     return (mem, net), logits
 
@@ -152,9 +176,12 @@ def _plan_step(cfg: ModelConfig, params, carry, x):
     """``(net carry, logits)``: the layers of :func:`layer_plan` on the network input ``x``, one step."""
     act = _act(cfg.activation)
     new_carry = []
+    inp = x
     for layer in layer_plan(cfg):
         p = params[layer.name]
-        if layer.kind == "lstm":
+        if layer.kind == "prior":
+            x = x - p * inp[..., -layer.width:]
+        elif layer.kind == "lstm":
             c, h = carry[len(new_carry)]
             w_in, w_h, bias = packed_lstm(p)
             c, h = lstm_update(x @ w_in + h @ w_h + bias, c, layer.width)
@@ -172,19 +199,27 @@ def _plan_step(cfg: ModelConfig, params, carry, x):
 def sequence_logits(cfg: ModelConfig, params, obs, reset):
     """f32[B, T, 8]: the model run along a batch of sequences, the carry reset where ``reset``.
 
-    ``obs``: f32[B, T, 11] raw observations; ``reset``: bool[B, T], True where the carry goes
+    ``obs``: f32[B, T, 11] raw observations (planner kinds: or f32[B, T, 19], the features already appended by
+    :func:`jaxnav.training.trainer.with_features`); ``reset``: bool[B, T], True where the carry goes
     back to the path-start carry before the step. Equal (to float rounding) to stepping
     ``models.make_policy``'s ``apply`` along each sequence, but several times faster on CPU: the
     memoryless layers run on all steps at once and each LSTM layer is one fused scan. Memory kinds compute
     their crop features first with one scan over the steps (no gradient), then run the network the same way.
     """
     act = _act(cfg.activation)
-    x = scale_obs(cfg, obs)
-    if has_memory(cfg):
+    x = scale_obs(cfg, obs[..., :OBS_SIZE])
+    if is_planner(cfg) and obs.shape[-1] == OBS_SIZE + planner_lib.FEATURES:  # features given (trainer.with_features)
+        x = jnp.concatenate([x, obs[..., OBS_SIZE:]], axis=-1)
+    elif is_planner(cfg):
+        x = jnp.concatenate([x, planner_lib.sequence_features(cfg.window, cfg.field_scale, obs, reset)], axis=-1)
+    elif has_memory(cfg):
         x = jnp.concatenate([x, memory_lib.sequence_features(cfg.memory, obs, reset)], axis=-1)
+    inp = x
     for layer in layer_plan(cfg):
         p = params[layer.name]
-        if layer.kind == "lstm":
+        if layer.kind == "prior":
+            x = x - p * inp[..., -layer.width:]
+        elif layer.kind == "lstm":
             x = lstm_layer_sequence(p, x, reset, layer.width)
         elif layer.kind == "gru":
             x = _gru_layer_sequence(p, x, reset, layer.width)

@@ -17,6 +17,7 @@ The protocols are a registry (:data:`PROTOCOLS`, name -> factory); see ``docs/pr
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -117,6 +118,8 @@ class EvalSettings:
     planner_curve_paths: int = 200  # problems per curve point of a classic planner (at most; D* Lite: ~0.1 s each)
     piece_paths: int = 1000  # problems per protocol-piece measurement (at most)
     generous_factor: float = 10.0  # the second, generous budget (times the A* steps; strict protocol; 0: none)
+    split: str = "all"  # which part of the dev / test split the families' maps are (a record, written to
+    # results.json; the caller splits the maps first: jaxnav.evaluation.problems.split_families)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -153,10 +156,29 @@ def agent_names() -> tuple[str, ...]:
     return tuple(PLANNERS)
 
 
+WINDOW_FIELD = re.compile(r"window-field-m(\d+)-k(\d+)")  # the device planner: jaxnav.agents.field.field_policy
+
+
+def window_field_agent(name: str):
+    """``(Policy, {})`` of a name ``window-field-mM-kK``: the free-space planner on an M-cell knowledge window with K
+    sweeps a step (:func:`jaxnav.agents.field.field_policy`, the device teacher), batched like a trained agent; None
+    for another name. A bad M or K is a one-line :class:`ConfigError` naming it."""
+    match = WINDOW_FIELD.fullmatch(name)
+    if match is None:
+        return None
+    from jaxnav.agents.field import field_policy
+    from jaxnav.agents.window import WindowConfig
+
+    try:
+        return field_policy(WindowConfig(size=int(match.group(1)), sweeps=int(match.group(2)))), {}
+    except ConfigError as err:
+        raise ConfigError(f"agent {name!r}: {err}") from None
+
+
 def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = None) -> dict[str, object]:
     """``{name: (Policy, params) or PlannerAgent}``: the run's ``models`` and planners named in ``names``
-    (default: every model plus :data:`DEFAULT_PLANNERS`); ``astar`` is always the reference and may be named;
-    an unknown name is a one-line :class:`ConfigError`."""
+    (default: every model plus :data:`DEFAULT_PLANNERS`; ``window-field-mM-kK``: :func:`window_field_agent`);
+    ``astar`` is always the reference and may be named; an unknown name is a one-line :class:`ConfigError`."""
     planners = agent_names()
     if names is None:
         names = list(models) + list(DEFAULT_PLANNERS)
@@ -168,8 +190,10 @@ def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = Non
             out[name] = models[name]
         elif name in planners:
             out[name] = PlannerAgent(name)
+        elif window_field_agent(name) is not None:
+            out[name] = window_field_agent(name)
         else:
-            known = ", ".join(["astar", *models, *planners])
+            known = ", ".join(["astar", *models, *planners, "window-field-mM-kK"])
             raise ConfigError(f"unknown agent {name!r} in --agents: choose from {known}")
     return out
 

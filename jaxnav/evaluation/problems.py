@@ -5,6 +5,10 @@
 :func:`sample_problems` draw the test problems, seeded, under a :class:`SamplingRule` (``strict``: optimal
 length in (0, L]; ``paper``: the first 400 lines of each file, optimal length 10..L), as
 :class:`jaxnav.maps.problems.Problems` (the one problem batch; re-exported here).
+
+:func:`split_of` is the held-apart dev / test split of a family's maps (choose settings on ``dev``, report on
+``test``); :func:`split_families` applies it to every family and :func:`keep_families` keeps the named ones,
+both before any map is drawn.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import re
 import zlib
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +71,59 @@ def discover_families(sources: Iterable[str | Path]) -> dict[str, list[Path]]:
             label = path.resolve().parent.name or str(path.parent)
             families.setdefault(family_of(_map_name_of_file(path), label), []).append(path)
     return {fam: sorted(set(paths)) for fam, paths in sorted(families.items())}
+
+
+SPLITS = ("all", "dev", "test")  # the parts of the dev / test split (:func:`split_of`)
+
+
+def split_of(names: Sequence[str], split: str) -> list[int]:
+    """Indices into ``names``, ascending, of the maps in part ``split`` of the held-apart dev / test split.
+
+    ``names`` are the map names of one family (:func:`family_of`; the split is made within each family). The
+    rule: sort the family's maps by map name (as strings; equal names keep their given order) and number them
+    0, 1, 2, ... in that order; ``dev`` keeps the maps at even positions (0, 2, 4, ...), ``test`` those at odd
+    positions, ``all`` every map. ``dev`` and ``test`` are disjoint and together make ``all``; which part a map
+    falls in depends only on the family's set of names (not on their given order, a seed or the files'
+    contents), so the same maps always give the same split. ``dev`` is for choosing settings, ``test`` for
+    reporting them. Pure; an unknown ``split`` is a :class:`ConfigError`.
+    """
+    if split not in SPLITS:
+        raise ConfigError(f"split {split!r} is not one of {', '.join(SPLITS)}")
+    if split == "all":
+        return list(range(len(names)))
+    order = sorted(range(len(names)), key=lambda i: (names[i], i))
+    return sorted(order[0::2] if split == "dev" else order[1::2])
+
+
+def split_families(families: Mapping[str, Sequence[Path]], split: str) -> dict[str, list[Path]]:
+    """``{family: its scenario files in part split}`` (:func:`split_of` over each family's map names, the
+    files' order kept); ``all`` gives every file. A family left with no map (one map under ``test``) is a
+    one-line :class:`JaxnavError` naming it."""
+    out: dict[str, list[Path]] = {}
+    for family, paths in families.items():
+        paths = list(paths)
+        kept = [paths[i] for i in split_of([_map_name_of_file(Path(p)) for p in paths], split)]
+        if not kept:
+            raise JaxnavError(
+                f"family {family}: its {len(paths)} map(s) leave none in the {split!r} part of the dev / test "
+                "split (maps sorted by name: dev the even positions, test the odd ones); give it more maps, "
+                "another --split or leave it out with --families")
+        out[family] = kept
+    return out
+
+
+def keep_families(families: Mapping[str, Sequence[Path]], names: Sequence[str] | None) -> dict[str, list[Path]]:
+    """Only the families named in ``names`` (in ``families``' order); ``None``: all of them. A name that is
+    not one of ``families`` is a one-line :class:`ConfigError` naming it and listing those found."""
+    if names is None:
+        return {family: list(paths) for family, paths in families.items()}
+    unknown = [name for name in names if name not in families]
+    if unknown:
+        which = ", ".join(repr(n) for n in unknown)
+        raise ConfigError(f"unknown famil{'ies' if len(unknown) > 1 else 'y'} {which} in --families: the given "
+                          f"maps have {', '.join(families) or 'none'}")
+    wanted = set(names)
+    return {family: list(paths) for family, paths in families.items() if family in wanted}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from jaxnav.agents.models import ModelConfig
+from jaxnav.agents.window import WindowConfig
 from jaxnav.data.streams import LABELS
 from jaxnav.errors import ConfigError
 from jaxnav.training import presets
@@ -65,7 +66,9 @@ class TrainConfig:
     align_paths: bool = False
 
 
-DAGGER_TEACHERS = ("field", "dstar-lite", "replan-astar")  # jaxnav.planning.teacher.TEACHERS
+# jaxnav.planning.teacher.TEACHERS (host), and "window": the device teacher (jaxnav.training.device_teacher)
+DAGGER_TEACHERS = ("field", "dstar-lite", "replan-astar", "window")
+DAGGER_MIXINGS = ("problem", "step")  # jaxnav.training.device_teacher.MIXINGS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +79,11 @@ class DaggerConfig:
     problems: int = 2000  # training-map problems rolled out per round
     beta: float = 0.5  # round 1's teacher probability: a problem is executed by the teacher with probability beta
     beta_decay: float = 0.5  # beta of round i (1-based) = beta * beta_decay ** (i - 1)
-    teacher: str = "dstar-lite"  # field (full map) | dstar-lite | replan-astar (on the agent's own knowledge map)
+    # field (full map) | dstar-lite | replan-astar (on the agent's own knowledge map) | window (the free-space
+    # planner on the agent's knowledge window, on device: jaxnav.training.device_teacher)
+    teacher: str = "dstar-lite"
+    mixing: str = "problem"  # problem: a coin per problem; step: a coin per step (teacher: window only)
+    window: WindowConfig = WindowConfig(size=32, sweeps=4)  # teacher: window: its window and sweeps
     epochs: int = 10  # training epochs over the aggregated data per round
     learning_rate: float = 0.01  # each round's Adam rate (cosine-decayed over the round)
     max_steps: int = 0  # keep at most this many aggregated DAgger steps (newest kept; 0: no limit)
@@ -130,6 +137,9 @@ def validate(cfg: Config) -> Config:
         ("dagger.beta", 0 <= cfg.dagger.beta <= 1, "must be in [0, 1]"),
         ("dagger.beta_decay", 0 <= cfg.dagger.beta_decay <= 1, "must be in [0, 1]"),
         ("dagger.teacher", cfg.dagger.teacher in DAGGER_TEACHERS, f"must be one of {', '.join(DAGGER_TEACHERS)}"),
+        ("dagger.mixing", cfg.dagger.mixing in DAGGER_MIXINGS, f"must be one of {', '.join(DAGGER_MIXINGS)}"),
+        ("dagger.mixing", cfg.dagger.mixing == "problem" or cfg.dagger.teacher == "window",
+         "step mixing needs the device teacher (dagger.teacher: window); the host teachers label whole walks"),
         ("dagger.epochs", cfg.dagger.epochs >= 1, "must be >= 1"),
         ("dagger.learning_rate", cfg.dagger.learning_rate > 0 and math.isfinite(cfg.dagger.learning_rate),
          "must be > 0"),
@@ -139,6 +149,11 @@ def validate(cfg: Config) -> Config:
     for key, ok, rule in checks:
         if not ok:
             raise ConfigError(f"{key} = {_get(cfg, key)!r}: {rule}")
+    if cfg.dagger.teacher == "window":
+        try:
+            cfg.dagger.window.validate()
+        except ConfigError as err:
+            raise ConfigError(f"dagger.{err}") from None
     if d.mix is not None:
         from jaxnav.errors import JaxnavError
         from jaxnav.maps.mixture import mixture_specs

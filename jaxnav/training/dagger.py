@@ -15,6 +15,12 @@ Each round ``i`` (1-based) of ``cfg.dagger``:
 
 Teacher-executed problems use the planner's own walk (:data:`jaxnav.planning.online.PLANNERS`; ``field``: the
 A* path).
+
+``teacher: window`` is the device teacher (:mod:`jaxnav.training.device_teacher`): the free-space planner on the
+agent's own knowledge window (settings ``dagger.window``) runs inside the jitted rollout beside the learner, labels
+every step as it happens and, with ``mixing: step``, executes each step with probability ``beta_i`` (a coin per
+step); steps 1-3 are then one device program with no host teacher. Its coins come from
+``fold_in(key(dagger.seed), round)``.
 """
 
 from __future__ import annotations
@@ -194,12 +200,43 @@ def round_beta(dagger, round_number: int) -> float:
     return float(dagger.beta) * float(dagger.beta_decay) ** (round_number - 1)
 
 
+def collect_on_device(cfg, model_cfg, params, pairs, problems: Problems, round_number: int, cache: dict):
+    """``(steps, info)`` of one round with the device teacher (``teacher: window``) on ``problems``."""
+    from jaxnav.agents.models import is_planner, make_policy
+    from jaxnav.sim.bank import build_bank, problem_batch
+    from jaxnav.sim.env import Protocol
+    from jaxnav.training import device_teacher
+
+    d = cfg.dagger
+    t0 = time.perf_counter()
+    if "bank" not in cache:
+        cache["bank"] = build_bank([g for g, _ in pairs])
+    beta = round_beta(d, round_number)
+    key = jax.random.fold_in(jax.random.key(int(d.seed)), int(round_number))
+    shared = is_planner(model_cfg) and model_cfg.window == d.window  # the learner's window is the teacher's
+    out = device_teacher.collect(make_policy(model_cfg), params, d.window, cache["bank"],
+                                 problem_batch(cache["bank"], problems), Protocol.strict(), beta, key, d.mixing,
+                                 shared=shared)
+    steps = Steps(*device_teacher.to_steps(out))
+    executed = out.by_teacher.sum(axis=1)
+    learner = executed == 0  # walks the learner executed alone (with mixing: step, those of no teacher step)
+    info = {"round": round_number, "beta": beta, "mixing": d.mixing,
+            "teacher_steps": int(out.by_teacher.sum()), "agent_steps": int(out.active.sum() - out.by_teacher.sum()),
+            "agent_problems": int(learner.sum()),
+            "agent_success": float(np.mean(out.success[learner])) if learner.any() else float("nan"),
+            "mixed_success": float(np.mean(out.success)), "new_steps": int(len(steps.action)),
+            "rollout_seconds": time.perf_counter() - t0, "collect_seconds": time.perf_counter() - t0}
+    return steps, info
+
+
 def collect(cfg, model_cfg, params, pairs, round_number: int, cache: dict) -> tuple[Steps, dict]:
     """One round's labelled steps and its numbers (agent success on the problems it executed, steps, seconds)."""
     d = cfg.dagger
     rng = np.random.default_rng((int(d.seed), int(round_number)))
     t0 = time.perf_counter()
     problems = draw_problems(pairs, d.problems, cfg.data.max_path_length, rng)
+    if d.teacher == "window":
+        return collect_on_device(cfg, model_cfg, params, pairs, problems, round_number, cache)
     by_teacher = rng.random(d.problems) < round_beta(d, round_number)
     if "steps_list" not in cache:
         from jaxnav.planning.online import map_steps
@@ -243,9 +280,14 @@ def run_round(cfg, model_cfg, state, base: Steps, extra: Steps, pairs, round_num
     extra = last_paths(concat(extra, new), cfg.dagger.max_steps)
     state, train_info = train_epochs(state, concat(base, extra), round_number)
     info.update(train_info, aggregate_steps=int(len(base.action) + len(extra.action)))
-    log(f"dagger round {round_number}: beta {info['beta']:.3f}, agent success {info['agent_success']:.3f} on "
-        f"{info['agent_problems']} problems, +{info['new_steps']} steps ({info['collect_seconds']:.1f} s), "
-        f"aggregate {info['aggregate_steps']}")
+    if "teacher_steps" in info:  # the device teacher: executors mixed per step
+        log(f"dagger round {round_number}: beta {info['beta']:.3f} ({info['mixing']} mixing), success "
+            f"{info['mixed_success']:.3f} with {info['teacher_steps']} teacher-executed steps, +{info['new_steps']} "
+            f"steps ({info['collect_seconds']:.1f} s), aggregate {info['aggregate_steps']}")
+    else:
+        log(f"dagger round {round_number}: beta {info['beta']:.3f}, agent success {info['agent_success']:.3f} on "
+            f"{info['agent_problems']} problems, +{info['new_steps']} steps ({info['collect_seconds']:.1f} s), "
+            f"aggregate {info['aggregate_steps']}")
     return state, extra, info
 
 
@@ -263,6 +305,6 @@ def run_rounds(cfg, model_cfg, state, base: Steps, pairs, train_epochs: Callable
     return state, concat(base, extra), infos
 
 
-__all__ = ["Problems", "Steps", "agent_walks", "collect", "concat", "draw_problems", "empty_steps", "label_walks",
-           "last_paths", "moves_of", "round_beta", "run_round", "run_rounds", "teacher_walks", "training_pairs",
-           "walks"]
+__all__ = ["Problems", "Steps", "agent_walks", "collect", "collect_on_device", "concat", "draw_problems",
+           "empty_steps", "label_walks", "last_paths", "moves_of", "round_beta", "run_round", "run_rounds",
+           "teacher_walks", "training_pairs", "walks"]

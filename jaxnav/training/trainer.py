@@ -34,10 +34,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxnav.agents.models import ModelConfig, init_params, param_count, sequence_logits
+from jaxnav.agents import planner as planner_lib
+from jaxnav.agents.models import ModelConfig, init_params, is_planner, param_count, sequence_logits
 from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.sim import env as env_lib
 from jaxnav.sim.policy import Policy, restart_where
+from jaxnav.sim.sensing import OBS_SIZE
 from jaxnav.training import checkpoint as ckpt
 from jaxnav.training import config as config_lib
 from jaxnav.training import harness
@@ -278,6 +280,46 @@ def make_programs(forward: Callable, optimizer, l1: float, batch_size: int) -> P
     return Programs(epoch=epoch, eval_stats=jax.jit(functools.partial(eval_stats, forward)))
 
 
+FEATURE_CHUNK = 512  # sequences per jitted pass of with_features
+
+
+@functools.cache
+def _features_program(model_cfg: ModelConfig):
+    return jax.jit(functools.partial(planner_lib.sequence_features, model_cfg.window, model_cfg.field_scale))
+
+
+def with_features(model_cfg: ModelConfig, seqs: Sequences) -> Sequences:
+    """``seqs`` with a planner kind's features (:func:`jaxnav.agents.planner.sequence_features`) appended to its
+    observations, f32[S, T, 11 + 8], computed once (they are a fixed function of the observations and resets), so
+    each epoch's forward pass reads them instead of rerunning the window and its field
+    (:func:`jaxnav.agents.networks.sequence_logits` takes either width). Other kinds: ``seqs`` unchanged."""
+    if not is_planner(model_cfg) or seqs.obs.shape[-1] != OBS_SIZE:
+        return seqs
+    run = _features_program(model_cfg)
+    parts = [run(seqs.obs[i: i + FEATURE_CHUNK], seqs.reset[i: i + FEATURE_CHUNK])
+             for i in range(0, int(seqs.obs.shape[0]), FEATURE_CHUNK)]
+    return seqs._replace(obs=jnp.concatenate([jnp.asarray(seqs.obs, jnp.float32), jnp.concatenate(parts)], axis=-1))
+
+
+def featured_programs(model_cfg: ModelConfig, programs: Programs) -> Programs:
+    """``programs`` taking plain :class:`Sequences` for a planner kind too: each new ``Sequences`` object gets its
+    features once (:func:`with_features`; the last few kept by identity), then the jitted program runs."""
+    if not is_planner(model_cfg):
+        return programs
+    cache: dict[int, tuple[Sequences, Sequences]] = {}
+
+    def featured(seqs: Sequences) -> Sequences:
+        hit = cache.get(id(seqs))
+        if hit is None or hit[0] is not seqs:
+            if len(cache) >= 4:
+                cache.pop(next(iter(cache)))
+            hit = cache[id(seqs)] = (seqs, with_features(model_cfg, seqs))
+        return hit[1]
+
+    return Programs(epoch=lambda state, key, seqs: programs.epoch(state, key, featured(seqs)),
+                    eval_stats=lambda params, seqs: programs.eval_stats(params, featured(seqs)))
+
+
 class OptimizerSettings(NamedTuple):
     """The plain values that define an optimizer (hashable, so programs can be cached on them)."""
 
@@ -311,7 +353,7 @@ def programs_for(model_cfg: ModelConfig, opt: OptimizerSettings, l1: float,
     forward = model_forward(model_cfg)
     if loss == "masked":
         forward = masked_forward(forward)
-    return make_programs(forward, optimizer, l1, batch_size), init
+    return featured_programs(model_cfg, make_programs(forward, optimizer, l1, batch_size)), init
 
 
 def init_state(model_cfg: ModelConfig, optimizer, key) -> TrainState:

@@ -1,0 +1,125 @@
+"""DAgger's device teacher: the free-space planner on the agent's knowledge window, inside the jitted rollout.
+
+The host teachers (:mod:`jaxnav.planning.teacher`) label a whole walk after it ends, so a round can only mix
+teacher and learner per problem. Here the teacher runs beside the learner in the same program, one
+:class:`~jaxnav.agents.window.WindowState` and field per agent (:func:`jaxnav.agents.field.step`, the settings
+``dagger.window``), so every step is labelled as it happens and the executor can be chosen per step:
+
+- ``mixing: step``: at step ``t`` agent ``i`` executes the teacher's move when ``u < beta``, ``u`` uniform from
+  ``fold_in(fold_in(key, i), t)``, else its own (the masked argmax of its logits);
+- ``mixing: problem``: one coin per agent (``fold_in(key, i)``) for the whole walk (the host teachers' rule).
+
+The label of every step is the teacher's move, masked to the legal moves (:func:`jaxnav.sim.env.choose_action`
+on :func:`jaxnav.agents.field.field_logits`). The observation recorded is the one both saw (its previous-move
+input the executor's previous move, as :func:`jaxnav.training.dagger.label_walks` recomputes it). One program
+per round: the steps come back to the host once, as :class:`jaxnav.training.dagger.Steps`.
+
+The teacher is realizable: it sees exactly what the agent sees. Its own success with the same window is the
+success of :func:`jaxnav.agents.field.field_policy` (``benchmarks/window.py --success``).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav.agents import field as field_lib
+from jaxnav.agents.window import WindowConfig, empty_window
+from jaxnav.sim.bank import MapBank, ScenarioBatch
+from jaxnav.sim.env import Protocol, choose_action, legal_moves, observe_state, reset, step
+from jaxnav.sim.policy import Policy, key_data
+from jaxnav.sim.rollout import loop_length
+
+MIXINGS = ("problem", "step")
+
+
+class Labelled(NamedTuple):
+    """One round's walks, step-major per agent (N agents, T loop steps)."""
+
+    obs: np.ndarray  # f32[N, T, 11]: the observation at each step
+    label: np.ndarray  # i32[N, T]: the teacher's (legal-masked) move there
+    active: np.ndarray  # bool[N, T]: the agent was still walking at that step (False after it finished)
+    by_teacher: np.ndarray  # bool[N, T]: the teacher's move was executed
+    success: np.ndarray  # bool[N]: the walk reached its goal
+
+
+def _start(bank, scenarios, protocol, num_steps):
+    state = jax.vmap(reset, in_axes=(None, 0, None))(bank, scenarios, protocol)
+    budget = jnp.minimum(state.budget, num_steps)
+    timeout = ~state.success & (budget <= 0)
+    return state.replace(budget=budget, timeout=timeout, done=state.success | timeout)
+
+
+@functools.partial(jax.jit, static_argnames=("policy", "window", "protocol", "num_steps", "mixing", "shared"))
+def _program(params, bank, scenarios, key, beta, *, policy, window, protocol, num_steps, mixing, shared):
+    n = scenarios.map_index.shape[0]
+    state = _start(bank, scenarios, protocol, num_steps)
+    agent_keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n, dtype=jnp.int32))
+    carry = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), policy.init_carry())
+    teacher = () if shared else jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)),
+                                                       empty_window(window))
+    whole_walk = jax.vmap(lambda k: jax.random.uniform(k) < beta)(agent_keys)
+
+    def agent(t, state, carry, teacher, agent_key, by_problem):
+        obs = observe_state(bank, state, protocol.range_cap)
+        legal = legal_moves(bank, state, protocol, obs)
+        step_key = jax.random.fold_in(agent_key, t)
+        carry, logits = policy.apply(params, carry, obs, jax.random.fold_in(step_key, 1))
+        # shared: the learner's own window (carry[0], the same settings) is the teacher's, computed once
+        teacher = () if shared else field_lib.step(window, teacher, obs)
+        label = choose_action(field_lib.field_logits(carry[0] if shared else teacher), legal, "masked")
+        own = choose_action(logits, legal, protocol.move_rule)
+        use = (jax.random.uniform(step_key) < beta) if mixing == "step" else by_problem
+        action = jnp.where(use, label, own)
+        active = ~state.done
+        return step(bank, state, action, protocol, legal), carry, teacher, (obs, label, active, use & active)
+
+    batch = jax.vmap(agent, in_axes=(None, 0, 0, 0, 0, 0))
+
+    def body(loop, t):
+        state, carry, teacher = loop
+        state, carry, teacher, rec = batch(t, state, carry, teacher, agent_keys, whole_walk)
+        return (state, carry, teacher), rec
+
+    (state, _, _), (obs, label, active, used) = jax.lax.scan(body, (state, carry, teacher),
+                                                             jnp.arange(num_steps, dtype=jnp.int32))
+    swap = functools.partial(jnp.swapaxes, axis1=0, axis2=1)
+    return swap(obs), swap(label), swap(active), swap(used), state.success
+
+
+def collect(policy: Policy, params, window: WindowConfig, bank: MapBank, scenarios: ScenarioBatch,
+            protocol: Protocol, beta: float, key, mixing: str = "step", shared: bool = False) -> Labelled:
+    """One round's labelled walks: ``policy`` (with ``params``) and the window teacher in one jitted scan over every
+    scenario at once (see the module docstring); ``key`` a PRNG key (or its raw u32[2] data). ``shared``: the learner
+    is a planner agent whose carry is ``(WindowState, ...)`` with the settings ``window``: the teacher reads that
+    window instead of keeping its own (the same labels, half the work)."""
+    if mixing not in MIXINGS:
+        raise ValueError(f"mixing {mixing!r} is not one of {', '.join(MIXINGS)}")
+    num_steps = loop_length(protocol, scenarios)
+    key = jax.random.wrap_key_data(jnp.asarray(key_data(key, "device teacher"), jnp.uint32))
+    out = _program(params, bank, scenarios, key, jnp.float32(beta), policy=policy, window=window.validate(),
+                   protocol=protocol, num_steps=num_steps, mixing=mixing, shared=bool(shared))
+    return Labelled(*(np.asarray(a) for a in out))
+
+
+class StepArrays(NamedTuple):
+    """Labelled steps, walk after walk (the fields of :class:`jaxnav.training.dagger.Steps`)."""
+
+    obs: np.ndarray  # f32[S, 11]
+    action: np.ndarray  # i32[S]: the teacher's label
+    path_start: np.ndarray  # bool[S]
+
+
+def to_steps(labelled: Labelled) -> StepArrays:
+    """The labelled steps of every walk, walk after walk: the active steps of each agent in time order, a path start at
+    each walk's first step. A walk that starts on its goal has none."""
+    active = labelled.active
+    first = active & (np.cumsum(active, axis=1) == 1)
+    return StepArrays(labelled.obs[active].astype(np.float32), labelled.label[active].astype(np.int32), first[active])
+
+
+__all__ = ["Labelled", "MIXINGS", "StepArrays", "collect", "to_steps"]
