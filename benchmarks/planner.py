@@ -243,6 +243,7 @@ def dagger_part(args) -> dict:
     params = init_params(model_cfg, jax.random.key(args.seed))
     policy = make_policy(model_cfg)
     window = W.WindowConfig(size=args.size, sweeps=args.sweeps)
+    shared = args.learner == "planner"  # as dagger.collect: the planner learner's window is the teacher's
     devices = jax.local_devices()
     print(f"dagger: {args.dagger_folder}: {len(problems.start)} problems (optimal <= {args.max_length:g}, mean A* "
           f"steps {problems.astar_steps.mean():.1f}) on {len(grids)} maps; load {load_s:.1f} s, draw {draw_s:.1f} s, "
@@ -252,7 +253,8 @@ def dagger_part(args) -> dict:
 
     def device_round():
         labelled = device_teacher.collect(policy, params, window, bank, problem_batch(bank, problems),
-                                          Protocol.strict(), args.beta, jax.random.key(args.seed + 1), mixing="step")
+                                          Protocol.strict(), args.beta, jax.random.key(args.seed + 1), mixing="step",
+                                          shared=shared)
         return labelled, device_teacher.to_steps(labelled)
 
     range_maps: dict = {}  # map index -> ranges, filled by the first call and kept (dagger.collect's cache)
