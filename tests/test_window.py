@@ -121,6 +121,29 @@ def test_window_wraps_and_forgets_like_the_twin():
     assert forgot > 20  # cells really were forgotten
 
 
+def test_edge_forms_and_ring_offsets_agree():
+    """The edges' three forms agree on a walk's windows (edge_masks = edge_bits unpacked = ~window_illegal), relax
+    with no sweeps leaves the field, and slot_offsets' power-of-two shortcut equals the plain modulo (and a size that
+    is not a power of two takes the modulo)."""
+    cfg = W.WindowConfig(size=16, sweeps=2)
+    blocked = small_map(11, size=30, density=0.2)
+    cells, goal = random_walk(blocked, 30, 5, drift=[(1, 1), (-1, 0)])
+    states = run_window(cfg, observations(blocked, cells, goal))[0]
+    for t in (3, 17, 29):
+        s = state_at(states, t)
+        bits = np.asarray(W.edge_bits(s))
+        unpacked = ((bits[None] >> np.arange(8, dtype=np.uint8)[:, None, None]) & 1).astype(bool)
+        np.testing.assert_array_equal(np.asarray(W.edge_masks(s)), unpacked)
+        np.testing.assert_array_equal(np.asarray(W.window_illegal(s)), ~bits)
+        np.testing.assert_array_equal(np.asarray(F.relax(cfg, s, 0).field), np.asarray(s.field))
+    for size in (16, 64, 24):
+        idx = np.arange(size)
+        for centre in ([0, 0], [-37, 5], [1000, -999]):
+            rows, cols = W.slot_offsets(size, jnp.asarray(centre, jnp.int32))
+            np.testing.assert_array_equal(np.asarray(rows), np.mod(idx - centre[0] + size // 2, size) - size // 2)
+            np.testing.assert_array_equal(np.asarray(cols), np.mod(idx - centre[1] + size // 2, size) - size // 2)
+
+
 def converged(cfg, states, ts):
     """The fields of the states at steps ``ts``, swept to convergence from their carried fields (vmapped)."""
     picked = jax.tree_util.tree_map(lambda x: x[np.asarray(ts)], states)

@@ -34,6 +34,15 @@ to inf at once and then lowers it; that converges in fewer sweeps after a big ri
 order to be correct, which a fixed number of parallel sweeps does not keep; the plain operator is exact in
 the limit and, per step, close to it where the agent is (the region that changed is small).
 
+Each sweep copies the field with its wrap rows (:func:`jaxnav.agents.window.wrap_reader`) and is then one
+fused pass that reads the edges as one byte per slot (:func:`jaxnav.agents.window.edge_bits`; an optimization
+barrier keeps XLA from hoisting eight unpacked masks out of the sweep loop, eight bytes a slot for every sweep
+to read). The minimum is a compare and select: XLA's ``min`` propagates NaN and orders -0 below +0, several
+instructions a lane on x86, and a field holds neither (sources are octile distances from +0, edges add
+positive costs, forgotten or unreachable slots are +inf), so the two agree bit for bit. The first sweep runs
+outside the loop, so the reset of forgotten slots fuses into its read; ``bound`` reads only the window's border
+lines and the goal's projection, the only slots a finite source can hold.
+
 :func:`neighbour_distances` (cost to each neighbour plus its field value, inf for a known-illegal move) are
 the agent's extra inputs; :func:`field_move` (the lowest ``k`` within :data:`TIE` of their minimum) is the
 free-space planner's move on the window: the device teacher's label.
@@ -49,7 +58,7 @@ from jaxnav.agents.window import (
     BLOCKED,
     WindowConfig,
     WindowState,
-    edge_masks,
+    edge_bits,
     empty_window,
     move_open,
     sense,
@@ -90,19 +99,36 @@ def sources(cfg: WindowConfig, state: WindowState):
     return jnp.where(state.cell == BLOCKED, jnp.inf, src).astype(jnp.float32)
 
 
+def _largest_finite_source(cfg: WindowConfig, state: WindowState, src):
+    """f32[]: the largest finite value of ``src`` (:func:`sources`), 0 if none. Only the window's four border lines
+    and the goal's projection can hold one, so only those ``4 M + 1`` slots are read (a reduction over the whole
+    window would write the masked window out first)."""
+    m, half = cfg.size, cfg.size // 2
+    centre = state.centre
+    lines = jnp.asarray([-half, half - 1], jnp.int32)
+    rows, cols = jnp.mod(centre[0] + lines, m), jnp.mod(centre[1] + lines, m)  # the border lines' slots
+    near = jnp.mod(centre + jnp.clip(-centre, -half, half - 1), m)  # the projection's slot
+    values = jnp.concatenate([src[rows].ravel(), src[:, cols].ravel(), src[near[0], near[1]][None]])
+    return jnp.max(jnp.where(jnp.isfinite(values), values, 0.0))
+
+
 def _sweep_fn(cfg: WindowConfig, state: WindowState):
-    """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges and sources fixed."""
-    edges = jax.lax.optimization_barrier(edge_masks(state))
+    """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges and sources fixed (implementation
+    notes: module docstring)."""
+    bits = edge_bits(state)
     src = sources(cfg, state)
-    finite = jnp.where(jnp.isfinite(src), src, 0.0)
-    bound = jnp.max(finite) + jnp.float32(SQRT2 * cfg.size * cfg.size)
+    bound = _largest_finite_source(cfg, state, src) + jnp.float32(SQRT2 * cfg.size * cfg.size)
 
     def sweep(d):
-        read = wrap_reader(d, 1)  # materialised once, read by eight slices
+        # The barrier ties the packed edges to the field: without it XLA hoists the eight per-move masks out of
+        # the sweep loop, materialising them (eight bytes a slot for every sweep to read instead of one).
+        d, edges = jax.lax.optimization_barrier((d, bits))
+        read = wrap_reader(d, 1)  # padded once, read by eight slices
         best = src
         for k in range(NUM_MOVES):
             nxt = read(int(DROW[k]), int(DCOL[k]))
-            best = jnp.minimum(best, jnp.where(edges[k], _COST[k] + nxt, jnp.inf))
+            cand = jnp.where((edges & jnp.uint8(1 << k)) != 0, _COST[k] + nxt, jnp.inf)
+            best = jnp.where(cand < best, cand, best)  # the minimum: a field holds no NaN or -0
         return jnp.where(best > bound, jnp.inf, best)
 
     return sweep
@@ -110,9 +136,13 @@ def _sweep_fn(cfg: WindowConfig, state: WindowState):
 
 def relax(cfg: WindowConfig, state: WindowState, sweeps: int | None = None) -> WindowState:
     """``state`` with ``sweeps`` (static, default ``cfg.sweeps``) Jacobi sweeps applied to its field."""
-    sweep = _sweep_fn(cfg, state)
     count = cfg.sweeps if sweeps is None else sweeps
-    return state._replace(field=jax.lax.fori_loop(0, count, lambda _, d: sweep(d), state.field))
+    if count == 0:
+        return state
+    sweep = _sweep_fn(cfg, state)
+    # the first sweep outside the loop: XLA fuses the field's reset of forgotten slots (:func:`sense`) into its read
+    # instead of writing the reset field out as the loop's input
+    return state._replace(field=jax.lax.fori_loop(1, count, lambda _, d: sweep(d), sweep(state.field)))
 
 
 def converge(cfg: WindowConfig, state: WindowState, max_sweeps: int | None = None) -> WindowState:

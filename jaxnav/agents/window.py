@@ -25,6 +25,14 @@ knowledge map of :mod:`jaxnav.planning.knowledge` cropped to the window (tested)
 the slow twin :class:`jaxnav.reference.NumpyWindow` (tested). Everything is dense ``M x M`` array work
 (wrapped slices and compares, no scatter), one agent per call: vmap it.
 
+The code is shaped for XLA's CPU backend, where a vmapped batch makes every materialised intermediate a pass
+over ``B M^2`` values and XLA fuses cheap producers into every consumer, recomputing them per slot: a toroidal
+read copies whole wrap rows once and reads the rows flat (:func:`wrap_reader`); flags read at several offsets
+are packed as bits of one byte per slot, so one padded copy serves them all; the observation's facts are
+separable into one byte of ray bits per row and per column (:func:`observation_facts`); the eight edge masks
+travel as one byte per slot (:func:`edge_bits`); ``x mod M`` is ``x & (M - 1)`` (:func:`slot_offsets`). Each is
+exact: the outputs are those of the plain formulation bit for bit.
+
 The ranges must be uncapped within the window (a protocol's ``range_cap``, if any, must exceed
 ``M/2 * sqrt 2``): a capped ray proves no stop.
 
@@ -98,25 +106,37 @@ def slot_offsets(size: int, centre):
     in ``[-M/2, M/2 - 1]``."""
     half = size // 2
     idx = jnp.arange(size, dtype=jnp.int32)
+    if size & (size - 1) == 0:  # the window's sizes: x mod M is x & (M - 1) (two's complement), one operation where
+        mask = jnp.int32(size - 1)  # XLA recomputes these in every slot it fuses them into
+        return ((idx - centre[0] + half) & mask) - half, ((idx - centre[1] + half) & mask) - half
     return (jnp.mod(idx - centre[0] + half, size) - half, jnp.mod(idx - centre[1] + half, size) - half)
-
-
-def _materialised(x):
-    """``x`` computed once into memory: XLA would otherwise fuse it into each of its shifted reads and recompute it
-    there (exponentially so across chains of them)."""
-    return jax.lax.optimization_barrier(x)
 
 
 def wrap_reader(x, reach: int):
     """``read(a, b)``: ``x`` [M, M] read at slot ``s + (a, b)`` for every slot ``s`` (toroidal, ``|a|, |b| <= reach``).
 
-    ``x`` is padded once by wrapping and materialised; each read is a static slice of it (XLA fuses slices into
-    their consumers as plain offsets, much faster on CPU than ``jnp.roll``'s concatenations)."""
+    ``x`` gets its last / first ``reach + 1`` rows copied above / below it (the ring's row wrap: one concatenation
+    of whole rows) and is then viewed flat (row-major). A read is the static slice at flat offset ``a M + b`` from
+    each slot, which is the slot ``s + (a, b)`` (rows wrap through the padding) except in the ``|b|`` columns where
+    the column ``s + b`` leaves ``[0, M)``: there the slice one row (``M``) nearer is selected. XLA fuses the slices
+    and selects into their consumers as plain offsets; a 2-D wrap pad took two element-by-element passes, and
+    ``jnp.roll``'s concatenations are slower still."""
     m0, m1 = x.shape
-    padded = _materialised(jnp.pad(x, reach, mode="wrap"))
+    rows = reach + 1
+    start, n = rows * m1, m0 * m1
+    flat = jnp.concatenate([x[m0 - rows:], x, x[:rows]]).reshape((m0 + 2 * rows) * m1)
+    col = jnp.arange(m1, dtype=jnp.int32)
+
+    def at(offset: int):
+        return flat[start + offset: start + offset + n].reshape(m0, m1)
 
     def read(a: int, b: int):
-        return padded[reach + a: reach + a + m0, reach + b: reach + b + m1]
+        out = at(a * m1 + b)
+        if b > 0:
+            out = jnp.where((col >= m1 - b)[None, :], at(a * m1 + b - m1), out)
+        elif b < 0:
+            out = jnp.where((col < -b)[None, :], at(a * m1 + b + m1), out)
+        return out
     return read
 
 
@@ -164,19 +184,39 @@ def move_open(cell_at, clause_at) -> list:
     return out
 
 
+def _packed_reader(flags: dict, reach: int) -> dict:
+    """``{name: read}``: each bool[M, M] flag as :func:`wrap_reader` reads it, all packed as bits of one byte per
+    slot so that one padded array serves every flag (a copy per flag otherwise)."""
+    packed = jnp.zeros(next(iter(flags.values())).shape, jnp.uint8)
+    for i, flag in enumerate(flags.values()):
+        packed = packed | jnp.where(flag, jnp.uint8(1 << i), jnp.uint8(0))
+    read = wrap_reader(packed, reach)
+
+    def reader(i: int):
+        return lambda a, b: (read(a, b) & jnp.uint8(1 << i)) != 0
+    return {name: reader(i) for i, name in enumerate(flags)}
+
+
 def squares_known_not_free(cell, clause):
     """bool[M, M]: the square with each slot's cell as top-left is known not all free (exact for the squares inside
     the window, the only ones the graph's edges use)."""
-    return _materialised(square_known_not_free(wrap_reader(cell, 2), wrap_reader(clause, 2), 0, 0))
+    read = _packed_reader({"free": cell == FREE, "blocked": cell == BLOCKED, "clause": clause != 0}, 2)
+
+    def cell_at(a: int, b: int):  # FREE, BLOCKED or UNKNOWN (standing for any other state)
+        return jnp.where(read["free"](a, b), jnp.uint8(FREE),
+                         jnp.where(read["blocked"](a, b), jnp.uint8(BLOCKED), jnp.uint8(UNKNOWN)))
+    return square_known_not_free(cell_at, read["clause"], 0, 0)
 
 
-def edge_masks(state: WindowState):
-    """bool[8, M, M]: move ``k`` from the cell in each slot is an edge of the window's graph (both ends inside the
-    window, not known illegal)."""
+def edge_list(state: WindowState) -> list:
+    """8 bool[M, M]: move ``k`` from the cell in each slot is an edge of the window's graph (both ends inside the
+    window, not known illegal). A list, not a stack: each mask is computed on its own (a stacked ``[8, M, M]``
+    array is laid out move-minor by XLA and copied)."""
     m = state.cell.shape[0]
     orow, ocol = slot_offsets(m, state.centre)
-    square = wrap_reader(squares_known_not_free(state.cell, state.clause), 1)
-    free = wrap_reader(state.cell != BLOCKED, 1)
+    read = _packed_reader({"square": squares_known_not_free(state.cell, state.clause),
+                           "free": state.cell != BLOCKED}, 1)
+    square, free = read["square"], read["free"]
     edges = []
     for k in range(NUM_MOVES):
         dr, dc = int(DROW[k]), int(DCOL[k])
@@ -185,16 +225,25 @@ def edge_masks(state: WindowState):
         else:
             open_k = free(0, 0) & free(dr, dc)
         edges.append(open_k & _inside(orow, ocol, dr, dc, m // 2))
-    return jnp.stack(edges)
+    return edges
+
+
+def edge_bits(state: WindowState):
+    """u8[M, M]: :func:`edge_list` packed, bit ``k`` set where move ``k`` is an edge."""
+    bits = jnp.zeros(state.cell.shape, jnp.uint8)
+    for k, edge in enumerate(edge_list(state)):
+        bits = bits | jnp.where(edge, jnp.uint8(1 << k), jnp.uint8(0))
+    return bits
+
+
+def edge_masks(state: WindowState):
+    """bool[8, M, M]: :func:`edge_list` stacked."""
+    return jnp.stack(edge_list(state))
 
 
 def window_illegal(state: WindowState):
     """u8[M, M]: bit ``k`` set where move ``k`` from the slot's cell is known illegal or leaves the window."""
-    edges = edge_masks(state)
-    bits = jnp.zeros(state.cell.shape, jnp.uint8)
-    for k in range(NUM_MOVES):
-        bits = bits | jnp.where(edges[k], jnp.uint8(0), jnp.uint8(1 << k))
-    return bits
+    return ~edge_bits(state)
 
 
 # ---------------------------------------------------------------------------- one update
@@ -219,27 +268,51 @@ def shift(state: WindowState, centre) -> WindowState:
 
 def observation_facts(size: int, centre, steps):
     """``(cell u8[M, M], clause u8[M, M])``: what ``steps`` (i32[8], the legal moves along each ray) sensed at the
-    window's centre prove about the window's cells (ring layout; before the clause deduction)."""
+    window's centre prove about the window's cells (ring layout; before the clause deduction).
+
+    Every condition is separable: with ``(r, c)`` a slot's offset from the centre and ``(a, b) = (r dr, c dc)``,
+    ray ``k``'s cells are ``a, b`` in ranges of their own (orthogonal: ``a = 0`` and ``1 <= b <= n``, or the
+    transpose; diagonal: ``0 <= a, b <= n``) and, for a diagonal, ``|a - b| <= 1`` (``|r - c| <= 1`` for SE / NW,
+    ``|r + c| <= 1`` for SW / NE; ``max(a, b) >= 1`` only excludes the own cell, FREE anyway); a stop cell or a
+    clause square's top-left is one row times one column. So each ray's row and column conditions are computed
+    on the ``M`` offsets alone, as bit ``k`` of one byte per row / column, and a slot ANDs its row's and column's
+    bytes (a handful of byte operations per slot instead of eight rays' integer arithmetic)."""
     half = size // 2
     orow, ocol = slot_offsets(size, centre)
-    r, c = orow[:, None], ocol[None, :]
-    free = (r == 0) & (c == 0)
-    blocked = jnp.zeros_like(free)
-    clause = jnp.zeros_like(free)
+    false = jnp.zeros(size, bool)
+    conds = {name: [false] * NUM_MOVES for name in ("row_free", "col_free", "row_stop", "col_stop", "row_clause",
+                                                  "col_clause")}
     for k in range(NUM_MOVES):
         dr, dc, n = int(DROW[k]), int(DCOL[k]), steps[k]
+        a, b = orow * dr, ocol * dc
         if IS_DIAGONAL[k]:  # the ray cells and the side cells: |a - b| <= 1, min(a, b) >= 0, 1 <= max(a, b) <= n
-            a, b = r * dr, c * dc
-            hi = jnp.maximum(a, b)
-            free = free | ((jnp.abs(a - b) <= 1) & (jnp.minimum(a, b) >= 0) & (hi >= 1) & (hi <= n))
+            conds["row_free"][k] = (a >= 0) & (a <= n)
+            conds["col_free"][k] = (b >= 0) & (b <= n)
             top, left = jnp.minimum(n * dr, (n + 1) * dr), jnp.minimum(n * dc, (n + 1) * dc)
             whole = (top < half - 1) & (left < half - 1) & (top >= -half) & (left >= -half)
-            clause = clause | ((r == top) & (c == left) & whole)
-        else:
-            on_line = (r * dc == c * dr)
-            t = r * dr + c * dc
-            free = free | (on_line & (t >= 1) & (t <= n))
-            blocked = blocked | (on_line & (t == n + 1))
+            conds["row_clause"][k] = orow == top
+            conds["col_clause"][k] = (ocol == left) & whole
+        else:  # the line a = 0 (dr = 0) or b = 0 (dc = 0); t = the other one: free 1 <= t <= n, stop t = n + 1
+            conds["row_free"][k] = orow == 0 if dr == 0 else (a >= 1) & (a <= n)
+            conds["col_free"][k] = ocol == 0 if dc == 0 else (b >= 1) & (b <= n)
+            conds["row_stop"][k] = orow == 0 if dr == 0 else a == n + 1
+            conds["col_stop"][k] = ocol == 0 if dc == 0 else b == n + 1
+    # bit k of each byte = ray k's condition; summed (distinct bits: an OR) by a reduction, which XLA materialises
+    # (M bytes) instead of fusing the per-row arithmetic into every slot
+    weights = jnp.asarray([1 << k for k in range(NUM_MOVES)], jnp.uint8)[None, :, None]
+    packed = jnp.sum(jnp.stack([jnp.stack(v) for v in conds.values()]).astype(jnp.uint8) * weights, axis=1,
+                     dtype=jnp.uint8)
+    row_free, col_free, row_stop, col_stop, row_clause, col_clause = packed
+    main = sum(1 << k for k in range(NUM_MOVES) if IS_DIAGONAL[k] and DROW[k] == DCOL[k])  # SE, NW: |r - c| <= 1
+    anti = sum(1 << k for k in range(NUM_MOVES) if IS_DIAGONAL[k] and DROW[k] != DCOL[k])  # SW, NE: |r + c| <= 1
+    orth = sum(1 << k for k in range(NUM_MOVES) if not IS_DIAGONAL[k])
+    r, c = orow[:, None], ocol[None, :]
+    both = row_free[:, None] & col_free[None, :]
+    free = (((both & jnp.uint8(orth)) != 0) | ((r == 0) & (c == 0))
+            | (((both & jnp.uint8(main)) != 0) & (jnp.abs(r - c) <= 1))
+            | (((both & jnp.uint8(anti)) != 0) & (jnp.abs(r + c) <= 1)))
+    blocked = (row_stop[:, None] & col_stop[None, :]) != 0
+    clause = (row_clause[:, None] & col_clause[None, :]) != 0
     cell = jnp.where(blocked, jnp.uint8(BLOCKED), jnp.where(free, jnp.uint8(FREE), jnp.uint8(UNKNOWN)))
     return cell, clause.astype(jnp.uint8)
 
@@ -251,8 +324,8 @@ def deduce(cell, clause):
     Read from each cell ``u``: ``u`` is UNKNOWN and one of the four squares holding it has a clause and its three
     other cells FREE (the window stores no clause of a square reaching outside it, so no read crosses its edge
     unmasked)."""
-    free = wrap_reader(cell == FREE, 1)
-    has = wrap_reader(clause != 0, 1)
+    read = _packed_reader({"free": cell == FREE, "has": clause != 0}, 1)
+    free, has = read["free"], read["has"]
     newly = jnp.zeros(cell.shape, bool)
     for a in (0, 1):  # u is corner (a, b) of the square with top-left u - (a, b)
         for b in (0, 1):
@@ -283,6 +356,6 @@ def unrolled(state: WindowState, x=None) -> np.ndarray:
     return x[np.ix_(rows, cols)]
 
 
-__all__ = ["BLOCKED", "FREE", "UNKNOWN", "WindowConfig", "WindowState", "deduce", "edge_masks", "empty_window",
-           "move_open", "observation_facts", "sense", "shift", "slot_offsets", "square_known_not_free",
-           "squares_known_not_free", "unrolled", "window_illegal", "wrap_reader"]
+__all__ = ["BLOCKED", "FREE", "UNKNOWN", "WindowConfig", "WindowState", "deduce", "edge_bits", "edge_list",
+           "edge_masks", "empty_window", "move_open", "observation_facts", "sense", "shift", "slot_offsets",
+           "square_known_not_free", "squares_known_not_free", "unrolled", "window_illegal", "wrap_reader"]
