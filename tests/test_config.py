@@ -11,11 +11,12 @@ import jaxnav.train as train
 from jaxnav.agents.models import ModelConfig, input_size, param_count, param_shapes
 from jaxnav.errors import ConfigError
 from jaxnav.training import config as C
+from jaxnav.training.presets import read_kind
 
 REPO = Path(__file__).resolve().parents[1]
 ALL_PRESETS = sorted((REPO / "configs").rglob("*.yaml"))
-ROBOT_PRESETS = [p for p in ALL_PRESETS if p.stem.startswith("robot")]  # task: robot (jaxnav.robot.config)
-PPO_PRESETS = [p for p in ALL_PRESETS if p.stem in ("best", "ppo", "ppo-tiny")]  # algo: ppo (config.PPOConfig)
+ROBOT_PRESETS = [p for p in ALL_PRESETS if read_kind(p)[0] == "robot"]  # task: robot (jaxnav.robot.config)
+PPO_PRESETS = [p for p in ALL_PRESETS if read_kind(p)[0] == "ppo"]  # algo: ppo (config.PPOConfig)
 PRESETS = [p for p in ALL_PRESETS if p not in ROBOT_PRESETS and p not in PPO_PRESETS]  # supervised grid runs
 EXPECTED_PRESETS = {"paper-lstm", "paper-adadelta", "mlp", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "tiny"}
 
@@ -82,10 +83,10 @@ def test_every_preset_loads_and_has_the_right_parameter_counts(path):
 @pytest.mark.parametrize("path", ROBOT_PRESETS + PPO_PRESETS, ids=lambda p: p.stem)
 def test_robot_and_ppo_presets_load_with_their_own_readers(path):
     from jaxnav.robot import config as robot_config
-    from jaxnav.training import presets
 
     assert robot_config.is_robot_config(path) == (path in ROBOT_PRESETS)
-    assert (presets.kind_of(presets.read_preset(path)[0]) == "ppo") == (path in PPO_PRESETS)
+    # the folder says what a preset trains (configs/ppo, configs/robot), but for best.yaml at the top level
+    assert path.parent.name == ("robot" if path in ROBOT_PRESETS else "ppo") or path.stem == "best"
     if path in ROBOT_PRESETS:
         assert robot_config.load(path).name == path.stem
     else:

@@ -16,7 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.agents.models import ModelConfig, init_carry_for, init_params
+from jaxnav.agents.models import ModelConfig, feature_size, has_memory, init_carry_for, init_params, step_logits
+from jaxnav.agents.window import WindowConfig
 from jaxnav.errors import ConfigError
 from jaxnav.maps.generators import fill_unreachable
 from jaxnav.maps.mapio import GridMap
@@ -242,7 +243,7 @@ def _fixed_batch(data, s, runner):
     agents, carry, _, traj, _ = _rollout_fn(s)(data, runner.params, runner.agents, runner.carry,
                                                jax.random.PRNGKey(11))
     obs, _ = jax.vmap(functools.partial(environment.observe_episode, data, PROTOCOL))(agents)
-    last = ppo.critic_value(runner.params["critic"], ppo._features(MODEL, obs, carry))
+    last = ppo.critic_value(runner.params["critic"], ppo.bootstrap_features(MODEL, carry, obs))
     adv, targets = ppo.gae(traj.reward, traj.value, traj.done, last, s.gamma, s.gae_lambda)
     return runner.carry, traj, adv, targets
 
@@ -414,13 +415,15 @@ def test_revisit_penalty_charges_a_return_to_a_recent_cell(data):
 @pytest.mark.parametrize("model", [
     ModelConfig(kind="gru", hidden=6),
     ModelConfig(kind="memory-lstm", hidden=6, extra_inputs=("goal-sincos",)),
+    ModelConfig(kind="planner-lstm", hidden=6, field_prior=4.0, window=WindowConfig(size=16, sweeps=2)),
 ], ids=lambda m: m.kind)
 def test_ppo_takes_the_other_recurrent_kinds(data, model):
-    """The GRU and the memory agent go through PPO: the critic reads the last layer's hidden state (not a row of
-    it), the memory grids are put back at episode starts, and two updates run and change the actor."""
+    """The GRU, the memory agent and the planner go through PPO: the critic reads the last layer's hidden state (not
+    a row of it), the memory grids (the windows) are put back at episode starts, and two updates run and change the
+    actor."""
     n = 5
     carry = jax.tree_util.tree_map(lambda c: c + 1, ppo.batch_carry(model, n))
-    net = carry[1] if model.kind == "memory-lstm" else carry
+    net = carry[1] if has_memory(model) else carry
     hidden = net[-1][1] if isinstance(net[-1], tuple) else net[-1]
     np.testing.assert_array_equal(np.asarray(ppo._hidden(model, carry, jnp.zeros((n, 11)))), np.asarray(hidden))
     reset = jnp.array([True, False, True, False, False])
@@ -466,3 +469,35 @@ def test_a_checkpoint_of_an_earlier_runner_format_is_a_one_line_error():
     with pytest.raises(ConfigError, match=r"RUN/checkpoints/3: a PPO checkpoint of runner format 1 ") as err:
         ppo_adapter.check_runner_format({"update": 3}, "RUN/checkpoints/3")  # written before the format was kept
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("model", [
+    ModelConfig(kind="planner-lstm", hidden=5, field_prior=4.0, window=WindowConfig(size=16, sweeps=2)),
+    ModelConfig(kind="planner-gru", hidden=4, window=WindowConfig(size=16, sweeps=2)),
+    ModelConfig(kind="memory-lstm", hidden=4),
+], ids=lambda m: m.kind)
+def test_replay_of_a_carried_state_kind_equals_its_rollout_and_the_policy(data, model):
+    """The rollout stores the window's (the memory's) features beside the observation; the replay reads them (fused
+    for the planner LSTM) and gives the rollout's own log-probabilities, and stepping the deployed policy
+    (:func:`jaxnav.agents.models.step_logits`, which senses the raw observation itself) along the same steps gives
+    the same logits: the stored features are the policy's."""
+    s = small_settings(num_envs=8, num_steps=24, bc_coef=0.0)
+    program = ppo.make_train(model, s, PROTOCOL, data)
+    runner = jax.jit(program.init)(jax.random.PRNGKey(1))
+    roll = jax.jit(lambda r: ppo.rollout(model, s, PROTOCOL, data, r.params, r.agents, r.carry, jax.random.PRNGKey(2),
+                                         jnp.float32(1e9), jnp.zeros(r.agents.slot.shape, bool)))
+    _, _, _, traj, infos = roll(runner)
+    assert traj.obs.shape == (24, 8, 11 + feature_size(model)) and np.asarray(infos.done).sum() > 0
+    logits, _ = jax.jit(lambda p: ppo.sequence_outputs(model, p, runner.carry, traj.obs, traj.reset))(runner.params)
+    logp = jnp.take_along_axis(jax.nn.log_softmax(env_rules.mask_logits(logits, traj.legal)), traj.action[..., None],
+                               axis=-1)[..., 0]
+    np.testing.assert_allclose(np.asarray(logp), np.asarray(traj.logp), rtol=1e-5, atol=1e-5)
+    slow, _ = ppo._actor_scan(model, runner.params["actor"], runner.carry, traj.obs, traj.reset, fused=False)
+    np.testing.assert_allclose(np.asarray(slow), np.asarray(logits), rtol=1e-5, atol=1e-5)
+    step = jax.jit(jax.vmap(functools.partial(step_logits, model, runner.params["actor"])))
+    carry, want = runner.carry, []
+    for t in range(traj.obs.shape[0]):
+        carry = ppo._reset_carry(model, carry, traj.reset[t])
+        carry, out = step(carry, traj.obs[t, :, :11])
+        want.append(out)
+    np.testing.assert_allclose(np.stack(want), np.asarray(logits), rtol=1e-5, atol=1e-5)

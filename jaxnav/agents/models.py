@@ -54,13 +54,16 @@ from jaxnav.agents.lstm import lstm_gates, lstm_layer_sequence, lstm_scan, lstm_
 from jaxnav.agents.networks import (
     PlanNet,
     build_module,
+    carried_features,
     init_carry_for,
     init_params,
     net_carry_for,
+    network_input,
     param_count,
     param_shapes,
     sequence_logits,
     step_logits,
+    step_network,
     step_with_memory,
 )
 from jaxnav.sim.policy import Policy
@@ -68,11 +71,12 @@ from jaxnav.sim.policy import Policy
 __all__ = [
     "ACTIVATIONS", "EXTRA_INPUTS", "MEMORY_KINDS", "MODEL_KINDS", "MODEL_PLANS", "PLANNER_KINDS", "PREV_ENCODINGS",
     "RANGE_TRANSFORMS",
-    "RECURRENT", "Layer", "ModelConfig", "PlanNet", "build_module", "feature_size", "flax_policy", "has_memory",
+    "RECURRENT", "Layer", "ModelConfig", "PlanNet", "build_module", "carried_features", "feature_size", "flax_policy",
+    "has_memory",
     "init_carry_for", "is_planner",
     "init_params", "input_size", "layer_plan", "lstm_gates", "lstm_layer_sequence", "lstm_scan", "lstm_update",
-    "make_policy", "net_carry_for", "packed_lstm", "param_count", "param_shapes", "scale_obs", "scale_obs_np",
-    "scaled_size", "sequence_logits", "step_logits", "step_with_memory",
+    "make_policy", "net_carry_for", "network_input", "packed_lstm", "param_count", "param_shapes", "scale_obs",
+    "scale_obs_np", "scaled_size", "sequence_logits", "step_logits", "step_network", "step_with_memory",
 ]
 
 

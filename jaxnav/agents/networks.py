@@ -158,18 +158,36 @@ def step_logits(cfg: ModelConfig, params, carry, obs):
     return step_with_memory(cfg, carry, obs, functools.partial(_plan_step, cfg, params))
 
 
+def carried_features(cfg: ModelConfig, state, obs):
+    """``(state, features f32[feature_size(cfg)])``: a kind with a carried state (:func:`has_memory`) senses the raw
+    ``obs`` f32[11] into it: the planner kinds' window and field (their relative neighbour distances), the memory
+    kinds' map memory (its crop). No parameter is involved."""
+    if is_planner(cfg):
+        return planner_lib.step_features(cfg.window, cfg.field_scale, state, obs)
+    return memory_lib.step_features(cfg.memory, state, obs)
+
+
 def step_with_memory(cfg: ModelConfig, carry, obs, net_step):
     """``(carry, logits)``: ``net_step(net carry, x)`` on the scaled ``obs``; a memory kind first updates its map
     memory (``carry[0]``) and appends the crop to ``x``, and its network carry is ``carry[1]``."""
     x = scale_obs(cfg, obs)
     if not has_memory(cfg):
         return net_step(carry, x)
-    if is_planner(cfg):
-        mem, features = planner_lib.step_features(cfg.window, cfg.field_scale, carry[0], obs)
-    else:
-        mem, features = memory_lib.step_features(cfg.memory, carry[0], obs)
+    mem, features = carried_features(cfg, carry[0], obs)
     net, logits = net_step(carry[1], jnp.concatenate([x, features], axis=-1))
     return (mem, net), logits
+
+
+def network_input(cfg: ModelConfig, obs):
+    """f32[..., input_size(cfg)]: the network's input from ``obs`` f32[..., 11 + feature_size(cfg)], the raw
+    observation with the carried state's features already appended (:func:`carried_features`)."""
+    return jnp.concatenate([scale_obs(cfg, obs[..., :OBS_SIZE]), obs[..., OBS_SIZE:]], axis=-1)
+
+
+def step_network(cfg: ModelConfig, params, net_carry, obs):
+    """``(net carry, logits f32[8])``: the network alone, one step, on ``obs`` f32[11 + feature_size(cfg)] (the
+    features given: PPO's replay reads what its rollout sensed). Equal to :func:`step_logits`'s network part."""
+    return _plan_step(cfg, params, net_carry, network_input(cfg, obs))
 
 
 def _plan_step(cfg: ModelConfig, params, carry, x):

@@ -12,7 +12,7 @@ whole sequences, replayed from the carry saved at the segment's start); clipped 
 objective, clipped value loss, entropy bonus, and an optional fading behaviour-cloning term
 (-log of the probability of the distance field's optimal legal moves: a privileged label, loss only).
 
-Actor: any model of :mod:`jaxnav.agents.models` (``step_logits``; the deployed policy keeps its
+Actor: any model of :mod:`jaxnav.agents.models` (``step_network``; the deployed policy keeps its
 parameter count). Critic: a separate small MLP (``params["critic"]``) on the scaled
 observation and the actor's hidden state (gradient stopped), so it can read the memory but
 never trains the actor.
@@ -45,13 +45,19 @@ from jax.sharding import PartitionSpec as P
 from jaxnav.agents.lstm import packed_lstm
 from jaxnav.agents.models import (
     ModelConfig,
+    carried_features,
+    feature_size,
     has_memory,
     init_carry_for,
     init_params,
+    is_planner,
+    layer_plan,
     lstm_scan,
+    net_carry_for,
+    network_input,
     scale_obs,
     scaled_size,
-    step_logits,
+    step_network,
 )
 from jaxnav.errors import ConfigError
 from jaxnav.sim.env import Protocol
@@ -62,6 +68,7 @@ from jaxnav.sim.environment import observe_episode as observe_agent
 from jaxnav.sim.environment import start_episode as start_agent
 from jaxnav.sim.environment import step_episode as step_agent
 from jaxnav.sim.policy import restart_where
+from jaxnav.sim.sensing import OBS_SIZE
 
 AXIS = "envs"
 
@@ -144,7 +151,7 @@ class Runner(NamedTuple):
 class Transition(NamedTuple):
     """One rollout step of every agent (a leading T axis in the trajectory)."""
 
-    obs: Any  # f32[N, 11]
+    obs: Any  # f32[N, 11 + F]: the raw observation, then a carried state's features (F = feature_size; 0 without)
     legal: Any  # bool[N, 8]
     reset: Any  # bool[N]: the carry was reset before this step
     action: Any  # i32[N]
@@ -200,33 +207,49 @@ def critic_value(params, x, dtype: str = "float32"):
 
 
 def critic_inputs(model: ModelConfig) -> int:
-    """The critic's input width: the model's scaled inputs (11 + extra; not a memory agent's crop, which the
-    actor's hidden state summarises) and its hidden size."""
-    return (scaled_size(model) if model.scale_inputs else 11) + model.hidden
+    """The critic's input width: the model's scaled inputs (11 + extra), a planner kind's 8 field features (not a
+    memory agent's crop, which the actor's hidden state summarises) and its hidden size."""
+    field = feature_size(model) if is_planner(model) else 0
+    return (scaled_size(model) if model.scale_inputs else 11) + field + model.hidden
 
 
-def _hidden(model: ModelConfig, carry, obs):
-    """f32[..., hidden]: the last recurrent layer's hidden state of ``carry`` (LSTM ``(c, h)`` -> ``h``; GRU ``h``;
-    a memory agent's network part); zeros for a memoryless network."""
-    net = carry[1] if has_memory(model) else carry
+def _net_hidden(model: ModelConfig, net, obs):
+    """f32[..., hidden]: the last recurrent layer's hidden state of a network carry ``net`` (LSTM ``(c, h)`` -> ``h``;
+    GRU ``h``); zeros for a memoryless network."""
     if not net:
         return jnp.zeros(obs.shape[:-1] + (model.hidden,), jnp.float32)
     last = net[-1]
     return last[1] if isinstance(last, tuple) else last
 
 
+def _hidden(model: ModelConfig, carry, obs):
+    """f32[..., hidden]: :func:`_net_hidden` of the network part of ``carry`` (a memory or planner kind's
+    ``carry[1]``)."""
+    return _net_hidden(model, carry[1] if has_memory(model) else carry, obs)
+
+
 def _features_h(model: ModelConfig, obs, h):
-    """f32[..., inputs + hidden]: the critic's input: the scaled observation, the actor's hidden state (no grad)."""
-    return jnp.concatenate([scale_obs(model, obs), jax.lax.stop_gradient(h)], axis=-1)
-
-
-def _features(model: ModelConfig, obs, carry):
-    return _features_h(model, obs, _hidden(model, carry, obs))
+    """f32[..., critic_inputs]: the critic's input: the scaled observation (``obs`` f32[..., 11 + F], the rollout's),
+    a planner kind's field features, the actor's hidden state (no grad)."""
+    parts = [scale_obs(model, obs[..., :OBS_SIZE])]
+    if is_planner(model):
+        parts.append(obs[..., OBS_SIZE:OBS_SIZE + feature_size(model)])
+    return jnp.concatenate(parts + [jax.lax.stop_gradient(h)], axis=-1)
 
 
 def _reset_carry(model: ModelConfig, carry, reset):
     """The carry with rows where ``reset`` (bool[N]) put back to the path-start carry."""
     return restart_where(reset, init_carry_for(model), carry)
+
+
+def sense(model: ModelConfig, carry, obs):
+    """``(carry, obs f32[N, 11 + F])``: a kind with a carried state senses the raw ``obs`` f32[N, 11] into it and its
+    features are appended to the observation (:func:`jaxnav.agents.models.carried_features`); other kinds: as given.
+    The rollout stores what this returns, so the replay never runs the window or the memory again."""
+    if not has_memory(model):
+        return carry, obs
+    state, features = jax.vmap(functools.partial(carried_features, model))(carry[0], obs)
+    return (state, carry[1]), jnp.concatenate([obs, features], axis=-1)
 
 
 def batch_carry(model: ModelConfig, n: int):
@@ -254,33 +277,45 @@ def gae(reward, value, done, last_value, gamma: float, lam: float):
 # ---------------------------------------------------------------------------- loss and update
 
 
+def _fusable(model: ModelConfig) -> bool:
+    """Whether the replay can take the fused LSTM path: one LSTM layer and the head (the paper's ``lstm``), or a
+    ``planner-lstm`` (the same, then its prior on the given features)."""
+    return model.kind in ("lstm", "planner-lstm")
+
+
 def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | None = None, unroll: int = 1):
     """``(logits f32[T, N, 8], pre-step hidden f32[T, N, hidden])`` of the actor along a segment from ``carry0``.
 
-    The paper's single-layer LSTM takes a fused path (the input projection of every step as one
-    matmul before the scan, as :func:`jaxnav.agents.models.sequence_logits`); other kinds step
-    :func:`jaxnav.agents.models.step_logits`. Tested equal to stepping the policy.
+    ``obs``: f32[T, N, 11 + F], the rollout's (a carried state's features appended, :func:`sense`): the network
+    alone is replayed (:func:`jaxnav.agents.models.step_network`), from the network part of ``carry0``.
+    The paper's single-layer LSTM (and the planner LSTM) takes a fused path (the input projection of every step as
+    one matmul before the scan, as :func:`jaxnav.agents.models.sequence_logits`); other kinds step the network.
+    Tested equal to stepping the policy.
     """
     if fused is None:
-        fused = model.kind == "lstm"
+        fused = _fusable(model)
+    net0 = carry0[1] if has_memory(model) else carry0
     if fused:
         w_in, w_h, bias = packed_lstm(actor["lstm_0"])
         t, n = obs.shape[:2]
-        x = scale_obs(model, obs).reshape(t * n, -1)  # 2-D matmuls here and below: faster on XLA's CPU
+        x = network_input(model, obs).reshape(t * n, -1)  # 2-D matmuls here and below: faster on XLA's CPU
         z_in = (x @ w_in + bias).reshape(t, n, -1)  # f32[T, N, 4H]
-        ((c0, h0),) = carry0
+        ((c0, h0),) = net0
         h_pre, h_post = lstm_scan(z_in, w_h, c0, h0, reset, model.hidden)  # hand-written backward
-        logits = h_post.reshape(t * n, -1) @ actor["head"]["kernel"] + actor["head"]["bias"]
-        return logits.reshape(t, n, -1), h_pre
+        logits = (h_post.reshape(t * n, -1) @ actor["head"]["kernel"] + actor["head"]["bias"]).reshape(t, n, -1)
+        if any(layer.kind == "prior" for layer in layer_plan(model)):  # the planner's logits - gain * features
+            logits = logits - actor["prior"] * obs[..., OBS_SIZE:]
+        return logits, h_pre
+    start = net_carry_for(model)
 
-    def body(carry, x):
+    def body(net, x):
         o, r = x
-        carry = _reset_carry(model, carry, r)
-        h = _hidden(model, carry, o)
-        carry, logits = jax.vmap(functools.partial(step_logits, model, actor))(carry, o)
-        return carry, (logits, h)
+        net = restart_where(r, start, net)
+        h = _net_hidden(model, net, o)
+        net, logits = jax.vmap(functools.partial(step_network, model, actor))(net, o)
+        return net, (logits, h)
 
-    _, (logits, h_pre) = jax.lax.scan(body, carry0, (obs, reset), unroll=unroll)
+    _, (logits, h_pre) = jax.lax.scan(body, net0, (obs, reset), unroll=unroll)
     return logits, h_pre
 
 
@@ -402,13 +437,28 @@ def schedule(s: PPOSettings, update, longest: float = 1e4):
 
 
 def policy_step(model: ModelConfig, params, carry, obs, legal, key):
-    """One sampling step of a batch: ``(carry, action i32[N], logp f32[N], pre-step hidden f32[N, hidden])``."""
+    """One sampling step of a batch: ``(carry, action i32[N], logp f32[N], pre-step hidden f32[N, hidden],
+    obs f32[N, 11 + F])`` from the raw ``obs`` f32[N, 11]; the last output is the network's observation
+    (:func:`sense`: a carried state's features appended), which the rollout stores for the replay."""
     h = _hidden(model, carry, obs)
-    carry, logits = jax.vmap(functools.partial(step_logits, model, params["actor"]))(carry, obs)
+    carry, obs = sense(model, carry, obs)
+    step = functools.partial(step_network, model, params["actor"])
+    if has_memory(model):
+        net, logits = jax.vmap(step)(carry[1], obs)
+        carry = (carry[0], net)
+    else:
+        carry, logits = jax.vmap(step)(carry, obs)
     logits = masked_logits(logits, legal)
     action = jax.random.categorical(key, logits).astype(jnp.int32)
     logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], axis=-1)[:, 0]
-    return carry, action, logp, h
+    return carry, action, logp, h, obs
+
+
+def bootstrap_features(model: ModelConfig, carry, obs):
+    """f32[N, critic_inputs]: the critic's input at the observation ``obs`` f32[N, 11] after a segment (the carried
+    state senses it, as the next step will; the sensed state itself is dropped)."""
+    _, obs_in = sense(model, carry, obs)
+    return _features_h(model, obs_in, _hidden(model, carry, obs))
 
 
 def rollout(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: TrainData, params, agents, carry,
@@ -421,14 +471,14 @@ def rollout(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: TrainD
         agents, carry, reset = state
         key_act, key_env = jax.random.split(step_key)
         obs, legal = jax.vmap(functools.partial(observe_agent, data, protocol))(agents)
-        carry_new, action, logp, h = policy_step(model, params, carry, obs, legal, key_act)
+        carry_new, action, logp, h, obs_in = policy_step(model, params, carry, obs, legal, key_act)
         expert = (jax.vmap(functools.partial(expert_moves, data))(agents, legal) if with_expert
                   else jnp.zeros_like(legal))
         env_keys = jax.random.split(key_env, action.shape[0])
         agents, info = jax.vmap(functools.partial(step_agent, data, protocol, rewards),
                                 in_axes=(0, 0, 0, 0, None))(agents, action, legal, env_keys, max_distance)
         carry_new = _reset_carry(model, carry_new, info.done)
-        tr = Transition(obs, legal, reset, action, logp, h, info.reward, info.done, expert)
+        tr = Transition(obs_in, legal, reset, action, logp, h, info.reward, info.done, expert)
         return (agents, carry_new, info.done), (tr, info)
 
     (agents, carry, reset), (traj, infos) = jax.lax.scan(body, (agents, carry, reset0),
@@ -522,7 +572,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
         agents, carry, _, traj, infos = rollout(model, s, protocol, data, params, agents, carry, key_roll, limit,
                                                 reset0)
         obs, _ = jax.vmap(functools.partial(observe_agent, data, protocol))(agents)
-        last_value = critic_value(params["critic"], _features(model, obs, carry), s.critic_dtype)
+        last_value = critic_value(params["critic"], bootstrap_features(model, carry, obs), s.critic_dtype)
         advantages, targets = gae(traj.reward, traj.value, traj.done, last_value, s.gamma, s.gae_lambda)
         params, opt_state, losses = ppo_update(model, s, optimizer, params, opt_state, carry0, traj, advantages,
                                                targets, key_update, bc_weight, with_axis)
