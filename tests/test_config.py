@@ -85,8 +85,7 @@ def test_robot_and_ppo_presets_load_with_their_own_readers(path):
     from jaxnav.robot import config as robot_config
 
     assert robot_config.is_robot_config(path) == (path in ROBOT_PRESETS)
-    # the folder says what a preset trains (configs/ppo, configs/robot), but for best.yaml at the top level
-    assert path.parent.name == ("robot" if path in ROBOT_PRESETS else "ppo") or path.stem == "best"
+    assert path.parent.name == ("robot" if path in ROBOT_PRESETS else "ppo")  # the folder says what a preset trains
     if path in ROBOT_PRESETS:
         assert robot_config.load(path).name == path.stem
     else:

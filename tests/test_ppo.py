@@ -361,7 +361,7 @@ def test_train_dispatches_ppo_presets_and_rejects_bad_keys(tmp_path):
         return presets.kind_of(presets.read_preset(source)[0])
 
     assert kind(REPO / "configs/ppo-tiny.yaml") == "ppo"  # an old path: the preset of that name
-    assert kind("ppo") == kind(REPO / "configs/ppo/ppo.yaml") == kind("best") == "ppo"  # best: base: ppo
+    assert kind("ppo") == kind(REPO / "configs/ppo/ppo.yaml") == kind("best-ppo") == "ppo"  # best-ppo: base: ppo
     assert kind(REPO / "configs/tiny.yaml") == "supervised"
     cfg = config_lib.resolve_ppo(REPO / "configs/ppo-tiny.yaml", ["ppo.num_updates=3"])
     assert cfg.ppo.num_updates == 3 and cfg.ppo.num_envs == 64

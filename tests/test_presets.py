@@ -15,8 +15,8 @@ from jaxnav.training import presets
 REPO = Path(__file__).resolve().parents[1]
 # Every preset's resolved config, computed from the files as they were before the folders and base: chains
 # (git show e178227:configs/NAME.yaml, read by this loader, which the old readers agreed with key for key).
-# One entry was changed on purpose since: best-small points at the best agent of its size, planner-small (issue 18;
-# the agent it named before is still memory-small).
+# Two entries were changed on purpose since (issue 18): best-small and best point at the best agent of their size,
+# planner-small and planner (the agents they named before are still memory-small and, renamed, ppo/best-ppo).
 RESOLVED = json.loads((REPO / "tests" / "data" / "presets_resolved.json").read_text())
 LOADERS = {"supervised": C.load_yaml, "ppo": C.resolve_ppo, "robot": robot_config.load}
 
@@ -51,7 +51,7 @@ def test_every_preset_resolves_to_its_old_config(name):
     assert [d for d in diffs if not _is_new_default(*d)] == []
 
 
-@pytest.mark.parametrize("name", ["best", "ppo", "robot-large", "gamelike-mix", "tiny"])
+@pytest.mark.parametrize("name", ["best", "best-ppo", "ppo", "robot-large", "gamelike-mix", "tiny"])
 def test_old_path_new_path_and_name_are_the_same_preset(name):
     new = presets.preset_files()[name]
     old = REPO / "configs" / f"{name}.yaml"  # the layout before the folders
@@ -61,14 +61,15 @@ def test_old_path_new_path_and_name_are_the_same_preset(name):
 
 
 def test_base_values_written_here():
-    best = C.resolve_ppo("best")  # base: ppo, four changes
+    best = C.resolve_ppo("best-ppo")  # base: ppo, four changes
     assert (best.name, best.supervised, best.ppo.num_updates, best.ppo.learning_rate) == (
-        "best", "configs/best-dagger.yaml", 1000, 0.003)
+        "best-ppo", "configs/best-dagger.yaml", 1000, 0.003)
     assert (best.ppo.num_envs, best.max_seconds, best.ppo.num_devices) == (1024, 1200.0, 0)  # from ppo.yaml
     field = C.load_yaml("dagger-field")  # dagger-field -> dagger -> inputs-masked: a chain of three
     assert (field.dagger.teacher, field.dagger.rounds, field.train.loss, field.data.train_steps) == (
         "field", 4, "masked", 102400)
     assert C.load_yaml("best-small").models == C.load_yaml("planner-small").models
+    assert C.load_yaml("best").models == C.load_yaml("planner").models
 
 
 def test_base_merges_mappings_and_replaces_lists(tmp_path):
