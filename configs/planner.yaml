@@ -1,9 +1,9 @@
-# Issue 18, target (b): the best planner agent. A 32-cell LSTM fed, beside the 11 inputs, the free-space field's
-# relative neighbour distances (8 inputs) from a 64-cell knowledge window in its carry (4 sweeps a step, 24,584
-# bytes of state), and a learned prior gain on them: 6,921 weights. planner-small.yaml's data and recipe (mixture B,
-# 1x Table I's steps, the masked loss, whole paths per sequence), then DAgger rounds with the device teacher on the
-# same 64-cell window (a coin per step).
-base: planner-small  # configs/planner-small.yaml
+# Issue 18, target (b): the best planner agent. configs/levers/planner-m64.yaml (a 32-cell LSTM fed, beside the 11
+# inputs, the free-space field's relative neighbour distances and a learned prior gain on them: 6,921 weights) with a
+# 128-cell knowledge window and 8 sweeps a step (98,568 bytes of state, 96.3 kB), for the agent and for its device teacher.
+# Chosen on the dev half of the shared maps: the free-space planner on a 128-cell window with 8 sweeps was at D* Lite
+# there (docs/planner.md), where 64 cells and 4 sweeps were 2 and 0 points below it on Dragon Age and maze-8.
+base: planner-m64  # configs/levers/planner-m64.yaml: the same data, model, training and DAgger rounds, but the window
 name: planner
 models:
   - kind: planner-lstm
@@ -12,9 +12,9 @@ models:
     field_prior: 4.0
     field_scale: 4.0
     window:
-      size: 64
-      sweeps: 4
+      size: 128
+      sweeps: 8
 dagger:
   window:
-    size: 64
-    sweeps: 4
+    size: 128
+    sweeps: 8
