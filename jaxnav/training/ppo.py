@@ -302,10 +302,11 @@ def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | Non
         z_in = (x @ w_in + bias).reshape(t, n, -1)  # f32[T, N, 4H]
         ((c0, h0),) = net0
         h_pre, h_post = lstm_scan(z_in, w_h, c0, h0, reset, model.hidden)  # hand-written backward
-        logits = (h_post.reshape(t * n, -1) @ actor["head"]["kernel"] + actor["head"]["bias"]).reshape(t, n, -1)
-        if any(layer.kind == "prior" for layer in layer_plan(model)):  # the planner's logits - gain * features
-            logits = logits - actor["prior"] * obs[..., OBS_SIZE:]
-        return logits, h_pre
+        logits = h_post.reshape(t * n, -1) @ actor["head"]["kernel"] + actor["head"]["bias"]
+        for layer in layer_plan(model):  # the planner's prior, as _plan_step applies it: logits - gain * features
+            if layer.kind == "prior":
+                logits = logits - actor[layer.name] * x[:, -layer.width:]
+        return logits.reshape(t, n, -1), h_pre
     start = net_carry_for(model)
 
     def body(net, x):
