@@ -2,20 +2,22 @@
 
     python benchmarks/planner.py [--part rollout|dagger|all] [--json] [--host-devices N]
         rollout: [--folder ../shared/movingai/dao] [--scenarios 4096] [--steps 128] [--size 32] [--sweeps 4]
-                 [--hidden 11] [--prior 4.0] [--repeats 3] [--breakdown-agents 2048] [--breakdown-steps 16]
+                 [--hidden 11] [--prior 4.0] [--unknown-cost W1,..,W5] [--repeats 3] [--breakdown-agents 2048]
+                 [--breakdown-steps 16]
         dagger:  [--dagger-folder ../shared/movingai/maze] [--problems 512] [--max-length 300] [--maps 0]
                  [--learner planner|lstm] [--beta 0.5] [--host-beta 0.5] [--dagger-repeats 3]
 
-``rollout``: three policies through :func:`jaxnav.sim.rollout.rollout`'s program in one process, on the same
+``rollout``: four policies through :func:`jaxnav.sim.rollout.rollout`'s program in one process, on the same
 ``--scenarios`` problems of ``--folder`` (:func:`benchmarks.rollout.load_problems`; generated maps when it is
 absent) for the same absolute ``--steps`` budget, random weights: the paper LSTM (``lstm``, LSTMCell(12) + Dense(8),
 1,256 weights; the baseline), the planner agent (``planner-lstm`` of ``--hidden`` cells fed the free-space field's
-neighbour distances from a ``--size`` window with ``--sweeps`` sweeps a step, prior gain ``--prior``) and the field
-planner alone on the same window (:func:`jaxnav.agents.field.field_policy`, no network). Each is compiled apart
+neighbour distances from a ``--size`` window with ``--sweeps`` sweeps a step, prior gain ``--prior``), the field
+planner alone on the same window (:func:`jaxnav.agents.field.field_policy`, no network) and the same with the learned
+cost map on unknown cells (``field-costed``, weights ``--unknown-cost``: the price of the correction). Each is compiled apart
 (``.lower().compile()``), run once to warm, then ``--repeats`` times (median kept). Agent-steps are the steps the
 agents actually took (as ``rollout.py`` counts them); an agent that reaches its goal stops, so the agents that plan
 take fewer; slot-steps (agents x loop steps, the work the batched program does either way) are printed beside them.
-The timed runs of the three are interleaved (one of each in turn), so a change of load on the shared machine
+The timed runs of the four are interleaved (one of each in turn), so a change of load on the shared machine
 falls on all of them. Then where the time goes: one jitted ``lax.scan`` of ``vmap(step)`` over
 ``--breakdown-agents`` random walks of ``--breakdown-steps`` steps on the folder's first map (``benchmarks/window.py``'s
 method, one device, interleaved the same way): the paper LSTM's step, the whole planner agent's step, the window's
@@ -47,6 +49,7 @@ JSON object.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import resource
@@ -189,7 +192,10 @@ def rollout_part(args) -> dict:
           f"{args.steps} steps; {len(devices)} x {devices[0].device_kind}, load average {load():.1f}", flush=True)
     rows = rollout_rows([("lstm", make_policy(lstm_cfg), init_params(lstm_cfg, jax.random.key(args.seed))),
                          ("planner-lstm", make_policy(planner_cfg), init_params(planner_cfg, jax.random.key(args.seed))),
-                         ("field", F.field_policy(planner_cfg.window), {})], bank, batch, protocol, args.repeats)
+                         ("field", F.field_policy(planner_cfg.window), {}),
+                         ("field-costed", F.field_policy(dataclasses.replace(planner_cfg.window,
+                                                                             unknown_cost=args.unknown_cost)), {})],
+                        bank, batch, protocol, args.repeats)
     for r in rows:
         print(f"  {r['policy']:<13} {r['weights']:>5,} weights, carry {r['carry_bytes_per_agent']:>6,} B/agent, "
               f"compile {r['compile_s']:5.2f} s, run {r['run_s']:7.3f} s (median of {args.repeats}), "
@@ -332,6 +338,17 @@ def dagger_part(args) -> dict:
 # -------------------------------------------------------------------------------------------------------- main
 
 
+def cost_weights(text: str) -> tuple[float, ...]:
+    """``--unknown-cost``: five comma-separated numbers (:data:`jaxnav.agents.window.COST_FEATURES`'s weights)."""
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {len(W.COST_FEATURES)} comma-separated numbers, got {text!r}")
+    if len(values) != len(W.COST_FEATURES):
+        raise argparse.ArgumentTypeError(f"expected {len(W.COST_FEATURES)} comma-separated numbers, got {text!r}")
+    return values
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--part", choices=PARTS, default="all")
@@ -342,6 +359,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweeps", type=positive_int, default=4, help="field sweeps K a step (agent and teacher)")
     p.add_argument("--hidden", type=positive_int, default=11, help="the planner agent's LSTM cells")
     p.add_argument("--prior", type=float, default=4.0, help="the planner agent's field_prior")
+    p.add_argument("--unknown-cost", type=cost_weights, default=(0.2, 0.1, 0.05, 0.0, 0.0), metavar="W1,..,W5",
+                   help="rollout: the field-costed row's cost map weights (its speed does not depend on them)")
     p.add_argument("--repeats", type=positive_int, default=3, help="rollout: timed runs (median kept)")
     p.add_argument("--breakdown-agents", type=positive_int, default=2048)
     p.add_argument("--breakdown-steps", type=positive_int, default=16)

@@ -19,6 +19,7 @@ from jaxnav.evaluation.experiments import (
     drop_training_maps,
     evaluate,
     load_agents,
+    run_windows,
     select_agents,
     training_scenario_files,
     write_curves_csv,
@@ -82,7 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "choosing settings) or test (odd positions: for reporting); see docs/protocols.md")
     p.add_argument("--agents", type=_names, metavar="A1,A2,...",
                    help="agents to run beside A* (always the reference): the run's models (lstm, mlp) and the "
-                        "classic online planners greedy, bug2, lrta, dstar-lite, replan-astar "
+                        "classic online planners greedy, bug2, lrta, dstar-lite, replan-astar; "
+                        "window-field-mM-kK (the free-space planner on an M-cell window, K sweeps a step) and "
+                        "window-field-mM-kK-costed (the run's own window with its learned cost map) "
                         "(default: the run's models,greedy,bug2,lrta,dstar-lite)")
     p.add_argument("--generous-factor", type=_factor, default=EvalSettings.generous_factor, metavar="F",
                    help="also the strict protocol's success with F x the A* steps as the budget (default 10; 0: no)")
@@ -186,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         initialize(args.coordinator, args.num_processes, args.process_id)
     writer = args.process_id == 0  # every process computes the same report; process 0 writes it
     run, models = load_agents(args.run)
-    agents = select_agents(models, args.agents)
+    agents = select_agents(models, args.agents, run_windows(run))
     sources = args.maps if args.maps else default_test_maps()
     # the dev / test split is made on the maps as given (before the run's own maps are dropped), so the same
     # folders always give the same parts

@@ -371,7 +371,7 @@ def numpy_policy(cfg, params):
     def init_carry():
         if planner:
             w = cfg.window
-            return (NumpyFieldPlanner(w.size, w.sweeps, w.border), init_net())
+            return (NumpyFieldPlanner(w.size, w.sweeps, w.border, w.unknown_cost), init_net())
         if memory:
             m = cfg.memory
             return (NumpyMemory(m.grid, m.crop, m.radius, m.visit_cap, m.goal_channel), init_net())
@@ -528,9 +528,37 @@ class NumpyWindow:
         src[self.cells() == 2] = np.inf
         return src
 
-    def field(self, border: str = "all") -> np.ndarray:
-        """f64[M, M]: the distance transform of the window's graph to the sources, by plain Dijkstra, map order."""
+    def cost_weights(self, unknown_cost=()) -> np.ndarray:
+        """f32[M, M]: the learned cost map's weight of each cell (:func:`jaxnav.agents.field.cost_map`), map order,
+        written out cell by cell: the cell's known neighbours inside the window counted, summed in float32."""
+        from jaxnav.agents.field import W_MAX, W_MIN
+
         m = self.size
+        cells = self.cells()
+        w = np.ones((m, m), np.float32)
+        if not unknown_cost:
+            return w
+        theta = np.asarray(unknown_cost, np.float32)
+        for i in range(m):
+            for j in range(m):
+                if cells[i, j] != 0:
+                    continue
+                counts = [0, 0, 0, 0]  # blocked sides, blocked corners, free sides, free corners
+                for k in range(NUM_MOVES):
+                    ni, nj = i + int(DROW[k]), j + int(DCOL[k])
+                    if 0 <= ni < m and 0 <= nj < m and cells[ni, nj] != 0:
+                        counts[(0 if cells[ni, nj] == 2 else 2) + (1 if DROW[k] and DCOL[k] else 0)] += 1
+                z = theta[0] + theta[1] * np.float32(counts[0])
+                for f in range(1, 4):
+                    z = np.float32(z + theta[f + 1] * np.float32(counts[f]))
+                w[i, j] = min(max(np.float32(1.0) + z, np.float32(W_MIN)), np.float32(W_MAX))
+        return w
+
+    def field(self, border: str = "all", unknown_cost=()) -> np.ndarray:
+        """f64[M, M]: the distance transform of the window's graph to the sources, by plain Dijkstra, map order (a
+        move from cell ``u`` costs its step times ``u``'s weight, :meth:`cost_weights`)."""
+        m = self.size
+        weight = self.cost_weights(unknown_cost).astype(np.float64)
         dist = self.sources(border)
         bits = self._illegal
         heap = [(dist[i, j], i, j) for i in range(m) for j in range(m) if np.isfinite(dist[i, j])]
@@ -543,7 +571,7 @@ class NumpyWindow:
                 if bits[i, j] >> k & 1:
                     continue
                 ni, nj = i + int(DROW[k]), j + int(DCOL[k])
-                nd = d + STEP_COST[k]
+                nd = d + STEP_COST[k] * weight[ni, nj]  # the move (ni, nj) -> (i, j), priced at its start
                 if nd < dist[ni, nj]:
                     dist[ni, nj] = nd
                     heapq.heappush(heap, (nd, ni, nj))
@@ -573,8 +601,9 @@ class NumpyFieldPlanner:
     TIE = np.float32(1e-3)
     FLOOR = np.float32(-1e8)  # jaxnav.agents.field's: above ILLEGAL_LOGIT (-1e9), below any -distance
 
-    def __init__(self, size: int, sweeps: int, border: str = "all"):
+    def __init__(self, size: int, sweeps: int, border: str = "all", unknown_cost=()):
         self.size, self.sweeps, self.border = size, sweeps, border
+        self.unknown_cost = tuple(unknown_cost)
         self.window = NumpyWindow(size)
         self.values: dict = {}  # goal-relative cell -> f32 distance (absent: inf)
 
@@ -604,16 +633,21 @@ class NumpyFieldPlanner:
                 dist[i, j] = self.values.get(self.window._cell_of(i, j), np.inf)
         src = self._sources32()
         finite = src[np.isfinite(src)]
-        bound = np.float32(finite.max() if finite.size else 0.0) + np.float32(SQRT2 * m * m)
+        from jaxnav.agents.field import W_MAX
+
+        span = np.float32(SQRT2 * m * m) * (np.float32(W_MAX) if self.unknown_cost else np.float32(1.0))
+        bound = np.float32(finite.max() if finite.size else 0.0) + span
         bits = self.window.illegal()
         cost = np.asarray(STEP_COST, np.float32)
+        weight = self.window.cost_weights(self.unknown_cost)
         for _ in range(self.sweeps):
             new = src.copy()
             for i in range(m):
                 for j in range(m):
                     for k in range(NUM_MOVES):
                         if not bits[i, j] >> k & 1:  # an edge: not known illegal, not leaving the window
-                            new[i, j] = min(new[i, j], cost[k] + dist[i + int(DROW[k]), j + int(DCOL[k])])
+                            step_cost = cost[k] if not self.unknown_cost else np.float32(cost[k] * weight[i, j])
+                            new[i, j] = min(new[i, j], np.float32(step_cost + dist[i + int(DROW[k]), j + int(DCOL[k])]))
             dist = np.where(new > bound, np.float32(np.inf), new).astype(np.float32)
         self.values = {self.window._cell_of(i, j): dist[i, j] for i in range(m) for j in range(m)
                        if np.isfinite(dist[i, j])}
@@ -636,9 +670,9 @@ class NumpyFieldPlanner:
         return logits
 
     @classmethod
-    def as_policy(cls, size: int, sweeps: int, border: str = "all"):
+    def as_policy(cls, size: int, sweeps: int, border: str = "all", unknown_cost=()):
         """``(init_carry, apply_np)`` for :func:`rollout_one`: a fresh planner per episode."""
         def apply_np(carry, obs):
             carry.step(obs)
             return carry, carry.logits()
-        return (lambda: cls(size, sweeps, border)), apply_np
+        return (lambda: cls(size, sweeps, border, unknown_cost)), apply_np

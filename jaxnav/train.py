@@ -2,9 +2,10 @@
 
 The command layer: it parses the command line, reads the preset (``--config``: a path or a preset name; on
 ``--resume`` without it, the run folder's own config), and dispatches on the parsed config's discriminator
-(:func:`jaxnav.training.presets.kind_of`: ``task: robot``, ``algo: ppo``, else supervised) through
-:data:`TRAINERS`: supervised and DAgger :func:`jaxnav.training.trainer.run`, PPO
-:func:`jaxnav.training.ppo_adapter.run`, the robot :func:`jaxnav.robot.commands.train`. Unless ``--no-eval``,
+(:func:`jaxnav.training.presets.kind_of`: ``task: robot``, ``algo: ppo``, ``algo: field-fit``, else supervised)
+through :data:`TRAINERS`: supervised and DAgger :func:`jaxnav.training.trainer.run`, PPO
+:func:`jaxnav.training.ppo_adapter.run`, the field's cost map :func:`jaxnav.training.fit.run`, the robot
+:func:`jaxnav.robot.commands.train`. Unless ``--no-eval``,
 the evaluator's :func:`jaxnav.evaluation.experiments.quick_evaluate` checks a new grid run folder.
 """
 
@@ -53,10 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def saved_config(out: Path | None) -> Path | None:
-    """The config a run folder was started with (``ppo.yaml`` of a PPO run, else ``config.yaml``), or None."""
+    """The config a run folder was started with (``ppo.yaml`` of a PPO run, ``fit.yaml`` of a field-fit run, else
+    ``config.yaml``), or None."""
     if out is None:
         return None
-    for name in ("ppo.yaml", "config.yaml"):
+    for name in ("ppo.yaml", "fit.yaml", "config.yaml"):
         if (Path(out) / name).is_file():
             return Path(out) / name
     return None
@@ -166,7 +168,29 @@ def train_robot(args, source) -> int:
     return robot_commands.train(cfg, out, resume=args.resume, quiet=args.quiet)
 
 
-TRAINERS: dict[str, Callable] = {"supervised": train_supervised, "ppo": train_ppo, "robot": train_robot}
+def train_fit(args, source) -> int:
+    """Fitting the field's learned cost map (``algo: field-fit``)."""
+    from jaxnav.training import fit
+    from jaxnav.training.harness import default_out
+
+    _refuse(args, "field-fit", "--init", "--coordinator", "--num-processes", "--process-id")
+    sets = list(args.sets)
+    if args.maps is not None:
+        sets.append(f"data.maps={args.maps}")
+    if args.cache_dir is not None:
+        sets.append(f"data.cache_dir={args.cache_dir}")
+    cfg = config_lib.resolve_fit(source, sets)
+    _split_cpu()  # the candidates' rollouts spread their problems over every core (agents are independent)
+    out = args.out if args.out is not None else default_out(cfg.name)
+    summary = fit.run(cfg, out, resume=args.resume, quiet=args.quiet)
+    print(fit.weights_yaml(summary["unknown_cost"]), end="")
+    print(f"run folder: {out}  ({summary['generations']} generations, {summary['seconds']:.1f} s, last fitness "
+          f"{summary['last_fitness']:.3f}, success at 2x {summary['last_success_2x']:.3f})")
+    return 0
+
+
+TRAINERS: dict[str, Callable] = {"supervised": train_supervised, "ppo": train_ppo, "field-fit": train_fit,
+                                 "robot": train_robot}
 
 
 @cli_main

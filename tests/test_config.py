@@ -17,7 +17,8 @@ REPO = Path(__file__).resolve().parents[1]
 ALL_PRESETS = sorted((REPO / "configs").rglob("*.yaml"))
 ROBOT_PRESETS = [p for p in ALL_PRESETS if read_kind(p)[0] == "robot"]  # task: robot (jaxnav.robot.config)
 PPO_PRESETS = [p for p in ALL_PRESETS if read_kind(p)[0] == "ppo"]  # algo: ppo (config.PPOConfig)
-PRESETS = [p for p in ALL_PRESETS if p not in ROBOT_PRESETS and p not in PPO_PRESETS]  # supervised grid runs
+FIT_PRESETS = [p for p in ALL_PRESETS if read_kind(p)[0] == "field-fit"]  # algo: field-fit (config.FitConfig)
+PRESETS = [p for p in ALL_PRESETS if read_kind(p)[0] == "supervised"]  # supervised grid runs
 EXPECTED_PRESETS = {"paper-lstm", "paper-adadelta", "mlp", "lstm-deep-in", "lstm-deep-out", "lstm-stack", "tiny"}
 
 
@@ -92,6 +93,21 @@ def test_robot_and_ppo_presets_load_with_their_own_readers(path):
         cfg = C.resolve_ppo(path)
         assert cfg.name == path.stem
         assert C.resolve(cfg.supervised).models  # its supervised stage is a preset that loads
+
+
+@pytest.mark.parametrize("path", FIT_PRESETS, ids=lambda p: p.stem)
+def test_field_fit_presets_load_with_their_own_reader(path):
+    cfg = C.resolve_fit(path)
+    assert cfg.name == path.stem and cfg.window.unknown_cost == ()  # it fits from the free-space field
+
+
+@pytest.mark.parametrize("key,value", [("generations", "0"), ("pairs", "-1"), ("sigma", "0"), ("learning_rate", "nan"),
+                                       ("problems", "0"), ("budgets", "[]"), ("window.sweeps", "0"),
+                                       ("window.unknown_cost", "[1, 2]")])
+def test_bad_field_fit_settings_are_one_line_errors(key, value):
+    with pytest.raises(ConfigError, match=key.split(".")[-1]) as err:
+        C.resolve_fit(FIT_PRESETS[0], [f"{key}={value}"])
+    assert "\n" not in str(err.value)
 
 
 def test_paper_presets_hold_tables_i_and_ii():

@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 # Two entries were changed on purpose since (issue 18): best-small and best point at the best agent of their size,
 # planner-small and planner (the agents they named before are still memory-small and, renamed, ppo/best-ppo).
 RESOLVED = json.loads((REPO / "tests" / "data" / "presets_resolved.json").read_text())
-LOADERS = {"supervised": C.load_yaml, "ppo": C.resolve_ppo, "robot": robot_config.load}
+LOADERS = {"supervised": C.load_yaml, "ppo": C.resolve_ppo, "field-fit": C.resolve_fit, "robot": robot_config.load}
 
 
 def _resolved(source) -> tuple[str, dict]:
@@ -34,12 +34,15 @@ def test_preset_names_are_unique_and_every_old_one_is_there():
 
 # Settings added after the snapshot (issue 18: the planner kinds and the device teacher): absent from the old configs,
 # they must resolve to their defaults there, so no old preset changes meaning.
-NEW_SETTINGS = {"dagger.mixing": "problem", "dagger.window": {"size": 32, "sweeps": 4, "border": "all"},
-                "window": {"size": 64, "sweeps": 2, "border": "all"}, "field_scale": 4.0, "field_prior": 0.0}
+# The field's learned cost map (window.unknown_cost) came later still: empty, the free-space field.
+NEW_SETTINGS = {"dagger.mixing": "problem",
+                "dagger.window": {"size": 32, "sweeps": 4, "border": "all", "unknown_cost": []},
+                "window": {"size": 64, "sweeps": 2, "border": "all", "unknown_cost": []}, "field_scale": 4.0,
+                "field_prior": 0.0, "unknown_cost": []}
 
 
 def _is_new_default(key: str, old, new) -> bool:
-    short = key if key.startswith("dagger.") else key.split(".")[-1]
+    short = key if key.startswith("dagger.") and not key.endswith(".unknown_cost") else key.split(".")[-1]
     return old is None and short in NEW_SETTINGS and new == NEW_SETTINGS[short]
 
 

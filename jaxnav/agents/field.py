@@ -17,6 +17,17 @@ border, each border source starting at its octile distance to the goal:
 
 Known-blocked cells are never sources.
 
+**The learned cost map** (``WindowConfig.unknown_cost``, a value-iteration-network-style correction of the
+free-space assumption; empty by default): a move from an UNKNOWN cell ``u`` costs ``cost_k * w(u)`` instead of
+``cost_k``, with ``w(u) = clip(1 + theta . phi(u), W_MIN, W_MAX)`` and ``phi(u)`` the features of
+:data:`jaxnav.agents.window.COST_FEATURES` (a bias and the counts of ``u``'s known-blocked and known-free
+neighbours inside the window, sides and corners apart: a 3 x 3 convolution of the window's cell states with the
+grid's eight symmetries); known-free cells keep ``w = 1`` (their cost is a fact). ``theta = 0`` is the free-space
+field. So the field can learn priors the free-space assumption lacks (unknown cells beside a seen wall are likely
+wall; open seen space is cheaper than unseen space) from reward: :mod:`jaxnav.training.fit` fits ``theta`` by
+evolution strategies on the training maps, since the field is repaired across steps in the carry and a gradient
+through it would be backpropagation through every sweep of every step. ``bound`` then scales by ``W_MAX``.
+
 The field ``D`` f32[M, M] lives in the window's ring slots and is repaired by ``K`` Jacobi sweeps of the
 Bellman operator per step::
 
@@ -56,16 +67,19 @@ import numpy as np
 
 from jaxnav.agents.window import (
     BLOCKED,
+    FREE,
+    UNKNOWN,
     WindowConfig,
     WindowState,
     edge_bits,
     empty_window,
+    _inside,
     move_open,
     sense,
     slot_offsets,
     wrap_reader,
 )
-from jaxnav.moves import DCOL, DROW, NUM_MOVES, SQRT2, STEP_COST
+from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, NUM_MOVES, SQRT2, STEP_COST
 from jaxnav.sim.policy import Policy
 
 TIE = 1e-3  # field_move: the lowest move within this of the best (f32 sums of a few hundred steps err ~1e-4)
@@ -75,6 +89,7 @@ _COST = np.asarray(STEP_COST, np.float32)
 # legal move with no known path before an illegal one (with -1e30 it took the illegal move and stood still; found by
 # the cell-for-cell test against jaxnav.reference.NumpyFieldPlanner).
 _LOGIT_FLOOR = -1e8
+W_MIN, W_MAX = 0.25, 4.0  # the learned cost map's weights are clipped to this range (every edge costs > 0)
 
 
 def octile_to_goal(q_row, q_col):
@@ -112,43 +127,88 @@ def _largest_finite_source(cfg: WindowConfig, state: WindowState, src):
     return jnp.max(jnp.where(jnp.isfinite(values), values, 0.0))
 
 
-def _sweep_fn(cfg: WindowConfig, state: WindowState):
-    """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges and sources fixed (implementation
-    notes: module docstring)."""
+def cost_theta(cfg: WindowConfig, theta=None):
+    """f32[5] or None: the cost map's weights to use: ``theta`` if given (traced, for fitting), else the config's
+    ``unknown_cost`` (None when empty: the free-space field)."""
+    if theta is not None:
+        return jnp.asarray(theta, jnp.float32)
+    return jnp.asarray(cfg.unknown_cost, jnp.float32) if cfg.unknown_cost else None
+
+
+def cost_features(cfg: WindowConfig, state: WindowState):
+    """4 f32[M, M]: each slot's known-blocked sides, blocked corners, free sides and free corners among the eight
+    neighbours of its cell that lie inside the window (:data:`jaxnav.agents.window.COST_FEATURES` after the bias)."""
+    m, half = cfg.size, cfg.size // 2
+    orow, ocol = slot_offsets(m, state.centre)
+    read = wrap_reader(state.cell, 1)
+    counts = [jnp.zeros((m, m), jnp.int32) for _ in range(4)]
+    for k in range(NUM_MOVES):
+        a, b = int(DROW[k]), int(DCOL[k])
+        v = read(a, b)
+        inside = _inside(orow, ocol, a, b, half)
+        corner = 1 if IS_DIAGONAL[k] else 0
+        counts[corner] = counts[corner] + (inside & (v == BLOCKED)).astype(jnp.int32)
+        counts[2 + corner] = counts[2 + corner] + (inside & (v == FREE)).astype(jnp.int32)
+    return [c.astype(jnp.float32) for c in counts]
+
+
+def cost_map(cfg: WindowConfig, state: WindowState, theta):
+    """f32[M, M]: the weight ``w`` of each slot's step costs (module docstring): ``clip(1 + theta . phi, W_MIN,
+    W_MAX)`` on unknown cells, 1 elsewhere; ``theta`` f32[5]. Summed left to right in float32 (the NumPy twin's
+    order)."""
+    feats = cost_features(cfg, state)
+    z = theta[0] + theta[1] * feats[0]
+    for i in range(1, 4):
+        z = z + theta[i + 1] * feats[i]
+    w = jnp.clip(jnp.float32(1.0) + z, jnp.float32(W_MIN), jnp.float32(W_MAX))
+    return jnp.where(state.cell == UNKNOWN, w, jnp.float32(1.0))
+
+
+def _sweep_fn(cfg: WindowConfig, state: WindowState, theta=None):
+    """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges, sources and cost map fixed
+    (implementation notes: module docstring)."""
     bits = edge_bits(state)
     src = sources(cfg, state)
-    bound = _largest_finite_source(cfg, state, src) + jnp.float32(SQRT2 * cfg.size * cfg.size)
+    theta = cost_theta(cfg, theta)
+    span = jnp.float32(SQRT2 * cfg.size * cfg.size) * (1.0 if theta is None else jnp.float32(W_MAX))
+    bound = _largest_finite_source(cfg, state, src) + span
+    weight = None if theta is None else cost_map(cfg, state, theta)
 
     def sweep(d):
         # The barrier ties the packed edges to the field: without it XLA hoists the eight per-move masks out of
         # the sweep loop, materialising them (eight bytes a slot for every sweep to read instead of one).
-        d, edges = jax.lax.optimization_barrier((d, bits))
+        if weight is None:
+            d, edges = jax.lax.optimization_barrier((d, bits))
+        else:
+            d, edges, w = jax.lax.optimization_barrier((d, bits, weight))
         read = wrap_reader(d, 1)  # padded once, read by eight slices
         best = src
         for k in range(NUM_MOVES):
             nxt = read(int(DROW[k]), int(DCOL[k]))
-            cand = jnp.where((edges & jnp.uint8(1 << k)) != 0, _COST[k] + nxt, jnp.inf)
+            step_cost = _COST[k] if weight is None else _COST[k] * w
+            cand = jnp.where((edges & jnp.uint8(1 << k)) != 0, step_cost + nxt, jnp.inf)
             best = jnp.where(cand < best, cand, best)  # the minimum: a field holds no NaN or -0
         return jnp.where(best > bound, jnp.inf, best)
 
     return sweep
 
 
-def relax(cfg: WindowConfig, state: WindowState, sweeps: int | None = None) -> WindowState:
-    """``state`` with ``sweeps`` (static, default ``cfg.sweeps``) Jacobi sweeps applied to its field."""
+def relax(cfg: WindowConfig, state: WindowState, sweeps: int | None = None, theta=None) -> WindowState:
+    """``state`` with ``sweeps`` (static, default ``cfg.sweeps``) Jacobi sweeps applied to its field (``theta``: the
+    cost map's weights f32[5] instead of the config's)."""
     count = cfg.sweeps if sweeps is None else sweeps
     if count == 0:
         return state
-    sweep = _sweep_fn(cfg, state)
+    sweep = _sweep_fn(cfg, state, theta)
     # the first sweep outside the loop: XLA fuses the field's reset of forgotten slots (:func:`sense`) into its read
     # instead of writing the reset field out as the loop's input
     return state._replace(field=jax.lax.fori_loop(1, count, lambda _, d: sweep(d), sweep(state.field)))
 
 
-def converge(cfg: WindowConfig, state: WindowState, max_sweeps: int | None = None) -> WindowState:
+def converge(cfg: WindowConfig, state: WindowState, max_sweeps: int | None = None, theta=None) -> WindowState:
     """``state`` with its field swept until it no longer changes (at most ``max_sweeps``, default ``4 M^2``): the
     exact distance transform of the window's graph (tests, and a reference for the incremental field)."""
-    sweep = _sweep_fn(cfg, state)
+    sweep = _sweep_fn(cfg, state, theta)
     limit = 4 * cfg.size * cfg.size if max_sweeps is None else max_sweeps
 
     def cond(carry):
@@ -164,10 +224,10 @@ def converge(cfg: WindowConfig, state: WindowState, max_sweeps: int | None = Non
     return state._replace(field=d)
 
 
-def step(cfg: WindowConfig, state: WindowState, obs) -> WindowState:
+def step(cfg: WindowConfig, state: WindowState, obs, theta=None) -> WindowState:
     """One step of the planner in the carry: sense ``obs`` (f32[11], raw) into the window, then ``cfg.sweeps`` sweeps
-    of the field. One agent; vmap it."""
-    return relax(cfg, sense(cfg, state, obs))
+    of the field (``theta``: :func:`relax`'s). One agent; vmap it."""
+    return relax(cfg, sense(cfg, state, obs), theta=theta)
 
 
 def neighbour_distances(state: WindowState):
@@ -207,8 +267,27 @@ def field_policy(cfg: WindowConfig) -> Policy:
         carry = step(cfg, carry, obs)
         return carry, field_logits(carry)
 
-    return Policy(name=f"window-field-m{cfg.size}-k{cfg.sweeps}", init_carry=lambda: empty_window(cfg), apply=apply)
+    return Policy(name=field_name(cfg), init_carry=lambda: empty_window(cfg), apply=apply)
 
 
-__all__ = ["TIE", "converge", "field_logits", "field_move", "field_policy", "neighbour_distances", "octile_to_goal",
+def field_name(cfg: WindowConfig) -> str:
+    """``window-field-mM-kK``, with ``-costed`` when the window has a learned cost map."""
+    return f"window-field-m{cfg.size}-k{cfg.sweeps}" + ("-costed" if cfg.unknown_cost else "")
+
+
+def costed_field_policy(cfg: WindowConfig) -> Policy:
+    """The planner on the window with the cost map's weights as its parameters (f32[5], traced: one compiled
+    rollout for every ``theta``; what :mod:`jaxnav.training.fit` evaluates)."""
+    cfg.validate()
+
+    def apply(params, carry, obs, key):
+        carry = step(cfg, carry, obs, theta=params)
+        return carry, field_logits(carry)
+
+    return Policy(name=f"window-field-m{cfg.size}-k{cfg.sweeps}-fit", init_carry=lambda: empty_window(cfg),
+                  apply=apply)
+
+
+__all__ = ["TIE", "W_MAX", "W_MIN", "converge", "cost_features", "cost_map", "cost_theta", "costed_field_policy",
+           "field_logits", "field_move", "field_name", "field_policy", "neighbour_distances", "octile_to_goal",
            "relax", "sources", "step"]

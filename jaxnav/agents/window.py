@@ -56,6 +56,10 @@ from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, NUM_MOVES
 UNKNOWN, FREE, BLOCKED = 0, 1, 2  # the cell states of jaxnav.planning.knowledge
 BORDERS = ("all", "nearest")
 MIN_SIZE, MAX_SIZE = 16, 512
+# The features of an unknown cell that the field's learned cost map weighs (jaxnav.agents.field.cost_map), in the
+# order of WindowConfig.unknown_cost: a bias, then the cell's known-blocked and known-free neighbours inside the
+# window, counted apart on its four sides and its four corners (a 3 x 3 kernel with the grid's eight symmetries).
+COST_FEATURES = ("bias", "blocked-sides", "blocked-corners", "free-sides", "free-corners")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,6 +69,9 @@ class WindowConfig:
     size: int = 64  # M: the window is M x M cells around the agent (a power of two, 16 .. 512)
     sweeps: int = 2  # K: relaxation sweeps of the distance field per step (>= 1)
     border: str = "all"  # goal outside the window: "all" border cells or the "nearest" one start at their octile
+    # the learned cost map on unknown cells (jaxnav.agents.field.cost_map): one weight per COST_FEATURES entry;
+    # empty: every cell costs its step (the free-space assumption). Fitted by `algo: field-fit` (jaxnav.training.fit)
+    unknown_cost: tuple[float, ...] = ()
 
     def validate(self) -> WindowConfig:
         """Raise a one-line ConfigError naming the first bad key; return self."""
@@ -75,6 +82,11 @@ class WindowConfig:
             raise ConfigError(f"window.sweeps must be an integer >= 1, got {self.sweeps!r}")
         if self.border not in BORDERS:
             raise ConfigError(f"window.border must be one of {', '.join(BORDERS)}, got {self.border!r}")
+        cost = self.unknown_cost
+        if not isinstance(cost, tuple) or len(cost) not in (0, len(COST_FEATURES)) or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in cost):
+            raise ConfigError(f"window.unknown_cost must be empty or {len(COST_FEATURES)} finite numbers (weights of "
+                              f"{', '.join(COST_FEATURES)}), got {cost!r}")
         return self
 
     def bytes_per_agent(self) -> int:

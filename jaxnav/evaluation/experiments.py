@@ -175,10 +175,24 @@ def window_field_agent(name: str):
         raise ConfigError(f"agent {name!r}: {err}") from None
 
 
-def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = None) -> dict[str, object]:
+def run_windows(run) -> dict[str, object]:
+    """``{name: WindowConfig}``: the run's own knowledge windows with a learned cost map (its planner models' and
+    its device teacher's), by their planner's name ``window-field-mM-kK-costed`` (:func:`jaxnav.agents.field.field_name`)."""
+    from jaxnav.agents.field import field_name
+
+    windows = [m.window for m in run.config.models if m.kind.startswith("planner-")]
+    if run.config.dagger.rounds and run.config.dagger.teacher == "window":
+        windows.append(run.config.dagger.window)
+    return {field_name(w): w for w in windows if w.unknown_cost}
+
+
+def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = None,
+                  windows: Mapping[str, object] | None = None) -> dict[str, object]:
     """``{name: (Policy, params) or PlannerAgent}``: the run's ``models`` and planners named in ``names``
-    (default: every model plus :data:`DEFAULT_PLANNERS`; ``window-field-mM-kK``: :func:`window_field_agent`);
-    ``astar`` is always the reference and may be named; an unknown name is a one-line :class:`ConfigError`."""
+    (default: every model plus :data:`DEFAULT_PLANNERS`; ``window-field-mM-kK``: :func:`window_field_agent`;
+    a name of ``windows`` (:func:`run_windows`): the planner on that window, its cost map included); ``astar`` is
+    always the reference and may be named; an unknown name is a one-line :class:`ConfigError`."""
+    windows = dict(windows or {})
     planners = agent_names()
     if names is None:
         names = list(models) + list(DEFAULT_PLANNERS)
@@ -190,10 +204,14 @@ def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = Non
             out[name] = models[name]
         elif name in planners:
             out[name] = PlannerAgent(name)
+        elif name in windows:
+            from jaxnav.agents.field import field_policy
+
+            out[name] = field_policy(windows[name]), {}
         elif window_field_agent(name) is not None:
             out[name] = window_field_agent(name)
         else:
-            known = ", ".join(["astar", *models, *planners, "window-field-mM-kK"])
+            known = ", ".join(["astar", *models, *planners, *windows, "window-field-mM-kK"])
             raise ConfigError(f"unknown agent {name!r} in --agents: choose from {known}")
     return out
 

@@ -213,6 +213,57 @@ def resolve(config_path: str | Path | None = None, sets: list[str] | tuple[str, 
     return presets.load(Config, validate, config_path, sets, base=None if config_path is not None else base)
 
 
+# ---------------------------------------------------------------------------- the field's cost map (field-fit)
+
+
+@dataclasses.dataclass(frozen=True)
+class FitConfig:
+    """Fitting the field's learned cost map by evolution strategies (``algo: field-fit``; :mod:`jaxnav.training.fit`)."""
+
+    algo: str = "field-fit"
+    name: str = "field-fit"
+    data: DataConfig = DataConfig()  # the training maps (data.maps / data.mix; data.max_path_length); no datasets
+    window: WindowConfig = WindowConfig(size=64, sweeps=4)  # the planner's window (its unknown_cost: the start)
+    seed: int = 0  # problem draws and search directions
+    generations: int = 12  # one gradient step each
+    pairs: int = 8  # antithetic search directions per generation (2 pairs + 1 rollouts)
+    sigma: float = 0.1  # the search directions' scale
+    learning_rate: float = 0.05  # Adam's rate on the weights
+    problems: int = 512  # training problems per generation (the same for every candidate)
+    budgets: tuple[float, ...] = (1.25, 1.5, 1.75, 2.0)  # the fitness: mean share solved within these x A* steps
+    keep_checkpoints: int = 3
+    max_seconds: float | None = None  # stop after the first generation past this wall time
+
+
+def validate_fit(cfg: FitConfig) -> FitConfig:
+    """Check a field-fit config; ConfigError naming the first bad field. Returns ``cfg``."""
+    if cfg.algo != "field-fit":
+        raise ConfigError(f"algo = {cfg.algo!r}: this command runs algo: field-fit")
+    cfg.window.validate()
+    checks = [("generations", cfg.generations >= 1, "must be >= 1"),
+              ("pairs", cfg.pairs >= 1, "must be >= 1"),
+              ("sigma", math.isfinite(cfg.sigma) and cfg.sigma > 0, "must be > 0"),
+              ("learning_rate", math.isfinite(cfg.learning_rate) and cfg.learning_rate > 0, "must be > 0"),
+              ("problems", cfg.problems >= 1, "must be >= 1"),
+              ("budgets", len(cfg.budgets) >= 1 and all(math.isfinite(b) and b > 0 for b in cfg.budgets),
+               "must be one or more positive factors"),
+              ("keep_checkpoints", cfg.keep_checkpoints >= 1, "must be >= 1"),
+              ("max_seconds", cfg.max_seconds is None or cfg.max_seconds >= 0, "must be >= 0"),
+              ("data.max_path_length", cfg.data.max_path_length > 0, "must be > 0")]
+    for key, ok, rule in checks:
+        if not ok:
+            raise ConfigError(f"{key} = {_get(cfg, key)!r}: {rule}")
+    if cfg.data.maps is not None and not Path(cfg.data.maps).is_dir():
+        raise ConfigError(f"data.maps = {cfg.data.maps!r}: no such maps folder")
+    return cfg
+
+
+def resolve_fit(source: str | Path | dict | None = None, sets: list[str] | tuple[str, ...] = (),
+                base: FitConfig | None = None) -> FitConfig:
+    """The field-fit preset ``source`` (path, name or mapping) over ``base`` (else the defaults), then each ``--set``."""
+    return presets.load(FitConfig, validate_fit, source, sets, base=base)
+
+
 # ---------------------------------------------------------------------------- PPO
 
 

@@ -119,17 +119,18 @@ def read_preset(source: str | Path, _chain: tuple[Path, ...] = ()) -> tuple[dict
 
 
 def kind_of(data: dict) -> str:
-    """What a config mapping trains: ``robot`` (``task: robot``), ``ppo`` (``algo: ppo``) or ``supervised``."""
+    """What a config mapping trains: ``robot`` (``task: robot``), ``ppo`` (``algo: ppo``), ``field-fit`` (``algo:
+    field-fit``: the field's cost map) or ``supervised``."""
     task, algo = data.get("task"), data.get("algo")
     if task is not None and task != "robot":
         raise ConfigError(f"task = {task!r}: expected robot (or no task: a grid run)")
-    if algo is not None and algo not in ("ppo", "supervised"):
-        raise ConfigError(f"algo = {algo!r}: expected ppo (or no algo: supervised training)")
+    if algo is not None and algo not in ("ppo", "field-fit", "supervised"):
+        raise ConfigError(f"algo = {algo!r}: expected ppo or field-fit (or no algo: supervised training)")
     if task == "robot":
         if algo is not None:
             raise ConfigError(f"algo = {algo!r}: a task: robot config takes no algo")
         return "robot"
-    return "ppo" if algo == "ppo" else "supervised"
+    return algo if algo in ("ppo", "field-fit") else "supervised"
 
 
 def read_kind(source: str | Path) -> tuple[str, dict, Path]:
