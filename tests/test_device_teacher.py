@@ -39,15 +39,18 @@ def _masked_move(logits, legal):
     return int(np.argmax(np.where(legal, logits, -1e9))) if legal.any() else int(np.argmax(logits))
 
 
-def test_labels_equal_the_numpy_twin_along_the_mixed_walks():
+@pytest.mark.parametrize("window", [WINDOW, dataclasses.replace(WINDOW, unknown_cost=(0.3, 0.25, 0.1, -0.05, -0.02))],
+                         ids=["free-space", "costed"])
+def test_labels_equal_the_numpy_twin_along_the_mixed_walks(window):
     """beta 0.5, a coin per step: at every step of every walk the label is NumpyFieldPlanner's move (masked to the
-    legal moves) on the same observations, and the walk takes the label exactly where the teacher executed."""
+    legal moves) on the same observations, and the walk takes the label exactly where the teacher executed (the
+    teacher's field free-space, or priced by a learned cost map)."""
     maps, batch, bank = _world(3)
     params = init_params(LEARNER, jax.random.key(1))
-    out = D.collect(make_policy(LEARNER), params, WINDOW, bank, batch, Protocol.strict(), 0.5, jax.random.key(7))
+    out = D.collect(make_policy(LEARNER), params, window, bank, batch, Protocol.strict(), 0.5, jax.random.key(7))
     assert 0.2 < out.by_teacher.sum() / out.active.sum() < 0.8
     for i in range(len(batch.goal)):
-        twin = NumpyFieldPlanner(WINDOW.size, WINDOW.sweeps, WINDOW.border)
+        twin = NumpyFieldPlanner(window.size, window.sweeps, window.border, window.unknown_cost)
         steps = np.flatnonzero(out.active[i])
         assert (steps == np.arange(len(steps))).all()
         for t in steps:

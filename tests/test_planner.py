@@ -83,14 +83,20 @@ def test_fused_sequence_pass_equals_stepping_the_policy_and_the_numpy_twin(kind)
             np.testing.assert_allclose(logits, fused[b, t], atol=2e-4, err_msg=f"sequence {b}, step {t}")
 
 
-def test_rollout_equals_the_numpy_reference_rollout_cell_for_cell():
+COSTED = dataclasses.replace(CFG, window=dataclasses.replace(SMALL, unknown_cost=(0.3, 0.25, 0.1, -0.05, -0.02)))
+
+
+@pytest.mark.parametrize("cfg", [CFG, COSTED], ids=["free-space", "costed"])
+def test_rollout_equals_the_numpy_reference_rollout_cell_for_cell(cfg):
+    """The planner agent (its window's field free-space, or priced by a learned cost map) through the batched
+    rollout = the NumPy reference agent one step at a time, cell for cell."""
     maps = _maps(11)
     batch = _scenarios(maps, 3, 11)
     bank = build_bank([GridMap(f"m{i}", b) for i, b in enumerate(maps)])
-    params = jax.tree_util.tree_map(lambda a: a * 3.0, init_params(CFG, jax.random.key(2)))
+    params = jax.tree_util.tree_map(lambda a: a * 3.0, init_params(cfg, jax.random.key(2)))
     proto = Protocol.strict()
-    res = rollout(make_policy(CFG), params, bank, batch, proto, record_cells=True)
-    init_np, apply_np = numpy_policy(CFG, params)
+    res = rollout(make_policy(cfg), params, bank, batch, proto, record_cells=True)
+    init_np, apply_np = numpy_policy(cfg, params)
     episodes = rollout_reference(init_np, apply_np, maps, batch, proto)
     for i, ep in enumerate(episodes):
         assert (bool(res.success[i]), bool(res.timeout[i]), int(res.steps[i])) == (ep.success, ep.timeout, ep.steps)
