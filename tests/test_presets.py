@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -16,7 +17,8 @@ REPO = Path(__file__).resolve().parents[1]
 # Every preset's resolved config, computed from the files as they were before the folders and base: chains
 # (git show e178227:configs/NAME.yaml, read by this loader, which the old readers agreed with key for key).
 # Two entries were changed on purpose since (issue 18): best-small and best point at the best agent of their size,
-# planner-small and planner (the agents they named before are still memory-small and, renamed, ppo/best-ppo).
+# planner-small and planner-costed (the agents they named before are still memory-small and, renamed, ppo/best-ppo;
+# between them best was planner).
 RESOLVED = json.loads((REPO / "tests" / "data" / "presets_resolved.json").read_text())
 LOADERS = {"supervised": C.load_yaml, "ppo": C.resolve_ppo, "field-fit": C.resolve_fit, "robot": robot_config.load}
 
@@ -72,7 +74,10 @@ def test_base_values_written_here():
     assert (field.dagger.teacher, field.dagger.rounds, field.train.loss, field.data.train_steps) == (
         "field", 4, "masked", 102400)
     assert C.load_yaml("best-small").models == C.load_yaml("planner-small").models
-    assert C.load_yaml("best").models == C.load_yaml("planner").models
+    assert C.load_yaml("best").models == C.load_yaml("planner-costed").models
+    costed, plain = C.load_yaml("planner-costed"), C.load_yaml("planner")  # planner-costed: planner + the cost map
+    assert costed.models[0].window.unknown_cost == costed.dagger.window.unknown_cost != ()
+    assert dataclasses.replace(costed.models[0], window=plain.models[0].window) == plain.models[0]
 
 
 def test_base_merges_mappings_and_replaces_lists(tmp_path):
