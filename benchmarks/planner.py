@@ -343,7 +343,8 @@ def cost_weights(text: str) -> tuple[float, ...]:
     try:
         values = tuple(float(x) for x in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {len(W.COST_FEATURES)} comma-separated numbers, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected {len(W.COST_FEATURES)} comma-separated numbers, got {text!r}") from None
     if len(values) != len(W.COST_FEATURES):
         raise argparse.ArgumentTypeError(f"expected {len(W.COST_FEATURES)} comma-separated numbers, got {text!r}")
     return values

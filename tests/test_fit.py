@@ -7,6 +7,7 @@ import json
 import shutil
 
 import numpy as np
+
 from jaxnav.agents.window import COST_FEATURES
 from jaxnav.training import config as C
 from jaxnav.training import fit

@@ -113,6 +113,7 @@ def test_bad_base_is_one_line_naming_the_file(tmp_path, files, fragment):
 def test_kind_of_reads_the_discriminator():
     assert presets.kind_of({}) == presets.kind_of({"algo": "supervised"}) == "supervised"
     assert presets.kind_of({"algo": "ppo"}) == "ppo" and presets.kind_of({"task": "robot"}) == "robot"
+    assert presets.kind_of({"algo": "field-fit"}) == "field-fit"
     for bad in ({"task": "boat"}, {"algo": "sac"}, {"task": "robot", "algo": "ppo"}):
         with pytest.raises(ConfigError):
             presets.kind_of(bad)

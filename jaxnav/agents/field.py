@@ -73,7 +73,7 @@ from jaxnav.agents.window import (
     WindowState,
     edge_bits,
     empty_window,
-    _inside,
+    inside_window,
     move_open,
     sense,
     slot_offsets,
@@ -145,7 +145,7 @@ def cost_features(cfg: WindowConfig, state: WindowState):
     for k in range(NUM_MOVES):
         a, b = int(DROW[k]), int(DCOL[k])
         v = read(a, b)
-        inside = _inside(orow, ocol, a, b, half)
+        inside = inside_window(orow, ocol, a, b, half)
         corner = 1 if IS_DIAGONAL[k] else 0
         counts[corner] = counts[corner] + (inside & (v == BLOCKED)).astype(jnp.int32)
         counts[2 + corner] = counts[2 + corner] + (inside & (v == FREE)).astype(jnp.int32)

@@ -152,7 +152,7 @@ def wrap_reader(x, reach: int):
     return read
 
 
-def _inside(orow, ocol, a: int, b: int, half: int):
+def inside_window(orow, ocol, a: int, b: int, half: int):
     """bool[M, M]: whether the cell at offset (a, b) from each slot's cell lies inside the window."""
     r, c = orow + a, ocol + b
     return ((r >= -half) & (r < half))[:, None] & ((c >= -half) & (c < half))[None, :]
@@ -236,7 +236,7 @@ def edge_list(state: WindowState) -> list:
             open_k = ~square(min(0, dr), min(0, dc))
         else:
             open_k = free(0, 0) & free(dr, dc)
-        edges.append(open_k & _inside(orow, ocol, dr, dc, m // 2))
+        edges.append(open_k & inside_window(orow, ocol, dr, dc, m // 2))
     return edges
 
 
@@ -368,6 +368,7 @@ def unrolled(state: WindowState, x=None) -> np.ndarray:
     return x[np.ix_(rows, cols)]
 
 
-__all__ = ["BLOCKED", "FREE", "UNKNOWN", "WindowConfig", "WindowState", "deduce", "edge_bits", "edge_list",
-           "edge_masks", "empty_window", "move_open", "observation_facts", "sense", "shift", "slot_offsets",
-           "square_known_not_free", "squares_known_not_free", "unrolled", "window_illegal", "wrap_reader"]
+__all__ = ["BLOCKED", "COST_FEATURES", "FREE", "UNKNOWN", "WindowConfig", "WindowState", "deduce", "edge_bits",
+           "edge_list", "edge_masks", "empty_window", "inside_window", "move_open", "observation_facts", "sense",
+           "shift", "slot_offsets", "square_known_not_free", "squares_known_not_free", "unrolled", "window_illegal",
+           "wrap_reader"]

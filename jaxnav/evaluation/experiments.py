@@ -177,7 +177,8 @@ def window_field_agent(name: str):
 
 def run_windows(run) -> dict[str, object]:
     """``{name: WindowConfig}``: the run's own knowledge windows with a learned cost map (its planner models' and
-    its device teacher's), by their planner's name ``window-field-mM-kK-costed`` (:func:`jaxnav.agents.field.field_name`)."""
+    its device teacher's), by their planner's name ``window-field-mM-kK-costed``
+    (:func:`jaxnav.agents.field.field_name`)."""
     from jaxnav.agents.field import field_name
 
     windows = [m.window for m in run.config.models if m.kind.startswith("planner-")]

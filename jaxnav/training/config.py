@@ -218,7 +218,8 @@ def resolve(config_path: str | Path | None = None, sets: list[str] | tuple[str, 
 
 @dataclasses.dataclass(frozen=True)
 class FitConfig:
-    """Fitting the field's learned cost map by evolution strategies (``algo: field-fit``; :mod:`jaxnav.training.fit`)."""
+    """Fitting the field's learned cost map by evolution strategies (``algo: field-fit``,
+    :mod:`jaxnav.training.fit`)."""
 
     algo: str = "field-fit"
     name: str = "field-fit"
@@ -260,7 +261,8 @@ def validate_fit(cfg: FitConfig) -> FitConfig:
 
 def resolve_fit(source: str | Path | dict | None = None, sets: list[str] | tuple[str, ...] = (),
                 base: FitConfig | None = None) -> FitConfig:
-    """The field-fit preset ``source`` (path, name or mapping) over ``base`` (else the defaults), then each ``--set``."""
+    """The field-fit preset ``source`` (path, name or mapping) over ``base`` (else the defaults), then each
+    ``--set``."""
     return presets.load(FitConfig, validate_fit, source, sets, base=base)
 
 

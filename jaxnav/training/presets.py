@@ -29,7 +29,7 @@ import yaml
 from jaxnav.errors import ConfigError
 
 PRESETS_DIR = Path(__file__).resolve().parents[2] / "configs"  # the repository's presets, in folders
-KINDS = ("supervised", "ppo", "robot")  # what a config trains (the discriminator's values)
+KINDS = ("supervised", "ppo", "field-fit", "robot")  # what a config trains (the discriminator's values)
 
 # ---------------------------------------------------------------------------- preset files and names
 
@@ -130,7 +130,7 @@ def kind_of(data: dict) -> str:
         if algo is not None:
             raise ConfigError(f"algo = {algo!r}: a task: robot config takes no algo")
         return "robot"
-    return algo if algo in ("ppo", "field-fit") else "supervised"
+    return algo if algo in KINDS else "supervised"
 
 
 def read_kind(source: str | Path) -> tuple[str, dict, Path]:
