@@ -143,3 +143,28 @@ def legacy_maps(tmp_path) -> Path:
 def terrain_rows() -> list[str]:
     """The text rows of ``legacy_maps``' ``lakeside`` map (:data:`TERRAIN_ROWS`)."""
     return list(TERRAIN_ROWS)
+
+
+def write_split_plan_maps(folder: Path, size: int, paths: int, max_bucket: int) -> Path:
+    """``folder`` (created) filled with the 8 generated maps Table I's split plan asks for (three maze-4, two maze-2,
+    two random-25, one random-40), each ``size`` cells a side with ``paths`` problems per bucket up to ``max_bucket``."""
+    from jaxnav.maps.generators import MapSpec, generate_pair, write_pair
+
+    folder.mkdir(parents=True, exist_ok=True)
+    specs = [MapSpec("maze", 4, i, size) for i in range(3)] + [MapSpec("maze", 2, i, size) for i in range(2)] \
+        + [MapSpec("random", 25, i, size) for i in range(2)] + [MapSpec("random", 40, 0, size)]
+    for spec in specs:
+        write_pair(folder, *generate_pair(spec, paths, max_bucket=max_bucket))
+    return folder
+
+
+def rewound_copy(run: Path, copy: Path, keep_through: int) -> Path:
+    """A copy of the finished run folder ``run`` cut back to a crash after checkpoint ``keep_through``: the later
+    checkpoints, ``summary.json`` and the saved models (if any) removed, ready for ``--resume``."""
+    shutil.copytree(run, copy)
+    for p in (copy / "checkpoints").iterdir():
+        if p.name.isdigit() and int(p.name) > keep_through:
+            shutil.rmtree(p)
+    (copy / "summary.json").unlink()
+    shutil.rmtree(copy / "models", ignore_errors=True)
+    return copy

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import write_split_plan_maps
 
 import jaxnav.dataset as dataset_cmd
 from jaxnav.data import cache
@@ -24,17 +25,12 @@ from jaxnav.sim.sensing import initial_prev_action, observe
 
 SIZE = 40
 TINY = dict(train_steps=600, val_steps=150, max_path_length=40.0)
-SPECS = [MapSpec("maze", 4, i, SIZE) for i in range(3)] + [MapSpec("maze", 2, i, SIZE) for i in range(2)] \
-    + [MapSpec("random", 25, i, SIZE) for i in range(2)] + [MapSpec("random", 40, 0, SIZE)]
 
 
 @pytest.fixture(scope="session")
 def tiny_maps(tmp_path_factory):
     """A Moving AI-style folder of the 8 tiny maps Table I's split plan asks for."""
-    folder = tmp_path_factory.mktemp("maps")
-    for spec in SPECS:
-        write_pair(folder, *generate_pair(spec, 3, max_bucket=15))
-    return folder
+    return write_split_plan_maps(tmp_path_factory.mktemp("maps"), size=SIZE, paths=3, max_bucket=15)
 
 
 @pytest.fixture(scope="session")

@@ -4,11 +4,11 @@ per-step and per-problem mixing, the settings' errors, and a DAgger run with it 
 from __future__ import annotations
 
 import dataclasses
-import shutil
 
 import jax
 import numpy as np
 import pytest
+from conftest import rewound_copy, write_split_plan_maps
 
 from jaxnav.agents import field as F
 from jaxnav.agents.models import ModelConfig, init_params, make_policy
@@ -115,17 +115,11 @@ def test_bad_dagger_settings_are_one_line_errors_naming_the_key(changes, needle)
 def test_a_dagger_run_with_the_device_teacher_resumes_to_identical_parameters(tmp_path):
     """Train (2 supervised epochs, then a device-teacher round); then drop the checkpoints after epoch 1 of a copy and
     resume it: the same parameters, bit for bit."""
-    from jaxnav.maps.generators import MapSpec, generate_pair, write_pair
     from jaxnav.training import runs
     from jaxnav.training import trainer as train
     from tests.test_train import synthetic_stream
 
-    maps = tmp_path / "maps"
-    maps.mkdir()
-    specs = [MapSpec("maze", 4, i, 28) for i in range(3)] + [MapSpec("maze", 2, i, 28) for i in range(2)] \
-        + [MapSpec("random", 25, i, 28) for i in range(2)] + [MapSpec("random", 40, 0, 28)]  # the split plan's 8
-    for spec in specs:
-        write_pair(maps, *generate_pair(spec, 3, max_bucket=8))
+    maps = write_split_plan_maps(tmp_path / "maps", size=28, paths=3, max_bucket=8)
     model = LEARNER
     base = C.Config(name="dt", models=(model,))
     cfg = C.validate(dataclasses.replace(
@@ -140,13 +134,7 @@ def test_a_dagger_run_with_the_device_teacher_resumes_to_identical_parameters(tm
     rounds = summary["dagger"][model.model_key]["rounds"]
     assert len(rounds) == 1 and rounds[0]["new_steps"] > 0 and rounds[0]["mixing"] == "step"
     assert 0 < rounds[0]["teacher_steps"] < rounds[0]["new_steps"]  # a coin per step: both executed
-    copy = tmp_path / "b"
-    shutil.copytree(out, copy)
-    for p in (copy / "checkpoints").iterdir():
-        if p.name.isdigit() and int(p.name) > 1:
-            shutil.rmtree(p)
-    (copy / "summary.json").unlink()
-    shutil.rmtree(copy / "models")
+    copy = rewound_copy(out, tmp_path / "b", keep_through=1)
     train.run(cfg, copy, resume=True, streams=streams, progress=False, log=lambda m: None)
     a, b = runs.load_run(out).agents[model.model_key][1], runs.load_run(copy).agents[model.model_key][1]
     before = init_params(model, jax.random.key(0))

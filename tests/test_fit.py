@@ -4,9 +4,9 @@ through the command that moves the weights, resume bitwise, and its errors."""
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
+from conftest import rewound_copy, write_split_plan_maps
 
 from jaxnav.agents.window import COST_FEATURES
 from jaxnav.training import config as C
@@ -35,15 +35,7 @@ def test_antithetic_gradient_recovers_a_linear_slope():
 
 
 def _maps(tmp_path):
-    from jaxnav.maps.generators import MapSpec, generate_pair, write_pair
-
-    maps = tmp_path / "maps"
-    maps.mkdir()
-    specs = [MapSpec("maze", 4, i, 28) for i in range(3)] + [MapSpec("maze", 2, i, 28) for i in range(2)] \
-        + [MapSpec("random", 25, i, 28) for i in range(2)] + [MapSpec("random", 40, 0, 28)]  # the split plan's 8
-    for spec in specs:
-        write_pair(maps, *generate_pair(spec, 4, max_bucket=8))
-    return maps
+    return write_split_plan_maps(tmp_path / "maps", size=28, paths=4, max_bucket=8)
 
 
 def _cfg(maps, **changes):
@@ -66,12 +58,7 @@ def test_a_tiny_fit_moves_the_weights_and_resumes_bitwise(tmp_path, capsys):
     # the fitted weights load as a window's
     C.resolve_fit({**C.presets.to_dict(cfg), "window": {"size": 16, "sweeps": 2,
                                                           "unknown_cost": summary["unknown_cost"]}})
-    copy = tmp_path / "b"
-    shutil.copytree(out, copy)
-    for p in (copy / "checkpoints").iterdir():
-        if p.name.isdigit() and int(p.name) > 1:
-            shutil.rmtree(p)
-    (copy / "summary.json").unlink()
+    copy = rewound_copy(out, tmp_path / "b", keep_through=1)
     again = fit.run(cfg, copy, resume=True, quiet=True, log=lambda m: None)
     assert again["unknown_cost"] == summary["unknown_cost"]
     assert (copy / "metrics.jsonl").read_text().count("\n") == 3

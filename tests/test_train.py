@@ -17,6 +17,7 @@ from types import SimpleNamespace
 import jax
 import numpy as np
 import pytest
+from conftest import rewound_copy, write_split_plan_maps
 
 import jaxnav.train as train_cmd
 from jaxnav.agents.models import ModelConfig, init_params, make_policy, sequence_logits
@@ -269,16 +270,8 @@ def test_resume_of_an_incompatible_config_names_both(finished_run):
 
 def test_in_process_resume_from_an_earlier_checkpoint_matches(finished_run, tmp_path):
     """Drop the later checkpoints of a finished run's copy; resuming replays to the same params."""
-    import shutil
-
     out, _ = finished_run
-    copy = tmp_path / "copy"
-    shutil.copytree(out, copy)
-    for p in (copy / "checkpoints").iterdir():
-        if p.name.isdigit() and int(p.name) > 4:
-            shutil.rmtree(p)
-    (copy / "summary.json").unlink()
-    shutil.rmtree(copy / "models")
+    copy = rewound_copy(out, tmp_path / "copy", keep_through=4)
     summary = train.run(tiny_cfg(), copy, resume=True, streams=tiny_streams(), progress=False, log=lambda m: None)
     assert summary["models"]["mlp"]["val_accuracy"] == runs.load_run(out).summary["models"]["mlp"]["val_accuracy"]
     a, b = runs.load_run(out).agents, runs.load_run(copy).agents
@@ -326,14 +319,7 @@ def test_resume_skips_a_damaged_checkpoint_and_fails_when_all_are(finished_run, 
 @pytest.fixture(scope="module")
 def tiny_maps(tmp_path_factory):
     """A Moving AI-style folder of the 8 small generated maps the Table I split plan asks for."""
-    from jaxnav.maps.generators import MapSpec, generate_pair, write_pair
-
-    folder = tmp_path_factory.mktemp("maps")
-    specs = [MapSpec("maze", 4, i, 40) for i in range(3)] + [MapSpec("maze", 2, i, 40) for i in range(2)] \
-        + [MapSpec("random", 25, i, 40) for i in range(2)] + [MapSpec("random", 40, 0, 40)]
-    for spec in specs:
-        write_pair(folder, *generate_pair(spec, 3, max_bucket=15))
-    return folder
+    return write_split_plan_maps(tmp_path_factory.mktemp("maps"), size=40, paths=3, max_bucket=15)
 
 
 def _cli_args(maps: Path, cache: Path, out: Path, *extra: str) -> list[str]:
