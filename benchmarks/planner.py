@@ -72,6 +72,7 @@ sys.path.insert(0, str(REPO))
 from rollout import default_folder, load_problems  # noqa: E402
 from window import walk_observations  # noqa: E402
 
+from jaxnav.agents import coarse as C  # noqa: E402
 from jaxnav.agents import field as F  # noqa: E402
 from jaxnav.agents import window as W  # noqa: E402
 from jaxnav.agents.models import ModelConfig, init_params, make_policy, param_count  # noqa: E402
@@ -93,9 +94,14 @@ def load() -> float:
     return os.getloadavg()[0]
 
 
-def planner_config(args) -> ModelConfig:
+def window_config(args) -> W.WindowConfig:
+    """The window of ``--size``, ``--sweeps`` and ``--coarse``."""
+    return W.WindowConfig(size=args.size, sweeps=args.sweeps, coarse=args.coarse).validate()
+
+
+def planner_config(args, window: W.WindowConfig | None = None) -> ModelConfig:
     return ModelConfig(kind="planner-lstm", hidden=args.hidden, field_prior=args.prior,
-                       window=W.WindowConfig(size=args.size, sweeps=args.sweeps))
+                       window=window_config(args) if window is None else window)
 
 
 # ----------------------------------------------------------------------------------------------------- rollout
@@ -147,7 +153,9 @@ def breakdown(args, blocked: np.ndarray) -> list[dict]:
         policy, params = make_policy(cfg), init_params(cfg, jax.random.key(args.seed))
         steps.append((label, lambda c, o, policy=policy, params=params: policy.apply(params, c, o, key),
                       policy.init_carry))
-    wcfgs = [W.WindowConfig(size=args.size, sweeps=k).validate() for k in sorted({args.sweeps, 1}, reverse=True)]
+    wcfgs = [dataclasses.replace(window_config(args), sweeps=k) for k in sorted({args.sweeps, 1}, reverse=True)]
+    if args.coarse.on:  # the fine level alone beside the two levels
+        wcfgs.append(W.WindowConfig(size=args.size, sweeps=args.sweeps))
 
     def sense_only(state, o, w=wcfgs[0]):
         state = W.sense(w, state, o)
@@ -159,7 +167,8 @@ def breakdown(args, blocked: np.ndarray) -> list[dict]:
             state = F.step(w, state, o)
             return state, F.field_move(state)
 
-        steps.append((f"window M={args.size} + {w.sweeps} sweep(s)", window_step, lambda w=w: W.empty_window(w)))
+        label = f"window M={args.size} + {w.sweeps} sweep(s)" + (f" + coarse {F.field_name(w)}" if w.coarse.on else "")
+        steps.append((label, window_step, lambda w=w: W.empty_window(w)))
     rows, runs = [], []
     for name, step_one, init_one in steps:
         def run(o, step_one=step_one, init_one=init_one):
@@ -180,6 +189,18 @@ def breakdown(args, blocked: np.ndarray) -> list[dict]:
     return rows
 
 
+def baseline_policies(args) -> list:
+    """``--baseline M:K``: the planner agent and the field planner on that (one-level) window, for the same run."""
+    if args.baseline is None:
+        return []
+    window = W.WindowConfig(size=args.baseline[0], sweeps=args.baseline[1]).validate()
+    cfg = planner_config(args, window)
+    hidden = args.baseline_hidden or args.hidden
+    cfg = dataclasses.replace(cfg, hidden=hidden)
+    return [(f"planner-lstm base {window.size}:{window.sweeps}", make_policy(cfg), init_params(cfg, jax.random.key(args.seed))),
+            (f"field base {window.size}:{window.sweeps}", F.field_policy(window), {})]
+
+
 def rollout_part(args) -> dict:
     t0 = time.perf_counter()
     pairs, source = load_problems(args.folder, args.scenarios, args.seed)
@@ -194,10 +215,11 @@ def rollout_part(args) -> dict:
                          ("planner-lstm", make_policy(planner_cfg), init_params(planner_cfg, jax.random.key(args.seed))),
                          ("field", F.field_policy(planner_cfg.window), {}),
                          ("field-costed", F.field_policy(dataclasses.replace(planner_cfg.window,
-                                                                             unknown_cost=args.unknown_cost)), {})],
+                                                                             unknown_cost=args.unknown_cost)), {}),
+                         *baseline_policies(args)],
                         bank, batch, protocol, args.repeats)
     for r in rows:
-        print(f"  {r['policy']:<13} {r['weights']:>5,} weights, carry {r['carry_bytes_per_agent']:>6,} B/agent, "
+        print(f"  {r['policy']:<24} {r['weights']:>5,} weights, carry {r['carry_bytes_per_agent']:>6,} B/agent, "
               f"compile {r['compile_s']:5.2f} s, run {r['run_s']:7.3f} s (median of {args.repeats}), "
               f"{r['agent_steps_per_s'] / 1e6:7.4f} M agent-steps/s ({r['agent_steps']:,} steps; "
               f"{r['slot_steps_per_s'] / 1e6:7.4f} M slot-steps/s), success {r['success']:.3f}", flush=True)
@@ -215,6 +237,7 @@ def rollout_part(args) -> dict:
     steps = breakdown(args, pairs[0][0].blocked)
     return {"source": source, "scenarios": len(batch), "maps": bank.num_maps, "steps": args.steps,
             "load_s": load_s, "size": args.size, "sweeps": args.sweeps, "hidden": args.hidden, "prior": args.prior,
+            "coarse": dataclasses.asdict(args.coarse), "baseline": args.baseline,
             "devices": len(devices), "device_kind": devices[0].device_kind, "rows": rows, "breakdown": steps,
             "breakdown_agents": args.breakdown_agents, "breakdown_steps": args.breakdown_steps,
             "load_average_1min_end": load()}
@@ -248,7 +271,7 @@ def dagger_part(args) -> dict:
     model_cfg = planner_config(args) if args.learner == "planner" else ModelConfig(kind="lstm")
     params = init_params(model_cfg, jax.random.key(args.seed))
     policy = make_policy(model_cfg)
-    window = W.WindowConfig(size=args.size, sweeps=args.sweeps)
+    window = window_config(args)
     shared = args.learner == "planner"  # as dagger.collect: the planner learner's window is the teacher's
     devices = jax.local_devices()
     print(f"dagger: {args.dagger_folder}: {len(problems.start)} problems (optimal <= {args.max_length:g}, mean A* "
@@ -330,7 +353,8 @@ def dagger_part(args) -> dict:
     return {"folder": str(args.dagger_folder), "problems": int(len(problems.start)), "maps": len(grids),
             "max_length": args.max_length, "mean_astar_steps": float(problems.astar_steps.mean()),
             "learner": model_cfg.kind, "learner_weights": param_count(params), "beta": args.beta,
-            "window": {"size": args.size, "sweeps": args.sweeps}, "load_s": load_s, "draw_s": draw_s,
+            "window": {"size": args.size, "sweeps": args.sweeps, "coarse": dataclasses.asdict(args.coarse)},
+            "load_s": load_s, "draw_s": draw_s,
             "bank_s": bank_s, "map_steps_s": map_steps_s, "devices": len(devices), "rows": rows,
             "load_average_1min_end": load()}
 
@@ -350,6 +374,28 @@ def cost_weights(text: str) -> tuple[float, ...]:
     return values
 
 
+def coarse_spec(text: str) -> C.CoarseConfig:
+    """``--coarse C:B:K[:WALL]``: a coarse level of C x C blocks of B cells, K sweeps a step, wall_cost WALL."""
+    parts = text.split(":")
+    try:
+        if len(parts) not in (3, 4):
+            raise ValueError
+        cfg = C.CoarseConfig(size=int(parts[0]), block=int(parts[1]), sweeps=int(parts[2]),
+                             wall_cost=float(parts[3]) if len(parts) == 4 else C.CoarseConfig.wall_cost)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected C:B:K or C:B:K:WALL (integers, WALL a number), got {text!r}") from None
+    return cfg
+
+
+def window_spec(text: str) -> tuple[int, int]:
+    """``--baseline M:K``: a one-level window of M cells, K sweeps a step."""
+    try:
+        m, k = (int(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected M:K (two integers), got {text!r}") from None
+    return m, k
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--part", choices=PARTS, default="all")
@@ -358,6 +404,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=positive_int, default=128, help="rollout: step budget of every scenario")
     p.add_argument("--size", type=positive_int, default=32, help="window size M (agent and teacher)")
     p.add_argument("--sweeps", type=positive_int, default=4, help="field sweeps K a step (agent and teacher)")
+    p.add_argument("--coarse", type=coarse_spec, default=C.CoarseConfig(), metavar="C:B:K[:WALL]",
+                   help="a coarse level under the window (agent and teacher): C x C blocks of B cells, K sweeps")
+    p.add_argument("--baseline", type=window_spec, default=None, metavar="M:K",
+                   help="rollout: also the planner agent and field planner on a one-level M-cell window, K sweeps")
+    p.add_argument("--baseline-hidden", type=positive_int, default=None, help="the baseline agent's LSTM cells")
     p.add_argument("--hidden", type=positive_int, default=11, help="the planner agent's LSTM cells")
     p.add_argument("--prior", type=float, default=4.0, help="the planner agent's field_prior")
     p.add_argument("--unknown-cost", type=cost_weights, default=(0.2, 0.1, 0.05, 0.0, 0.0), metavar="W1,..,W5",
@@ -384,7 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
 @cli_main
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    W.WindowConfig(size=args.size, sweeps=args.sweeps).validate()
+    window_config(args)  # a bad --size / --sweeps / --coarse: one line
+    if args.baseline is not None:
+        W.WindowConfig(size=args.baseline[0], sweeps=args.baseline[1]).validate()
     wall0 = time.perf_counter()
     result = {"jax": jax.__version__, "cpu_count": os.cpu_count(), "host_devices": args.host_devices,
               "load_average_1min_start": load()}

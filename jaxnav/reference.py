@@ -371,7 +371,7 @@ def numpy_policy(cfg, params):
     def init_carry():
         if planner:
             w = cfg.window
-            return (NumpyFieldPlanner(w.size, w.sweeps, w.border, w.unknown_cost), init_net())
+            return (NumpyFieldPlanner(w.size, w.sweeps, w.border, w.unknown_cost, w.coarse), init_net())
         if memory:
             m = cfg.memory
             return (NumpyMemory(m.grid, m.crop, m.radius, m.visit_cap, m.goal_channel), init_net())
@@ -513,8 +513,9 @@ class NumpyWindow:
         """u8[M, M]: the known-illegal (or window-leaving) moves of the window's cells, map order."""
         return self._illegal.copy()
 
-    def sources(self, border: str = "all") -> np.ndarray:
-        """f64[M, M]: the field's sources (:func:`jaxnav.agents.field.sources`), map order."""
+    def sources(self, border: str = "all", coarse=None) -> np.ndarray:
+        """f64[M, M]: the field's sources (:func:`jaxnav.agents.field.sources`), map order; ``coarse``: a
+        :class:`NumpyCoarse` whose field is the border condition."""
         m, h = self.size, self.size // 2
         goal = (-self.centre[0], -self.centre[1])  # the goal's offset from the agent
         near = (min(max(goal[0], -h), h - 1), min(max(goal[1], -h), h - 1))
@@ -525,6 +526,8 @@ class NumpyWindow:
                 on_border = i in (0, m - 1) or j in (0, m - 1)
                 if (i - h, j - h) == near or (border == "all" and on_border):
                     src[i, j] = octile_heuristic(q, (0, 0))
+                    if coarse is not None and on_border and q != (0, 0) and np.isfinite(coarse.value_of(q)):
+                        src[i, j] = max(src[i, j], float(coarse.value_of(q)))
         src[self.cells() == 2] = np.inf
         return src
 
@@ -554,12 +557,13 @@ class NumpyWindow:
                 w[i, j] = min(max(np.float32(1.0) + z, np.float32(W_MIN)), np.float32(W_MAX))
         return w
 
-    def field(self, border: str = "all", unknown_cost=()) -> np.ndarray:
+    def field(self, border: str = "all", unknown_cost=(), coarse=None) -> np.ndarray:
         """f64[M, M]: the distance transform of the window's graph to the sources, by plain Dijkstra, map order (a
-        move from cell ``u`` costs its step times ``u``'s weight, :meth:`cost_weights`)."""
+        move from cell ``u`` costs its step times ``u``'s weight, :meth:`cost_weights`; ``coarse``: as
+        :meth:`sources`)."""
         m = self.size
         weight = self.cost_weights(unknown_cost).astype(np.float64)
-        dist = self.sources(border)
+        dist = self.sources(border, coarse)
         bits = self._illegal
         heap = [(dist[i, j], i, j) for i in range(m) for j in range(m) if np.isfinite(dist[i, j])]
         heapq.heapify(heap)
@@ -577,15 +581,136 @@ class NumpyWindow:
                     heapq.heappush(heap, (nd, ni, nj))
         return dist
 
-    def move(self, border: str = "all", tie: float = 1e-3) -> tuple[np.ndarray, int]:
+    def move(self, border: str = "all", tie: float = 1e-3, coarse=None) -> tuple[np.ndarray, int]:
         """``(neighbour distances f64[8], move)``: the field's move from the agent's cell, lowest ``k`` within tie."""
         h = self.size // 2
-        dist = self.field(border)
+        dist = self.field(border, coarse=coarse)
         near = np.full(NUM_MOVES, np.inf)
         for k in range(NUM_MOVES):
             if not self._illegal[h, h] >> k & 1:
                 near[k] = STEP_COST[k] + dist[h + int(DROW[k]), h + int(DCOL[k])]
         return near, int(np.argmax(near <= near.min() + tie))
+
+
+class NumpyCoarse:
+    """The slow twin of :mod:`jaxnav.agents.coarse`, in goal-relative blocks (dicts, no ring): each step forgets the
+    blocks that left the ring, reads the blocks wholly inside the fine window cell by cell (their known-blocked count,
+    kept when larger; their least fine field value, kept when finite), and sweeps the block graph's field in float32
+    written out block by block; :meth:`dijkstra` is its fixed point by plain Dijkstra. Arrays are in map order
+    (``[i, j]`` = block offset ``(i - C/2, j - C/2)`` from the agent's block)."""
+
+    def __init__(self, size: int, block: int, sweeps: int, wall_cost: float):
+        self.size, self.block, self.sweeps, self.wall_cost = size, block, sweeps, wall_cost
+        self.blocked: dict = {}  # goal-relative block -> known-blocked count
+        self.memory: dict = {}  # goal-relative block -> f32 least fine field value when last wholly seen
+        self.values: dict = {}  # goal-relative block -> f32 coarse field (absent: inf)
+        self.centre = (0, 0)
+        self.dist = np.full((size, size), np.inf, np.float32)
+
+    def _block(self, i: int, j: int):
+        h = self.size // 2
+        return (self.centre[0] + i - h, self.centre[1] + j - h)
+
+    def _inside(self, blk) -> bool:
+        h = self.size // 2
+        return -h <= blk[0] - self.centre[0] < h and -h <= blk[1] - self.centre[1] < h
+
+    def block_of(self, q):
+        return (q[0] // self.block, q[1] // self.block)
+
+    def update(self, fine_cells: dict, fine_dist: dict, cell_centre, fine_size: int) -> None:
+        """One step: recentre on the agent's block, absorb the fine window (``fine_cells``: goal-relative cell -> FREE /
+        BLOCKED; ``fine_dist``: cell -> f32 fine field, both for the cells inside it), sweep."""
+        b, g = self.block, fine_size // self.block
+        self.centre = self.block_of(cell_centre)
+        for table in (self.blocked, self.memory, self.values):
+            for k in [k for k in table if not self._inside(k)]:
+                del table[k]
+        first = ((cell_centre[0] - fine_size // 2) // b, (cell_centre[1] - fine_size // 2) // b)
+        for br in range(first[0] + 1, first[0] + g):
+            for bc in range(first[1] + 1, first[1] + g):
+                cells = [(br * b + i, bc * b + j) for i in range(b) for j in range(b)]
+                count = sum(1 for q in cells if fine_cells.get(q, 0) == 2)
+                least = min(np.float32(fine_dist.get(q, np.inf)) for q in cells)
+                self.blocked[(br, bc)] = max(self.blocked.get((br, bc), 0), count)
+                if np.isfinite(least):
+                    self.memory[(br, bc)] = np.float32(least)
+        m = self.size
+        dist = np.array([[self.values.get(self._block(i, j), np.inf) for j in range(m)] for i in range(m)],
+                        np.float32)
+        src, weight, floor, limit = self._graph()
+        for _ in range(self.sweeps):
+            new = src.copy()
+            for i in range(m):
+                for j in range(m):
+                    for k in range(NUM_MOVES):
+                        ni, nj = i + int(DROW[k]), j + int(DCOL[k])
+                        if 0 <= ni < m and 0 <= nj < m:
+                            cand = np.float32(np.float32(STEP_COST[k]) * weight[i, j] + dist[ni, nj])
+                            new[i, j] = min(new[i, j], cand)
+            new = np.where(new > limit, np.float32(np.inf), new).astype(np.float32)
+            dist = np.where(np.isfinite(floor) & (floor > new), floor, new).astype(np.float32)
+        self.dist = dist
+        self.values = {self._block(i, j): dist[i, j] for i in range(m) for j in range(m) if np.isfinite(dist[i, j])}
+
+    def _table(self, table: dict, empty, dtype) -> np.ndarray:
+        m = self.size
+        return np.array([[table.get(self._block(i, j), empty) for j in range(m)] for i in range(m)], dtype)
+
+    def counts(self) -> np.ndarray:
+        """u8[C, C]: the known-blocked counts, map order."""
+        return self._table(self.blocked, 0, np.uint8)
+
+    def memories(self) -> np.ndarray:
+        """f32[C, C]: the blocks' memories (inf: never wholly seen), map order."""
+        return self._table(self.memory, np.inf, np.float32)
+
+    def _graph(self):
+        """``(sources f32[C, C], weights f32[C, C], floors f32[C, C], bound f32)``, map order."""
+        m, b = self.size, self.block
+        weight = ((np.float32(1.0) + np.float32(self.wall_cost / (b * b)) * self.counts().astype(np.float32))
+                  * np.float32(b)).astype(np.float32)
+        src = np.full((m, m), np.inf, np.float32)
+        for i in range(m):
+            for j in range(m):
+                blk = self._block(i, j)
+                if i in (0, m - 1) or j in (0, m - 1) or blk == (0, 0):
+                    a, c = np.float32(abs(blk[0])), np.float32(abs(blk[1]))
+                    src[i, j] = np.float32(b) * (max(a, c) + np.float32(SQRT2 - 1.0) * min(a, c))
+        far = np.float32(abs(self.centre[0]) + abs(self.centre[1]) + m)
+        limit = np.float32(b) * (np.float32(SQRT2) * far + np.float32(SQRT2 * m * m * (1.0 + self.wall_cost)))
+        return src, weight, self.memories(), limit
+
+    def dijkstra(self) -> np.ndarray:
+        """f64[C, C]: the fixed point of the coarse operator (floors included) by Dijkstra, map order: a node's key is
+        ``max(floor, the least source or neighbour cost)``, monotone in its argument, so the greedy order holds."""
+        m = self.size
+        src, weight, floor, _ = self._graph()
+        floor = floor.astype(np.float64)
+        dist = np.where(np.isfinite(src), np.maximum(src, np.where(np.isfinite(floor), floor, -np.inf)), np.inf)
+        heap = [(dist[i, j], i, j) for i in range(m) for j in range(m) if np.isfinite(dist[i, j])]
+        heapq.heapify(heap)
+        done = np.zeros((m, m), bool)
+        while heap:
+            d, i, j = heapq.heappop(heap)
+            if done[i, j] or d > dist[i, j]:
+                continue
+            done[i, j] = True
+            for k in range(NUM_MOVES):  # every in-ring move is an edge: relax the blocks that can move here
+                ni, nj = i + int(DROW[k]), j + int(DCOL[k])
+                if not (0 <= ni < m and 0 <= nj < m) or done[ni, nj]:
+                    continue
+                nd = d + STEP_COST[k] * float(weight[ni, nj])  # the move (ni, nj) -> (i, j), priced at its start
+                if np.isfinite(floor[ni, nj]):
+                    nd = max(nd, floor[ni, nj])
+                if nd < dist[ni, nj]:
+                    dist[ni, nj] = nd
+                    heapq.heappush(heap, (nd, ni, nj))
+        return dist
+
+    def value_of(self, q) -> np.float32:
+        """f32: the coarse distance of cell ``q``'s block (inf when unknown)."""
+        return np.float32(self.values.get(self.block_of(q), np.inf))
 
 
 class NumpyFieldPlanner:
@@ -601,11 +726,14 @@ class NumpyFieldPlanner:
     TIE = np.float32(1e-3)
     FLOOR = np.float32(-1e8)  # jaxnav.agents.field's: above ILLEGAL_LOGIT (-1e9), below any -distance
 
-    def __init__(self, size: int, sweeps: int, border: str = "all", unknown_cost=()):
+    def __init__(self, size: int, sweeps: int, border: str = "all", unknown_cost=(), coarse=None):
         self.size, self.sweeps, self.border = size, sweeps, border
         self.unknown_cost = tuple(unknown_cost)
         self.window = NumpyWindow(size)
         self.values: dict = {}  # goal-relative cell -> f32 distance (absent: inf)
+        # coarse: a jaxnav.agents.coarse.CoarseConfig (its size > 0) or None
+        self.coarse = (NumpyCoarse(coarse.size, coarse.block, coarse.sweeps, coarse.wall_cost)
+                       if coarse is not None and coarse.size else None)
 
     def _sources32(self) -> np.ndarray:
         m, h = self.size, self.size // 2
@@ -616,9 +744,14 @@ class NumpyFieldPlanner:
         for i in range(m):
             for j in range(m):
                 q = self.window._cell_of(i, j)
-                if (i - h, j - h) == near or (self.border == "all" and (i in (0, m - 1) or j in (0, m - 1))):
+                on_border = self.border == "all" and (i in (0, m - 1) or j in (0, m - 1))
+                if (i - h, j - h) == near or on_border:
                     a, b = np.float32(abs(q[0])), np.float32(abs(q[1]))
                     src[i, j] = max(a, b) + np.float32(SQRT2 - 1.0) * min(a, b)
+                    if self.coarse is not None and on_border and q != (0, 0):
+                        far = self.coarse.value_of(q)
+                        if np.isfinite(far):
+                            src[i, j] = max(src[i, j], far)
                 if cells[i, j] == 2:
                     src[i, j] = np.inf
         return src
@@ -631,6 +764,9 @@ class NumpyFieldPlanner:
         for i in range(m):
             for j in range(m):
                 dist[i, j] = self.values.get(self.window._cell_of(i, j), np.inf)
+        if self.coarse is not None:  # the fine field as the window's shift left it (cells that left: gone)
+            inside = {q: v for q, v in self.values.items() if self.window._inside(q)}
+            self.coarse.update(self.window.cell, inside, self.window.centre, m)
         src = self._sources32()
         finite = src[np.isfinite(src)]
         from jaxnav.agents.field import W_MAX
@@ -670,9 +806,9 @@ class NumpyFieldPlanner:
         return logits
 
     @classmethod
-    def as_policy(cls, size: int, sweeps: int, border: str = "all", unknown_cost=()):
+    def as_policy(cls, size: int, sweeps: int, border: str = "all", unknown_cost=(), coarse=None):
         """``(init_carry, apply_np)`` for :func:`rollout_one`: a fresh planner per episode."""
         def apply_np(carry, obs):
             carry.step(obs)
             return carry, carry.logits()
-        return (lambda: cls(size, sweeps, border, unknown_cost)), apply_np
+        return (lambda: cls(size, sweeps, border, unknown_cost, coarse)), apply_np

@@ -50,7 +50,7 @@ def test_labels_equal_the_numpy_twin_along_the_mixed_walks(window):
     out = D.collect(make_policy(LEARNER), params, window, bank, batch, Protocol.strict(), 0.5, jax.random.key(7))
     assert 0.2 < out.by_teacher.sum() / out.active.sum() < 0.8
     for i in range(len(batch.goal)):
-        twin = NumpyFieldPlanner(window.size, window.sweeps, window.border, window.unknown_cost)
+        twin = NumpyFieldPlanner(window.size, window.sweeps, window.border, window.unknown_cost, window.coarse)
         steps = np.flatnonzero(out.active[i])
         assert (steps == np.arange(len(steps))).all()
         for t in steps:

@@ -36,15 +36,18 @@ def test_preset_names_are_unique_and_every_old_one_is_there():
 
 # Settings added after the snapshot (issue 18: the planner kinds and the device teacher): absent from the old configs,
 # they must resolve to their defaults there, so no old preset changes meaning.
-# The field's learned cost map (window.unknown_cost) came later still: empty, the free-space field.
+# The field's learned cost map (window.unknown_cost) came later still: empty, the free-space field; then the coarse
+# level of the memory (window.coarse, issue 24): size 0, none.
+_NO_COARSE = {"size": 0, "block": 8, "sweeps": 2, "wall_cost": 1.0}
 NEW_SETTINGS = {"dagger.mixing": "problem",
-                "dagger.window": {"size": 32, "sweeps": 4, "border": "all", "unknown_cost": []},
-                "window": {"size": 64, "sweeps": 2, "border": "all", "unknown_cost": []}, "field_scale": 4.0,
-                "field_prior": 0.0, "unknown_cost": []}
+                "dagger.window": {"size": 32, "sweeps": 4, "border": "all", "unknown_cost": [], "coarse": _NO_COARSE},
+                "window": {"size": 64, "sweeps": 2, "border": "all", "unknown_cost": [], "coarse": _NO_COARSE},
+                "field_scale": 4.0, "field_prior": 0.0, "unknown_cost": [], "coarse": _NO_COARSE}
 
 
 def _is_new_default(key: str, old, new) -> bool:
-    short = key if key.startswith("dagger.") and not key.endswith(".unknown_cost") else key.split(".")[-1]
+    last = key.split(".")[-1]
+    short = key if key.startswith("dagger.") and last not in ("unknown_cost", "coarse") else last
     return old is None and short in NEW_SETTINGS and new == NEW_SETTINGS[short]
 
 

@@ -65,6 +65,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.agents import coarse as coarse_lib
 from jaxnav.agents.window import (
     BLOCKED,
     FREE,
@@ -111,6 +112,13 @@ def sources(cfg: WindowConfig, state: WindowState):
     if cfg.border == "all":
         edge = ((orow == -half) | (orow == half - 1))[:, None] | ((ocol == -half) | (ocol == half - 1))[None, :]
         src = jnp.where(edge, oct_, src)  # a goal on the border keeps 0 (its octile)
+        if cfg.coarse.on:  # the coarse field's distance of each border cell's block, where known (not the goal's)
+            top, bottom, left, right = coarse_lib.border_values(cfg.coarse, state.coarse, m, centre)
+            far = jnp.where((orow == -half)[:, None], top[None, :],
+                            jnp.where((orow == half - 1)[:, None], bottom[None, :],
+                                      jnp.where((ocol == -half)[None, :], left[:, None], right[:, None])))
+            goal_cell = (orow == goal[0])[:, None] & (ocol == goal[1])[None, :]
+            src = jnp.where(edge & ~goal_cell & jnp.isfinite(far), jnp.maximum(oct_, far), src)
     return jnp.where(state.cell == BLOCKED, jnp.inf, src).astype(jnp.float32)
 
 
@@ -225,9 +233,14 @@ def converge(cfg: WindowConfig, state: WindowState, max_sweeps: int | None = Non
 
 
 def step(cfg: WindowConfig, state: WindowState, obs, theta=None) -> WindowState:
-    """One step of the planner in the carry: sense ``obs`` (f32[11], raw) into the window, then ``cfg.sweeps`` sweeps
-    of the field (``theta``: :func:`relax`'s). One agent; vmap it."""
-    return relax(cfg, sense(cfg, state, obs), theta=theta)
+    """One step of the planner in the carry: sense ``obs`` (f32[11], raw) into the window, update the coarse level
+    (when the config has one: :func:`jaxnav.agents.coarse.update`), then ``cfg.sweeps`` sweeps of the field
+    (``theta``: :func:`relax`'s). One agent; vmap it."""
+    state = sense(cfg, state, obs)
+    if cfg.coarse.on:
+        state = state._replace(coarse=coarse_lib.update(cfg.coarse, state.coarse, state.cell, state.field,
+                                                        state.centre))
+    return relax(cfg, state, theta=theta)
 
 
 def neighbour_distances(state: WindowState):
@@ -271,8 +284,11 @@ def field_policy(cfg: WindowConfig) -> Policy:
 
 
 def field_name(cfg: WindowConfig) -> str:
-    """``window-field-mM-kK``, with ``-costed`` when the window has a learned cost map."""
-    return f"window-field-m{cfg.size}-k{cfg.sweeps}" + ("-costed" if cfg.unknown_cost else "")
+    """``window-field-mM-kK``, then ``-cCxBkSwW`` with a coarse level (C x C blocks of B cells, S sweeps, wall_cost W),
+    and ``-costed`` when the window has a learned cost map."""
+    c = cfg.coarse
+    coarse = f"-c{c.size}x{c.block}k{c.sweeps}w{c.wall_cost:g}" if c.on else ""
+    return f"window-field-m{cfg.size}-k{cfg.sweeps}{coarse}" + ("-costed" if cfg.unknown_cost else "")
 
 
 def costed_field_policy(cfg: WindowConfig) -> Policy:

@@ -49,6 +49,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.agents.coarse import CoarseConfig, CoarseState, empty_coarse
 from jaxnav.agents.memory import offset_from_obs, ray_steps
 from jaxnav.errors import ConfigError
 from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, NUM_MOVES
@@ -72,6 +73,9 @@ class WindowConfig:
     # the learned cost map on unknown cells (jaxnav.agents.field.cost_map): one weight per COST_FEATURES entry;
     # empty: every cell costs its step (the free-space assumption). Fitted by `algo: field-fit` (jaxnav.training.fit)
     unknown_cost: tuple[float, ...] = ()
+    # the coarse level of the memory (jaxnav.agents.coarse): blocks far past the window, whose field is the border
+    # condition of this one; size 0 (default): none, the border starts at the free-space octile
+    coarse: CoarseConfig = CoarseConfig()
 
     def validate(self) -> WindowConfig:
         """Raise a one-line ConfigError naming the first bad key; return self."""
@@ -87,11 +91,17 @@ class WindowConfig:
                 isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in cost):
             raise ConfigError(f"window.unknown_cost must be empty or {len(COST_FEATURES)} finite numbers (weights of "
                               f"{', '.join(COST_FEATURES)}), got {cost!r}")
+        if not isinstance(self.coarse, CoarseConfig):
+            raise ConfigError(f"window.coarse must be a mapping of coarse settings, got {self.coarse!r}")
+        self.coarse.validate(m)
+        if self.coarse.on and self.border != "all":
+            raise ConfigError(f"window.border must be all with a coarse level (window.coarse.size = "
+                              f"{self.coarse.size}), got {self.border!r}")
         return self
 
     def bytes_per_agent(self) -> int:
-        """Bytes of one agent's :class:`WindowState`."""
-        return 6 * self.size * self.size + 8
+        """Bytes of one agent's :class:`WindowState` (the coarse level's included)."""
+        return 6 * self.size * self.size + 8 + self.coarse.bytes_per_agent()
 
 
 class WindowState(NamedTuple):
@@ -101,13 +111,15 @@ class WindowState(NamedTuple):
     clause: jax.Array  # u8[M, M]: 1 = the square with this slot's cell as top-left is known not all free (a stop)
     field: jax.Array  # f32[M, M]: the distance-to-goal field (jaxnav.agents.field); inf = no path known
     centre: jax.Array  # i32[2]: the agent's goal-relative cell at the last update (the window's centre)
+    coarse: CoarseState | None = None  # the coarse level (jaxnav.agents.coarse) when the config has one
 
 
 def empty_window(cfg: WindowConfig) -> WindowState:
     """The window at a path start: everything unknown, no distance known."""
     m = cfg.size
     zeros = jnp.zeros((m, m), jnp.uint8)
-    return WindowState(zeros, zeros, jnp.full((m, m), jnp.inf, jnp.float32), jnp.zeros(2, jnp.int32))
+    coarse = empty_coarse(cfg.coarse) if cfg.coarse.on else None
+    return WindowState(zeros, zeros, jnp.full((m, m), jnp.inf, jnp.float32), jnp.zeros(2, jnp.int32), coarse)
 
 
 # ---------------------------------------------------------------------------- ring geometry
@@ -272,10 +284,10 @@ def shift(state: WindowState, centre) -> WindowState:
     keep_c = new_c + centre[1] == old_c + state.centre[1]
     keep = keep_r[:, None] & keep_c[None, :]
     square = keep & (new_r < half - 1)[:, None] & (new_c < half - 1)[None, :]
-    return WindowState(cell=jnp.where(keep, state.cell, jnp.uint8(UNKNOWN)),
-                       clause=jnp.where(square, state.clause, jnp.uint8(0)),
-                       field=jnp.where(keep, state.field, jnp.float32(jnp.inf)),
-                       centre=jnp.asarray(centre, jnp.int32))
+    return state._replace(cell=jnp.where(keep, state.cell, jnp.uint8(UNKNOWN)),
+                          clause=jnp.where(square, state.clause, jnp.uint8(0)),
+                          field=jnp.where(keep, state.field, jnp.float32(jnp.inf)),
+                          centre=jnp.asarray(centre, jnp.int32))
 
 
 def observation_facts(size: int, centre, steps):

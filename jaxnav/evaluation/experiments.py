@@ -156,21 +156,28 @@ def agent_names() -> tuple[str, ...]:
     return tuple(PLANNERS)
 
 
-WINDOW_FIELD = re.compile(r"window-field-m(\d+)-k(\d+)")  # the device planner: jaxnav.agents.field.field_policy
+# the device planner (jaxnav.agents.field.field_policy), with an optional coarse level (jaxnav.agents.field.field_name)
+WINDOW_FIELD = re.compile(r"window-field-m(\d+)-k(\d+)(?:-c(\d+)x(\d+)k(\d+)w(\d+(?:\.\d+)?))?")
 
 
 def window_field_agent(name: str):
     """``(Policy, {})`` of a name ``window-field-mM-kK``: the free-space planner on an M-cell knowledge window with K
-    sweeps a step (:func:`jaxnav.agents.field.field_policy`, the device teacher), batched like a trained agent; None
-    for another name. A bad M or K is a one-line :class:`ConfigError` naming it."""
+    sweeps a step (:func:`jaxnav.agents.field.field_policy`, the device teacher), batched like a trained agent, or
+    ``window-field-mM-kK-cCxBkSwW`` the same over a coarse level (:mod:`jaxnav.agents.coarse`); None for another
+    name. A bad setting is a one-line :class:`ConfigError` naming it."""
     match = WINDOW_FIELD.fullmatch(name)
     if match is None:
         return None
+    from jaxnav.agents.coarse import CoarseConfig
     from jaxnav.agents.field import field_policy
     from jaxnav.agents.window import WindowConfig
 
+    coarse = CoarseConfig()
+    if match.group(3) is not None:
+        coarse = CoarseConfig(size=int(match.group(3)), block=int(match.group(4)), sweeps=int(match.group(5)),
+                              wall_cost=float(match.group(6)))
     try:
-        return field_policy(WindowConfig(size=int(match.group(1)), sweeps=int(match.group(2)))), {}
+        return field_policy(WindowConfig(size=int(match.group(1)), sweeps=int(match.group(2)), coarse=coarse)), {}
     except ConfigError as err:
         raise ConfigError(f"agent {name!r}: {err}") from None
 
