@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import glob
+import importlib.resources
 import json
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -142,3 +149,70 @@ def test_one_set_syntax_for_every_config():
     for load, key in ((C.resolve, "train.epochz"), (C.resolve_ppo, "ppo.epochz"), (robot_config.load, "map.sizes")):
         with pytest.raises(ConfigError, match=f"unknown config key '{key}'"):
             load(None, [f"{key}=1"])
+
+
+# ---------------------------------------------------------------------------- the presets as package data
+
+
+def _pyproject() -> dict:
+    return tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+
+
+def _shipped_presets() -> set[Path]:
+    """The files of configs/ that pyproject's package-data globs put into the wheel (setuptools' own expansion:
+    ``glob(configs/PATTERN, recursive=True)``), relative to configs/."""
+    root = REPO / _pyproject()["package-dir"][presets.PRESETS_PACKAGE]
+    globs = _pyproject()["package-data"][presets.PRESETS_PACKAGE]
+    return {Path(f).relative_to(root) for g in globs for f in glob.glob(str(root / g), recursive=True)}
+
+
+def test_pyproject_ships_every_preset_and_every_package():
+    setup = _pyproject()
+    assert setup["package-dir"][presets.PRESETS_PACKAGE] == "configs"
+    assert (REPO / "configs" / "__init__.py").is_file()  # a regular package: the editable finder needs the file
+    wanted = {p.relative_to(REPO / "configs") for p in (REPO / "configs").rglob("*") if p.suffix in (".yaml", ".md")}
+    assert wanted >= {Path("tiny.yaml"), Path("README.md"), Path("ppo/ppo.yaml"), Path("robot/robot.yaml")}
+    assert wanted <= _shipped_presets()  # every preset and the README go into the wheel
+    # packages is a list (find cannot see configs/ as jaxnav.configs): a new subpackage must be added to it
+    found = {".".join(p.parent.relative_to(REPO).parts) for p in (REPO / "jaxnav").rglob("__init__.py")}
+    assert set(setup["packages"]) == found | {presets.PRESETS_PACKAGE}
+
+
+def test_presets_dir_is_the_package_data_of_this_tree(monkeypatch):
+    assert presets.presets_dir() == REPO / "configs"
+    installed = presets._package_data_dir()
+    if installed is not None and installed.parent == REPO:  # this clone is the installed one (pip install -e .)
+        assert presets.presets_dir() == Path(str(importlib.resources.files("jaxnav.configs")))
+    package = REPO / "jaxnav"
+    for found, expected in ((package / "configs", package / "configs"),  # a wheel: inside the package
+                            (REPO / "configs", REPO / "configs"),  # an editable install of this clone
+                            (Path("/elsewhere/configs"), REPO / "configs"),  # another tree's install: not its presets
+                            (None, REPO / "configs")):  # not installed: this tree's configs/
+        monkeypatch.setattr(presets, "_package_data_dir", lambda found=found: found)
+        assert presets.presets_dir.__wrapped__() == expected
+
+
+def test_every_preset_resolves_in_the_installed_layout(tmp_path):
+    """jaxnav as a wheel installs it (the package, configs/ as jaxnav/configs with the files pyproject's globs
+    ship), imported from outside the clone: every preset name and old path resolves there, base: chains too."""
+    site = tmp_path / "site"
+    shutil.copytree(REPO / "jaxnav", site / "jaxnav", ignore=shutil.ignore_patterns("__pycache__"))
+    for rel in _shipped_presets() | {Path("__init__.py")}:
+        (site / "jaxnav" / "configs" / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(REPO / "configs" / rel, site / "jaxnav" / "configs" / rel)
+    names = sorted(presets.preset_files())
+    script = (
+        "import json, sys\n"
+        "from jaxnav.training import presets\n"
+        "out = {n: [str(presets.read_preset(n)[1]), str(presets.find_preset(f'configs/{n}.yaml'))] for n in sys.argv[1:]}\n"
+        "out['/'] = [str(presets.presets_dir()), str(presets.find_preset('configs/levers/dagger.yaml'))]\n"
+        "print(json.dumps(out))\n")
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    done = subprocess.run([sys.executable, "-c", script, *names], cwd=tmp_path, env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    shipped = site / "jaxnav" / "configs"
+    assert out.pop("/") == [str(shipped), str(shipped / "levers" / "dagger.yaml")]
+    assert {n: Path(a).relative_to(shipped) for n, (a, b) in out.items() if a == b} == {
+        n: p.relative_to(REPO / "configs") for n, p in presets.preset_files().items()}

@@ -7,7 +7,8 @@ everywhere:
 
 - :func:`find_preset` turns ``--config`` text into a file: an existing path, else a preset NAME (``best``,
   ``ppo``, ``robot-large``) found anywhere under ``configs/``; an old path ``configs/NAME.yaml`` whose file
-  moved into a folder resolves to the preset of that name;
+  moved into a folder resolves to the preset of that name; the presets folder is :func:`presets_dir`, the
+  package data ``jaxnav.configs`` (the repository's ``configs/``, installed inside the package by a wheel);
 - :func:`read_preset` reads the YAML mapping, and when it says ``base: OTHER`` (a path relative to the
   preset's own folder, or a preset name) merges it over OTHER's mapping, recursively (mappings merge key by
   key, anything else, lists included, replaces); chains are allowed, a cycle is a one-line error;
@@ -19,6 +20,8 @@ everywhere:
 from __future__ import annotations
 
 import dataclasses
+import functools
+import importlib.resources
 import types
 import typing
 from pathlib import Path
@@ -28,16 +31,46 @@ import yaml
 
 from jaxnav.errors import ConfigError
 
-PRESETS_DIR = Path(__file__).resolve().parents[2] / "configs"  # the repository's presets, in folders
+PRESETS_PACKAGE = "jaxnav.configs"  # the presets: pyproject maps this package onto the repository's configs/
 KINDS = ("supervised", "ppo", "field-fit", "robot")  # what a config trains (the discriminator's values)
 
 # ---------------------------------------------------------------------------- preset files and names
 
 
-def preset_files(root: Path = PRESETS_DIR) -> dict[str, Path]:
-    """Preset name -> file, for every ``*.yaml`` under ``root`` (any folder); ConfigError on a name used twice."""
+def _package_data_dir() -> Path | None:
+    """Where the installed package data :data:`PRESETS_PACKAGE` is (None: not installed).
+
+    A wheel installs it as ``site-packages/jaxnav/configs``; an editable install (``pip install -e .``) maps
+    it onto the clone's ``configs/`` itself. Installed packages are folders (pip unpacks wheels), so the
+    resource is a real path.
+    """
+    try:
+        return Path(str(importlib.resources.files(PRESETS_PACKAGE))).resolve()
+    except ModuleNotFoundError:
+        return None
+
+
+@functools.cache
+def presets_dir() -> Path:
+    """The folder of the presets: the package data :data:`PRESETS_PACKAGE`, the same lookup for a wheel and a clone.
+
+    It must belong to the ``jaxnav`` running this code: inside it (a wheel) or beside it (a clone). When it
+    does not (this ``jaxnav`` is a source tree on ``sys.path`` that is not the installed one, e.g. a second
+    git worktree sharing a virtualenv, or a checkout never installed), the presets are that tree's own
+    ``configs/``, never another tree's.
+    """
+    package = Path(__file__).resolve().parents[1]
+    found = _package_data_dir()
+    if found in (package / "configs", package.parent / "configs"):
+        return found
+    return package.parent / "configs"
+
+
+def preset_files(root: Path | None = None) -> dict[str, Path]:
+    """Preset name -> file, for every ``*.yaml`` under ``root`` (default :func:`presets_dir`, any folder);
+    ConfigError on a name used twice."""
     found: dict[str, Path] = {}
-    for path in sorted(Path(root).rglob("*.yaml")):
+    for path in sorted(Path(root if root is not None else presets_dir()).rglob("*.yaml")):
         name = path.name.removesuffix(".yaml")
         if name in found:
             raise ConfigError(f"{path}: preset name {name!r} is also {found[name]} (names must be unique)")
@@ -46,8 +79,10 @@ def preset_files(root: Path = PRESETS_DIR) -> dict[str, Path]:
 
 
 def _looks_like_preset(path: Path) -> bool:
-    """Whether a missing path may name a preset: a bare name, or a file directly in a ``configs`` folder."""
-    return len(path.parts) == 1 or path.parent.name == "configs" or PRESETS_DIR in path.resolve().parents
+    """Whether a missing path may name a preset: a bare name, a file directly in a ``configs`` folder, a relative
+    ``configs/...`` path (the repository's layout, also outside a clone) or a path under :func:`presets_dir`."""
+    return (len(path.parts) == 1 or path.parent.name == "configs" or path.parts[:1] == ("configs",)
+            or presets_dir() in path.resolve().parents)
 
 
 def find_preset(text: str | Path, relative_to: Path | None = None) -> Path:
