@@ -151,6 +151,60 @@ def test_bad_actions_and_keys_are_one_line_errors(small_env):
     assert np.asarray(new.env.pos).tolist() == np.asarray(state.env.pos).tolist()
 
 
+def test_traced_out_of_range_moves_are_flagged_in_info():
+    """A traced move outside 0..7 (plain jnp.int32, jit, vmap, scan) stays and counts the step, as an illegal move
+    does, and says so: ``info["invalid_action"]`` is True for it and False for every move 0..7."""
+    env, params = jaxnav.make(maps=[corridor()], goals_per_map=1, starts_per_goal=4)
+    state = state_at(env, params, (2, 3), (2, 5), 10)  # the middle of the room: every move is legal
+    key = jax.random.key(0)
+    for action in (8, -1, 100):
+        for step in (env.step, jax.jit(env.step)):
+            _, new, reward, terminated, truncated, info = step(key, state, jnp.int32(action), params)
+            assert bool(info["invalid_action"]), (action, step)
+            assert np.asarray(new.env.pos).tolist() == [2, 3] and int(new.env.steps) == 1
+            assert not bool(terminated) and not bool(truncated) and float(reward) == pytest.approx(-0.01)
+    for action in range(8):
+        assert not bool(env.step(key, state, jnp.int32(action), params)[5]["invalid_action"])
+    actions = jnp.array([0, 8, 3, -2, 7, 9], jnp.int32)
+    batch = jax.tree_util.tree_map(lambda x: jnp.stack([x] * len(actions)), state)
+    keys = jax.random.split(key, len(actions))
+    info = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))(keys, batch, actions, params)[5]
+    assert info["invalid_action"].tolist() == [False, True, False, True, False, True]
+
+    def one(state, action):
+        _, state, _, _, _, info = env.step(key, state, action, params)
+        return state, info["invalid_action"]
+
+    _, flags = jax.lax.scan(one, state, jnp.array([1, 8, 2, -5], jnp.int32))
+    assert flags.tolist() == [False, True, False, True]
+    paper, pparams = jaxnav.make(maps=[corridor()], protocol="paper", goals_per_map=1, starts_per_goal=4)
+    pstate = state_at(paper, pparams, (2, 3), (2, 5), 10)
+    info = jax.jit(paper.step)(key, pstate, jnp.int32(8), pparams)[5]
+    assert bool(info["invalid_action"]) and bool(info["collision"])  # the argmax rule: an illegal move collides
+
+
+def test_action_mask_at_reset_and_after_a_step():
+    """``env.action_mask(state)`` is the legal-move mask of a state: after reset (vmapped too) the protocol's rule
+    at the start cell, and after a step exactly ``info["action_mask"]``."""
+    from jaxnav.sim.env import legal_moves
+
+    for protocol in ("strict", "paper"):
+        env, params = jaxnav.make(maps=[wall_map(), corridor()], protocol=protocol, goals_per_map=2,
+                                  starts_per_goal=16)
+        keys = jax.random.split(jax.random.key(0), 32)
+        obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+        mask = jax.vmap(env.action_mask)(states)
+        assert mask.shape == (32, 8) and mask.dtype == jnp.bool_
+        np.testing.assert_array_equal(mask, jax.vmap(lambda e: legal_moves(params.bank, e, env.protocol))(states.env))
+        if protocol == "strict":
+            np.testing.assert_array_equal(mask, np.asarray(obs[:, :8]) > 0)
+        actions = jax.random.randint(jax.random.key(1), (32,), 0, 8)
+        _, new, _, _, _, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)
+        np.testing.assert_array_equal(jax.vmap(env.action_mask)(new), info["action_mask"])
+        _, one = env.reset(jax.random.key(3), params)
+        np.testing.assert_array_equal(env.action_mask(one, params), jax.jit(env.action_mask)(one))
+
+
 def test_mask_in_the_observation():
     env, params = jaxnav.make(maps=[wall_map()], goals_per_map=1, starts_per_goal=8, mask_in_obs=True)
     obs, state = env.reset(jax.random.key(0), params)

@@ -27,9 +27,11 @@ timeout is a truncation, so ``phi(s')`` is kept there: the discounted shaping of
 
 The observation: f32[11] (:func:`jaxnav.sim.sensing.observe`: 8 ranges, angle and distance to the goal, previous
 move); with ``mask_in_obs`` an :class:`Observation` ``(vector f32[11], action_mask bool[8])`` as Jumanji has it.
-The legal-move mask is always ``info["action_mask"]`` (of the returned observation). The state carries its cell's
-observation, legal moves and shaping potential (:class:`NavState`), kept by every step and reset: a step looks the
-new cell's ranges up once and gathers one distance-field value, and a reset gathers one packed :class:`Pool` row.
+The legal-move mask is always ``info["action_mask"]`` (of the returned observation) and ``env.action_mask(state)``
+(the same mask, e.g. after ``reset``); ``info["invalid_action"]`` flags a traced move outside 0..7. The state
+carries its cell's observation, legal moves and shaping potential (:class:`NavState`), kept by every step and reset:
+a step looks the new cell's ranges up once and gathers one distance-field value, and a reset gathers one packed
+:class:`Pool` row.
 
 Memory of the fields: a fixed set of ``G`` goals per map (``goals_per_map``), each with one
 distance field of its map's cells packed flat like the bank (:class:`TrainData`), stored as
@@ -472,15 +474,26 @@ class NavEnv:
         obs, legal = observe_episode(params, self.protocol, state)
         return self._observation(obs, legal), state
 
+    def action_mask(self, state: NavState, params: EnvParams | None = None):
+        """bool[8]: the legal moves of ``state``'s agent (the protocol's rule), e.g. right after ``reset``; the same
+        mask ``step`` reports as ``info["action_mask"]`` for the state it returns (``jax.vmap`` it for a batch)."""
+        del params  # the state carries its legal moves
+        return observe_episode(None, self.protocol, state)[1]
+
     def step(self, key, state: NavState, action, params: EnvParams | None = None):
         """``(obs, state, reward, terminated, truncated, info)`` after ``action`` (an integer move); a finished episode
         is replaced by a new one drawn with ``key`` (``obs`` is then its first observation; the finished episode's
-        last one is ``info["final_observation"]``)."""
+        last one is ``info["final_observation"]``).
+
+        A Python integer outside 0..7 is a one-line :class:`~jaxnav.errors.InputError`; a traced one (under
+        ``jit``, ``vmap`` or ``scan``) cannot be checked on the host, so it is taken as an illegal move (the agent
+        stays and the step counts; under the ``argmax`` move rule a collision) and ``info["invalid_action"]``
+        (bool[]) is True for it (False for a move 0..7)."""
         params = self.default_params if params is None else params
         key = key_data(key, "NavEnv.step")
         action = _check_action(action)
         legal = state.legal
-        inside = (action >= 0) & (action < NUM_MOVES)  # a traced move outside 0..7 is an illegal move
+        inside = (action >= 0) & (action < NUM_MOVES)  # a traced move outside 0..7 is an illegal move (and flagged)
         action, legal = jnp.clip(action, 0, NUM_MOVES - 1), legal & inside
         stepped, report = advance(params, self.protocol, self.rewards, state, action, legal)
         new = auto_reset(params, self.protocol, self.rewards, stepped, key, params.max_distance)
@@ -491,7 +504,7 @@ class NavEnv:
         info = {"action_mask": mask, "success": report.success, "collision": report.collision,
                 "steps": report.steps, "budget": report.budget, "length": report.length,
                 "episode_return": report.ret, "terminated": terminated, "truncated": truncated,
-                "final_observation": self._observation(final, final_mask)}
+                "final_observation": self._observation(final, final_mask), "invalid_action": ~inside}
         return self._observation(obs, mask), new, report.reward, terminated, truncated, info
 
 
