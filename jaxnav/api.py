@@ -101,8 +101,8 @@ def load_agent(run_dir, name: str | None = None) -> Agent:
 @dataclasses.dataclass(frozen=True, eq=False)
 class ProblemSet:
     """Problems on maps: the maps (``grids``) and the problems as one :class:`~jaxnav.sim.bank.ScenarioBatch`
-    (NumPy: ``start``, ``goal`` i32[N, 2] (row, col), ``optimal`` f32[N] (A*, inf if unreachable),
-    ``astar_steps`` i32[N] (-1 if unreachable), ``map_index`` into ``grids``)."""
+    (NumPy: ``start``, ``goal`` i32[N, 2] (row, col), ``optimal`` f32[N] (A*'s length), ``astar_steps`` i32[N]
+    (A*'s moves), ``map_index`` into ``grids``). :func:`problems` admits reachable goals only."""
 
     grids: tuple[GridMap, ...]
     batch: ScenarioBatch
@@ -150,7 +150,9 @@ def _cells(value, name: str) -> np.ndarray:
 def problems(grid_or_map, starts, goals) -> ProblemSet:
     """Problems from ``starts[i]`` to ``goals[i]`` ((row, col) each) on one map: a NumPy bool array (True =
     blocked), a :class:`~jaxnav.maps.mapio.GridMap` or a ``.map`` file; A* solves each on the host (optimal
-    length and step count: the step budgets). A one-line :class:`~jaxnav.errors.InputError` names a bad value."""
+    length and step count: the step budgets). A one-line :class:`~jaxnav.errors.InputError` names a bad value,
+    also a goal that cannot be reached from its start (no budget and no success rate would mean anything: the
+    problem index, its start and goal are named)."""
     from jaxnav.planning.optimal import solve_each
 
     grids = grids_of(grid_or_map)
@@ -168,7 +170,13 @@ def problems(grid_or_map, starts, goals) -> ProblemSet:
                 raise InputError(f"{name} {i} ({r}, {c}) is on a blocked cell of map {grid.name!r}")
     solved = [res for res, _ in solve_each([grid.blocked], np.zeros(len(start), np.int32), start, goal)]
     optimal = np.array([res.length for res in solved], np.float32)
-    steps = np.array([len(res.actions) if np.isfinite(res.length) else -1 for res in solved], np.int32)
+    unreachable = np.flatnonzero(~np.isfinite(optimal))
+    if unreachable.size:
+        i = int(unreachable[0])
+        raise InputError(f"problem {i}: goal ({goal[i, 0]}, {goal[i, 1]}) cannot be reached from start "
+                         f"({start[i, 0]}, {start[i, 1]}) on map {grid.name!r} ({unreachable.size} of {len(start)} "
+                         f"problems have no path)")
+    steps = np.array([len(res.actions) for res in solved], np.int32)
     batch = ScenarioBatch(map_index=np.zeros(len(start), np.int32), start=start, goal=goal, optimal=optimal,
                           astar_steps=steps)
     return ProblemSet(grids=(grid,), batch=batch)

@@ -276,6 +276,19 @@ def test_problems_bad_input(starts, goals, words):
         jaxnav.problems(wall_map(), starts, goals)
 
 
+def test_problems_refuse_an_unreachable_goal():
+    """A goal walled off from its start has no A* length and no budget: a one-line error naming the problem, its
+    start and goal, instead of a problem that every agent 'times out' on at step 0."""
+    grid = wall_map()
+    grid[:, 12] = True  # the wall now splits the map in two
+    with pytest.raises(InputError, match=r"problem 1: goal \(3, 20\) cannot be reached from start \(2, 2\) on map "
+                                         r"'map0' \(1 of 2 problems have no path\)") as err:
+        jaxnav.problems(grid, [(2, 2), (2, 2)], [(20, 3), (3, 20)])
+    assert "\n" not in str(err.value)
+    probs = jaxnav.problems(grid, [(2, 2), (2, 20)], [(20, 3), (3, 22)])  # both on their own side: fine
+    assert np.isfinite(probs.optimal).all() and (probs.astar_steps > 0).all()
+
+
 def lstm_agent(seed: int = 0) -> jaxnav.Agent:
     cfg = ModelConfig(kind="lstm", hidden=12)
     return jaxnav.Agent("lstm", make_policy(cfg), init_params(cfg, jax.random.PRNGKey(seed)))
