@@ -68,6 +68,43 @@ def test_protocol_presets_and_validation():
             Protocol(**bad)
 
 
+@pytest.mark.parametrize("field, value, words", [
+    ("cut_corners", "no", "cut_corners must be True or False, got 'no'"),
+    ("cut_corners", 1, "cut_corners must be True or False, got 1"),
+    ("cut_corners", None, "cut_corners must be True or False, got None"),
+    ("goal_radius", math.nan, "goal_radius must be a finite number, got nan"),
+    ("goal_radius", math.inf, "goal_radius must be a finite number, got inf"),
+    ("goal_radius", "1", "goal_radius must be a finite number, got '1'"),
+    ("goal_radius", True, "goal_radius must be a finite number, got True"),
+    ("goal_radius", None, "goal_radius must be a finite number >= 0, got None"),
+    ("budget_factor", math.nan, "budget_factor must be a finite number, got nan"),
+    ("budget_factor", math.inf, "budget_factor must be a finite number, got inf"),
+    ("budget_factor", 0.0, "budget_factor must be positive, got 0.0"),
+    ("budget_steps", math.inf, "budget_steps must be a finite number, got inf"),
+    ("budget_steps", math.nan, "budget_steps must be a finite number, got nan"),
+    ("budget_steps", "1000", "budget_steps must be a finite number, got '1000'"),
+    ("budget_steps", -3, "budget_steps must be a positive integer, got -3"),
+    ("range_cap", math.inf, "range_cap must be a finite number, got inf"),
+    ("range_cap", math.nan, "range_cap must be a finite number, got nan"),
+    ("range_cap", -1.0, "range_cap must be positive, got -1.0"),
+    ("move_rule", ["masked"], "move_rule \\['masked'\\] is not one of masked, argmax"),
+    ("name", 3, "name must be a non-empty string, got 3"),
+])
+def test_protocol_fields_are_type_and_range_checked(field, value, words):
+    """A truthy string for a bool (``cut_corners="no"`` would cut corners under a protocol named strict), a NaN or
+    infinite number, a string for a number: a one-line ConfigError naming the field and the value."""
+    with pytest.raises(ConfigError, match=words) as err:
+        Protocol(**{field: value})
+    assert "\n" not in str(err.value)
+
+
+def test_protocol_accepts_numpy_scalars_and_integral_floats():
+    assert Protocol(cut_corners=np.bool_(True)).cut_corners is True
+    assert Protocol(goal_radius=np.float32(1.0), range_cap=np.int64(3)) == Protocol(goal_radius=1.0, range_cap=3.0)
+    steps = Protocol(budget_steps=1000.0)
+    assert steps.budget_steps == 1000 and isinstance(steps.budget_steps, int) and steps == Protocol(budget_steps=1000)
+
+
 def test_step_budget_rules():
     np.testing.assert_array_equal(step_budget(Protocol(), np.array([0, 3, 5]), xp=np), [0, 6, 10])
     np.testing.assert_array_equal(step_budget(Protocol(budget_factor=1.5), jnp.array([3, 4])), [5, 6])

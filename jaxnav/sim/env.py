@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import jax
 import jax.numpy as jnp
@@ -49,6 +50,11 @@ class Protocol:
 
     Budget: ``budget_factor`` times the A* path's steps (rounded up) or an absolute
     ``budget_steps``; give at most one (neither means ``budget_factor=2.0``).
+
+    Every field is checked: ``cut_corners`` a bool (not a truthy string), the numbers finite and in range
+    (``goal_radius >= 0``, ``budget_factor > 0``, ``budget_steps`` a positive integer, ``range_cap > 0``),
+    ``move_rule`` one of :data:`MOVE_RULES`; anything else is a one-line :class:`~jaxnav.errors.ConfigError`
+    naming the field and the value.
     """
 
     name: str = "strict"
@@ -60,22 +66,36 @@ class Protocol:
     range_cap: float | None = None  # optional cap of the observed ranges
 
     def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError(f"protocol: name must be a non-empty string, got {self.name!r}")
+        if not isinstance(self.cut_corners, bool | np.bool_):  # "no" or 0 would be truthy or falsy silently
+            raise ConfigError(f"protocol {self.name!r}: cut_corners must be True or False, got {self.cut_corners!r}")
+        object.__setattr__(self, "cut_corners", bool(self.cut_corners))
+        for field in ("goal_radius", "budget_factor", "budget_steps", "range_cap"):
+            value = getattr(self, field)
+            if value is not None and (isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real)
+                                      or not math.isfinite(value)):
+                raise ConfigError(f"protocol {self.name!r}: {field} must be a finite number, got {value!r}")
+        if self.goal_radius is None:
+            raise ConfigError(f"protocol {self.name!r}: goal_radius must be a finite number >= 0, got None")
         if self.budget_factor is not None and self.budget_steps is not None:
             raise ConfigError(f"protocol {self.name!r}: give budget_factor or budget_steps, not both")
         if self.budget_factor is None and self.budget_steps is None:
             object.__setattr__(self, "budget_factor", DEFAULT_BUDGET_FACTOR)
-        if self.budget_factor is not None and not (math.isfinite(self.budget_factor) and self.budget_factor > 0):
-            raise ConfigError(f"protocol {self.name!r}: budget_factor must be positive, got {self.budget_factor}")
-        if self.budget_steps is not None and (int(self.budget_steps) != self.budget_steps or self.budget_steps < 1):
-            raise ConfigError(f"protocol {self.name!r}: budget_steps must be a positive integer, "
-                              f"got {self.budget_steps}")
-        if self.move_rule not in MOVE_RULES:
+        if self.budget_factor is not None and not self.budget_factor > 0:
+            raise ConfigError(f"protocol {self.name!r}: budget_factor must be positive, got {self.budget_factor!r}")
+        if self.budget_steps is not None:
+            if int(self.budget_steps) != self.budget_steps or self.budget_steps < 1:
+                raise ConfigError(f"protocol {self.name!r}: budget_steps must be a positive integer, "
+                                  f"got {self.budget_steps!r}")
+            object.__setattr__(self, "budget_steps", int(self.budget_steps))
+        if not isinstance(self.move_rule, str) or self.move_rule not in MOVE_RULES:
             raise ConfigError(f"protocol {self.name!r}: move_rule {self.move_rule!r} is not one of "
                               f"{', '.join(MOVE_RULES)}")
-        if not (math.isfinite(self.goal_radius) and self.goal_radius >= 0):
-            raise ConfigError(f"protocol {self.name!r}: goal_radius must be >= 0, got {self.goal_radius}")
-        if self.range_cap is not None and not (self.range_cap > 0):
-            raise ConfigError(f"protocol {self.name!r}: range_cap must be positive, got {self.range_cap}")
+        if not self.goal_radius >= 0:
+            raise ConfigError(f"protocol {self.name!r}: goal_radius must be >= 0, got {self.goal_radius!r}")
+        if self.range_cap is not None and not self.range_cap > 0:
+            raise ConfigError(f"protocol {self.name!r}: range_cap must be positive, got {self.range_cap!r}")
 
     @classmethod
     def strict(cls, **overrides) -> Protocol:
