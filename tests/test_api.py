@@ -195,7 +195,7 @@ def test_action_mask_at_reset_and_after_a_step():
         obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
         mask = jax.vmap(env.action_mask)(states)
         assert mask.shape == (32, 8) and mask.dtype == jnp.bool_
-        np.testing.assert_array_equal(mask, jax.vmap(lambda e: legal_moves(params.bank, e, env.protocol))(states.env))
+        np.testing.assert_array_equal(mask, jax.vmap(legal_moves, in_axes=(None, 0, None))(params.bank, states.env, env.protocol))
         if protocol == "strict":
             np.testing.assert_array_equal(mask, np.asarray(obs[:, :8]) > 0)
         actions = jax.random.randint(jax.random.key(1), (32,), 0, 8)
@@ -233,6 +233,46 @@ def test_make_bad_options():
         jaxnav.make(maps=[wall_map()], protocol="lenient")
     with pytest.raises(InputError, match="step_cost"):
         jaxnav.make(maps=[wall_map()], step_cost=-1)
+
+
+@pytest.mark.parametrize("option, value, words", [
+    ("shaping_gamma", float("nan"), "shaping_gamma must be a number in \\(0, 1\\], got nan"),
+    ("shaping_gamma", 1.5, "shaping_gamma must be a number in \\(0, 1\\], got 1.5"),
+    ("shaping_gamma", 0.0, "shaping_gamma must be a number in \\(0, 1\\], got 0.0"),
+    ("max_distance", -1, "max_distance must be a number >= min_length \\(1.0; inf: every problem\\), got -1"),
+    ("max_distance", 0.5, "max_distance must be a number >= min_length"),
+    ("max_distance", float("nan"), "max_distance must be a number >= min_length .*, got nan"),
+    ("goal_reward", float("inf"), "goal_reward must be a finite number >= 0, got inf"),
+    ("goal_reward", -1.0, "goal_reward must be a finite number >= 0, got -1.0"),
+    ("goal_reward", "1", "goal_reward must be a finite number >= 0, got '1'"),
+    ("shaping", float("nan"), "shaping must be a finite number >= 0, got nan"),
+    ("step_cost", float("nan"), "step_cost must be a finite number >= 0, got nan"),
+    ("revisit_penalty", float("inf"), "revisit_penalty must be a finite number >= 0, got inf"),
+    ("min_length", -1.0, "min_length must be a finite number >= 0, got -1.0"),
+    ("max_length", float("nan"), "max_length must be a finite number >= 0, got nan"),
+    ("max_length", 0.5, "max_length must be at least min_length \\(1.0\\), got 0.5"),
+    ("goals_per_map", 2.5, "goals_per_map must be a positive integer, got 2.5"),
+    ("goals_per_map", float("nan"), "goals_per_map must be a positive integer, got nan"),
+    ("starts_per_goal", True, "starts_per_goal must be a positive integer, got True"),
+    ("revisit_window", 0, "revisit_window must be a positive integer, got 0"),
+    ("seed", -1, "seed must be an integer >= 0, got -1"),
+    ("seed", "0", "seed must be an integer >= 0, got '0'"),
+    ("field_dtype", "float64", "field_dtype must be one of float32, float16, got 'float64'"),
+    ("mask_in_obs", "yes", "mask_in_obs must be True or False, got 'yes'"),
+    ("cache_dir", 3, "cache_dir must be a folder"),
+])
+def test_make_checks_every_numeric_option(option, value, words):
+    """NaN shaping_gamma made every reward NaN; max_distance=-1 made every reset draw the one shortest problem;
+    a string, a bool for a count or a NaN count: each a one-line InputError naming the option and its value."""
+    with pytest.raises(InputError, match=words) as err:
+        jaxnav.make(maps=[wall_map()], **{"goals_per_map": 1, "starts_per_goal": 4, option: value})
+    assert "\n" not in str(err.value)
+
+
+def test_make_accepts_numpy_numbers_and_the_edges():
+    env, params = jaxnav.make(maps=[wall_map()], goals_per_map=np.int64(1), starts_per_goal=4, shaping_gamma=1.0,
+                              max_distance=1.0, goal_reward=np.float32(0.0), seed=np.int32(2), max_length=5.0)
+    assert env.rewards.gamma == 1.0 and float(params.max_distance) == 1.0
 
 
 def test_make_reads_a_folder_of_map_files(tmp_path):

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -577,21 +578,52 @@ def grid_from_array(blocked, name: str = "map") -> GridMap:
     return GridMap(name, arr.copy())
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def check_make_options(opt: dict) -> None:
+    """A one-line :class:`~jaxnav.errors.InputError` naming the first of :func:`make`'s options (all of
+    :data:`MAKE_OPTIONS`, defaults filled in) that is of the wrong type or out of range: counts are positive integers
+    (``seed`` >= 0), rewards and costs finite and >= 0, ``shaping_gamma`` in (0, 1], lengths finite with
+    ``0 <= min_length <= max_length``, ``max_distance`` >= ``min_length`` (inf: no curriculum; below the shortest
+    problem every reset would draw that one problem), ``mask_in_obs`` a bool."""
+    def bad(key, want):
+        return InputError(f"make: {key} must be {want}, got {opt[key]!r}")
+
+    for key in ("goals_per_map", "starts_per_goal", "revisit_window", "seed"):
+        value = opt[key]
+        low = 0 if key == "seed" else 1
+        if not _is_number(value) or not math.isfinite(value) or int(value) != value or value < low:
+            raise bad(key, "an integer >= 0" if key == "seed" else "a positive integer")
+    for key in ("goal_reward", "step_cost", "shaping", "revisit_penalty", "min_length", "max_length"):
+        if not _is_number(opt[key]) or not (math.isfinite(opt[key]) and opt[key] >= 0):
+            raise bad(key, "a finite number >= 0")
+    if not _is_number(opt["shaping_gamma"]) or not 0 < opt["shaping_gamma"] <= 1:
+        raise bad("shaping_gamma", "a number in (0, 1]")
+    if opt["max_length"] < opt["min_length"]:
+        raise bad("max_length", f"at least min_length ({opt['min_length']!r})")
+    if not _is_number(opt["max_distance"]) or not opt["max_distance"] >= opt["min_length"]:
+        raise bad("max_distance", f"a number >= min_length ({opt['min_length']!r}; inf: every problem)")
+    if opt["field_dtype"] not in FIELD_DTYPES:
+        raise bad("field_dtype", f"one of {', '.join(FIELD_DTYPES)}")
+    if not isinstance(opt["mask_in_obs"], bool | np.bool_):
+        raise bad("mask_in_obs", "True or False")
+    if opt["cache_dir"] is not None and not isinstance(opt["cache_dir"], str | Path):
+        raise bad("cache_dir", "a folder (str or Path) or None")
+
+
 def make(maps=None, protocol="strict", **options) -> tuple[NavEnv, EnvParams]:
     """``(env, params)``: the environment on ``maps`` (see :func:`grids_of`; None = the embedded default training
     maps, nothing to download) under ``protocol`` ("strict", "paper" or a :class:`~jaxnav.sim.env.Protocol`), and its
-    :class:`EnvParams` (host-built, seeded). Options: :data:`MAKE_OPTIONS`."""
+    :class:`EnvParams` (host-built, seeded). Options: :data:`MAKE_OPTIONS`, each checked (:func:`check_make_options`):
+    a wrong type or a value out of range is a one-line :class:`~jaxnav.errors.InputError` naming it."""
     unknown = sorted(set(options) - set(MAKE_OPTIONS))
     if unknown:
         raise InputError(f"make: unknown option {unknown[0]!r} (options: {', '.join(MAKE_OPTIONS)})")
     opt = {k: options.get(k, default) for k, (default, _) in MAKE_OPTIONS.items()}
     proto = protocol_of(protocol)
-    for key in ("goals_per_map", "starts_per_goal", "revisit_window"):
-        if int(opt[key]) != opt[key] or opt[key] < 1:
-            raise InputError(f"make: {key} must be a positive integer, got {opt[key]!r}")
-    for key in ("step_cost", "revisit_penalty", "goal_reward", "shaping"):
-        if not (math.isfinite(float(opt[key])) and float(opt[key]) >= 0):
-            raise InputError(f"make: {key} must be a finite number >= 0, got {opt[key]!r}")
+    check_make_options(opt)
     if maps is None:
         from jaxnav.maps.generators import default_maps
         from jaxnav.maps.mapio import load_pair
