@@ -110,6 +110,12 @@ class ProblemSet:
     def __len__(self) -> int:
         return len(self.batch)
 
+    def __repr__(self) -> str:
+        """One line: how many problems on which map(s), never the cells."""
+        maps = ", ".join(f"{g.name!r} {g.height}x{g.width}" for g in self.grids)
+        n = len(self)
+        return f"ProblemSet({n} problems on {maps}; start/goal [{n}, 2], optimal/astar_steps [{n}])"
+
     @property
     def start(self) -> np.ndarray:
         return np.asarray(self.batch.start)
@@ -202,6 +208,18 @@ class Outcome:
     def success_rate(self) -> float:
         return float(np.mean(self.success))
 
+    def __repr__(self) -> str:
+        """One line: the counts, the success rate, the mean steps, the arrays' shapes (never the walks' cells)."""
+        n = len(self.success)
+        if n == 0:
+            return f"Outcome(agent={self.agent!r}, 0 problems)"
+        walked = sum(len(c) for c in self.cells)
+        return (f"Outcome(agent={self.agent!r}, {n} problems: {int(np.sum(self.success))} success, "
+                f"{int(np.sum(self.collision))} collision, {int(np.sum(self.timeout))} timeout; success rate "
+                f"{self.success_rate:.3f}, mean steps {float(np.mean(self.steps)):.1f}; arrays "
+                f"success/collision/timeout/steps/length/optimal [{n}], cells {n} walks of [L_i, 2] "
+                f"({walked} cells))")
+
 
 def _trimmed(cells: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, ...]:
     return tuple(np.asarray(cells[i, : int(steps[i]) + 1]) for i in range(len(steps)))
@@ -245,21 +263,37 @@ def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome
 
 def plot_paths(grid_or_problems, problems: ProblemSet | None = None, *outcomes: Outcome, ax=None, path=None):
     """A matplotlib figure of the map with every problem's start (green) and goal (star) and each outcome's walks;
-    ``plot_paths(grid, problems, outcome, ...)`` or ``plot_paths(problems, outcome, ...)``; ``path`` also saves a
-    PNG."""
+    ``plot_paths(grid, problems, outcome, ...)`` draws ``grid`` (a NumPy bool array, a GridMap or a ``.map``
+    file: e.g. the true map under walks planned on another of the same size; a grid of another shape than the
+    problems' map is a one-line :class:`~jaxnav.errors.InputError`), ``plot_paths(problems, outcome, ...)`` the
+    problems' own map; ``path`` also saves a PNG."""
     from jaxnav.reporting.plots import plot_walks
 
+    grid = None
     if isinstance(grid_or_problems, ProblemSet):
         if problems is not None:
             outcomes = (problems, *outcomes)
         problems = grid_or_problems
+    else:
+        grid = grid_or_problems
     if not isinstance(problems, ProblemSet):
         raise InputError("plot_paths: give the problems from jaxnav.problems(...)")
+    own = problems.grids[0]
+    if grid is not None:
+        grids = grids_of(grid)
+        if len(grids) != 1:
+            raise InputError(f"plot_paths: one map to draw, got {len(grids)}")
+        grid = grids[0]
+        if grid.blocked.shape != own.blocked.shape:
+            raise InputError(f"plot_paths: the map given is {grid.height}x{grid.width} but the problems are on the "
+                             f"{own.height}x{own.width} map {own.name!r}")
+    else:
+        grid = own
     for o in outcomes:
         if not isinstance(o, Outcome) or len(o.success) != len(problems):
             raise InputError("plot_paths: every outcome must be a jaxnav.rollout(...) result on these problems")
     walks = [(o.agent, o.cells, o.success) for o in outcomes]
-    return plot_walks(problems.grids[0].blocked, problems.start, problems.goal, walks, ax=ax, path=path)
+    return plot_walks(grid.blocked, problems.start, problems.goal, walks, ax=ax, path=path)
 
 
 __all__ = ["PLANNER_NAMES", "Agent", "Observation", "Outcome", "ProblemSet", "Protocol", "load_agent", "make",

@@ -449,6 +449,43 @@ def test_plot_paths_draws_every_walk(tmp_path):
         jaxnav.plot_paths(grid, probs, "not an outcome")
 
 
+def test_plot_paths_draws_the_grid_it_is_given():
+    """The grid argument is what is drawn (it used to be ignored for the problems' own map); a grid of another shape
+    is a one-line error naming both sizes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    grid = wall_map()
+    probs = jaxnav.problems(grid, [(2, 2)], [(21, 21)])
+    out = jaxnav.rollout("greedy", probs)
+    other = grid.copy()
+    other[0:3, 20:24] = True  # the same size, other cells
+    drawn = np.asarray(jaxnav.plot_paths(other, probs, out).axes[0].get_images()[0].get_array())
+    np.testing.assert_array_equal(drawn, other)
+    np.testing.assert_array_equal(np.asarray(jaxnav.plot_paths(probs, out).axes[0].get_images()[0].get_array()), grid)
+    with pytest.raises(InputError, match="plot_paths: the map given is 30x24 but the problems are on the 24x24 map "
+                                         "'map0'") as err:
+        jaxnav.plot_paths(np.zeros((30, 24), bool), probs, out)
+    assert "\n" not in str(err.value)
+    with pytest.raises(InputError, match="expected a bool array"):
+        jaxnav.plot_paths(np.zeros((24, 24), np.uint8), probs, out)
+
+
+def test_outcome_and_problems_print_short():
+    grid = wall_map()
+    probs = jaxnav.problems(grid, [(2, 2), (22, 2), (2, 20)], [(21, 21), (2, 20), (2, 22)])
+    out = jaxnav.rollout("dstar-lite", probs)
+    text = repr(out)
+    assert str(out) == text and "\n" not in text and len(text) < 300
+    n_steps = float(np.mean(out.steps))
+    assert text.startswith("Outcome(agent='dstar-lite', 3 problems: 3 success, 0 collision, 0 timeout; success rate "
+                           f"1.000, mean steps {n_steps:.1f}; arrays success/collision/timeout/steps/length/optimal "
+                           "[3], cells 3 walks of [L_i, 2]")
+    assert f"({sum(len(c) for c in out.cells)} cells))" in text
+    assert repr(probs) == ("ProblemSet(3 problems on 'map0' 24x24; start/goal [3, 2], optimal/astar_steps [3])")
+    assert str(probs) == repr(probs)
+
+
 def test_load_agent_errors(tmp_path):
     with pytest.raises(JaxnavError, match="no such run folder"):
         jaxnav.load_agent(tmp_path / "missing")
