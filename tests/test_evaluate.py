@@ -561,3 +561,57 @@ def test_cli_earlier_release_folder(legacy_maps, tiny_run, capsys):
     assert note in (tiny_run / "results.md").read_text().replace("Left out", "left out")
     problems = results["protocols"]["strict"]["families"]["wc3maps512"]["problems"]
     assert all(line <= 25 for _, line in problems)  # lines 26-28 are the water problems
+
+
+def write_forest_pair(folder: Path) -> tuple[Path, list[int]]:
+    """``folder/wc3maps512/forest``: the fixture's terrain map with 12 land problems and, as the earlier release's
+    Warcraft III files have them, a problem starting on a tree (line 6) and one ending on a tree (line 11)."""
+    from conftest import TERRAIN_ROWS, legacy_problems, write_legacy_pair
+
+    land = legacy_problems(TERRAIN_ROWS, count=12, seed=2)
+    trees = [((1, 1), (5, 3), 6.41), ((0, 0), (2, 9), 9.83)]  # (1, 1) and (2, 9) are T cells
+    path = write_legacy_pair(folder / "wc3maps512", "forest", TERRAIN_ROWS, land[:4] + trees[:1] + land[4:8]
+                             + trees[1:] + land[8:])
+    return path, [2, 3, 4, 5, 7, 8, 9, 10, 12, 13, 14, 15]
+
+
+def test_tree_problems_left_out_of_the_evaluation_and_counted(tmp_path, capsys):
+    """A problem on a blocked cell (the earlier release lists some on trees) no longer makes the evaluation refuse
+    the whole family: like the water problems it is left out before sampling and counted, with the first one's
+    file:line; ``python -m jaxnav.astar`` still reports it as an error of the file."""
+    import jaxnav.astar as astar_cmd
+    from jaxnav.errors import MapFormatError
+    from jaxnav.maps.mapio import load_pair
+
+    path, kept_lines = write_forest_pair(tmp_path)
+    with pytest.raises(MapFormatError, match=":6: start \\(x=1, y=1\\) is on a blocked cell"):
+        load_pair(path)
+    assert astar_cmd.main([str(path)]) == 2
+    assert f"error: {path}:6: start (x=1, y=1) is on a blocked cell" in capsys.readouterr().err
+    cache = solvers.MapCache()
+    [scen] = cache.scenarios([path])
+    assert len(scen) == 12 and scen.lines.tolist() == kept_lines
+    assert scen.positions().tolist() == [line - 2 for line in kept_lines]  # positions in the file kept
+    assert cache.left_out_blocked([path]) == (2, f"{path}:6") and cache.left_out([path]) == 0
+    grid = cache.grid(path)
+    assert not grid.blocked[scen.start[:, 0], scen.start[:, 1]].any()
+    assert not grid.blocked[scen.goal[:, 0], scen.goal[:, 1]].any()
+
+
+def test_cli_counts_the_tree_problems(tmp_path, tiny_run, capsys):
+    path, _ = write_forest_pair(tmp_path / "maps")
+    argv = ["--run", str(tiny_run), "--maps", str(tmp_path / "maps"), "--agents", "greedy", "--paths-per-map", "6",
+            "--maps-per-family", "1", "--time-paths", "0", "--generous-factor", "0", "--no-plots", "--json"]
+    assert evaluate_cmd.main(argv) == 0
+    out, err = capsys.readouterr()
+    note = (f"left out 2 problems that start or end on a blocked cell (@, O or T; the earlier release lists some on "
+            f"trees): wc3maps512 2 (first {path}:6)")
+    assert f"note: {note}" in err
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["families"]["wc3maps512"]["astar"]["paths"] == 6
+    results = json.loads((tiny_run / "results.json").read_text())
+    assert results["left_out_on_blocked"] == {"wc3maps512": {"problems": 2, "first": f"{path}:6"}}
+    assert results["left_out_on_water"] == {"wc3maps512": 0}
+    assert note in (tiny_run / "results.md").read_text().replace("Left out", "left out")
+    problems = results["protocols"]["strict"]["families"]["wc3maps512"]["problems"]
+    assert not {line for _, line in problems} & {6, 11}

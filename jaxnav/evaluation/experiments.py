@@ -521,14 +521,22 @@ class Evaluation:
     files: dict[str, str]  # what was written, by role
     cache: MapCache  # the maps read (for the pictures)
     left_out: dict[str, int] = dataclasses.field(default_factory=dict)  # family -> problems on water, not run
+    # family -> (problems on a blocked cell, not run; the first one's file:line or None)
+    left_out_blocked: dict[str, tuple[int, str | None]] = dataclasses.field(default_factory=dict)
 
     def left_out_note(self) -> str | None:
         """The one line that says how many problems were left out for their terrain, or None (none were)."""
         counts = {f: n for f, n in self.left_out.items() if n}
-        if not counts:
-            return None
-        return (f"left out {sum(counts.values())} problems that start or end on water (terrain the simulator "
-                "does not model): " + ", ".join(f"{f} {n}" for f, n in counts.items()))
+        blocked = {f: (n, first) for f, (n, first) in self.left_out_blocked.items() if n}
+        parts = []
+        if counts:
+            parts.append(f"left out {sum(counts.values())} problems that start or end on water (terrain the "
+                         "simulator does not model): " + ", ".join(f"{f} {n}" for f, n in counts.items()))
+        if blocked:
+            parts.append(f"left out {sum(n for n, _ in blocked.values())} problems that start or end on a blocked "
+                         "cell (@, O or T; the earlier release lists some on trees): "
+                         + ", ".join(f"{f} {n} (first {first})" for f, (n, first) in blocked.items()))
+        return "; ".join(parts) if parts else None
 
 
 def evaluate(agents: Mapping[str, tuple], families: Mapping[str, Sequence[Path]], protocols: Sequence[str],
@@ -551,7 +559,8 @@ def evaluate(agents: Mapping[str, tuple], families: Mapping[str, Sequence[Path]]
         maps = {res.family: res.maps for res in tables[specs[0].name]}
         piece_rows = protocol_pieces(families, maps, agents, settings, banks)
     left_out = {family: cache.left_out(paths) for family, paths in families.items()}
-    return Evaluation(specs, tables, piece_rows, curve_points, curve_timings, {}, cache, left_out)
+    blocked = {family: cache.left_out_blocked(paths) for family, paths in families.items()}
+    return Evaluation(specs, tables, piece_rows, curve_points, curve_timings, {}, cache, left_out, blocked)
 
 
 def quick_evaluate(run_dir: str | Path, maps: Sequence[str | Path] | None = None, progress: bool = True) -> str:

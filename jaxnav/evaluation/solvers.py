@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.maps.mapio import GridMap, Scenarios, land_only, load_pair
+from jaxnav.maps.mapio import GridMap, Scenarios, land_only, load_pair, on_blocked, passable_only
 from jaxnav.maps.problems import Problems
 
 
@@ -78,31 +78,45 @@ class MapCache:
         self._pairs: dict[str, tuple[GridMap, Scenarios]] = {}
         self._scens: dict[str, Scenarios] = {}
         self._left_out: dict[str, int] = {}
+        self._left_out_blocked: dict[str, tuple[int, str | None]] = {}
 
     def scenarios(self, paths: Sequence[str | Path]) -> list[Scenarios]:
         """The problems of the scenario files ``paths`` that the simulator models: each file's, read with its
-        map, less those that start or end on water (terrain the simulator does not model; :meth:`left_out`)."""
+        map, less those that start or end on a blocked cell (the earlier release lists some on trees;
+        :meth:`left_out_blocked`), then less those that start or end on water (terrain the simulator does not
+        model; :meth:`left_out`)."""
         out = []
         for p in paths:
             key = str(p)
             if key not in self._scens:
                 self.grid(p)
                 grid, scen = self._pairs[key]
-                self._scens[key] = land_only(grid, scen)
-                self._left_out[key] = len(scen) - len(self._scens[key])
+                passable = passable_only(grid, scen)
+                bad = np.flatnonzero(on_blocked(grid, scen))
+                self._left_out_blocked[key] = (int(bad.size), f"{p}:{int(scen.lines[bad[0]])}" if bad.size else None)
+                self._scens[key] = land_only(grid, passable)
+                self._left_out[key] = len(passable) - len(self._scens[key])
             out.append(self._scens[key])
         return out
 
     def left_out(self, paths: Sequence[str | Path]) -> int:
-        """How many problems of ``paths`` :meth:`scenarios` left out (they start or end on water)."""
+        """How many problems of ``paths`` :meth:`scenarios` left out for water (they start or end on it)."""
         self.scenarios(paths)
         return sum(self._left_out[str(p)] for p in paths)
 
+    def left_out_blocked(self, paths: Sequence[str | Path]) -> tuple[int, str | None]:
+        """``(count, first)``: how many problems of ``paths`` :meth:`scenarios` left out because they start or end
+        on a blocked cell, and the first one's ``file:line`` (None when there are none)."""
+        self.scenarios(paths)
+        counts = [self._left_out_blocked[str(p)] for p in paths]
+        return sum(n for n, _ in counts), next((first for n, first in counts if n), None)
+
     def grid(self, scen_path: str | Path) -> GridMap:
-        """The map beside ``scen_path``, checked against its scenarios."""
+        """The map beside ``scen_path``, checked against its scenarios (their map name and size; problems on
+        blocked cells are kept here and left out by :meth:`scenarios`)."""
         key = str(scen_path)
         if key not in self._pairs:
-            self._pairs[key] = load_pair(scen_path)
+            self._pairs[key] = load_pair(scen_path, keep_blocked=True)
         return self._pairs[key][0]
 
     def grids(self, problems: Problems) -> list[GridMap]:

@@ -304,15 +304,17 @@ def read_scen(path: str | Path, grid: GridMap | None = None) -> Scenarios:
     return scen
 
 
-def check_scen_against_map(scen: Scenarios, grid: GridMap) -> None:
-    """Raise :class:`MapFormatError` on the first problem that does not fit ``grid`` (wrong map, or a start or
-    goal on ``@``, ``O`` or ``T``; water is a terrain of its own, not blocked here)."""
+def check_scen_against_map(scen: Scenarios, grid: GridMap, cells: bool = True) -> None:
+    """Raise :class:`MapFormatError` on the first problem that does not fit ``grid`` (wrong map, or, with
+    ``cells``, a start or goal on ``@``, ``O`` or ``T``; water is a terrain of its own, not blocked here)."""
     path = scen.path or f"{scen.map_name}.map.scen"
     if scen.map_name != grid.name:
         raise MapFormatError(path, int(scen.lines[0]), f"scenarios are for map {scen.map_name!r}, not {grid.name!r}")
     if (scen.height, scen.width) != (grid.height, grid.width):
         raise MapFormatError(path, int(scen.lines[0]),
                              f"map size {scen.width}x{scen.height} but {grid.name}.map is {grid.width}x{grid.height}")
+    if not cells:
+        return
     impassable = grid.impassable()
     for label, cells in (("start", scen.start), ("goal", scen.goal)):
         bad = np.flatnonzero(impassable[cells[:, 0], cells[:, 1]])
@@ -356,14 +358,35 @@ def map_path_for_scen(scen_path: str | Path) -> Path:
     raise MapFormatError(scen_path, None, "a scenario file's name must end in .map.scen")
 
 
-def load_pair(scen_path: str | Path) -> tuple[GridMap, Scenarios]:
-    """Read a scenario file and the map beside it, checked against each other."""
+def load_pair(scen_path: str | Path, keep_blocked: bool = False) -> tuple[GridMap, Scenarios]:
+    """Read a scenario file and the map beside it, checked against each other: a problem that starts or ends on a
+    blocked cell (``@``, ``O``, ``T``) is a :class:`MapFormatError` naming its line, or, with ``keep_blocked``,
+    kept for :func:`passable_only` to leave out (the map's name and size are checked either way)."""
     scen_path = Path(scen_path)
     map_path = map_path_for_scen(scen_path)
     if not map_path.exists():
         raise MapFormatError(scen_path, None, f"no map file {map_path.name} beside it")
     grid = read_map(map_path)
-    return grid, read_scen(scen_path, grid)
+    if not keep_blocked:
+        return grid, read_scen(scen_path, grid)
+    scen = read_scen(scen_path)
+    check_scen_against_map(scen, grid, cells=False)
+    return grid, scen
+
+
+def on_blocked(grid: GridMap, scen: Scenarios) -> np.ndarray:
+    """bool[N]: which problems of ``scen`` start or end on a blocked cell of ``grid`` (``@``, ``O``, ``T``; not
+    water). The benchmark's earlier release (``version 1.0``, Warcraft III maps) lists some on trees."""
+    impassable = grid.impassable()
+    return impassable[scen.start[:, 0], scen.start[:, 1]] | impassable[scen.goal[:, 0], scen.goal[:, 1]]
+
+
+def passable_only(grid: GridMap, scen: Scenarios) -> Scenarios:
+    """The problems of ``scen`` that neither start nor end on a blocked cell of ``grid`` (:func:`on_blocked`;
+    ``scen`` itself when there are none; ``len(scen) - len(result)`` were left out, the first at line
+    ``scen.lines[np.flatnonzero(on_blocked(grid, scen))[0]]``)."""
+    bad = on_blocked(grid, scen)
+    return scen.take(np.flatnonzero(~bad)) if bad.any() else scen
 
 
 def land_only(grid: GridMap, scen: Scenarios) -> Scenarios:

@@ -337,6 +337,9 @@ def results_payload(ev, settings, command: str, run_dir: Path) -> dict:
         "pieces": pieces,
         "files": ev.files,
         "left_out_on_water": dict(ev.left_out),  # family -> problems not run (start or end on water)
+        # family -> {"problems": not run (start or end on a blocked cell), "first": its file:line or None}
+        "left_out_on_blocked": {f: {"problems": n, "first": first}
+                                for f, (n, first) in ev.left_out_blocked.items()},
     }
 
 
