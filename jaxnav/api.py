@@ -101,14 +101,20 @@ def load_agent(run_dir, name: str | None = None) -> Agent:
 @dataclasses.dataclass(frozen=True, eq=False)
 class ProblemSet:
     """Problems on maps: the maps (``grids``) and the problems as one :class:`~jaxnav.sim.bank.ScenarioBatch`
-    (NumPy: ``start``, ``goal`` i32[N, 2] (row, col), ``optimal`` f32[N] (A*, inf if unreachable),
-    ``astar_steps`` i32[N] (-1 if unreachable), ``map_index`` into ``grids``)."""
+    (NumPy: ``start``, ``goal`` i32[N, 2] (row, col), ``optimal`` f32[N] (A*'s length), ``astar_steps`` i32[N]
+    (A*'s moves), ``map_index`` into ``grids``). :func:`problems` admits reachable goals only."""
 
     grids: tuple[GridMap, ...]
     batch: ScenarioBatch
 
     def __len__(self) -> int:
         return len(self.batch)
+
+    def __repr__(self) -> str:
+        """One line: how many problems on which map(s), never the cells."""
+        maps = ", ".join(f"{g.name!r} {g.height}x{g.width}" for g in self.grids)
+        n = len(self)
+        return f"ProblemSet({n} problems on {maps}; start/goal [{n}, 2], optimal/astar_steps [{n}])"
 
     @property
     def start(self) -> np.ndarray:
@@ -150,7 +156,9 @@ def _cells(value, name: str) -> np.ndarray:
 def problems(grid_or_map, starts, goals) -> ProblemSet:
     """Problems from ``starts[i]`` to ``goals[i]`` ((row, col) each) on one map: a NumPy bool array (True =
     blocked), a :class:`~jaxnav.maps.mapio.GridMap` or a ``.map`` file; A* solves each on the host (optimal
-    length and step count: the step budgets). A one-line :class:`~jaxnav.errors.InputError` names a bad value."""
+    length and step count: the step budgets). A one-line :class:`~jaxnav.errors.InputError` names a bad value,
+    also a goal that cannot be reached from its start (no budget and no success rate would mean anything: the
+    problem index, its start and goal are named)."""
     from jaxnav.planning.optimal import solve_each
 
     grids = grids_of(grid_or_map)
@@ -168,7 +176,13 @@ def problems(grid_or_map, starts, goals) -> ProblemSet:
                 raise InputError(f"{name} {i} ({r}, {c}) is on a blocked cell of map {grid.name!r}")
     solved = [res for res, _ in solve_each([grid.blocked], np.zeros(len(start), np.int32), start, goal)]
     optimal = np.array([res.length for res in solved], np.float32)
-    steps = np.array([len(res.actions) if np.isfinite(res.length) else -1 for res in solved], np.int32)
+    unreachable = np.flatnonzero(~np.isfinite(optimal))
+    if unreachable.size:
+        i = int(unreachable[0])
+        raise InputError(f"problem {i}: goal ({goal[i, 0]}, {goal[i, 1]}) cannot be reached from start "
+                         f"({start[i, 0]}, {start[i, 1]}) on map {grid.name!r} ({unreachable.size} of {len(start)} "
+                         f"problems have no path)")
+    steps = np.array([len(res.actions) for res in solved], np.int32)
     batch = ScenarioBatch(map_index=np.zeros(len(start), np.int32), start=start, goal=goal, optimal=optimal,
                           astar_steps=steps)
     return ProblemSet(grids=(grid,), batch=batch)
@@ -193,6 +207,18 @@ class Outcome:
     @property
     def success_rate(self) -> float:
         return float(np.mean(self.success))
+
+    def __repr__(self) -> str:
+        """One line: the counts, the success rate, the mean steps, the arrays' shapes (never the walks' cells)."""
+        n = len(self.success)
+        if n == 0:
+            return f"Outcome(agent={self.agent!r}, 0 problems)"
+        walked = sum(len(c) for c in self.cells)
+        return (f"Outcome(agent={self.agent!r}, {n} problems: {int(np.sum(self.success))} success, "
+                f"{int(np.sum(self.collision))} collision, {int(np.sum(self.timeout))} timeout; success rate "
+                f"{self.success_rate:.3f}, mean steps {float(np.mean(self.steps)):.1f}; arrays "
+                f"success/collision/timeout/steps/length/optimal [{n}], cells {n} walks of [L_i, 2] "
+                f"({walked} cells))")
 
 
 def _trimmed(cells: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -237,21 +263,37 @@ def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome
 
 def plot_paths(grid_or_problems, problems: ProblemSet | None = None, *outcomes: Outcome, ax=None, path=None):
     """A matplotlib figure of the map with every problem's start (green) and goal (star) and each outcome's walks;
-    ``plot_paths(grid, problems, outcome, ...)`` or ``plot_paths(problems, outcome, ...)``; ``path`` also saves a
-    PNG."""
+    ``plot_paths(grid, problems, outcome, ...)`` draws ``grid`` (a NumPy bool array, a GridMap or a ``.map``
+    file: e.g. the true map under walks planned on another of the same size; a grid of another shape than the
+    problems' map is a one-line :class:`~jaxnav.errors.InputError`), ``plot_paths(problems, outcome, ...)`` the
+    problems' own map; ``path`` also saves a PNG."""
     from jaxnav.reporting.plots import plot_walks
 
+    grid = None
     if isinstance(grid_or_problems, ProblemSet):
         if problems is not None:
             outcomes = (problems, *outcomes)
         problems = grid_or_problems
+    else:
+        grid = grid_or_problems
     if not isinstance(problems, ProblemSet):
         raise InputError("plot_paths: give the problems from jaxnav.problems(...)")
+    own = problems.grids[0]
+    if grid is not None:
+        grids = grids_of(grid)
+        if len(grids) != 1:
+            raise InputError(f"plot_paths: one map to draw, got {len(grids)}")
+        grid = grids[0]
+        if grid.blocked.shape != own.blocked.shape:
+            raise InputError(f"plot_paths: the map given is {grid.height}x{grid.width} but the problems are on the "
+                             f"{own.height}x{own.width} map {own.name!r}")
+    else:
+        grid = own
     for o in outcomes:
         if not isinstance(o, Outcome) or len(o.success) != len(problems):
             raise InputError("plot_paths: every outcome must be a jaxnav.rollout(...) result on these problems")
     walks = [(o.agent, o.cells, o.success) for o in outcomes]
-    return plot_walks(problems.grids[0].blocked, problems.start, problems.goal, walks, ax=ax, path=path)
+    return plot_walks(grid.blocked, problems.start, problems.goal, walks, ax=ax, path=path)
 
 
 __all__ = ["PLANNER_NAMES", "Agent", "Observation", "Outcome", "ProblemSet", "Protocol", "load_agent", "make",

@@ -151,6 +151,60 @@ def test_bad_actions_and_keys_are_one_line_errors(small_env):
     assert np.asarray(new.env.pos).tolist() == np.asarray(state.env.pos).tolist()
 
 
+def test_traced_out_of_range_moves_are_flagged_in_info():
+    """A traced move outside 0..7 (plain jnp.int32, jit, vmap, scan) stays and counts the step, as an illegal move
+    does, and says so: ``info["invalid_action"]`` is True for it and False for every move 0..7."""
+    env, params = jaxnav.make(maps=[corridor()], goals_per_map=1, starts_per_goal=4)
+    state = state_at(env, params, (2, 3), (2, 5), 10)  # the middle of the room: every move is legal
+    key = jax.random.key(0)
+    for action in (8, -1, 100):
+        for step in (env.step, jax.jit(env.step)):
+            _, new, reward, terminated, truncated, info = step(key, state, jnp.int32(action), params)
+            assert bool(info["invalid_action"]), (action, step)
+            assert np.asarray(new.env.pos).tolist() == [2, 3] and int(new.env.steps) == 1
+            assert not bool(terminated) and not bool(truncated) and float(reward) == pytest.approx(-0.01)
+    for action in range(8):
+        assert not bool(env.step(key, state, jnp.int32(action), params)[5]["invalid_action"])
+    actions = jnp.array([0, 8, 3, -2, 7, 9], jnp.int32)
+    batch = jax.tree_util.tree_map(lambda x: jnp.stack([x] * len(actions)), state)
+    keys = jax.random.split(key, len(actions))
+    info = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))(keys, batch, actions, params)[5]
+    assert info["invalid_action"].tolist() == [False, True, False, True, False, True]
+
+    def one(state, action):
+        _, state, _, _, _, info = env.step(key, state, action, params)
+        return state, info["invalid_action"]
+
+    _, flags = jax.lax.scan(one, state, jnp.array([1, 8, 2, -5], jnp.int32))
+    assert flags.tolist() == [False, True, False, True]
+    paper, pparams = jaxnav.make(maps=[corridor()], protocol="paper", goals_per_map=1, starts_per_goal=4)
+    pstate = state_at(paper, pparams, (2, 3), (2, 5), 10)
+    info = jax.jit(paper.step)(key, pstate, jnp.int32(8), pparams)[5]
+    assert bool(info["invalid_action"]) and bool(info["collision"])  # the argmax rule: an illegal move collides
+
+
+def test_action_mask_at_reset_and_after_a_step():
+    """``env.action_mask(state)`` is the legal-move mask of a state: after reset (vmapped too) the protocol's rule
+    at the start cell, and after a step exactly ``info["action_mask"]``."""
+    from jaxnav.sim.env import legal_moves
+
+    for protocol in ("strict", "paper"):
+        env, params = jaxnav.make(maps=[wall_map(), corridor()], protocol=protocol, goals_per_map=2,
+                                  starts_per_goal=16)
+        keys = jax.random.split(jax.random.key(0), 32)
+        obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+        mask = jax.vmap(env.action_mask)(states)
+        assert mask.shape == (32, 8) and mask.dtype == jnp.bool_
+        np.testing.assert_array_equal(mask, jax.vmap(legal_moves, in_axes=(None, 0, None))(params.bank, states.env, env.protocol))
+        if protocol == "strict":
+            np.testing.assert_array_equal(mask, np.asarray(obs[:, :8]) > 0)
+        actions = jax.random.randint(jax.random.key(1), (32,), 0, 8)
+        _, new, _, _, _, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)
+        np.testing.assert_array_equal(jax.vmap(env.action_mask)(new), info["action_mask"])
+        _, one = env.reset(jax.random.key(3), params)
+        np.testing.assert_array_equal(env.action_mask(one, params), jax.jit(env.action_mask)(one))
+
+
 def test_mask_in_the_observation():
     env, params = jaxnav.make(maps=[wall_map()], goals_per_map=1, starts_per_goal=8, mask_in_obs=True)
     obs, state = env.reset(jax.random.key(0), params)
@@ -179,6 +233,46 @@ def test_make_bad_options():
         jaxnav.make(maps=[wall_map()], protocol="lenient")
     with pytest.raises(InputError, match="step_cost"):
         jaxnav.make(maps=[wall_map()], step_cost=-1)
+
+
+@pytest.mark.parametrize("option, value, words", [
+    ("shaping_gamma", float("nan"), "shaping_gamma must be a number in \\(0, 1\\], got nan"),
+    ("shaping_gamma", 1.5, "shaping_gamma must be a number in \\(0, 1\\], got 1.5"),
+    ("shaping_gamma", 0.0, "shaping_gamma must be a number in \\(0, 1\\], got 0.0"),
+    ("max_distance", -1, "max_distance must be a number >= min_length \\(1.0; inf: every problem\\), got -1"),
+    ("max_distance", 0.5, "max_distance must be a number >= min_length"),
+    ("max_distance", float("nan"), "max_distance must be a number >= min_length .*, got nan"),
+    ("goal_reward", float("inf"), "goal_reward must be a finite number >= 0, got inf"),
+    ("goal_reward", -1.0, "goal_reward must be a finite number >= 0, got -1.0"),
+    ("goal_reward", "1", "goal_reward must be a finite number >= 0, got '1'"),
+    ("shaping", float("nan"), "shaping must be a finite number >= 0, got nan"),
+    ("step_cost", float("nan"), "step_cost must be a finite number >= 0, got nan"),
+    ("revisit_penalty", float("inf"), "revisit_penalty must be a finite number >= 0, got inf"),
+    ("min_length", -1.0, "min_length must be a finite number >= 0, got -1.0"),
+    ("max_length", float("nan"), "max_length must be a finite number >= 0, got nan"),
+    ("max_length", 0.5, "max_length must be at least min_length \\(1.0\\), got 0.5"),
+    ("goals_per_map", 2.5, "goals_per_map must be a positive integer, got 2.5"),
+    ("goals_per_map", float("nan"), "goals_per_map must be a positive integer, got nan"),
+    ("starts_per_goal", True, "starts_per_goal must be a positive integer, got True"),
+    ("revisit_window", 0, "revisit_window must be a positive integer, got 0"),
+    ("seed", -1, "seed must be an integer >= 0, got -1"),
+    ("seed", "0", "seed must be an integer >= 0, got '0'"),
+    ("field_dtype", "float64", "field_dtype must be one of float32, float16, got 'float64'"),
+    ("mask_in_obs", "yes", "mask_in_obs must be True or False, got 'yes'"),
+    ("cache_dir", 3, "cache_dir must be a folder"),
+])
+def test_make_checks_every_numeric_option(option, value, words):
+    """NaN shaping_gamma made every reward NaN; max_distance=-1 made every reset draw the one shortest problem;
+    a string, a bool for a count or a NaN count: each a one-line InputError naming the option and its value."""
+    with pytest.raises(InputError, match=words) as err:
+        jaxnav.make(maps=[wall_map()], **{"goals_per_map": 1, "starts_per_goal": 4, option: value})
+    assert "\n" not in str(err.value)
+
+
+def test_make_accepts_numpy_numbers_and_the_edges():
+    env, params = jaxnav.make(maps=[wall_map()], goals_per_map=np.int64(1), starts_per_goal=4, shaping_gamma=1.0,
+                              max_distance=1.0, goal_reward=np.float32(0.0), seed=np.int32(2), max_length=5.0)
+    assert env.rewards.gamma == 1.0 and float(params.max_distance) == 1.0
 
 
 def test_make_reads_a_folder_of_map_files(tmp_path):
@@ -220,6 +314,19 @@ def test_problems_from_a_numpy_map():
 def test_problems_bad_input(starts, goals, words):
     with pytest.raises(InputError, match=words):
         jaxnav.problems(wall_map(), starts, goals)
+
+
+def test_problems_refuse_an_unreachable_goal():
+    """A goal walled off from its start has no A* length and no budget: a one-line error naming the problem, its
+    start and goal, instead of a problem that every agent 'times out' on at step 0."""
+    grid = wall_map()
+    grid[:, 12] = True  # the wall now splits the map in two
+    with pytest.raises(InputError, match=r"problem 1: goal \(3, 20\) cannot be reached from start \(2, 2\) on map "
+                                         r"'map0' \(1 of 2 problems have no path\)") as err:
+        jaxnav.problems(grid, [(2, 2), (2, 2)], [(20, 3), (3, 20)])
+    assert "\n" not in str(err.value)
+    probs = jaxnav.problems(grid, [(2, 2), (2, 20)], [(20, 3), (3, 22)])  # both on their own side: fine
+    assert np.isfinite(probs.optimal).all() and (probs.astar_steps > 0).all()
 
 
 def lstm_agent(seed: int = 0) -> jaxnav.Agent:
@@ -340,6 +447,43 @@ def test_plot_paths_draws_every_walk(tmp_path):
     assert jaxnav.plot_paths(probs, out) is not None
     with pytest.raises(InputError):
         jaxnav.plot_paths(grid, probs, "not an outcome")
+
+
+def test_plot_paths_draws_the_grid_it_is_given():
+    """The grid argument is what is drawn (it used to be ignored for the problems' own map); a grid of another shape
+    is a one-line error naming both sizes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    grid = wall_map()
+    probs = jaxnav.problems(grid, [(2, 2)], [(21, 21)])
+    out = jaxnav.rollout("greedy", probs)
+    other = grid.copy()
+    other[0:3, 20:24] = True  # the same size, other cells
+    drawn = np.asarray(jaxnav.plot_paths(other, probs, out).axes[0].get_images()[0].get_array())
+    np.testing.assert_array_equal(drawn, other)
+    np.testing.assert_array_equal(np.asarray(jaxnav.plot_paths(probs, out).axes[0].get_images()[0].get_array()), grid)
+    with pytest.raises(InputError, match="plot_paths: the map given is 30x24 but the problems are on the 24x24 map "
+                                         "'map0'") as err:
+        jaxnav.plot_paths(np.zeros((30, 24), bool), probs, out)
+    assert "\n" not in str(err.value)
+    with pytest.raises(InputError, match="expected a bool array"):
+        jaxnav.plot_paths(np.zeros((24, 24), np.uint8), probs, out)
+
+
+def test_outcome_and_problems_print_short():
+    grid = wall_map()
+    probs = jaxnav.problems(grid, [(2, 2), (22, 2), (2, 20)], [(21, 21), (2, 20), (2, 22)])
+    out = jaxnav.rollout("dstar-lite", probs)
+    text = repr(out)
+    assert str(out) == text and "\n" not in text and len(text) < 300
+    n_steps = float(np.mean(out.steps))
+    assert text.startswith("Outcome(agent='dstar-lite', 3 problems: 3 success, 0 collision, 0 timeout; success rate "
+                           f"1.000, mean steps {n_steps:.1f}; arrays success/collision/timeout/steps/length/optimal "
+                           "[3], cells 3 walks of [L_i, 2]")
+    assert f"({sum(len(c) for c in out.cells)} cells))" in text
+    assert repr(probs) == ("ProblemSet(3 problems on 'map0' 24x24; start/goal [3, 2], optimal/astar_steps [3])")
+    assert str(probs) == repr(probs)
 
 
 def test_load_agent_errors(tmp_path):

@@ -27,9 +27,11 @@ timeout is a truncation, so ``phi(s')`` is kept there: the discounted shaping of
 
 The observation: f32[11] (:func:`jaxnav.sim.sensing.observe`: 8 ranges, angle and distance to the goal, previous
 move); with ``mask_in_obs`` an :class:`Observation` ``(vector f32[11], action_mask bool[8])`` as Jumanji has it.
-The legal-move mask is always ``info["action_mask"]`` (of the returned observation). The state carries its cell's
-observation, legal moves and shaping potential (:class:`NavState`), kept by every step and reset: a step looks the
-new cell's ranges up once and gathers one distance-field value, and a reset gathers one packed :class:`Pool` row.
+The legal-move mask is always ``info["action_mask"]`` (of the returned observation) and ``env.action_mask(state)``
+(the same mask, e.g. after ``reset``); ``info["invalid_action"]`` flags a traced move outside 0..7. The state
+carries its cell's observation, legal moves and shaping potential (:class:`NavState`), kept by every step and reset:
+a step looks the new cell's ranges up once and gathers one distance-field value, and a reset gathers one packed
+:class:`Pool` row.
 
 Memory of the fields: a fixed set of ``G`` goals per map (``goals_per_map``), each with one
 distance field of its map's cells packed flat like the bank (:class:`TrainData`), stored as
@@ -43,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -472,15 +475,26 @@ class NavEnv:
         obs, legal = observe_episode(params, self.protocol, state)
         return self._observation(obs, legal), state
 
+    def action_mask(self, state: NavState, params: EnvParams | None = None):
+        """bool[8]: the legal moves of ``state``'s agent (the protocol's rule), e.g. right after ``reset``; the same
+        mask ``step`` reports as ``info["action_mask"]`` for the state it returns (``jax.vmap`` it for a batch)."""
+        del params  # the state carries its legal moves
+        return observe_episode(None, self.protocol, state)[1]
+
     def step(self, key, state: NavState, action, params: EnvParams | None = None):
         """``(obs, state, reward, terminated, truncated, info)`` after ``action`` (an integer move); a finished episode
         is replaced by a new one drawn with ``key`` (``obs`` is then its first observation; the finished episode's
-        last one is ``info["final_observation"]``)."""
+        last one is ``info["final_observation"]``).
+
+        A Python integer outside 0..7 is a one-line :class:`~jaxnav.errors.InputError`; a traced one (under
+        ``jit``, ``vmap`` or ``scan``) cannot be checked on the host, so it is taken as an illegal move (the agent
+        stays and the step counts; under the ``argmax`` move rule a collision) and ``info["invalid_action"]``
+        (bool[]) is True for it (False for a move 0..7)."""
         params = self.default_params if params is None else params
         key = key_data(key, "NavEnv.step")
         action = _check_action(action)
         legal = state.legal
-        inside = (action >= 0) & (action < NUM_MOVES)  # a traced move outside 0..7 is an illegal move
+        inside = (action >= 0) & (action < NUM_MOVES)  # a traced move outside 0..7 is an illegal move (and flagged)
         action, legal = jnp.clip(action, 0, NUM_MOVES - 1), legal & inside
         stepped, report = advance(params, self.protocol, self.rewards, state, action, legal)
         new = auto_reset(params, self.protocol, self.rewards, stepped, key, params.max_distance)
@@ -491,7 +505,7 @@ class NavEnv:
         info = {"action_mask": mask, "success": report.success, "collision": report.collision,
                 "steps": report.steps, "budget": report.budget, "length": report.length,
                 "episode_return": report.ret, "terminated": terminated, "truncated": truncated,
-                "final_observation": self._observation(final, final_mask)}
+                "final_observation": self._observation(final, final_mask), "invalid_action": ~inside}
         return self._observation(obs, mask), new, report.reward, terminated, truncated, info
 
 
@@ -564,21 +578,52 @@ def grid_from_array(blocked, name: str = "map") -> GridMap:
     return GridMap(name, arr.copy())
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def check_make_options(opt: dict) -> None:
+    """A one-line :class:`~jaxnav.errors.InputError` naming the first of :func:`make`'s options (all of
+    :data:`MAKE_OPTIONS`, defaults filled in) that is of the wrong type or out of range: counts are positive integers
+    (``seed`` >= 0), rewards and costs finite and >= 0, ``shaping_gamma`` in (0, 1], lengths finite with
+    ``0 <= min_length <= max_length``, ``max_distance`` >= ``min_length`` (inf: no curriculum; below the shortest
+    problem every reset would draw that one problem), ``mask_in_obs`` a bool."""
+    def bad(key, want):
+        return InputError(f"make: {key} must be {want}, got {opt[key]!r}")
+
+    for key in ("goals_per_map", "starts_per_goal", "revisit_window", "seed"):
+        value = opt[key]
+        low = 0 if key == "seed" else 1
+        if not _is_number(value) or not math.isfinite(value) or int(value) != value or value < low:
+            raise bad(key, "an integer >= 0" if key == "seed" else "a positive integer")
+    for key in ("goal_reward", "step_cost", "shaping", "revisit_penalty", "min_length", "max_length"):
+        if not _is_number(opt[key]) or not (math.isfinite(opt[key]) and opt[key] >= 0):
+            raise bad(key, "a finite number >= 0")
+    if not _is_number(opt["shaping_gamma"]) or not 0 < opt["shaping_gamma"] <= 1:
+        raise bad("shaping_gamma", "a number in (0, 1]")
+    if opt["max_length"] < opt["min_length"]:
+        raise bad("max_length", f"at least min_length ({opt['min_length']!r})")
+    if not _is_number(opt["max_distance"]) or not opt["max_distance"] >= opt["min_length"]:
+        raise bad("max_distance", f"a number >= min_length ({opt['min_length']!r}; inf: every problem)")
+    if opt["field_dtype"] not in FIELD_DTYPES:
+        raise bad("field_dtype", f"one of {', '.join(FIELD_DTYPES)}")
+    if not isinstance(opt["mask_in_obs"], bool | np.bool_):
+        raise bad("mask_in_obs", "True or False")
+    if opt["cache_dir"] is not None and not isinstance(opt["cache_dir"], str | Path):
+        raise bad("cache_dir", "a folder (str or Path) or None")
+
+
 def make(maps=None, protocol="strict", **options) -> tuple[NavEnv, EnvParams]:
     """``(env, params)``: the environment on ``maps`` (see :func:`grids_of`; None = the embedded default training
     maps, nothing to download) under ``protocol`` ("strict", "paper" or a :class:`~jaxnav.sim.env.Protocol`), and its
-    :class:`EnvParams` (host-built, seeded). Options: :data:`MAKE_OPTIONS`."""
+    :class:`EnvParams` (host-built, seeded). Options: :data:`MAKE_OPTIONS`, each checked (:func:`check_make_options`):
+    a wrong type or a value out of range is a one-line :class:`~jaxnav.errors.InputError` naming it."""
     unknown = sorted(set(options) - set(MAKE_OPTIONS))
     if unknown:
         raise InputError(f"make: unknown option {unknown[0]!r} (options: {', '.join(MAKE_OPTIONS)})")
     opt = {k: options.get(k, default) for k, (default, _) in MAKE_OPTIONS.items()}
     proto = protocol_of(protocol)
-    for key in ("goals_per_map", "starts_per_goal", "revisit_window"):
-        if int(opt[key]) != opt[key] or opt[key] < 1:
-            raise InputError(f"make: {key} must be a positive integer, got {opt[key]!r}")
-    for key in ("step_cost", "revisit_penalty", "goal_reward", "shaping"):
-        if not (math.isfinite(float(opt[key])) and float(opt[key]) >= 0):
-            raise InputError(f"make: {key} must be a finite number >= 0, got {opt[key]!r}")
+    check_make_options(opt)
     if maps is None:
         from jaxnav.maps.generators import default_maps
         from jaxnav.maps.mapio import load_pair
