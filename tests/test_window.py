@@ -13,6 +13,7 @@ import pytest
 
 from jaxnav.agents import field as F
 from jaxnav.agents import window as W
+from jaxnav.agents.ring import slot_offsets
 from jaxnav.errors import ConfigError
 from jaxnav.moves import DCOL, DROW
 from jaxnav.planning import knowledge as kn
@@ -139,7 +140,7 @@ def test_edge_forms_and_ring_offsets_agree():
     for size in (16, 64, 24):
         idx = np.arange(size)
         for centre in ([0, 0], [-37, 5], [1000, -999]):
-            rows, cols = W.slot_offsets(size, jnp.asarray(centre, jnp.int32))
+            rows, cols = slot_offsets(size, jnp.asarray(centre, jnp.int32))
             np.testing.assert_array_equal(np.asarray(rows), np.mod(idx - centre[0] + size // 2, size) - size // 2)
             np.testing.assert_array_equal(np.asarray(cols), np.mod(idx - centre[1] + size // 2, size) - size // 2)
 

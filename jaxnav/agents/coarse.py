@@ -47,6 +47,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.agents.ring import inside_window, slot_offsets, wrap_reader
 from jaxnav.errors import ConfigError
 from jaxnav.moves import DCOL, DROW, NUM_MOVES, SQRT2, STEP_COST
 
@@ -113,13 +114,6 @@ def block_of(cfg: CoarseConfig, q):
     return jnp.right_shift(jnp.asarray(q, jnp.int32), jnp.int32(int(cfg.block).bit_length() - 1))
 
 
-def slot_offsets(size: int, centre):
-    """``(row i32[C], col i32[C])``: each slot row / column's block offset from ``centre``, in ``[-C/2, C/2 - 1]``."""
-    half, mask = size // 2, jnp.int32(size - 1)
-    idx = jnp.arange(size, dtype=jnp.int32)
-    return ((idx - centre[0] + half) & mask) - half, ((idx - centre[1] + half) & mask) - half
-
-
 def shift(cfg: CoarseConfig, state: CoarseState, centre) -> CoarseState:
     """The ring recentred on block ``centre`` (i32[2]): every slot whose block changed is forgotten (0, inf, inf)."""
     new_r, new_c = slot_offsets(cfg.size, centre)
@@ -156,27 +150,11 @@ def absorb(cfg: CoarseConfig, state: CoarseState, cell, field, cell_centre) -> C
         memory=state.memory.at[at].set(jnp.where(jnp.isfinite(seen), seen, old_memory), unique_indices=True))
 
 
-def _read(x, a: int, b: int):
-    """``x`` [C, C] read at slot ``s + (a, b)`` for every slot (toroidal, ``|a|, |b| <= 1``): a roll."""
-    return jnp.roll(x, (-a, -b), axis=(0, 1))
-
-
 def weights(cfg: CoarseConfig, blocked):
     """f32[C, C]: ``b * (1 + wall_cost * n / b^2)`` of each slot's block (its moves' price per unit of length)."""
     b = cfg.block
     share = jnp.float32(cfg.wall_cost / (b * b)) * blocked.astype(jnp.float32)
     return (jnp.float32(1.0) + share) * jnp.float32(b)
-
-
-def edge_list(cfg: CoarseConfig, state: CoarseState) -> list:
-    """8 bool[C, C]: move ``k`` from each slot's block stays in the ring (the block graph's edges)."""
-    half = cfg.size // 2
-    orow, ocol = slot_offsets(cfg.size, state.centre)
-    out = []
-    for k in range(NUM_MOVES):
-        r, c = orow + int(DROW[k]), ocol + int(DCOL[k])
-        out.append(((r >= -half) & (r < half))[:, None] & ((c >= -half) & (c < half))[None, :])
-    return out
 
 
 def octile_blocks(rows, cols):
@@ -206,21 +184,25 @@ def bound(cfg: CoarseConfig, centre):
 
 
 def _sweep_fn(cfg: CoarseConfig, state: CoarseState):
-    """The coarse operator (module docstring), its edges, sources, weights and floors fixed."""
-    edges = edge_list(cfg, state)
+    """The coarse operator (module docstring), its sources, weights and floors fixed. Every move that stays in the
+    ring is an edge: a row and a column condition on the slots' offsets, fused into the sweep."""
+    half = cfg.size // 2
+    orow, ocol = slot_offsets(cfg.size, state.centre)
     src = sources(cfg, state)
     w = weights(cfg, state.blocked)
     limit = bound(cfg, state.centre)
-    floor = state.memory
+    floor = jnp.where(jnp.isfinite(state.memory), state.memory, -jnp.float32(jnp.inf))  # -inf: no floor
     inf = jnp.float32(jnp.inf)
 
     def sweep(d):
+        read = wrap_reader(d, 1)  # padded once, read by eight slices
         best = src
         for k in range(NUM_MOVES):
-            cand = jnp.where(edges[k], _COST[k] * w + _read(d, int(DROW[k]), int(DCOL[k])), inf)
+            dr, dc = int(DROW[k]), int(DCOL[k])
+            cand = jnp.where(inside_window(orow, ocol, dr, dc, half), _COST[k] * w + read(dr, dc), inf)
             best = jnp.where(cand < best, cand, best)
         best = jnp.where(best > limit, inf, best)
-        return jnp.where(jnp.isfinite(floor) & (floor > best), floor, best)
+        return jnp.where(floor > best, floor, best)  # max(memory, best); best = inf stays inf
 
     return sweep
 
@@ -276,5 +258,4 @@ def border_values(cfg: CoarseConfig, state: CoarseState, fine_size: int, cell_ce
 
 
 __all__ = ["BLOCKS", "CoarseConfig", "CoarseState", "absorb", "block_of", "border_values", "bound", "converge",
-           "edge_list", "empty_coarse", "octile_blocks", "relax", "shift", "slot_offsets", "sources", "update",
-           "weights"]
+           "empty_coarse", "octile_blocks", "relax", "shift", "sources", "update", "weights"]

@@ -66,6 +66,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxnav.agents import coarse as coarse_lib
+from jaxnav.agents.ring import inside_window, slot_offsets, wrap_reader
 from jaxnav.agents.window import (
     BLOCKED,
     FREE,
@@ -74,11 +75,8 @@ from jaxnav.agents.window import (
     WindowState,
     edge_bits,
     empty_window,
-    inside_window,
     move_open,
     sense,
-    slot_offsets,
-    wrap_reader,
 )
 from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, NUM_MOVES, SQRT2, STEP_COST
 from jaxnav.sim.policy import Policy
