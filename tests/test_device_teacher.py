@@ -11,6 +11,7 @@ import pytest
 from conftest import rewound_copy, write_split_plan_maps
 
 from jaxnav.agents import field as F
+from jaxnav.agents.coarse import CoarseConfig
 from jaxnav.agents.models import ModelConfig, init_params, make_policy
 from jaxnav.agents.window import WindowConfig
 from jaxnav.errors import ConfigError
@@ -39,8 +40,11 @@ def _masked_move(logits, legal):
     return int(np.argmax(np.where(legal, logits, -1e9))) if legal.any() else int(np.argmax(logits))
 
 
-@pytest.mark.parametrize("window", [WINDOW, dataclasses.replace(WINDOW, unknown_cost=(0.3, 0.25, 0.1, -0.05, -0.02))],
-                         ids=["free-space", "costed"])
+TWO_LEVEL = dataclasses.replace(WINDOW, coarse=CoarseConfig(size=8, block=4, sweeps=1, wall_cost=3.0))
+
+
+@pytest.mark.parametrize("window", [WINDOW, dataclasses.replace(WINDOW, unknown_cost=(0.3, 0.25, 0.1, -0.05, -0.02)),
+                                    TWO_LEVEL], ids=["free-space", "costed", "two-level"])
 def test_labels_equal_the_numpy_twin_along_the_mixed_walks(window):
     """beta 0.5, a coin per step: at every step of every walk the label is NumpyFieldPlanner's move (masked to the
     legal moves) on the same observations, and the walk takes the label exactly where the teacher executed (the
@@ -112,9 +116,10 @@ def test_bad_dagger_settings_are_one_line_errors_naming_the_key(changes, needle)
     assert needle in str(err.value) and "\n" not in str(err.value)
 
 
-def test_a_dagger_run_with_the_device_teacher_resumes_to_identical_parameters(tmp_path):
-    """Train (2 supervised epochs, then a device-teacher round); then drop the checkpoints after epoch 1 of a copy and
-    resume it: the same parameters, bit for bit."""
+@pytest.mark.parametrize("window", [WINDOW, TWO_LEVEL], ids=["one-level", "two-level"])
+def test_a_dagger_run_with_the_device_teacher_resumes_to_identical_parameters(tmp_path, window):
+    """Train (2 supervised epochs, then a device-teacher round, its window one- or two-level); then drop the
+    checkpoints after epoch 1 of a copy and resume it: the same parameters, bit for bit."""
     from jaxnav.training import runs
     from jaxnav.training import trainer as train
     from tests.test_train import synthetic_stream
@@ -127,7 +132,7 @@ def test_a_dagger_run_with_the_device_teacher_resumes_to_identical_parameters(tm
         train=dataclasses.replace(base.train, seq_len=16, batch_size=2, epochs=2, optimizer="adam",
                                   learning_rate=0.03, checkpoint_every=1, align_paths=True),
         dagger=C.DaggerConfig(rounds=1, problems=6, beta=0.6, beta_decay=0.5, teacher="window", mixing="step",
-                              window=WINDOW, epochs=1, learning_rate=0.01)))
+                              window=window, epochs=1, learning_rate=0.01)))
     streams = train.Streams(synthetic_stream(160, 1), synthetic_stream(48, 2))
     out = tmp_path / "a"
     summary = train.run(cfg, out, streams=streams, progress=False, log=lambda m: None)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from jaxnav.agents import field as F
+from jaxnav.agents.coarse import CoarseConfig
 from jaxnav.agents.models import ModelConfig, init_carry_for, init_params, make_policy, param_count, sequence_logits
 from jaxnav.agents.window import WindowConfig, WindowState
 from jaxnav.errors import ConfigError
@@ -86,10 +87,14 @@ def test_fused_sequence_pass_equals_stepping_the_policy_and_the_numpy_twin(kind)
 COSTED = dataclasses.replace(CFG, window=dataclasses.replace(SMALL, unknown_cost=(0.3, 0.25, 0.1, -0.05, -0.02)))
 
 
-@pytest.mark.parametrize("cfg", [CFG, COSTED], ids=["free-space", "costed"])
+TWO_LEVEL = dataclasses.replace(CFG, window=dataclasses.replace(
+    SMALL, coarse=CoarseConfig(size=8, block=4, sweeps=1, wall_cost=3.0)))
+
+
+@pytest.mark.parametrize("cfg", [CFG, COSTED, TWO_LEVEL], ids=["free-space", "costed", "two-level"])
 def test_rollout_equals_the_numpy_reference_rollout_cell_for_cell(cfg):
-    """The planner agent (its window's field free-space, or priced by a learned cost map) through the batched
-    rollout = the NumPy reference agent one step at a time, cell for cell."""
+    """The planner agent (its window's field free-space, priced by a learned cost map, or over a coarse level of
+    blocks) through the batched rollout = the NumPy reference agent one step at a time, cell for cell."""
     maps = _maps(11)
     batch = _scenarios(maps, 3, 11)
     bank = build_bank([GridMap(f"m{i}", b) for i, b in enumerate(maps)])

@@ -37,7 +37,9 @@ The ranges must be uncapped within the window (a protocol's ``range_cap``, if an
 ``M/2 * sqrt 2``): a capped ray proves no stop.
 
 Memory per agent: ``cell`` and ``clause`` u8[M, M], the distance field f32[M, M] (:mod:`jaxnav.agents.field`)
-and the centre i32[2]: ``6 M^2 + 8`` bytes (6,152 B at M = 32, 24,584 B at M = 64).
+and the centre i32[2]: ``6 M^2 + 8`` bytes (6,152 B at M = 32, 24,584 B at M = 64); with a coarse level
+(``WindowConfig.coarse``, :mod:`jaxnav.agents.coarse`: blocks far past the window, what the window learnt about them
+kept after it forgets their cells) its ``9 C^2 + 8`` bytes more.
 """
 
 from __future__ import annotations
@@ -123,10 +125,8 @@ def empty_window(cfg: WindowConfig) -> WindowState:
     return WindowState(zeros, zeros, jnp.full((m, m), jnp.inf, jnp.float32), jnp.zeros(2, jnp.int32), coarse)
 
 
-# ---------------------------------------------------------------------------- ring geometry
-
-
-# ---------------------------------------------------------------------------- the knowledge rule
+# ---------------------------------------------------------------------------- the knowledge rule (the ring's geometry:
+# jaxnav.agents.ring, shared with the coarse level)
 
 
 def square_known_not_free(cell_at, clause_at, a: int, b: int):
