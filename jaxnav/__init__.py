@@ -18,7 +18,7 @@ Layout (one room per concern; a room imports only rooms above it in this list, s
   the gymnax-style environment (``environment``, ``spaces``), the agent interface (``policy``), the rollout
 - ``planning``    the classic online planners
 - ``data``        the on-disk cache and the Table I datasets
-- ``agents``      the networks (one layer description); ``agents.policy`` re-exports ``sim.policy``
+- ``agents``      the networks (one layer description), the knowledge window and its field, the agents by name
 - ``training``    the one config loader (``presets``) and the typed configs, the one host loop (``harness``), the
   supervised, DAgger and PPO programs, checkpoints, the run folder (``runs``)
 - ``reporting``   statistics, Markdown/JSON tables, pictures
