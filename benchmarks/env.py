@@ -62,7 +62,8 @@ from jax.sharding import PartitionSpec as P  # noqa: E402
 from rollout import default_folder, load_problems, prepare_rollout, run_times  # noqa: E402
 
 import jaxnav  # noqa: E402
-from jaxnav.agents.models import ModelConfig, init_params, make_policy  # noqa: E402
+from jaxnav.agents.config import ModelConfig  # noqa: E402
+from jaxnav.agents.networks import init_params, make_policy  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.moves import NUM_MOVES  # noqa: E402

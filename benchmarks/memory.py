@@ -33,8 +33,9 @@ sys.path.insert(0, str(REPO))
 
 from rollout import default_folder, load_problems  # noqa: E402
 
+from jaxnav.agents.config import ModelConfig  # noqa: E402
 from jaxnav.agents.memory import MemoryConfig  # noqa: E402
-from jaxnav.agents.models import ModelConfig, init_params, make_policy, param_count  # noqa: E402
+from jaxnav.agents.networks import init_params, make_policy, param_count  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import cli_main  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402

@@ -75,7 +75,8 @@ from window import walk_observations  # noqa: E402
 from jaxnav.agents import coarse as C  # noqa: E402
 from jaxnav.agents import field as F  # noqa: E402
 from jaxnav.agents import window as W  # noqa: E402
-from jaxnav.agents.models import ModelConfig, init_params, make_policy, param_count  # noqa: E402
+from jaxnav.agents.config import ModelConfig  # noqa: E402
+from jaxnav.agents.networks import init_params, make_policy, param_count  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import cli_main  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402

@@ -40,7 +40,8 @@ from jax.sharding import PartitionSpec as P  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from jaxnav.agents.models import ModelConfig, param_count  # noqa: E402
+from jaxnav.agents.config import ModelConfig  # noqa: E402
+from jaxnav.agents.networks import param_count  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import cli_main  # noqa: E402
 from jaxnav.sim import environment

@@ -42,7 +42,8 @@ sys.path.insert(0, str(REPO))
 from jax.sharding import NamedSharding  # noqa: E402
 from jax.sharding import PartitionSpec as P
 
-from jaxnav.agents.models import ModelConfig, flax_policy, init_params, make_policy, param_count  # noqa: E402
+from jaxnav.agents.config import ModelConfig  # noqa: E402
+from jaxnav.agents.networks import flax_policy, init_params, make_policy, param_count  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.maps.mapio import load_pair  # noqa: E402
@@ -213,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--unroll", type=positive_int, default=1, help="scan unroll factor (loop=scan)")
     p.add_argument("--chunk", type=positive_int, default=CHUNK, help="most agents a device steps at once")
     p.add_argument("--policy", choices=("packed", "flax"), default="packed",
-                   help="packed: jaxnav.agents.models.make_policy (gates packed, the default everywhere); "
+                   help="packed: jaxnav.agents.networks.make_policy (gates packed, the default everywhere); "
                         "flax: the same weights stepped through flax's LSTMCell (models.flax_policy)")
     p.add_argument("--host-devices", type=positive_int, default=None,
                    help="split the CPU into N XLA host devices (one thread each; e.g. the core count)")

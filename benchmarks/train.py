@@ -7,7 +7,7 @@ paper's accuracy.
 
 Update throughput: one optimizer step over a batch of 512-step sequences from the default
 training stream, compiled apart (``.lower().compile()``, timed separately), then the median
-of ``--repeats`` calls. Rows: the fused LSTM forward of :func:`jaxnav.agents.models.sequence_logits`
+of ``--repeats`` calls. Rows: the fused LSTM forward of :func:`jaxnav.agents.networks.sequence_logits`
 (the training path), the baseline of stepping the Flax ``LSTMCell`` policy one step at a time
 (:func:`jaxnav.training.trainer.policy_forward`), and the MLP; plus one whole epoch as the ``lax.scan``
 of updates against a Python loop of jitted updates.
@@ -43,7 +43,8 @@ def _median_seconds(fn, args, repeats: int) -> float:
 
 def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
     """Rows of (variant, batch, compile s, update ms, sequences/s)."""
-    from jaxnav.agents.models import ModelConfig, flax_policy
+    from jaxnav.agents.config import ModelConfig
+    from jaxnav.agents.networks import flax_policy
     from jaxnav.training import trainer as train
 
     opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)
@@ -69,7 +70,7 @@ def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
 
 def bench_epoch(seqs, batch_size: int, repeats: int) -> list[dict]:
     """One epoch of the fused LSTM: the scanned epoch program against a Python loop of updates."""
-    from jaxnav.agents.models import ModelConfig
+    from jaxnav.agents.config import ModelConfig
     from jaxnav.training import trainer as train
 
     cfg = ModelConfig(kind="lstm")

@@ -38,7 +38,8 @@ sys.path.insert(0, str(REPO))
 
 from jaxnav.agents import field as F  # noqa: E402
 from jaxnav.agents import window as W  # noqa: E402
-from jaxnav.agents.models import ModelConfig, init_params, make_policy  # noqa: E402
+from jaxnav.agents.config import ModelConfig  # noqa: E402
+from jaxnav.agents.networks import init_params, make_policy  # noqa: E402
 from jaxnav.errors import ConfigError, cli_main  # noqa: E402
 from jaxnav.evaluation.problems import SPLITS  # noqa: E402
 from jaxnav.moves import DCOL, DROW  # noqa: E402

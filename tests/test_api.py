@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav.agents.models import ModelConfig, init_params, make_policy
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import init_params, make_policy
 from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.moves import DCOL, DROW, NUM_MOVES
 from jaxnav.planning.optimal import distance_field

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 import jaxnav.train as train
-from jaxnav.agents.models import ModelConfig, input_size, param_count, param_shapes
+from jaxnav.agents.config import ModelConfig, input_size
+from jaxnav.agents.networks import param_count, param_shapes
 from jaxnav.errors import ConfigError
 from jaxnav.training import config as C
 from jaxnav.training.presets import read_kind

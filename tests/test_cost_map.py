@@ -125,7 +125,7 @@ def test_bad_cost_weights_are_one_line_errors(value):
 def test_the_evaluation_names_a_runs_costed_window_and_refuses_others():
     from types import SimpleNamespace
 
-    from jaxnav.agents.models import ModelConfig
+    from jaxnav.agents.config import ModelConfig
     from jaxnav.evaluation.experiments import run_windows, select_agents
     from jaxnav.training.config import Config, DaggerConfig
 

@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.agents.models import ModelConfig, input_size, param_count, param_shapes, scale_obs, scale_obs_np
+from jaxnav.agents.config import ModelConfig, input_size, scale_obs, scale_obs_np
+from jaxnav.agents.networks import param_count, param_shapes
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.generators import MapSpec, generate_pair
 from jaxnav.planning.online import run_planner
@@ -180,7 +181,7 @@ def test_last_paths_keeps_whole_newest_paths():
 
 @pytest.mark.parametrize("kind", ["gru", "gru-stack"])
 def test_gru_fast_paths_equal_flax_and_numpy(kind):
-    from jaxnav.agents.models import flax_policy, init_params, make_policy, sequence_logits
+    from jaxnav.agents.networks import flax_policy, init_params, make_policy, sequence_logits
     from jaxnav.reference import numpy_policy
     from jaxnav.training.trainer import policy_sequence_logits
 

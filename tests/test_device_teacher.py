@@ -11,7 +11,8 @@ import pytest
 from conftest import rewound_copy, write_split_plan_maps
 
 from jaxnav.agents import field as F
-from jaxnav.agents.models import ModelConfig, init_params, make_policy
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import init_params, make_policy
 from jaxnav.agents.window import WindowConfig
 from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap

@@ -110,7 +110,8 @@ def _wait(proc, out: Path, err: Path) -> str:
 
 def _tiny_run(folder: Path) -> Path:
     """A run folder with one untrained paper LSTM (seeded)."""
-    from jaxnav.agents.models import ModelConfig, init_params
+    from jaxnav.agents.config import ModelConfig
+    from jaxnav.agents.networks import init_params
     from jaxnav.training import config as config_lib
     from jaxnav.training.runs import model_file, save_params
 

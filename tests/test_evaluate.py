@@ -86,7 +86,8 @@ def greedy_policy() -> Policy:
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory) -> Path:
     """A run folder as :mod:`jaxnav.training.trainer` writes it, with one untrained paper LSTM."""
-    from jaxnav.agents.models import ModelConfig, init_params
+    from jaxnav.agents.config import ModelConfig
+    from jaxnav.agents.networks import init_params
     from jaxnav.training import config as config_lib
     from jaxnav.training.runs import model_file, save_params
 

@@ -10,15 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.agents import models
-from jaxnav.agents.models import (
-    ModelConfig,
-    flax_policy,
-    init_params,
-    make_policy,
-    param_count,
-    param_shapes,
-)
+from jaxnav.agents.config import ModelConfig, scale_obs, scale_obs_np
+from jaxnav.agents.networks import flax_policy, init_params, make_policy, param_count, param_shapes
 from jaxnav.reference import numpy_policy
 
 NO_KEY = np.zeros(2, np.uint32)  # the networks are deterministic: Policy.apply's key is unused
@@ -149,21 +142,21 @@ def test_scaling_caps_ranges_and_maps_to_unit_intervals():
     obs = np.array([0, 1, 25, 50, 80, 300, 2, 3, math.pi, 250.0, 7], np.float32)
     linear = ModelConfig(range_cap=50.0, distance_cap=100.0, range_transform="linear", prev_encoding="index")
     want = np.array([0, 0.02, 0.5, 1, 1, 1, 0.04, 0.06, 1.0, 1.0, 1.0], np.float32)
-    np.testing.assert_allclose(np.asarray(models.scale_obs(linear, jnp.asarray(obs))), want, rtol=1e-6)
-    np.testing.assert_allclose(models.scale_obs_np(linear, obs), want, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(scale_obs(linear, jnp.asarray(obs))), want, rtol=1e-6)
+    np.testing.assert_allclose(scale_obs_np(linear, obs), want, rtol=1e-6)
     log = dataclasses.replace(linear, range_transform="log", prev_encoding="angle")
     want = np.concatenate([np.log1p(np.minimum(obs[:8], 50.0)) / np.log1p(50.0), [1.0, 1.0, -0.25]]).astype(np.float32)
-    np.testing.assert_allclose(np.asarray(models.scale_obs(log, jnp.asarray(obs))), want, rtol=1e-6)
-    np.testing.assert_allclose(models.scale_obs_np(log, obs), want, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(scale_obs(log, jnp.asarray(obs))), want, rtol=1e-6)
+    np.testing.assert_allclose(scale_obs_np(log, obs), want, rtol=1e-6)
     raw = dataclasses.replace(linear, scale_inputs=False)
-    np.testing.assert_array_equal(np.asarray(models.scale_obs(raw, jnp.asarray(obs))), obs)
+    np.testing.assert_array_equal(np.asarray(scale_obs(raw, jnp.asarray(obs))), obs)
 
 
 def test_prev_angle_encoding_puts_each_move_at_its_angle():
     cfg = ModelConfig(prev_encoding="angle")
     obs = np.zeros((8, 11), np.float32)
     obs[:, 10] = np.arange(8)
-    got = models.scale_obs_np(cfg, obs)[:, 10] * math.pi
+    got = scale_obs_np(cfg, obs)[:, 10] * math.pi
     want = np.arctan2(np.sin(np.arange(8) * math.pi / 4), np.cos(np.arange(8) * math.pi / 4))
     want[4] = math.pi  # W at +pi, the same end as atan2 of a goal due west
     np.testing.assert_allclose(got, want, atol=1e-6)
@@ -233,15 +226,3 @@ def test_prev_encoding_none_ignores_the_previous_action_input():
     _, c = make_policy(ModelConfig(kind="lstm")).apply(params, policy.init_carry(), jnp.asarray(other), NO_KEY)
     assert not np.allclose(np.asarray(b), np.asarray(c))  # the default encoding does use it
     assert param_count(params) == 1256
-
-
-def test_models_re_exports_the_split_modules_names():
-    from jaxnav.agents import config, lstm, networks
-
-    for module in (config, lstm, networks):
-        public = [n for n in vars(module) if not n.startswith("_") and getattr(vars(module)[n], "__module__", "")
-                  == module.__name__]
-        assert public, module.__name__
-        for name in public:
-            assert getattr(models, name) is getattr(module, name), f"{module.__name__}.{name}"
-            assert name in models.__all__, name

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from jaxnav.agents import field as F
-from jaxnav.agents.models import ModelConfig, init_carry_for, init_params, make_policy, param_count, sequence_logits
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import init_carry_for, init_params, make_policy, param_count, sequence_logits
 from jaxnav.agents.window import WindowConfig, WindowState
 from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap

@@ -16,7 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.agents.models import ModelConfig, feature_size, has_memory, init_carry_for, init_params, step_logits
+from jaxnav.agents.config import ModelConfig, feature_size, has_memory
+from jaxnav.agents.networks import init_carry_for, init_params, step_logits
 from jaxnav.agents.window import WindowConfig
 from jaxnav.errors import ConfigError
 from jaxnav.maps.generators import fill_unreachable
@@ -479,7 +480,7 @@ def test_a_checkpoint_of_an_earlier_runner_format_is_a_one_line_error():
 def test_replay_of_a_carried_state_kind_equals_its_rollout_and_the_policy(data, model):
     """The rollout stores the window's (the memory's) features beside the observation; the replay reads them (fused
     for the planner LSTM) and gives the rollout's own log-probabilities, and stepping the deployed policy
-    (:func:`jaxnav.agents.models.step_logits`, which senses the raw observation itself) along the same steps gives
+    (:func:`jaxnav.agents.networks.step_logits`, which senses the raw observation itself) along the same steps gives
     the same logits: the stored features are the policy's."""
     s = small_settings(num_envs=8, num_steps=24, bc_coef=0.0)
     program = ppo.make_train(model, s, PROTOCOL, data)

@@ -21,7 +21,7 @@ def library_example() -> str:
 
 def write_run(run):
     """A run folder of the default preset's models with fresh parameters (what training writes, untrained)."""
-    from jaxnav.agents.models import init_params
+    from jaxnav.agents.networks import init_params
     from jaxnav.training import config as config_lib
     from jaxnav.training.runs import model_file, save_params
 

@@ -14,7 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav.agents.models import ModelConfig, init_params, make_policy
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import init_params, make_policy
 from jaxnav.maps.mapio import GridMap
 from jaxnav.reference import astar_python, numpy_policy, rollout_reference
 from jaxnav.sim import rollout as rollout_mod

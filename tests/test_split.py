@@ -135,7 +135,8 @@ def split_run(tmp_path_factory) -> Path:
     """A run folder with one untrained paper LSTM (as the trainer writes it)."""
     import jax
 
-    from jaxnav.agents.models import ModelConfig, init_params
+    from jaxnav.agents.config import ModelConfig
+    from jaxnav.agents.networks import init_params
     from jaxnav.training import config as config_lib
     from jaxnav.training.runs import model_file, save_params
 

@@ -20,7 +20,8 @@ import pytest
 from conftest import rewound_copy, write_split_plan_maps
 
 import jaxnav.train as train_cmd
-from jaxnav.agents.models import ModelConfig, init_params, make_policy, sequence_logits
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import init_params, make_policy, sequence_logits
 from jaxnav.errors import JaxnavError
 from jaxnav.training import config as C
 from jaxnav.training import runs

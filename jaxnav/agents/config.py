@@ -10,6 +10,21 @@
   matters: ranges on the Dragon Age maps run far past anything in the training mazes, and a capped input
   keeps them inside the trained range.
 
+The kinds (``ModelConfig.kind``):
+
+- ``lstm``           Figure 6: ``LSTMCell(12)`` on the 11 inputs, ``Dense(8)``: 1,256 parameters;
+- ``lstm-deep-in``   Dense layer(s) (``deep_dense`` widths) before the LSTM;
+- ``lstm-deep-out``  Dense layer(s) after the LSTM, before ``Dense(8)``;
+- ``lstm-stack``     ``stack_layers`` LSTM layers of ``hidden`` cells, then ``Dense(8)``;
+- ``gru``, ``gru-stack``: the same with ``GRUCell`` layers (carry ``h`` per layer);
+- ``mlp``            11-110-80-40-8 (``mlp_hidden``): 13,768 parameters, no memory (carry ``()``);
+- ``memory-lstm``, ``memory-gru``, ``memory-mlp``: the ``lstm`` / ``gru`` / ``mlp`` layers fed, beside the
+  scaled inputs, an egocentric crop of a map memory kept in the carry (:mod:`jaxnav.agents.memory`,
+  settings ``memory``); the carry is ``(MemoryState, the network's carry)``;
+- ``planner-lstm``, ``planner-gru``, ``planner-mlp``: the same layers fed the free-space field's relative
+  neighbour distances from a knowledge window kept in the carry (:mod:`jaxnav.agents.planner`, settings
+  ``window``, ``field_scale``, ``field_prior``); the carry is ``(WindowState, the network's carry)``.
+
 NumPy and JAX only (no Flax): the training config, the reference rollout and the networks import it.
 """
 

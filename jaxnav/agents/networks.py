@@ -3,9 +3,12 @@
 - :class:`PlanNet`: the Flax module (``(carry, x) -> (carry, logits)``): it owns the parameter layout
   (:func:`init_params`, :func:`param_shapes`, :func:`param_count`);
 - :func:`step_logits`: one step of one agent from the same parameters, each LSTM layer's gates packed (the
-  rollout's hot loop, behind :func:`jaxnav.agents.models.make_policy`);
+  rollout's hot loop, behind :func:`make_policy`);
 - :func:`sequence_logits`: a batch of whole sequences at once (the training fast path), tested equal to
-  stepping the policy.
+  stepping the policy;
+- :func:`make_policy` (the packed fast step) and :func:`flax_policy` (the Flax module, its reference): the model as
+  a :class:`jaxnav.sim.policy.Policy`, a pure function of ``(params, carry, obs)`` for ONE agent and ONE step.
+  :func:`jaxnav.reference.numpy_policy` is a plain-NumPy forward pass of every model from the same parameters.
 
 The carry of an LSTM layer is ``(c, h)``, two f32[hidden] (Flax's order), of a GRU layer ``h``; a model's
 network carry is a tuple of those, one per recurrent layer (``()`` for the MLP). Memory kinds keep
@@ -38,6 +41,7 @@ from jaxnav.agents.config import (
 )
 from jaxnav.agents.lstm import lstm_layer_sequence, lstm_update, packed_lstm
 from jaxnav.agents.window import empty_window
+from jaxnav.sim.policy import Policy
 from jaxnav.sim.sensing import OBS_SIZE
 
 # ---------------------------------------------------------------------------- the Flax module
@@ -245,3 +249,32 @@ def sequence_logits(cfg: ModelConfig, params, obs, reset):
             x = _dense_seq(p, x)
             x = act(x) if layer.activate else x
     return x
+
+
+# ---------------------------------------------------------------------------- the model as a Policy
+
+
+def _policy_apply(cfg: ModelConfig, params, carry, obs, key):
+    """:func:`step_logits` as a :class:`Policy` ``apply`` (a deterministic network: ``key`` unused)."""
+    del key
+    return step_logits(cfg, params, carry, obs)
+
+
+@functools.cache
+def make_policy(cfg: ModelConfig) -> Policy:
+    """The :class:`Policy` of ``cfg`` (cached: one config gives one object, so jit caches hit)."""
+    cfg.validate()
+    apply = functools.partial(_policy_apply, cfg)
+    return Policy(name=cfg.model_key, init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+
+
+def flax_policy(cfg: ModelConfig) -> Policy:
+    """The same model stepped through its Flax module (``module.apply``): the reference for
+    :func:`make_policy`'s packed fast path in the tests and the rollout benchmark."""
+    module = build_module(cfg)
+
+    def apply(params, carry, obs, key):
+        del key  # deterministic
+        return step_with_memory(cfg, carry, obs, lambda net, x: module.apply({"params": params}, net, x))
+
+    return Policy(name=f"{cfg.model_key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)

@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from jaxnav.agents.models import ModelConfig
+from jaxnav.agents.config import ModelConfig
 from jaxnav.agents.window import WindowConfig
 from jaxnav.data.streams import LABELS
 from jaxnav.errors import ConfigError

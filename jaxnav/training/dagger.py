@@ -109,7 +109,7 @@ def walks(cells: np.ndarray, steps: np.ndarray, goal: np.ndarray) -> list[np.nda
 
 def agent_walks(model_cfg, params, pairs, problems: Problems, bank=None) -> tuple[list[np.ndarray], np.ndarray]:
     """``(walks, success bool[N])`` of the agent on ``problems`` (batched JAX rollout, strict protocol)."""
-    from jaxnav.agents.models import make_policy
+    from jaxnav.agents.networks import make_policy
     from jaxnav.sim.bank import build_bank, problem_batch
     from jaxnav.sim.env import Protocol
     from jaxnav.sim.rollout import rollout
@@ -202,7 +202,8 @@ def round_beta(dagger, round_number: int) -> float:
 
 def collect_on_device(cfg, model_cfg, params, pairs, problems: Problems, round_number: int, cache: dict):
     """``(steps, info)`` of one round with the device teacher (``teacher: window``) on ``problems``."""
-    from jaxnav.agents.models import is_planner, make_policy
+    from jaxnav.agents.config import is_planner
+    from jaxnav.agents.networks import make_policy
     from jaxnav.sim.bank import build_bank, problem_batch
     from jaxnav.sim.env import Protocol
     from jaxnav.training import device_teacher

@@ -42,21 +42,14 @@ import optax
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from jaxnav.agents.lstm import packed_lstm
-from jaxnav.agents.models import (
-    ModelConfig,
+from jaxnav.agents.config import ModelConfig, feature_size, has_memory, is_planner, layer_plan, scale_obs, scaled_size
+from jaxnav.agents.lstm import lstm_scan, packed_lstm
+from jaxnav.agents.networks import (
     carried_features,
-    feature_size,
-    has_memory,
     init_carry_for,
     init_params,
-    is_planner,
-    layer_plan,
-    lstm_scan,
     net_carry_for,
     network_input,
-    scale_obs,
-    scaled_size,
     step_network,
 )
 from jaxnav.errors import ConfigError

@@ -32,7 +32,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxnav.agents.models import param_count
+from jaxnav.agents.networks import param_count
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.fileio import atomic_write_text
 from jaxnav.sim import environment

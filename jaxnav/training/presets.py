@@ -395,7 +395,7 @@ def _entry_key(entry: Any) -> str:
 
 def _set_list(entries: tuple, cls, parts: list[str], text: str, full: str) -> tuple:
     if not parts:
-        from jaxnav.agents.models import MODEL_KINDS  # the one list of sections today: models
+        from jaxnav.agents.config import MODEL_KINDS  # the one list of sections today: models
 
         kinds = [k.strip() for k in text.split(",") if k.strip()]
         for k in kinds:

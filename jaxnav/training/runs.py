@@ -16,7 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
-from jaxnav.agents.models import ModelConfig, make_policy, param_shapes
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import make_policy, param_shapes
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_bytes
 from jaxnav.fileio import read_jsonl as read_metrics  # the epoch lines of a metrics.jsonl

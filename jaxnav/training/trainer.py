@@ -35,7 +35,8 @@ import numpy as np
 import optax
 
 from jaxnav.agents import planner as planner_lib
-from jaxnav.agents.models import ModelConfig, init_params, is_planner, param_count, sequence_logits
+from jaxnav.agents.config import ModelConfig, is_planner
+from jaxnav.agents.networks import init_params, param_count, sequence_logits
 from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.sim import env as env_lib
 from jaxnav.sim.policy import Policy, restart_where
