@@ -22,7 +22,7 @@ the env's ``legal`` rule. Agent-steps/s = steps taken by agents still running / 
 Printed ratio: env steps/s / rollout agent-steps/s, for each env rule and rollout policy (the issue's goal: at
 least 0.9 against the LSTM rollout); the ratio of the medians and the median of each round's ratio.
 
-``--ablations`` also times ``env.step`` rebuilt from :mod:`jaxnav.sim.environment`'s pieces (checked bitwise equal
+``--ablations`` also times ``env.step`` rebuilt from :mod:`jaxnav.sim.gymnax_env`'s pieces (checked bitwise equal
 to ``env.step``; an error otherwise) with one part removed or cheapened at a time (:data:`ABLATIONS`): where the
 step's time goes; and ``env.step`` itself with the benchmark's keys made by ``jax.random.fold_in`` instead of
 :mod:`jaxnav.sim.threefry` (the same keys, checked equal): what the harness's own randomness costs.
@@ -67,13 +67,13 @@ from jaxnav.agents.networks import init_params, make_policy  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.moves import NUM_MOVES  # noqa: E402
-from jaxnav.sim import environment as E  # noqa: E402
+from jaxnav.sim import gymnax_env as E  # noqa: E402
 from jaxnav.sim import threefry  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402
-from jaxnav.sim.env import Protocol, legal_moves, observe_state  # noqa: E402
-from jaxnav.sim.environment import observe_episode  # noqa: E402
+from jaxnav.sim.gymnax_env import observe_episode  # noqa: E402
 from jaxnav.sim.policy import Policy  # noqa: E402
 from jaxnav.sim.rollout import AXIS, CHUNK, agent_keys, make_mesh  # noqa: E402
+from jaxnav.sim.rules import Protocol, legal_moves, observe_state  # noqa: E402
 
 ACTION_RULES = ("legal", "all")
 
@@ -245,7 +245,7 @@ ABLATIONS = {  # name -> the parts of env.step changed (see ablated_step)
 
 
 def ablated_step(env, flags: dict):
-    """``step(key, state, action, params, mask)``: ``env.step`` rebuilt from :mod:`jaxnav.sim.environment`'s pieces
+    """``step(key, state, action, params, mask)``: ``env.step`` rebuilt from :mod:`jaxnav.sim.gymnax_env`'s pieces
     (same order, same arithmetic) with the parts named in ``flags`` removed or replaced; ``flags = {}`` gives
     env.step's outputs exactly (checked by ``--ablations``). Only ``info``'s action_mask, final_observation and
     success are returned. ``mask``: the legal moves of ``state`` as the previous step reported them."""

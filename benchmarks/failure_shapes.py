@@ -14,8 +14,8 @@ import numpy as np
 from jaxnav.maps.mapio import load_pair
 from jaxnav.planning.optimal import step_counts
 from jaxnav.sim.bank import batch_of, build_bank
-from jaxnav.sim.env import Protocol
 from jaxnav.sim.rollout import rollout
+from jaxnav.sim.rules import Protocol
 from jaxnav.training.runs import load_run
 
 run = load_run(sys.argv[1])

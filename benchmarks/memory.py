@@ -39,8 +39,8 @@ from jaxnav.agents.networks import init_params, make_policy, param_count  # noqa
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import cli_main  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402
-from jaxnav.sim.env import Protocol  # noqa: E402
 from jaxnav.sim.rollout import lower_rollout  # noqa: E402
+from jaxnav.sim.rules import Protocol  # noqa: E402
 
 EXTRA = ("goal-sincos", "goal-rel-prev", "distance-bounded")
 

@@ -40,7 +40,7 @@ from jaxnav.planning.online import (
     run_planner,
     run_problems,
 )
-from jaxnav.sim.env import Protocol
+from jaxnav.sim.rules import Protocol
 
 
 def default_movingai() -> Path:

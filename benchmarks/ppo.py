@@ -44,8 +44,8 @@ from jaxnav.agents.config import ModelConfig  # noqa: E402
 from jaxnav.agents.networks import param_count  # noqa: E402
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import cli_main  # noqa: E402
-from jaxnav.sim import environment
-from jaxnav.sim.env import Protocol  # noqa: E402
+from jaxnav.sim import gymnax_env
+from jaxnav.sim.rules import Protocol  # noqa: E402
 from jaxnav.training import ppo  # noqa: E402
 from jaxnav.training.ppo_adapter import training_grids  # noqa: E402
 
@@ -147,7 +147,7 @@ def main(argv=None) -> int:
     """Run the benchmark."""
     args = build_parser().parse_args(argv)
     devices = len(jax.local_devices())
-    data = environment.build_params(training_grids(None), goals_per_map=4, starts_per_goal=512)
+    data = gymnax_env.build_params(training_grids(None), goals_per_map=4, starts_per_goal=512)
     s = ppo.PPOSettings(num_envs=args.num_envs, num_steps=args.num_steps, num_updates=1000,
                         update_epochs=args.epochs, num_minibatches=args.minibatches, num_devices=devices)
     models = [ModelConfig()] + ([ModelConfig(hidden=args.larger_hidden)] if args.larger_hidden else [])

@@ -52,9 +52,9 @@ from jaxnav.reference import (
     rollout_one,  # noqa: E402
 )
 from jaxnav.sim.bank import pack  # noqa: E402
-from jaxnav.sim.env import Protocol  # noqa: E402
 from jaxnav.sim.policy import Policy  # noqa: E402
 from jaxnav.sim.rollout import AXIS, CHUNK, lower_rollout, make_mesh  # noqa: E402
+from jaxnav.sim.rules import Protocol  # noqa: E402
 from jaxnav.sim.sensing import OBS_SIZE, range_maps  # noqa: E402
 
 

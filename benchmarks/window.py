@@ -136,7 +136,7 @@ def success(args) -> dict:
     from jaxnav.evaluation.solvers import MapCache, astar_steps, run_planner_agent, scenario_batch
     from jaxnav.maps.mapio import find_scenario_files
     from jaxnav.sim.bank import build_bank
-    from jaxnav.sim.environment import protocol_of
+    from jaxnav.sim.gymnax_env import protocol_of
     from jaxnav.sim.rollout import rollout
 
     proto = protocol_of("strict")

@@ -1,6 +1,6 @@
 """The front door: the few names a user needs, re-exported by ``import jaxnav``.
 
-- :func:`make` -> ``(env, params)``: the gymnax-style environment (:mod:`jaxnav.sim.environment`);
+- :func:`make` -> ``(env, params)``: the gymnax-style environment (:mod:`jaxnav.sim.gymnax_env`);
 - :func:`load_agent` -> :class:`Agent`: a trained agent from any run folder;
 - :func:`problems` -> :class:`ProblemSet`: problems on one map from NumPy, A* solved on the host;
 - :func:`rollout` -> :class:`Outcome`: an agent (or a classic planner, by name) on every problem at once;
@@ -22,9 +22,9 @@ import numpy as np
 from jaxnav.errors import InputError, JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.sim.bank import MapBank, ScenarioBatch, build_bank
-from jaxnav.sim.env import Protocol, choose_action, step_budget
-from jaxnav.sim.environment import Observation, grids_of, make, protocol_of
+from jaxnav.sim.gymnax_env import Observation, grids_of, make, protocol_of
 from jaxnav.sim.policy import Policy, sampling
+from jaxnav.sim.rules import Protocol, choose_action, step_budget
 
 PLANNER_NAMES = ("dstar-lite", "lrta", "bug2", "greedy", "replan-astar")
 
@@ -47,7 +47,7 @@ class Agent:
 
     def act(self, params, carry, obs, key, action_mask=None, move_rule: str = "masked"):
         """``(carry, action i32[])``: one step of ONE agent (vmap it). ``obs``: f32[11] or an
-        :class:`~jaxnav.sim.environment.Observation`; the move is the most probable legal one (``action_mask``
+        :class:`~jaxnav.sim.gymnax_env.Observation`; the move is the most probable legal one (``action_mask``
         bool[8], default the observation's mask, else "range > 0") or, with ``move_rule="argmax"``, the most
         probable one."""
         if isinstance(obs, Observation):
@@ -229,7 +229,7 @@ def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome
     """``agent`` (an :class:`Agent` or a classic planner's name: "dstar-lite", "lrta", "bug2", "greedy",
     "replan-astar" on the host, or "window-field-mM-kK", the free-space planner on an M-cell knowledge window with K
     sweeps a step, batched on the device) on every problem of ``problems`` at once under ``protocol`` ("strict",
-    "paper" or a :class:`~jaxnav.sim.env.Protocol`); ``key`` seeds a sampling agent (one key per agent per step)."""
+    "paper" or a :class:`~jaxnav.sim.rules.Protocol`); ``key`` seeds a sampling agent (one key per agent per step)."""
     from jaxnav.evaluation.experiments import window_field_agent
     from jaxnav.sim.rollout import rollout as batched_rollout
 

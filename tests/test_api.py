@@ -44,11 +44,11 @@ def small_env():
 
 def state_at(env, params, start, goal, astar_steps):
     """A state of ``env`` on the problem (start, goal) (built like reset builds one)."""
-    from jaxnav.sim.environment import goal_distance, start_episode
+    from jaxnav.sim.gymnax_env import goal_distance, start_episode
 
     rows = jnp.asarray([[0, *start, *goal, astar_steps, 0] + [0] * 13], jnp.int32)  # the rest: filled in below
     pool = params.pool.replace(rows=rows, distance=jnp.zeros(1, jnp.float32))
-    from jaxnav.sim.env import legal_moves, observe_state
+    from jaxnav.sim.rules import legal_moves, observe_state
 
     state = start_episode(params.replace(pool=pool), env.protocol, env.rewards, jnp.int32(0))
     # the potential, the legal moves and the observation of the start, as the pool's row would hold them
@@ -187,7 +187,7 @@ def test_traced_out_of_range_moves_are_flagged_in_info():
 def test_action_mask_at_reset_and_after_a_step():
     """``env.action_mask(state)`` is the legal-move mask of a state: after reset (vmapped too) the protocol's rule
     at the start cell, and after a step exactly ``info["action_mask"]``."""
-    from jaxnav.sim.env import legal_moves
+    from jaxnav.sim.rules import legal_moves
 
     for protocol in ("strict", "paper"):
         env, params = jaxnav.make(maps=[wall_map(), corridor()], protocol=protocol, goals_per_map=2,
@@ -295,7 +295,7 @@ def test_problems_from_a_numpy_map():
     probs = jaxnav.problems(grid, starts=[(2, 2), (22, 20)], goals=[(21, 21), (3, 3)])
     for i, (s, g) in enumerate([((2, 2), (21, 21)), ((22, 20), (3, 3))]):
         assert probs.optimal[i] == pytest.approx(distance_field(grid, g)[s], rel=1e-6)
-    from jaxnav.sim.environment import octile_steps
+    from jaxnav.sim.gymnax_env import octile_steps
 
     # an optimal length a + b sqrt2 has a + b moves
     expected = octile_steps(np.array([distance_field(grid, (21, 21))[2, 2], distance_field(grid, (3, 3))[22, 20]]))
@@ -426,7 +426,7 @@ def test_agent_act_one_step():
     probs = jaxnav.problems(grid, [(1, 1)], [(3, 5)])
     env, params = jaxnav.make(maps=[grid], goals_per_map=1, starts_per_goal=4)
     state = state_at(env, params, (1, 1), (3, 5), int(probs.astar_steps[0]))
-    from jaxnav.sim.environment import observe_episode
+    from jaxnav.sim.gymnax_env import observe_episode
 
     obs, legal = observe_episode(params, env.protocol, state)
     carry = agent.init_carry()
@@ -530,8 +530,8 @@ def test_load_agent_of_a_trained_run(tmp_path):
 
 
 def test_reset_observation_from_the_pool_equals_observing_the_bank():
-    from jaxnav.sim.env import legal_moves, observe_state
-    from jaxnav.sim.environment import start_episode
+    from jaxnav.sim.gymnax_env import start_episode
+    from jaxnav.sim.rules import legal_moves, observe_state
 
     for protocol in ("strict", "paper", jaxnav.Protocol.strict(range_cap=2.0)):
         env, params = jaxnav.make(maps=[wall_map(), corridor()], protocol=protocol, goals_per_map=2,
@@ -551,8 +551,8 @@ def test_reset_observation_from_the_pool_equals_observing_the_bank():
 @pytest.mark.parametrize("protocol", ["strict", "paper"])
 def test_env_step_equals_the_functional_core(protocol):
     """NavEnv.step (the reset's observation from the pool) = step_episode + observe_episode, the pieces PPO runs."""
-    from jaxnav.sim.env import legal_moves, observe_state
-    from jaxnav.sim.environment import observe_episode, step_episode
+    from jaxnav.sim.gymnax_env import observe_episode, step_episode
+    from jaxnav.sim.rules import legal_moves, observe_state
 
     env, params = jaxnav.make(maps=[wall_map()], protocol=protocol, goals_per_map=3, starts_per_goal=16,
                               max_length=20.0, seed=3)

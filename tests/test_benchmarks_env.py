@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav.sim.env import Protocol
+from jaxnav.sim.rules import Protocol
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 

@@ -142,8 +142,8 @@ def test_two_level_field_planner_rollout_equals_the_numpy_twin_cell_for_cell():
     from jaxnav.maps.mapio import GridMap
     from jaxnav.reference import NumpyFieldPlanner, rollout_reference
     from jaxnav.sim.bank import build_bank
-    from jaxnav.sim.env import Protocol
     from jaxnav.sim.rollout import rollout
+    from jaxnav.sim.rules import Protocol
 
     cfg = TWO_LEVEL
     rng = np.random.default_rng(3)

@@ -91,8 +91,8 @@ def _scenarios():
 
 def test_costed_planner_rollout_equals_the_numpy_twin_cell_for_cell():
     from jaxnav.reference import NumpyFieldPlanner, rollout_reference
-    from jaxnav.sim.env import Protocol
     from jaxnav.sim.rollout import rollout
+    from jaxnav.sim.rules import Protocol
 
     cfg = W.WindowConfig(size=16, sweeps=2, unknown_cost=THETA)
     maps, batch, bank = _scenarios()

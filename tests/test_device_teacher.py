@@ -18,8 +18,8 @@ from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.reference import NumpyFieldPlanner
 from jaxnav.sim.bank import build_bank
-from jaxnav.sim.env import Protocol
 from jaxnav.sim.rollout import rollout
+from jaxnav.sim.rules import Protocol
 from jaxnav.training import config as C
 from jaxnav.training import device_teacher as D
 

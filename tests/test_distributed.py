@@ -69,7 +69,7 @@ SCRIPT = textwrap.dedent("""
     import numpy as np
     from jaxnav.maps.mapio import load_pair
     from jaxnav.sim.bank import pack
-    from jaxnav.sim.env import Protocol
+    from jaxnav.sim.rules import Protocol
     from jaxnav.sim.rollout import rollout
     assert jax.process_count() == n and len(jax.local_devices()) == 1
     import jax.numpy as jnp

@@ -14,7 +14,7 @@ from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import SQRT2
 from jaxnav.sim.bank import ScenarioBatch, build_bank
-from jaxnav.sim.env import Protocol, choose_action, legal_moves, observe_state, reset, step, step_budget
+from jaxnav.sim.rules import Protocol, choose_action, legal_moves, observe_state, reset, step, step_budget
 
 E, SE, S, SW, W, NW, N, NE = range(8)
 
@@ -246,7 +246,7 @@ def test_integer_step_illegal_move_stays_under_strict_and_collides_under_argmax(
 
 
 def test_the_masking_rule():
-    from jaxnav.sim.env import ILLEGAL_LOGIT, mask_logits
+    from jaxnav.sim.rules import ILLEGAL_LOGIT, mask_logits
 
     logits = jnp.asarray([[3.0, 1.0, 2.0, 0, 0, 0, 0, 0], [1.0, 2.0, 0, 0, 0, 0, 0, 0]])
     legal = jnp.asarray([[False, True, True] + [False] * 5, [False] * 8])

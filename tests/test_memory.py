@@ -19,8 +19,8 @@ from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import DCOL, DROW, move_legal
 from jaxnav.reference import NumpyMemory, _observe_np, memory_facts_np, numpy_policy, rollout_reference
 from jaxnav.sim.bank import build_bank
-from jaxnav.sim.env import Protocol
 from jaxnav.sim.rollout import rollout
+from jaxnav.sim.rules import Protocol
 from jaxnav.sim.sensing import initial_prev_action, observe, range_maps
 from jaxnav.training import runs
 from jaxnav.training import trainer as train

@@ -19,8 +19,8 @@ from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.reference import numpy_policy, rollout_reference
 from jaxnav.sim.bank import build_bank
-from jaxnav.sim.env import Protocol
 from jaxnav.sim.rollout import rollout
+from jaxnav.sim.rules import Protocol
 from jaxnav.training import config as C
 from jaxnav.training import trainer as train
 

@@ -19,7 +19,7 @@ from jaxnav.planning.online import (
 )
 from jaxnav.planning.optimal import astar, distance_field
 from jaxnav.planning.planners import lrta_table
-from jaxnav.sim.env import Protocol
+from jaxnav.sim.rules import Protocol
 from jaxnav.sim.sensing import legal_moves_map, range_maps, range_steps
 
 

@@ -22,9 +22,9 @@ from jaxnav.agents.window import WindowConfig
 from jaxnav.errors import ConfigError
 from jaxnav.maps.generators import fill_unreachable
 from jaxnav.maps.mapio import GridMap
-from jaxnav.sim import env as env_rules
-from jaxnav.sim import environment
-from jaxnav.sim.env import Protocol
+from jaxnav.sim import gymnax_env
+from jaxnav.sim import rules as env_rules
+from jaxnav.sim.rules import Protocol
 from jaxnav.training import ppo
 
 REPO = Path(__file__).resolve().parents[1]
@@ -40,7 +40,7 @@ def tiny_grids():
 
 @pytest.fixture(scope="module")
 def data():
-    return environment.build_params(tiny_grids(), goals_per_map=3, starts_per_goal=32, max_length=12.0, seed=1)
+    return gymnax_env.build_params(tiny_grids(), goals_per_map=3, starts_per_goal=32, max_length=12.0, seed=1)
 
 
 def small_settings(**kw):
@@ -76,7 +76,7 @@ def _rollout_fn(s):
 
 def test_octile_steps():
     d = np.array([0.0, 1.0, np.sqrt(2), 3 + 4 * np.sqrt(2), np.inf])
-    assert environment.octile_steps(d).tolist() == [0, 1, 1, 7, -1]
+    assert gymnax_env.octile_steps(d).tolist() == [0, 1, 1, 7, -1]
 
 
 def test_expert_moves_on_an_open_map_point_at_the_goal(data):
@@ -90,9 +90,9 @@ def test_expert_moves_on_an_open_map_point_at_the_goal(data):
     open_map = data.bank.index_of("tiny-b")
     rows = np.flatnonzero(np.asarray(pool.map_index) == open_map)[:20]
     for index in rows:
-        agent = environment.start_episode(data, PROTOCOL, environment.RewardSettings(), jnp.int32(index))
-        _, legal = environment.observe_episode(data, PROTOCOL, agent)
-        got = np.asarray(environment.expert_moves(data, agent, legal))
+        agent = gymnax_env.start_episode(data, PROTOCOL, gymnax_env.RewardSettings(), jnp.int32(index))
+        _, legal = gymnax_env.observe_episode(data, PROTOCOL, agent)
+        got = np.asarray(gymnax_env.expert_moves(data, agent, legal))
         pos, goal = np.asarray(agent.env.pos), np.asarray(agent.env.goal)
         d0 = octile(goal[0] - pos[0], goal[1] - pos[1])
         want = np.zeros(8, bool)
@@ -110,7 +110,7 @@ def test_curriculum_draws_short_problems_first(data):
     limit_end, _ = ppo.schedule(s, jnp.int32(10), 12.0)
     assert float(limit0) == 3.0 and float(limit_end) == s.max_distance and float(bc0) == s.bc_coef
     keys = jax.random.split(jax.random.PRNGKey(0), 200)
-    drawn = jax.vmap(environment.draw_problem, in_axes=(None, 0, None))(data.pool, keys, limit0)
+    drawn = jax.vmap(gymnax_env.draw_problem, in_axes=(None, 0, None))(data.pool, keys, limit0)
     assert float(np.max(np.asarray(data.pool.distance)[np.asarray(drawn)])) <= 3.0
 
 
@@ -119,10 +119,10 @@ def test_draw_problem_is_uniform_over_the_allowed_prefix(data):
     limit = float(distance[4])  # the allowed prefix: problems 0 .. count - 1
     count = int(np.searchsorted(distance, limit, side="right"))
     keys = jax.random.split(jax.random.PRNGKey(1), 4000)
-    drawn = np.asarray(jax.vmap(environment.draw_problem, in_axes=(None, 0, None))(data.pool, keys, limit))
+    drawn = np.asarray(jax.vmap(gymnax_env.draw_problem, in_axes=(None, 0, None))(data.pool, keys, limit))
     hist = np.bincount(drawn, minlength=count)
     assert hist.size == count and hist.min() > 0.6 * 4000 / count and hist.max() < 1.4 * 4000 / count
-    below = jax.vmap(environment.draw_problem, in_axes=(None, 0, None))(data.pool, keys[:50], -1.0)
+    below = jax.vmap(gymnax_env.draw_problem, in_axes=(None, 0, None))(data.pool, keys[:50], -1.0)
     assert set(np.asarray(below).tolist()) == {0}  # nothing allowed: the shortest problem
 
 
@@ -201,11 +201,11 @@ def test_auto_reset_draws_a_new_problem_and_resets_the_carry(data):
     for leaf in jax.tree_util.tree_leaves(carry):
         assert np.all(np.asarray(leaf)[last_done] == 0)
     # one agent by hand: at its budget it is put on a pool problem with steps 0
-    agent = environment.start_episode(data, PROTOCOL, s.rewards, jnp.int32(0))
+    agent = gymnax_env.start_episode(data, PROTOCOL, s.rewards, jnp.int32(0))
     agent = agent.replace(env=agent.env.replace(budget=jnp.int32(1)))
-    obs, legal = environment.observe_episode(data, PROTOCOL, agent)
+    obs, legal = gymnax_env.observe_episode(data, PROTOCOL, agent)
     action = jnp.argmax(legal & (jnp.arange(8) != -1)).astype(jnp.int32)
-    new, info = environment.step_episode(data, PROTOCOL, s.rewards, agent, action, legal, jax.random.PRNGKey(3), 1e9)
+    new, info = gymnax_env.step_episode(data, PROTOCOL, s.rewards, agent, action, legal, jax.random.PRNGKey(3), 1e9)
     assert bool(info.done) and int(new.env.steps) == 0 and not bool(new.env.done)
     pool = data.pool
     match = (np.asarray(pool.start) == np.asarray(new.env.pos)).all(1) & (np.asarray(pool.goal) == np.asarray(new.env.goal)).all(1)
@@ -214,19 +214,19 @@ def test_auto_reset_draws_a_new_problem_and_resets_the_carry(data):
 
 def test_shaping_sums_to_the_potential_difference(data):
     gamma = 0.9
-    rewards = environment.RewardSettings(goal_reward=0.0, step_cost=0.0, shaping=1.0, gamma=gamma)
+    rewards = gymnax_env.RewardSettings(goal_reward=0.0, step_cost=0.0, shaping=1.0, gamma=gamma)
     rng = np.random.default_rng(2)
     for index in (5, 40, 150):
-        agent = environment.start_episode(data, PROTOCOL, rewards, jnp.int32(index))
+        agent = gymnax_env.start_episode(data, PROTOCOL, rewards, jnp.int32(index))
         agent = agent.replace(env=agent.env.replace(budget=jnp.int32(10_000)))
-        phi0 = -float(environment.goal_distance(data, agent))
+        phi0 = -float(gymnax_env.goal_distance(data, agent))
         assert float(agent.phi) == phi0  # the carried potential is the field's value (the pool's start_phi)
         total, t = 0.0, 0
         for _ in range(15):  # a random legal walk (no goal check needed: phi is defined everywhere)
-            _, legal = environment.observe_episode(data, PROTOCOL, agent)
+            _, legal = gymnax_env.observe_episode(data, PROTOCOL, agent)
             choices = np.flatnonzero(np.asarray(legal))
             action = jnp.int32(rng.choice(choices))
-            new, info = environment.step_episode(data, PROTOCOL, rewards, agent, action, legal, jax.random.PRNGKey(0), 1e9)
+            new, info = gymnax_env.step_episode(data, PROTOCOL, rewards, agent, action, legal, jax.random.PRNGKey(0), 1e9)
             if bool(info.done):
                 phi_t = 0.0  # reached the goal: phi = -0
                 total += gamma**t * float(info.reward)
@@ -235,7 +235,7 @@ def test_shaping_sums_to_the_potential_difference(data):
             total += gamma**t * float(info.reward)
             t += 1
             agent = new
-            phi_t = -float(environment.goal_distance(data, agent))
+            phi_t = -float(gymnax_env.goal_distance(data, agent))
             assert float(agent.phi) == phi_t  # carried, not gathered again
         np.testing.assert_allclose(total, gamma**t * phi_t - phi0, rtol=1e-5, atol=1e-5)
 
@@ -243,7 +243,7 @@ def test_shaping_sums_to_the_potential_difference(data):
 def _fixed_batch(data, s, runner):
     agents, carry, _, traj, _ = _rollout_fn(s)(data, runner.params, runner.agents, runner.carry,
                                                jax.random.PRNGKey(11))
-    obs, _ = jax.vmap(functools.partial(environment.observe_episode, data, PROTOCOL))(agents)
+    obs, _ = jax.vmap(functools.partial(gymnax_env.observe_episode, data, PROTOCOL))(agents)
     last = ppo.critic_value(runner.params["critic"], ppo.bootstrap_features(MODEL, carry, obs))
     adv, targets = ppo.gae(traj.reward, traj.value, traj.done, last, s.gamma, s.gae_lambda)
     return runner.carry, traj, adv, targets
@@ -327,7 +327,7 @@ DEVICES_SCRIPT = textwrap.dedent("""
     import jax, jax.numpy as jnp, numpy as np
     assert len(jax.devices()) == 2
     import tests.test_ppo as t
-    data = t.environment.build_params(t.tiny_grids(), goals_per_map=3, starts_per_goal=32, max_length=12.0, seed=1)
+    data = t.gymnax_env.build_params(t.tiny_grids(), goals_per_map=3, starts_per_goal=32, max_length=12.0, seed=1)
     s = t.small_settings(num_envs=32, update_epochs=2, num_minibatches=1)
     _, runner = t.fresh(data, s)
     carry0, traj, adv, targets = t._fixed_batch(data, s, runner)
@@ -396,18 +396,18 @@ def test_speed_settings_keep_the_numbers_and_extra_inputs_reach_the_critic():
 
 
 def test_revisit_penalty_charges_a_return_to_a_recent_cell(data):
-    rewards = environment.RewardSettings(goal_reward=0.0, step_cost=0.0, shaping=0.0, revisit_penalty=0.5,
+    rewards = gymnax_env.RewardSettings(goal_reward=0.0, step_cost=0.0, shaping=0.0, revisit_penalty=0.5,
                                     revisit_window=4)
     pool = data.pool
     col = np.asarray(pool.start)[:, 1]
     ok = (np.asarray(pool.map_index) == data.bank.index_of("tiny-b")) & (np.asarray(pool.distance) > 4)
     index = int(np.flatnonzero(ok & (col >= 2) & (col <= 12))[0])  # open map: E and W legal throughout
-    agent = environment.start_episode(data, PROTOCOL, rewards, jnp.int32(index))
+    agent = gymnax_env.start_episode(data, PROTOCOL, rewards, jnp.int32(index))
     agent = agent.replace(env=agent.env.replace(budget=jnp.int32(100)))
     got = []
     for action in (0, 4, 4, 0):  # E, W (back to the start), W (new), E (back to the start)
-        _, legal = environment.observe_episode(data, PROTOCOL, agent)
-        agent, info = environment.step_episode(data, PROTOCOL, rewards, agent, jnp.int32(action), legal,
+        _, legal = gymnax_env.observe_episode(data, PROTOCOL, agent)
+        agent, info = gymnax_env.step_episode(data, PROTOCOL, rewards, agent, jnp.int32(action), legal,
                                         jax.random.PRNGKey(0), 1e9)
         got.append(float(info.reward))
     assert got == [0.0, -0.5, 0.0, -0.5]

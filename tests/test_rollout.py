@@ -20,9 +20,9 @@ from jaxnav.maps.mapio import GridMap
 from jaxnav.reference import astar_python, numpy_policy, rollout_reference
 from jaxnav.sim import rollout as rollout_mod
 from jaxnav.sim.bank import ScenarioBatch, build_bank
-from jaxnav.sim.env import Protocol
 from jaxnav.sim.policy import Policy
 from jaxnav.sim.rollout import RolloutResult, rollout
+from jaxnav.sim.rules import Protocol
 
 REPO = Path(__file__).resolve().parents[1]
 MOVE_ANGLES = (np.arange(8) * (math.pi / 4)).astype(np.float32)
@@ -220,7 +220,7 @@ def test_dataset_features_equal_simulator_features(movingai):
     from jaxnav.data.streams import build_stream
     from jaxnav.maps.mapio import load_pair
     from jaxnav.sim.bank import pack
-    from jaxnav.sim.env import observe_state, reset, step
+    from jaxnav.sim.rules import observe_state, reset, step
 
     pairs = [load_pair(movingai / "dao" / name) for name in ("arena.map.scen", "lak110d.map.scen")]
     stream = build_stream(pairs, 400, 40.0, "field", np.random.default_rng(0))

@@ -267,8 +267,8 @@ def test_field_planner_rollout_equals_the_numpy_twin_cell_for_cell():
     from jaxnav.maps.mapio import GridMap
     from jaxnav.reference import NumpyFieldPlanner, rollout_reference
     from jaxnav.sim.bank import build_bank
-    from jaxnav.sim.env import Protocol
     from jaxnav.sim.rollout import rollout
+    from jaxnav.sim.rules import Protocol
 
     cfg = W.WindowConfig(size=16, sweeps=2)
     rng = np.random.default_rng(5)

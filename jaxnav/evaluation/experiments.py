@@ -56,7 +56,7 @@ from jaxnav.maps.mapio import GridMap
 from jaxnav.maps.problems import Problems
 from jaxnav.progress import progress_bar
 from jaxnav.reporting.stats import AgentStats, outcome_stats, solved_length_stats, wilson_interval
-from jaxnav.sim.env import describe_protocol, short_protocol
+from jaxnav.sim.rules import describe_protocol, short_protocol
 
 # --------------------------------------------------------------------------------------
 # 4. Protocols, tables, pieces, curves
@@ -67,7 +67,7 @@ class ProtocolSpec:
     which problems the averages cover (``all``, or ``solved``: the agent's own successes)."""
 
     name: str
-    protocol: object  # jaxnav.sim.env.Protocol
+    protocol: object  # jaxnav.sim.rules.Protocol
     sampling: SamplingRule
     astar: AStarSettings
     average_over: str
@@ -81,13 +81,13 @@ class ProtocolSpec:
 
 
 def _strict(max_length: float) -> ProtocolSpec:
-    from jaxnav.sim.env import Protocol
+    from jaxnav.sim.rules import Protocol
 
     return ProtocolSpec("strict", Protocol.strict(), strict_sampling(max_length), AStarSettings(1.0, False), "all")
 
 
 def _paper(max_length: float) -> ProtocolSpec:
-    from jaxnav.sim.env import Protocol
+    from jaxnav.sim.rules import Protocol
 
     return ProtocolSpec("paper", Protocol.paper(), paper_sampling(max_length), AStarSettings(25.0, True), "solved")
 
@@ -302,7 +302,7 @@ def evaluate_protocol(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]]
 def piece_variants(max_length: float):
     """The protocol pieces, one at a time: ``[(variant label, env Protocol, SamplingRule)]``,
     from ``strict`` towards ``paper`` and back."""
-    from jaxnav.sim.env import Protocol
+    from jaxnav.sim.rules import Protocol
 
     strict, paper = Protocol.strict(), Protocol.paper()
     s_rule, p_rule = strict_sampling(max_length), paper_sampling(max_length)

@@ -3,7 +3,7 @@
 :data:`PLANNERS` maps a name to a Numba kernel that solves ONE problem (signature in
 :mod:`jaxnav.planning.planners`). :func:`run_planner` runs one kernel over N problems of one map,
 :func:`run_problems` over problems on several :class:`~jaxnav.maps.mapio.GridMap` s under a
-:class:`~jaxnav.sim.env.Protocol` (budget :func:`jaxnav.sim.env.step_budget` of the A* step counts, success within
+:class:`~jaxnav.sim.rules.Protocol` (budget :func:`jaxnav.sim.rules.step_budget` of the A* step counts, success within
 ``protocol.goal_radius_sq``), and :func:`as_rollout_result` gives the outcome in the record of
 :class:`jaxnav.sim.rollout.RolloutResult`, so an evaluator can treat a planner like the LSTM.
 
@@ -49,8 +49,8 @@ from jaxnav.planning.planners import (
     greedy_kernel,
     lrta_kernel,
 )
-from jaxnav.sim.env import Protocol, step_budget
 from jaxnav.sim.rollout import STEP_BUCKET, RolloutResult
+from jaxnav.sim.rules import Protocol, step_budget
 from jaxnav.sim.sensing import range_steps
 
 PLANNERS = {

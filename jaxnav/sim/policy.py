@@ -10,7 +10,7 @@ so ``jit``/``vmap`` see the parameters and the carry, never ``self``.
   PRNG key for this step (u32[2]; the rollout gives every agent its own key at every step,
   ``fold_in(fold_in(key, row), t)``; a deterministic policy ignores it) and ``logits`` f32[8] over the
   moves of :mod:`jaxnav.moves`. The move is chosen from the logits by the protocol's rule
-  (:func:`jaxnav.sim.env.choose_action`), so a *sampling* policy returns Gumbel-perturbed logits
+  (:func:`jaxnav.sim.rules.choose_action`), so a *sampling* policy returns Gumbel-perturbed logits
   (:func:`sampling`): their (masked) argmax is a sample of the (masked) softmax.
 
 Any scaling of the raw observation is part of ``apply`` (the model owns it), so the

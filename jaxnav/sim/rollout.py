@@ -7,7 +7,7 @@ scenarios are traced, so a new set of weights or scenarios of the same count nev
 recompiles. The loop length is the largest step budget of the batch rounded up to a multiple
 of :data:`STEP_BUCKET`, so batches with similar budgets share one compiled program.
 
-Finished agents are frozen by :func:`jaxnav.sim.env.step`. The default loop is a
+Finished agents are frozen by :func:`jaxnav.sim.rules.step`. The default loop is a
 ``lax.while_loop`` that stops as soon as every agent of a device's shard is done; with
 ``record_cells`` a ``lax.scan`` records every position (frozen agents repeat their last cell).
 
@@ -38,8 +38,8 @@ from jax.sharding import PartitionSpec as P
 
 from jaxnav.errors import JaxnavError
 from jaxnav.sim.bank import MapBank, ScenarioBatch
-from jaxnav.sim.env import EnvState, Protocol, choose_action, legal_moves, observe_state, reset, step, step_budget
 from jaxnav.sim.policy import Policy, key_data
+from jaxnav.sim.rules import EnvState, Protocol, choose_action, legal_moves, observe_state, reset, step, step_budget
 
 STEP_BUCKET = 64  # the loop length is rounded up to a multiple of this
 CHUNK = 2048  # a device rolls out at most this many agents at once (sequential chunks beyond)

@@ -271,7 +271,7 @@ def resolve_fit(source: str | Path | dict | None = None, sets: list[str] | tuple
 
 @dataclasses.dataclass(frozen=True)
 class PPODataConfig:
-    """The PPO problem pool (:func:`jaxnav.sim.environment.build_params`)."""
+    """The PPO problem pool (:func:`jaxnav.sim.gymnax_env.build_params`)."""
 
     goals_per_map: int = 8
     starts_per_goal: int = 512

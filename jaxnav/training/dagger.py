@@ -111,8 +111,8 @@ def agent_walks(model_cfg, params, pairs, problems: Problems, bank=None) -> tupl
     """``(walks, success bool[N])`` of the agent on ``problems`` (batched JAX rollout, strict protocol)."""
     from jaxnav.agents.networks import make_policy
     from jaxnav.sim.bank import build_bank, problem_batch
-    from jaxnav.sim.env import Protocol
     from jaxnav.sim.rollout import rollout
+    from jaxnav.sim.rules import Protocol
 
     bank = bank if bank is not None else build_bank([g for g, _ in pairs])
     batch = problem_batch(bank, problems)
@@ -124,7 +124,7 @@ def teacher_walks(teacher: str, pairs, problems: Problems, steps_list=None) -> l
     """The teacher's own walks on ``problems`` (the online planner on its knowledge; ``field``: the A* path)."""
     from jaxnav.planning.online import run_problems
     from jaxnav.planning.optimal import solve_each
-    from jaxnav.sim.env import Protocol
+    from jaxnav.sim.rules import Protocol
 
     grids = [g for g, _ in pairs]
     if teacher != "field":
@@ -205,7 +205,7 @@ def collect_on_device(cfg, model_cfg, params, pairs, problems: Problems, round_n
     from jaxnav.agents.config import is_planner
     from jaxnav.agents.networks import make_policy
     from jaxnav.sim.bank import build_bank, problem_batch
-    from jaxnav.sim.env import Protocol
+    from jaxnav.sim.rules import Protocol
     from jaxnav.training import device_teacher
 
     d = cfg.dagger

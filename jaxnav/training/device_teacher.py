@@ -9,7 +9,7 @@ teacher and learner per problem. Here the teacher runs beside the learner in the
   ``fold_in(fold_in(key, i), t)``, else its own (the masked argmax of its logits);
 - ``mixing: problem``: one coin per agent (``fold_in(key, i)``) for the whole walk (the host teachers' rule).
 
-The label of every step is the teacher's move, masked to the legal moves (:func:`jaxnav.sim.env.choose_action`
+The label of every step is the teacher's move, masked to the legal moves (:func:`jaxnav.sim.rules.choose_action`
 on :func:`jaxnav.agents.field.field_logits`). The observation recorded is the one both saw (its previous-move
 input the executor's previous move, as :func:`jaxnav.training.dagger.label_walks` recomputes it). One program
 per round: the steps come back to the host once, as :class:`jaxnav.training.dagger.Steps`.
@@ -30,9 +30,9 @@ import numpy as np
 from jaxnav.agents import field as field_lib
 from jaxnav.agents.window import WindowConfig, empty_window
 from jaxnav.sim.bank import MapBank, ScenarioBatch
-from jaxnav.sim.env import Protocol, choose_action, legal_moves, observe_state, reset, step
 from jaxnav.sim.policy import Policy, key_data
 from jaxnav.sim.rollout import loop_length
+from jaxnav.sim.rules import Protocol, choose_action, legal_moves, observe_state, reset, step
 
 MIXINGS = ("problem", "step")
 

@@ -40,7 +40,7 @@ import numpy as np
 from jaxnav.agents import field as field_lib
 from jaxnav.agents.window import COST_FEATURES
 from jaxnav.fileio import atomic_write_text
-from jaxnav.sim.env import Protocol, step_budget
+from jaxnav.sim.rules import Protocol, step_budget
 from jaxnav.training import config as config_lib
 from jaxnav.training import harness
 from jaxnav.training.config import FitConfig

@@ -53,14 +53,14 @@ from jaxnav.agents.networks import (
     step_network,
 )
 from jaxnav.errors import ConfigError
-from jaxnav.sim.env import Protocol
-from jaxnav.sim.env import mask_logits as masked_logits
-from jaxnav.sim.environment import EnvParams as TrainData
-from jaxnav.sim.environment import RewardSettings, draw_problem, expert_moves
-from jaxnav.sim.environment import observe_episode as observe_agent
-from jaxnav.sim.environment import start_episode as start_agent
-from jaxnav.sim.environment import step_episode as step_agent
+from jaxnav.sim.gymnax_env import EnvParams as TrainData
+from jaxnav.sim.gymnax_env import RewardSettings, draw_problem, expert_moves
+from jaxnav.sim.gymnax_env import observe_episode as observe_agent
+from jaxnav.sim.gymnax_env import start_episode as start_agent
+from jaxnav.sim.gymnax_env import step_episode as step_agent
 from jaxnav.sim.policy import restart_where
+from jaxnav.sim.rules import Protocol
+from jaxnav.sim.rules import mask_logits as masked_logits
 from jaxnav.sim.sensing import OBS_SIZE
 
 AXIS = "envs"

@@ -35,8 +35,8 @@ import numpy as np
 from jaxnav.agents.networks import param_count
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.fileio import atomic_write_text
-from jaxnav.sim import environment
-from jaxnav.sim.env import Protocol
+from jaxnav.sim import gymnax_env as environment
+from jaxnav.sim.rules import Protocol
 from jaxnav.training import config as config_lib
 from jaxnav.training import harness, presets
 from jaxnav.training import ppo as ppo_lib

@@ -38,7 +38,7 @@ from jaxnav.agents import planner as planner_lib
 from jaxnav.agents.config import ModelConfig, is_planner
 from jaxnav.agents.networks import init_params, param_count, sequence_logits
 from jaxnav.errors import ConfigError, InputError, JaxnavError
-from jaxnav.sim import env as env_lib
+from jaxnav.sim import rules as env_lib
 from jaxnav.sim.policy import Policy, restart_where
 from jaxnav.sim.sensing import OBS_SIZE
 from jaxnav.training import checkpoint as ckpt

@@ -1,4 +1,4 @@
-"""The functional environment: a static :class:`Protocol`, a traced :class:`EnvState`, and
+"""The rules of a step, as a functional environment: a static :class:`Protocol`, a traced :class:`EnvState`, and
 ``reset`` / ``observe_state`` / ``step`` as pure functions for ONE agent (vmap them).
 
 Static versus traced: everything in :class:`Protocol` is a Python value fixed at trace time
@@ -234,7 +234,7 @@ def transition(state: EnvState, action, legal, protocol: Protocol) -> EnvState:
 
     A legal move moves; an illegal one leaves the agent in place and costs a step, and under the ``argmax``
     move rule (the paper's) it is a collision that ends the episode. No freezing and no reset here: the
-    rollout freezes finished agents (:func:`step`), the environment of :mod:`jaxnav.sim.environment` resets them.
+    rollout freezes finished agents (:func:`step`), the environment of :mod:`jaxnav.sim.gymnax_env` resets them.
     """
     moved = legal[action]
     collided = ~moved if protocol.move_rule == "argmax" else jnp.zeros((), bool)
@@ -256,7 +256,7 @@ __all__ = ["ILLEGAL_LOGIT", "MOVE_RULES", "NUM_MOVES", "EnvState", "Protocol", "
 
 
 def describe_protocol(protocol) -> str:
-    """The simulator rules of a :class:`jaxnav.sim.env.Protocol` in words."""
+    """The simulator rules of a :class:`jaxnav.sim.rules.Protocol` in words."""
     move = ("masked: the most probable legal move" if protocol.move_rule == "masked"
             else "plain argmax: an illegal move is a collision")
     corners = "diagonals may cut corners" if protocol.cut_corners else "no corner cutting"

@@ -2,7 +2,7 @@
 ``step(key, state, action, params) -> (obs, state, reward, terminated, truncated, info)`` for ONE agent
 (``jax.jit(jax.vmap(env.step))`` over thousands), auto-resetting inside ``step`` as gymnax 1.1 does.
 
-:class:`NavEnv` holds only static settings (the :class:`~jaxnav.sim.env.Protocol`, the
+:class:`NavEnv` holds only static settings (the :class:`~jaxnav.sim.rules.Protocol`, the
 :class:`RewardSettings`, whether the mask is in the observation): hashable, nothing traced. Everything that
 differs between scenarios is in :class:`EnvParams` (a pytree): the packed :class:`~jaxnav.sim.bank.MapBank`,
 the :class:`Pool` of problems that ``reset`` draws from, their goals' distance fields (privileged: for the
@@ -10,10 +10,10 @@ reward and the optional behaviour-cloning labels only, never an input) and the c
 ``max_distance``. :func:`make` builds both from maps on the host. The methods are plain functions of their
 arguments: jit and vmap them at the edge.
 
-Every agent runs the evaluation's rules: :func:`jaxnav.sim.env.transition` (THE step rule: an illegal move
+Every agent runs the evaluation's rules: :func:`jaxnav.sim.rules.transition` (THE step rule: an illegal move
 leaves the agent in place and costs a step under ``strict``, and is a collision that ends the episode under the
 paper's ``argmax`` rule), the ``legal_moves`` of the protocol, ``observe_state``, budgets from
-:func:`jaxnav.sim.env.step_budget`. Reaching the goal (or colliding) *terminates*; the step budget (the protocol's
+:func:`jaxnav.sim.rules.step_budget`. Reaching the goal (or colliding) *terminates*; the step budget (the protocol's
 factor times the problem's A* steps, or its absolute steps) *truncates*. When an episode ends the agent draws a new
 problem from the pool with the step's key (the transition itself is deterministic, so the whole key goes to the
 reset) and starts again; ``info["final_observation"]`` is the last observation of the finished episode.
@@ -34,7 +34,7 @@ a step looks the new cell's ranges up once and gathers one distance-field value,
 :class:`Pool` row.
 
 Memory of the fields: a fixed set of ``G`` goals per map (``goals_per_map``), each with one
-distance field of its map's cells packed flat like the bank (:class:`TrainData`), stored as
+distance field of its map's cells packed flat like the bank (in :class:`EnvParams`), stored as
 f32 (default) or f16: ``maps * G * H * W * bytes``; on 512x512 maps one field is 1 MiB in f32
 (0.5 MiB in f16), so the default 5 training maps x 8 goals take 40 MiB. The pool's problems
 are ``starts_per_goal`` random reachable start cells of each goal, kept in order of distance
@@ -60,8 +60,8 @@ from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
 from jaxnav.sim import spaces
 from jaxnav.sim.bank import MapBank, build_bank
-from jaxnav.sim.env import EnvState, Protocol, at_goal, legal_moves, observe_state, step_budget, transition
 from jaxnav.sim.policy import key_data
+from jaxnav.sim.rules import EnvState, Protocol, at_goal, legal_moves, observe_state, step_budget, transition
 from jaxnav.sim.sensing import OBS_SIZE, initial_prev_action, observe
 
 FIELD_DTYPES = ("float32", "float16")
@@ -165,7 +165,7 @@ class RewardSettings:
 
 
 class NavState(struct.PyTreeNode):
-    """One agent's episode: its :class:`~jaxnav.sim.env.EnvState` and bookkeeping (vmap adds a leading axis)."""
+    """One agent's episode: its :class:`~jaxnav.sim.rules.EnvState` and bookkeeping (vmap adds a leading axis)."""
 
     env: EnvState
     slot: jnp.ndarray  # i32[]: field slot of the goal
@@ -615,7 +615,7 @@ def check_make_options(opt: dict) -> None:
 
 def make(maps=None, protocol="strict", **options) -> tuple[NavEnv, EnvParams]:
     """``(env, params)``: the environment on ``maps`` (see :func:`grids_of`; None = the embedded default training
-    maps, nothing to download) under ``protocol`` ("strict", "paper" or a :class:`~jaxnav.sim.env.Protocol`), and its
+    maps, nothing to download) under ``protocol`` ("strict", "paper" or a :class:`~jaxnav.sim.rules.Protocol`), and its
     :class:`EnvParams` (host-built, seeded). Options: :data:`MAKE_OPTIONS`, each checked (:func:`check_make_options`):
     a wrong type or a value out of range is a one-line :class:`~jaxnav.errors.InputError` naming it."""
     unknown = sorted(set(options) - set(MAKE_OPTIONS))
@@ -641,7 +641,7 @@ def make(maps=None, protocol="strict", **options) -> tuple[NavEnv, EnvParams]:
 
 
 def protocol_of(protocol) -> Protocol:
-    """``protocol`` as a :class:`~jaxnav.sim.env.Protocol`: "strict", "paper" or a Protocol."""
+    """``protocol`` as a :class:`~jaxnav.sim.rules.Protocol`: "strict", "paper" or a Protocol."""
     if isinstance(protocol, Protocol):
         return protocol
     presets = {"strict": Protocol.strict, "paper": Protocol.paper}
