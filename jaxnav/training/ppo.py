@@ -53,14 +53,17 @@ from jaxnav.agents.networks import (
     step_network,
 )
 from jaxnav.errors import ConfigError
-from jaxnav.sim.gymnax_env import EnvParams as TrainData
-from jaxnav.sim.gymnax_env import RewardSettings, draw_problem, expert_moves
-from jaxnav.sim.gymnax_env import observe_episode as observe_agent
-from jaxnav.sim.gymnax_env import start_episode as start_agent
-from jaxnav.sim.gymnax_env import step_episode as step_agent
+from jaxnav.sim.gymnax_env import (
+    EnvParams,
+    RewardSettings,
+    draw_problem,
+    expert_moves,
+    observe_episode,
+    start_episode,
+    step_episode,
+)
 from jaxnav.sim.policy import restart_where
-from jaxnav.sim.rules import Protocol
-from jaxnav.sim.rules import mask_logits as masked_logits
+from jaxnav.sim.rules import Protocol, mask_logits
 from jaxnav.sim.sensing import OBS_SIZE
 
 AXIS = "envs"
@@ -336,7 +339,7 @@ def ppo_loss(model: ModelConfig, s: PPOSettings, params, batch: Batch, bc_weight
     """The PPO loss of a minibatch (means over its steps); aux: (pg, value, entropy, kl, clip_frac, bc)."""
     t = batch.traj
     logits, value = sequence_outputs(model, params, batch.carry0, t.obs, t.reset, s.critic_dtype, s.unroll)
-    logp_all = jax.nn.log_softmax(masked_logits(logits, t.legal), axis=-1)
+    logp_all = jax.nn.log_softmax(mask_logits(logits, t.legal), axis=-1)
     logp = jnp.take_along_axis(logp_all, t.action[..., None], axis=-1)[..., 0]
     adv = batch.advantages
     mean = _pmean(jnp.mean(adv), axis)
@@ -442,7 +445,7 @@ def policy_step(model: ModelConfig, params, carry, obs, legal, key):
         carry = (carry[0], net)
     else:
         carry, logits = jax.vmap(step)(carry, obs)
-    logits = masked_logits(logits, legal)
+    logits = mask_logits(logits, legal)
     action = jax.random.categorical(key, logits).astype(jnp.int32)
     logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], axis=-1)[:, 0]
     return carry, action, logp, h, obs
@@ -455,7 +458,7 @@ def bootstrap_features(model: ModelConfig, carry, obs):
     return _features_h(model, obs_in, _hidden(model, carry, obs))
 
 
-def rollout(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: TrainData, params, agents, carry,
+def rollout(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: EnvParams, params, agents, carry,
             key, max_distance, reset0):
     """``num_steps`` steps of the local agents: ``(agents, carry, reset, Transition[T], StepInfo[T])``."""
     rewards = s.rewards
@@ -464,12 +467,12 @@ def rollout(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: TrainD
     def body(state, step_key):
         agents, carry, reset = state
         key_act, key_env = jax.random.split(step_key)
-        obs, legal = jax.vmap(functools.partial(observe_agent, data, protocol))(agents)
+        obs, legal = jax.vmap(functools.partial(observe_episode, data, protocol))(agents)
         carry_new, action, logp, h, obs_in = policy_step(model, params, carry, obs, legal, key_act)
         expert = (jax.vmap(functools.partial(expert_moves, data))(agents, legal) if with_expert
                   else jnp.zeros_like(legal))
         env_keys = jax.random.split(key_env, action.shape[0])
-        agents, info = jax.vmap(functools.partial(step_agent, data, protocol, rewards),
+        agents, info = jax.vmap(functools.partial(step_episode, data, protocol, rewards),
                                 in_axes=(0, 0, 0, 0, None))(agents, action, legal, env_keys, max_distance)
         carry_new = _reset_carry(model, carry_new, info.done)
         tr = Transition(obs_in, legal, reset, action, logp, h, info.reward, info.done, expert)
@@ -532,7 +535,7 @@ def runner_shardings(mesh: Mesh) -> Runner:
     return Runner(params=rep, opt_state=rep, agents=env, carry=env, key=rep, update=rep)
 
 
-def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: TrainData, init_actor=None) -> Program:
+def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: EnvParams, init_actor=None) -> Program:
     """The pure training program of ``model`` under ``s`` on ``data``; ``init_actor``: start parameters (else fresh).
 
     The mesh is :func:`make_mesh`: ``num_devices`` local devices, of every process once ``jax.distributed``
@@ -553,7 +556,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
         params = {"actor": actor, "critic": init_critic(key_critic, critic_inputs(model), s.critic_hidden)}
         limit, _ = schedule(s, jnp.zeros((), jnp.int32), longest)
         index = jax.vmap(draw_problem, in_axes=(None, 0, None))(data.pool, jax.random.split(key_env, s.num_envs), limit)
-        agents = jax.vmap(functools.partial(start_agent, data, protocol, s.rewards))(index)
+        agents = jax.vmap(functools.partial(start_episode, data, protocol, s.rewards))(index)
         return Runner(params, optimizer.init(params), agents, batch_carry(model, s.num_envs), key_run,
                       jnp.zeros((), jnp.int32))
 
@@ -565,7 +568,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
         reset0 = jnp.zeros(agents.slot.shape, bool)
         agents, carry, _, traj, infos = rollout(model, s, protocol, data, params, agents, carry, key_roll, limit,
                                                 reset0)
-        obs, _ = jax.vmap(functools.partial(observe_agent, data, protocol))(agents)
+        obs, _ = jax.vmap(functools.partial(observe_episode, data, protocol))(agents)
         last_value = critic_value(params["critic"], bootstrap_features(model, carry, obs), s.critic_dtype)
         advantages, targets = gae(traj.reward, traj.value, traj.done, last_value, s.gamma, s.gae_lambda)
         params, opt_state, losses = ppo_update(model, s, optimizer, params, opt_state, carry0, traj, advantages,
