@@ -6,6 +6,7 @@ The front door (:mod:`jaxnav.api`)::
     agent = jaxnav.load_agent("runs/quick")            # a trained agent of any run folder
     probs = jaxnav.problems(grid, starts, goals)       # problems on your NumPy map, A* solved
     result = jaxnav.rollout(agent, probs)              # or jaxnav.rollout("dstar-lite", probs)
+    jaxnav.agent_names()                               # the planners rollout takes by name
     jaxnav.plot_paths(probs, result)
 
 Layout (one room per concern; a room imports only rooms above it in this list, see
@@ -19,12 +20,14 @@ Layout (one room per concern; a room imports only rooms above it in this list, s
 - ``planning``    the classic online planners
 - ``data``        the on-disk cache and the Table I datasets
 - ``agents``      the networks (one layer description), the knowledge window and its field, the agents by name
+  (``registry``)
 - ``training``    the one config loader (``presets``) and the typed configs, the one host loop (``harness``), the
   supervised, DAgger and PPO programs, checkpoints, the run folder (``runs``)
 - ``reporting``   statistics, Markdown/JSON tables, pictures
 - ``evaluation``  problems, solvers and timers, experiments, diagnostics
 - ``robot``       the laser-scanner robot
-- front door  ``api``: make, load_agent, problems, rollout, plot_paths (re-exported here, imported lazily)
+- front door  ``api``: make, load_agent, problems, rollout, plot_paths, agent_names (re-exported here, imported
+  lazily)
 - commands    ``python -m jaxnav.train`` / ``evaluate`` / ``astar`` / ``generate`` / ``dataset`` / ``diagnose``
 - ``reference``   slow, obvious twins of every fast path (tests and benchmark baselines)
 """
@@ -33,7 +36,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-_FRONT_DOOR = ("Agent", "Observation", "Outcome", "PLANNER_NAMES", "ProblemSet", "Protocol", "load_agent", "make",
+_FRONT_DOOR = ("Agent", "Observation", "Outcome", "ProblemSet", "Protocol", "agent_names", "load_agent", "make",
                "plot_paths", "problems", "rollout")
 __all__ = [*_FRONT_DOOR, "__version__"]
 

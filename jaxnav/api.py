@@ -3,7 +3,8 @@
 - :func:`make` -> ``(env, params)``: the gymnax-style environment (:mod:`jaxnav.sim.gymnax_env`);
 - :func:`load_agent` -> :class:`Agent`: a trained agent from any run folder;
 - :func:`problems` -> :class:`ProblemSet`: problems on one map from NumPy, A* solved on the host;
-- :func:`rollout` -> :class:`Outcome`: an agent (or a classic planner, by name) on every problem at once;
+- :func:`rollout` -> :class:`Outcome`: an agent (or a planner, by a name of :func:`agent_names`) on every problem
+  at once;
 - :func:`plot_paths`: the walks on the map.
 
 Everything here is a thin layer over the library's modules; the commands (``python -m jaxnav.train`` ...) use
@@ -19,15 +20,13 @@ from typing import Any
 
 import numpy as np
 
+from jaxnav.agents.registry import PlannerAgent, agent_names, build_agent
 from jaxnav.errors import InputError, JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.sim.bank import MapBank, ScenarioBatch, build_bank
 from jaxnav.sim.gymnax_env import Observation, grids_of, make, protocol_of
 from jaxnav.sim.policy import Policy, sampling
 from jaxnav.sim.rules import Protocol, choose_action, step_budget
-
-PLANNER_NAMES = ("dstar-lite", "lrta", "bug2", "greedy", "replan-astar")
-
 
 # ---------------------------------------------------------------------------- agents
 
@@ -226,36 +225,39 @@ def _trimmed(cells: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome:
-    """``agent`` (an :class:`Agent` or a classic planner's name: "dstar-lite", "lrta", "bug2", "greedy",
-    "replan-astar" on the host, or "window-field-mM-kK", the free-space planner on an M-cell knowledge window with K
-    sweeps a step, batched on the device) on every problem of ``problems`` at once under ``protocol`` ("strict",
-    "paper" or a :class:`~jaxnav.sim.rules.Protocol`); ``key`` seeds a sampling agent (one key per agent per step)."""
-    from jaxnav.evaluation.experiments import window_field_agent
+    """``agent`` (an :class:`Agent` or a planner's name of :func:`agent_names`: the classic planners "greedy",
+    "bug2", "lrta", "dstar-lite", "replan-astar", ... on the host, or "window-field-mM-kK", the free-space planner on
+    an M-cell knowledge window with K sweeps a step, batched on the device) on every problem of ``problems`` at once
+    under ``protocol`` ("strict", "paper" or a :class:`~jaxnav.sim.rules.Protocol`); ``key`` seeds a sampling agent
+    (one key per agent per step)."""
     from jaxnav.sim.rollout import rollout as batched_rollout
 
     if not isinstance(problems, ProblemSet):
         raise InputError(f"rollout: problems must come from jaxnav.problems(...), got {type(problems).__name__}")
     proto = protocol_of(protocol)
-    device_planner = window_field_agent(agent) if isinstance(agent, str) else None
-    if device_planner is not None:
-        agent = Agent(name=agent, policy=device_planner[0], params=device_planner[1])
     if isinstance(agent, str):
-        if agent not in PLANNER_NAMES:
-            raise InputError(f"rollout: unknown planner {agent!r} (planners: {', '.join(PLANNER_NAMES)}, "
-                             f"window-field-mM-kK; or an agent from jaxnav.load_agent)")
-        from jaxnav.planning.online import as_rollout_result, run_problems
+        built = build_agent(agent)
+        if built is None:
+            raise InputError(f"rollout: unknown planner {agent!r} (planners: {', '.join(agent_names())}; or an agent "
+                             f"from jaxnav.load_agent)")
+        if isinstance(built, PlannerAgent):
+            from jaxnav.planning.online import as_rollout_result, run_problems
 
-        b = problems.batch
-        result = as_rollout_result(run_problems(agent, list(problems.grids), b.map_index, b.start, b.goal,
-                                                b.astar_steps, proto, record_cells=True))
-        name = agent
-    elif isinstance(agent, Agent):
-        result = batched_rollout(agent.policy, agent.params, problems.bank, problems.batch, proto,
-                                 record_cells=True, key=key)
-        name = agent.name
-    else:
+            b = problems.batch
+            result = as_rollout_result(run_problems(built.name, list(problems.grids), b.map_index, b.start, b.goal,
+                                                    b.astar_steps, proto, record_cells=True))
+            return _outcome(built.name, result, problems)
+        agent = Agent(name=agent, policy=built[0], params=built[1])
+    if not isinstance(agent, Agent):
         raise InputError(f"rollout: agent must be a jaxnav.Agent (jaxnav.load_agent) or a planner name, got "
                          f"{type(agent).__name__}")
+    result = batched_rollout(agent.policy, agent.params, problems.bank, problems.batch, proto, record_cells=True,
+                             key=key)
+    return _outcome(agent.name, result, problems)
+
+
+def _outcome(name: str, result, problems: ProblemSet) -> Outcome:
+    """The :class:`Outcome` of a rollout record (a :class:`~jaxnav.sim.rollout.RolloutResult`) on ``problems``."""
     return Outcome(agent=name, success=result.success, collision=result.collision, timeout=result.timeout,
                    steps=result.steps, length=result.length, optimal=problems.optimal,
                    cells=_trimmed(result.cells, result.steps))
@@ -296,5 +298,5 @@ def plot_paths(grid_or_problems, problems: ProblemSet | None = None, *outcomes: 
     return plot_walks(grid.blocked, problems.start, problems.goal, walks, ax=ax, path=path)
 
 
-__all__ = ["PLANNER_NAMES", "Agent", "Observation", "Outcome", "ProblemSet", "Protocol", "load_agent", "make",
+__all__ = ["Agent", "Observation", "Outcome", "ProblemSet", "Protocol", "agent_names", "load_agent", "make",
            "plot_paths", "problems", "rollout"]

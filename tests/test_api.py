@@ -57,7 +57,7 @@ def state_at(env, params, start, goal, astar_steps):
 
 
 def test_front_door_names():
-    for name in ("make", "load_agent", "problems", "rollout", "plot_paths", "Protocol", "Agent"):
+    for name in ("make", "load_agent", "problems", "rollout", "plot_paths", "Protocol", "Agent", "agent_names"):
         assert name in dir(jaxnav) and getattr(jaxnav, name) is not None
     with pytest.raises(AttributeError):
         jaxnav.no_such_name  # noqa: B018
@@ -368,14 +368,31 @@ def test_rollout_of_the_planners_by_name():
             if out.success[i]:
                 np.testing.assert_array_equal(cells[-1], probs.goal[i])
     assert jaxnav.rollout("dstar-lite", probs).success.all()
-    with pytest.raises(InputError, match="unknown planner 'astar'"):
+    with pytest.raises(InputError, match="unknown planner 'astar'") as err:
         jaxnav.rollout("astar", probs)
+    assert "planners: " + ", ".join(jaxnav.agent_names()) in str(err.value)  # the one registry's names
     window = jaxnav.rollout("window-field-m16-k4", probs)  # the device planner on a 16-cell knowledge window
     assert window.agent == "window-field-m16-k4" and window.success.all()
     with pytest.raises(ConfigError, match="window.size"):
         jaxnav.rollout("window-field-m24-k4", probs)
     with pytest.raises(InputError, match="jaxnav.problems"):
         jaxnav.rollout("greedy", [(0, 0)])
+
+
+def test_agent_names_are_the_one_registry():
+    from jaxnav.agents.registry import PlannerAgent, build_agent
+    from jaxnav.evaluation.experiments import select_agents
+    from jaxnav.planning.online import PLANNERS
+
+    names = jaxnav.agent_names()
+    assert names == (*PLANNERS, "window-field-mM-kK")
+    assert {"greedy", "bug2", "lrta", "dstar-lite", "replan-astar"} <= set(names)
+    for name in PLANNERS:  # the library and the evaluation build the same agent of a name
+        assert build_agent(name) == PlannerAgent(name) == select_agents({}, [name])[name]
+    policy, params = build_agent("window-field-m16-k4")
+    assert policy.name == "window-field-m16-k4" and params == {}
+    assert select_agents({}, ["window-field-m16-k4"])["window-field-m16-k4"][0].name == policy.name
+    assert build_agent("window-field-m16") is None and build_agent("astar") is None
 
 
 def uniform_agent() -> jaxnav.Agent:

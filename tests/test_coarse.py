@@ -165,7 +165,7 @@ def test_memory_per_agent_and_name():
     state = W.empty_window(cfg)
     assert sum(x.nbytes for x in jax.tree_util.tree_leaves(state)) == cfg.bytes_per_agent() == 6_152 + 9_224
     assert F.field_name(cfg) == "window-field-m32-k4-c32x8k2w1"
-    from jaxnav.evaluation.experiments import window_field_agent
+    from jaxnav.agents.registry import window_field_agent
 
     policy, _ = window_field_agent(F.field_name(cfg))  # the evaluation's name for it builds the same planner
     assert policy.name == F.field_name(cfg)

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import jaxnav.evaluate as evaluate_cmd
+from jaxnav.agents.registry import PlannerAgent
 from jaxnav.errors import JaxnavError
 from jaxnav.evaluation import experiments as ev
 from jaxnav.evaluation import problems as probs
@@ -438,7 +439,7 @@ def test_select_agents():
     models = {"lstm": ("policy", "params"), "mlp": ("p2", "q2")}
     default = ev.select_agents(models)
     assert list(default) == ["lstm", "mlp", "greedy", "bug2", "lrta", "dstar-lite"]
-    assert default["lstm"] == models["lstm"] and default["bug2"] == solvers.PlannerAgent("bug2")
+    assert default["lstm"] == models["lstm"] and default["bug2"] == PlannerAgent("bug2")
     chosen = ev.select_agents(models, ["astar", "replan-astar", "mlp"])
     assert list(chosen) == ["replan-astar", "mlp"] and solvers.is_planner(chosen["replan-astar"])
     with pytest.raises(JaxnavError, match="unknown agent 'gpt'"):
@@ -467,7 +468,7 @@ def test_planners_through_the_harness_equal_run_problems(tiny_maps):
     from jaxnav.planning.online import as_rollout_result, run_problems
 
     families = probs.discover_families([tiny_maps])
-    agents = {"lrta": solvers.PlannerAgent("lrta"), "dstar-lite": solvers.PlannerAgent("dstar-lite")}
+    agents = {"lrta": PlannerAgent("lrta"), "dstar-lite": PlannerAgent("dstar-lite")}
     settings = ev.EvalSettings(paths_per_map=6, maps_per_family=2, max_length=300, time_paths=1, timing_batch=8)
     cache = solvers.MapCache()
     for protocol in ("strict", "paper"):
@@ -496,7 +497,7 @@ def test_planners_through_the_harness_equal_run_problems(tiny_maps):
 
 def test_planner_curves_use_fewer_problems(tiny_maps):
     families = probs.discover_families([tiny_maps])
-    agents = {"lstm_like": (greedy_policy(), {"gain": jnp.float32(1.0)}), "greedy": solvers.PlannerAgent("greedy")}
+    agents = {"lstm_like": (greedy_policy(), {"gain": jnp.float32(1.0)}), "greedy": PlannerAgent("greedy")}
     settings = ev.EvalSettings(curve_lengths=(5.0, 20.0), curve_paths=30, planner_curve_paths=4)
     points, timings = ev.success_curves(ev.protocol_spec("strict"), families, {"tiny": (0, 1)}, agents, settings,
                                         solvers.BankCache(solvers.MapCache()))

@@ -22,7 +22,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("sim", ("jaxnav.sim",)),
     ("planning", ("jaxnav.planning",)),
     ("data", ("jaxnav.data",)),
-    ("agents", ("jaxnav.agents",)),
+    ("agents", ("jaxnav.agents",)),  # the networks, the knowledge window, and the agents by name (agents.registry)
     ("training", ("jaxnav.training",)),
     ("reporting", ("jaxnav.reporting",)),
     ("evaluation", ("jaxnav.evaluation",)),
@@ -92,6 +92,16 @@ def test_no_upward_import():
             if here is not None and there is not None and there > here:
                 bad.append(f"{mod} ({LAYERS[here][0]}) imports {dep} ({LAYERS[there][0]})")
     assert not bad, "upward imports:\n" + "\n".join(sorted(bad))
+
+
+def test_the_agents_by_name_are_one_registry_below_their_users():
+    """``jaxnav.agents.registry`` builds every agent by name, in the agents' layer: the front door and the evaluation
+    both reach it, and the front door builds no agent through the evaluation."""
+    edges = graph()
+    assert LAYERS[layer_of("jaxnav.agents.registry")][0] == "agents"
+    assert "jaxnav.agents.registry" in edges["jaxnav.api"] and "jaxnav.agents.registry" in edges[
+        "jaxnav.evaluation.experiments"]
+    assert not [m for m in edges["jaxnav.api"] if m.startswith("jaxnav.evaluation")]
 
 
 def find_cycle(edges: dict[str, set[str]]) -> list[str] | None:

@@ -17,13 +17,13 @@ The protocols are a registry (:data:`PROTOCOLS`, name -> factory); see ``docs/pr
 from __future__ import annotations
 
 import dataclasses
-import re
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from jaxnav.agents.registry import WINDOW_FIELD_NAME, build_agent, planner_names
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.evaluation.problems import (
     SamplingRule,
@@ -41,7 +41,6 @@ from jaxnav.evaluation.solvers import (
     MapCache,
     Outcomes,
     Packed,
-    PlannerAgent,
     astar_steps,
     is_planner,
     pack_families,
@@ -149,39 +148,6 @@ def _stats(out: Outcomes, average_over: str, mask=None, reference=None):
 DEFAULT_PLANNERS = ("greedy", "bug2", "lrta", "dstar-lite")  # in the default agent set, beside the run's models
 
 
-def agent_names() -> tuple[str, ...]:
-    """The planner names ``--agents`` accepts (beside a run's models and ``astar``)."""
-    from jaxnav.planning.online import PLANNERS
-
-    return tuple(PLANNERS)
-
-
-# the device planner (jaxnav.agents.field.field_policy), with an optional coarse level (jaxnav.agents.field.field_name)
-WINDOW_FIELD = re.compile(r"window-field-m(\d+)-k(\d+)(?:-c(\d+)x(\d+)k(\d+)w(\d+(?:\.\d+)?))?")
-
-
-def window_field_agent(name: str):
-    """``(Policy, {})`` of a name ``window-field-mM-kK``: the free-space planner on an M-cell knowledge window with K
-    sweeps a step (:func:`jaxnav.agents.field.field_policy`, the device teacher), batched like a trained agent, or
-    ``window-field-mM-kK-cCxBkSwW`` the same over a coarse level (:mod:`jaxnav.agents.coarse`); None for another
-    name. A bad setting is a one-line :class:`ConfigError` naming it."""
-    match = WINDOW_FIELD.fullmatch(name)
-    if match is None:
-        return None
-    from jaxnav.agents.coarse import CoarseConfig
-    from jaxnav.agents.field import field_policy
-    from jaxnav.agents.window import WindowConfig
-
-    coarse = CoarseConfig()
-    if match.group(3) is not None:
-        coarse = CoarseConfig(size=int(match.group(3)), block=int(match.group(4)), sweeps=int(match.group(5)),
-                              wall_cost=float(match.group(6)))
-    try:
-        return field_policy(WindowConfig(size=int(match.group(1)), sweeps=int(match.group(2)), coarse=coarse)), {}
-    except ConfigError as err:
-        raise ConfigError(f"agent {name!r}: {err}") from None
-
-
 def run_windows(run) -> dict[str, object]:
     """``{name: WindowConfig}``: the run's own knowledge windows with a learned cost map (its planner models' and
     its device teacher's), by their planner's name ``window-field-mM-kK-costed``
@@ -197,11 +163,12 @@ def run_windows(run) -> dict[str, object]:
 def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = None,
                   windows: Mapping[str, object] | None = None) -> dict[str, object]:
     """``{name: (Policy, params) or PlannerAgent}``: the run's ``models`` and planners named in ``names``
-    (default: every model plus :data:`DEFAULT_PLANNERS`; ``window-field-mM-kK``: :func:`window_field_agent`;
-    a name of ``windows`` (:func:`run_windows`): the planner on that window, its cost map included); ``astar`` is
-    always the reference and may be named; an unknown name is a one-line :class:`ConfigError`."""
+    (default: every model plus :data:`DEFAULT_PLANNERS`; a classic planner or ``window-field-mM-kK``: the agent of
+    :func:`jaxnav.agents.registry.build_agent`; a name of ``windows`` (:func:`run_windows`): the planner on that
+    window, its cost map included); ``astar`` is always the reference and may be named; an unknown name is a
+    one-line :class:`ConfigError`."""
     windows = dict(windows or {})
-    planners = agent_names()
+    planners = planner_names()
     if names is None:
         names = list(models) + list(DEFAULT_PLANNERS)
     out: dict[str, object] = {}
@@ -211,15 +178,15 @@ def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = Non
         if name in models:
             out[name] = models[name]
         elif name in planners:
-            out[name] = PlannerAgent(name)
+            out[name] = build_agent(name)
         elif name in windows:
             from jaxnav.agents.field import field_policy
 
             out[name] = field_policy(windows[name]), {}
-        elif window_field_agent(name) is not None:
-            out[name] = window_field_agent(name)
+        elif (agent := build_agent(name)) is not None:
+            out[name] = agent
         else:
-            known = ", ".join(["astar", *models, *planners, *windows, "window-field-mM-kK"])
+            known = ", ".join(["astar", *models, *planners, *windows, WINDOW_FIELD_NAME])
             raise ConfigError(f"unknown agent {name!r} in --agents: choose from {known}")
     return out
 

@@ -4,7 +4,7 @@ per-problem :class:`Outcomes`, and the timers (one path alone, and amortized ove
 :func:`run_astar` solves the problems on the host with :func:`jaxnav.planning.optimal.solve_each`;
 :func:`run_agent` rolls a trained agent out on the same problems in one batch through
 :func:`jaxnav.sim.rollout.rollout` and times it; :func:`run_planner_agent` runs a classic online planner
-(:data:`jaxnav.planning.online.PLANNERS`, a :class:`PlannerAgent`) on them through
+(:data:`jaxnav.planning.online.PLANNERS`, a :class:`~jaxnav.agents.registry.PlannerAgent`) on them through
 :func:`jaxnav.planning.online.run_problems` (Numba on the host, threads across the cores) into the same record.
 """
 
@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxnav.agents.registry import PlannerAgent
 from jaxnav.maps.mapio import GridMap, Scenarios, land_only, load_pair, on_blocked, passable_only
 from jaxnav.maps.problems import Problems
 
@@ -59,15 +60,9 @@ class Outcomes:
     generous_factor: float = math.nan
 
 
-@dataclasses.dataclass(frozen=True)
-class PlannerAgent:
-    """A classic online planner of :data:`jaxnav.planning.online.PLANNERS` as an agent of the evaluation."""
-
-    name: str
-
-
 def is_planner(agent) -> bool:
-    """Whether an agent of the evaluation is a :class:`PlannerAgent` (else a ``(Policy, params)`` pair)."""
+    """Whether an agent of the evaluation is a :class:`~jaxnav.agents.registry.PlannerAgent` (else a
+    ``(Policy, params)`` pair)."""
     return isinstance(agent, PlannerAgent)
 
 
