@@ -348,7 +348,7 @@ def numpy_policy(cfg, params):
     """``(init_carry, apply_np)``: a plain-NumPy forward pass of ``cfg`` (a ModelConfig) with ``params``.
 
     ``apply_np(carry, obs f32[11]) -> (carry, logits f32[8])`` for one agent and one step, equal (to float
-    rounding) to :func:`jaxnav.agents.models.make_policy`'s ``apply``, read from the same
+    rounding) to :func:`jaxnav.agents.networks.make_policy`'s ``apply``, read from the same
     :func:`~jaxnav.agents.config.layer_plan`; the carry has the Flax structure, as NumPy arrays.
     """
     import jax

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav.agents.models import ModelConfig, init_params, make_policy
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import init_params, make_policy
 from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.moves import DCOL, DROW, NUM_MOVES
 from jaxnav.planning.optimal import distance_field
@@ -43,11 +44,11 @@ def small_env():
 
 def state_at(env, params, start, goal, astar_steps):
     """A state of ``env`` on the problem (start, goal) (built like reset builds one)."""
-    from jaxnav.sim.environment import goal_distance, start_episode
+    from jaxnav.sim.gymnax_env import goal_distance, start_episode
 
     rows = jnp.asarray([[0, *start, *goal, astar_steps, 0] + [0] * 13], jnp.int32)  # the rest: filled in below
     pool = params.pool.replace(rows=rows, distance=jnp.zeros(1, jnp.float32))
-    from jaxnav.sim.env import legal_moves, observe_state
+    from jaxnav.sim.rules import legal_moves, observe_state
 
     state = start_episode(params.replace(pool=pool), env.protocol, env.rewards, jnp.int32(0))
     # the potential, the legal moves and the observation of the start, as the pool's row would hold them
@@ -56,7 +57,7 @@ def state_at(env, params, start, goal, astar_steps):
 
 
 def test_front_door_names():
-    for name in ("make", "load_agent", "problems", "rollout", "plot_paths", "Protocol", "Agent"):
+    for name in ("make", "load_agent", "problems", "rollout", "plot_paths", "Protocol", "Agent", "agent_names"):
         assert name in dir(jaxnav) and getattr(jaxnav, name) is not None
     with pytest.raises(AttributeError):
         jaxnav.no_such_name  # noqa: B018
@@ -186,7 +187,7 @@ def test_traced_out_of_range_moves_are_flagged_in_info():
 def test_action_mask_at_reset_and_after_a_step():
     """``env.action_mask(state)`` is the legal-move mask of a state: after reset (vmapped too) the protocol's rule
     at the start cell, and after a step exactly ``info["action_mask"]``."""
-    from jaxnav.sim.env import legal_moves
+    from jaxnav.sim.rules import legal_moves
 
     for protocol in ("strict", "paper"):
         env, params = jaxnav.make(maps=[wall_map(), corridor()], protocol=protocol, goals_per_map=2,
@@ -294,7 +295,7 @@ def test_problems_from_a_numpy_map():
     probs = jaxnav.problems(grid, starts=[(2, 2), (22, 20)], goals=[(21, 21), (3, 3)])
     for i, (s, g) in enumerate([((2, 2), (21, 21)), ((22, 20), (3, 3))]):
         assert probs.optimal[i] == pytest.approx(distance_field(grid, g)[s], rel=1e-6)
-    from jaxnav.sim.environment import octile_steps
+    from jaxnav.sim.gymnax_env import octile_steps
 
     # an optimal length a + b sqrt2 has a + b moves
     expected = octile_steps(np.array([distance_field(grid, (21, 21))[2, 2], distance_field(grid, (3, 3))[22, 20]]))
@@ -367,14 +368,31 @@ def test_rollout_of_the_planners_by_name():
             if out.success[i]:
                 np.testing.assert_array_equal(cells[-1], probs.goal[i])
     assert jaxnav.rollout("dstar-lite", probs).success.all()
-    with pytest.raises(InputError, match="unknown planner 'astar'"):
+    with pytest.raises(InputError, match="unknown planner 'astar'") as err:
         jaxnav.rollout("astar", probs)
+    assert "planners: " + ", ".join(jaxnav.agent_names()) in str(err.value)  # the one registry's names
     window = jaxnav.rollout("window-field-m16-k4", probs)  # the device planner on a 16-cell knowledge window
     assert window.agent == "window-field-m16-k4" and window.success.all()
     with pytest.raises(ConfigError, match="window.size"):
         jaxnav.rollout("window-field-m24-k4", probs)
     with pytest.raises(InputError, match="jaxnav.problems"):
         jaxnav.rollout("greedy", [(0, 0)])
+
+
+def test_agent_names_are_the_one_registry():
+    from jaxnav.agents.registry import PlannerAgent, build_agent
+    from jaxnav.evaluation.experiments import select_agents
+    from jaxnav.planning.online import PLANNERS
+
+    names = jaxnav.agent_names()
+    assert names == (*PLANNERS, "window-field-mM-kK")
+    assert {"greedy", "bug2", "lrta", "dstar-lite", "replan-astar"} <= set(names)
+    for name in PLANNERS:  # the library and the evaluation build the same agent of a name
+        assert build_agent(name) == PlannerAgent(name) == select_agents({}, [name])[name]
+    policy, params = build_agent("window-field-m16-k4")
+    assert policy.name == "window-field-m16-k4" and params == {}
+    assert select_agents({}, ["window-field-m16-k4"])["window-field-m16-k4"][0].name == policy.name
+    assert build_agent("window-field-m16") is None and build_agent("astar") is None
 
 
 def uniform_agent() -> jaxnav.Agent:
@@ -425,7 +443,7 @@ def test_agent_act_one_step():
     probs = jaxnav.problems(grid, [(1, 1)], [(3, 5)])
     env, params = jaxnav.make(maps=[grid], goals_per_map=1, starts_per_goal=4)
     state = state_at(env, params, (1, 1), (3, 5), int(probs.astar_steps[0]))
-    from jaxnav.sim.environment import observe_episode
+    from jaxnav.sim.gymnax_env import observe_episode
 
     obs, legal = observe_episode(params, env.protocol, state)
     carry = agent.init_carry()
@@ -529,8 +547,8 @@ def test_load_agent_of_a_trained_run(tmp_path):
 
 
 def test_reset_observation_from_the_pool_equals_observing_the_bank():
-    from jaxnav.sim.env import legal_moves, observe_state
-    from jaxnav.sim.environment import start_episode
+    from jaxnav.sim.gymnax_env import start_episode
+    from jaxnav.sim.rules import legal_moves, observe_state
 
     for protocol in ("strict", "paper", jaxnav.Protocol.strict(range_cap=2.0)):
         env, params = jaxnav.make(maps=[wall_map(), corridor()], protocol=protocol, goals_per_map=2,
@@ -550,8 +568,8 @@ def test_reset_observation_from_the_pool_equals_observing_the_bank():
 @pytest.mark.parametrize("protocol", ["strict", "paper"])
 def test_env_step_equals_the_functional_core(protocol):
     """NavEnv.step (the reset's observation from the pool) = step_episode + observe_episode, the pieces PPO runs."""
-    from jaxnav.sim.env import legal_moves, observe_state
-    from jaxnav.sim.environment import observe_episode, step_episode
+    from jaxnav.sim.gymnax_env import observe_episode, step_episode
+    from jaxnav.sim.rules import legal_moves, observe_state
 
     env, params = jaxnav.make(maps=[wall_map()], protocol=protocol, goals_per_map=3, starts_per_goal=16,
                               max_length=20.0, seed=3)

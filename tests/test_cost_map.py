@@ -91,8 +91,8 @@ def _scenarios():
 
 def test_costed_planner_rollout_equals_the_numpy_twin_cell_for_cell():
     from jaxnav.reference import NumpyFieldPlanner, rollout_reference
-    from jaxnav.sim.env import Protocol
     from jaxnav.sim.rollout import rollout
+    from jaxnav.sim.rules import Protocol
 
     cfg = W.WindowConfig(size=16, sweeps=2, unknown_cost=THETA)
     maps, batch, bank = _scenarios()
@@ -125,7 +125,7 @@ def test_bad_cost_weights_are_one_line_errors(value):
 def test_the_evaluation_names_a_runs_costed_window_and_refuses_others():
     from types import SimpleNamespace
 
-    from jaxnav.agents.models import ModelConfig
+    from jaxnav.agents.config import ModelConfig
     from jaxnav.evaluation.experiments import run_windows, select_agents
     from jaxnav.training.config import Config, DaggerConfig
 

@@ -12,14 +12,15 @@ from conftest import rewound_copy, write_split_plan_maps
 
 from jaxnav.agents import field as F
 from jaxnav.agents.coarse import CoarseConfig
-from jaxnav.agents.models import ModelConfig, init_params, make_policy
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import init_params, make_policy
 from jaxnav.agents.window import WindowConfig
 from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.reference import NumpyFieldPlanner
 from jaxnav.sim.bank import build_bank
-from jaxnav.sim.env import Protocol
 from jaxnav.sim.rollout import rollout
+from jaxnav.sim.rules import Protocol
 from jaxnav.training import config as C
 from jaxnav.training import device_teacher as D
 

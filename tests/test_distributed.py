@@ -69,7 +69,7 @@ SCRIPT = textwrap.dedent("""
     import numpy as np
     from jaxnav.maps.mapio import load_pair
     from jaxnav.sim.bank import pack
-    from jaxnav.sim.env import Protocol
+    from jaxnav.sim.rules import Protocol
     from jaxnav.sim.rollout import rollout
     assert jax.process_count() == n and len(jax.local_devices()) == 1
     import jax.numpy as jnp
@@ -110,7 +110,8 @@ def _wait(proc, out: Path, err: Path) -> str:
 
 def _tiny_run(folder: Path) -> Path:
     """A run folder with one untrained paper LSTM (seeded)."""
-    from jaxnav.agents.models import ModelConfig, init_params
+    from jaxnav.agents.config import ModelConfig
+    from jaxnav.agents.networks import init_params
     from jaxnav.training import config as config_lib
     from jaxnav.training.runs import model_file, save_params
 

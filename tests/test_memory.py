@@ -12,14 +12,15 @@ import numpy as np
 import pytest
 
 from jaxnav.agents import memory as M
-from jaxnav.agents.models import ModelConfig, init_carry_for, init_params, make_policy, param_count, sequence_logits
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import init_carry_for, init_params, make_policy, param_count, sequence_logits
 from jaxnav.errors import InputError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import DCOL, DROW, move_legal
 from jaxnav.reference import NumpyMemory, _observe_np, memory_facts_np, numpy_policy, rollout_reference
 from jaxnav.sim.bank import build_bank
-from jaxnav.sim.env import Protocol
 from jaxnav.sim.rollout import rollout
+from jaxnav.sim.rules import Protocol
 from jaxnav.sim.sensing import initial_prev_action, observe, range_maps
 from jaxnav.training import runs
 from jaxnav.training import trainer as train

@@ -13,14 +13,15 @@ import pytest
 
 from jaxnav.agents import field as F
 from jaxnav.agents.coarse import CoarseConfig
-from jaxnav.agents.models import ModelConfig, init_carry_for, init_params, make_policy, param_count, sequence_logits
+from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.networks import init_carry_for, init_params, make_policy, param_count, sequence_logits
 from jaxnav.agents.window import WindowConfig, WindowState
 from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.reference import numpy_policy, rollout_reference
 from jaxnav.sim.bank import build_bank
-from jaxnav.sim.env import Protocol
 from jaxnav.sim.rollout import rollout
+from jaxnav.sim.rules import Protocol
 from jaxnav.training import config as C
 from jaxnav.training import trainer as train
 

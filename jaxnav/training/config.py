@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from jaxnav.agents.models import ModelConfig
+from jaxnav.agents.config import ModelConfig
 from jaxnav.agents.window import WindowConfig
 from jaxnav.data.streams import LABELS
 from jaxnav.errors import ConfigError
@@ -271,7 +271,7 @@ def resolve_fit(source: str | Path | dict | None = None, sets: list[str] | tuple
 
 @dataclasses.dataclass(frozen=True)
 class PPODataConfig:
-    """The PPO problem pool (:func:`jaxnav.sim.environment.build_params`)."""
+    """The PPO problem pool (:func:`jaxnav.sim.gymnax_env.build_params`)."""
 
     goals_per_map: int = 8
     starts_per_goal: int = 512
