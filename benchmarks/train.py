@@ -44,9 +44,10 @@ def _median_seconds(fn, args, repeats: int) -> float:
 def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
     """Rows of (variant, batch, compile s, update ms, sequences/s)."""
     from jaxnav.agents.models import ModelConfig, flax_policy
+    from jaxnav.training import optim
     from jaxnav.training import trainer as train
 
-    opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)
+    opt = optim.make_optimizer(optim.OptimizerSpec("adam", 0.05))
     variants = {
         "lstm fused (training path)": (ModelConfig(kind="lstm"), None),
         "lstm stepped LSTMCell policy (baseline)": (ModelConfig(kind="lstm"), "policy"),
@@ -70,10 +71,11 @@ def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
 def bench_epoch(seqs, batch_size: int, repeats: int) -> list[dict]:
     """One epoch of the fused LSTM: the scanned epoch program against a Python loop of updates."""
     from jaxnav.agents.models import ModelConfig
+    from jaxnav.training import optim
     from jaxnav.training import trainer as train
 
     cfg = ModelConfig(kind="lstm")
-    opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)
+    opt = optim.make_optimizer(optim.OptimizerSpec("adam", 0.05))
     fwd = train.model_forward(cfg)
     state = train.init_state(cfg, opt, jax.random.key(0))
     key = jax.random.key(1)

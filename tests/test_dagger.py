@@ -16,10 +16,9 @@ from jaxnav.maps.generators import MapSpec, generate_pair
 from jaxnav.planning.online import run_planner
 from jaxnav.planning.optimal import distance_field, field_actions
 from jaxnav.planning.teacher import teacher_labels
-from jaxnav.training import dagger
+from jaxnav.training import dagger, optim
 from jaxnav.training.config import Config, DaggerConfig, DataConfig, from_dict
 from jaxnav.training.trainer import (
-    OptimizerSettings,
     Sequences,
     TrainState,
     batch_stats,
@@ -144,9 +143,9 @@ def test_one_dagger_round_grows_data_and_changes_params():
     cfg = Config(data=DataConfig(max_path_length=30.0),
                  dagger=DaggerConfig(rounds=1, problems=16, beta=0.5, teacher="dstar-lite", epochs=1))
     cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, seq_len=16, loss="masked"))
-    opt = OptimizerSettings("adam", 0.01, 0.95, "constant", 10, 1e-6)
+    opt = optim.OptimizerSpec("adam", 0.01)
     programs, _ = programs_for(model, opt, 0.0, 2, "masked")
-    state = init_state(model, opt.build(), jax.random.key(0))
+    state = init_state(model, optim.make_optimizer(opt), jax.random.key(0))
     problems = dagger.draw_problems(pairs, 6, 30.0, np.random.default_rng(0))
     walks = dagger.teacher_walks("field", pairs, problems)
     base = dagger.label_walks("field", pairs, problems, walks, {})

@@ -1,4 +1,4 @@
-"""The one host loop: run-folder guard, resume, metrics, the wall-clock stop; the one optimizer builder."""
+"""The one host loop: run-folder guard, resume, metrics, the wall-clock stop (the optimizer: test_optim.py)."""
 
 from __future__ import annotations
 
@@ -8,69 +8,16 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 import pytest
 
 import jaxnav.train as train_cmd
 from jaxnav.errors import JaxnavError
 from jaxnav.training import harness
 
-# ---------------------------------------------------------------------------- make_optimizer vs optax by hand
-
-
-def _updates(opt, steps: int = 4):
-    """Parameters after ``steps`` updates of ``opt`` with fixed pseudo-random gradients."""
-    params = {"dense": {"w": jnp.linspace(-1.0, 1.0, 6).reshape(2, 3), "b": jnp.ones(3)}}
-    state = opt.init(params)
-    for i in range(steps):
-        grads = jax.tree_util.tree_map(lambda a, i=i: jax.random.normal(jax.random.key(i), a.shape) * 3.0, params)
-        upd, state = opt.update(grads, state, params)
-        params = optax.apply_updates(params, upd)
-    return params
-
 
 def _same(a, b) -> bool:
     return all(np.array_equal(np.asarray(x), np.asarray(y))
                for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)))
-
-
-def test_supervised_optimizers_are_the_ones_written_by_hand():
-    from jaxnav.training.trainer import OptimizerSettings
-
-    cases = [
-        (OptimizerSettings("adam", 0.05, 0.95, "cosine", 7, 1e-6), optax.adam(optax.cosine_decay_schedule(0.05, 7))),
-        (OptimizerSettings("adam", 0.05, 0.95, "constant", 7, 1e-3), optax.adam(0.05)),  # adadelta_eps: not Adam's
-        (OptimizerSettings("adadelta", 0.1, 0.9, "constant", 7, 1e-4), optax.adadelta(0.1, rho=0.9, eps=1e-4)),
-    ]
-    for settings, by_hand in cases:
-        assert _same(_updates(settings.build()), _updates(by_hand)), settings
-    assert not _same(_updates(cases[0][0].build()), _updates(optax.adam(0.05)))  # the check can fail
-
-
-def test_ppo_optimizer_spec_gives_ppos_own_updates():
-    from jaxnav.training import ppo, ppo_adapter
-
-    for s in (ppo.PPOSettings(num_updates=3, learning_rate=0.01, max_grad_norm=0.5),
-              ppo.PPOSettings(anneal_lr=False, max_grad_norm=2.0)):
-        assert _same(_updates(harness.make_optimizer(ppo_adapter.optimizer_spec(s))), _updates(ppo.make_optimizer(s)))
-
-
-def test_robot_optimizer_decays_only_weights_like_adamw_by_hand():
-    from jaxnav.robot import config as C
-    from jaxnav.robot.training import make_optimizer, weight_matrices
-
-    cfg = C.TrainConfig(learning_rate=0.02, weight_decay=0.1, schedule="cosine")
-    by_hand = optax.adamw(optax.cosine_decay_schedule(0.02, 9), weight_decay=0.1, mask=weight_matrices)
-    assert _same(_updates(make_optimizer(cfg, 9)), _updates(by_hand))
-    ada = C.TrainConfig(optimizer="adadelta", learning_rate=0.1, rho=0.95, weight_decay=0.1)  # no decay in adadelta
-    assert _same(_updates(make_optimizer(ada, 9)), _updates(optax.adadelta(0.1, rho=0.95)))
-
-
-def test_bad_optimizer_names_it():
-    with pytest.raises(JaxnavError, match="optimizer = 'sgd'"):
-        harness.make_optimizer(harness.OptimizerSpec("sgd", 0.1))
-    with pytest.raises(JaxnavError, match="schedule = 'step'"):
-        harness.make_optimizer(harness.OptimizerSpec("adam", 0.1, schedule="step"))
 
 
 # ---------------------------------------------------------------------------- the loop on a toy plan

@@ -144,15 +144,16 @@ def test_dispatch_only_takes_robot_configs(tmp_path):
 def test_weight_decay_spares_biases_and_cosine_ends_at_zero():
     import optax
 
-    from jaxnav.robot.training import make_optimizer
+    from jaxnav.robot.training import optimizer_spec
+    from jaxnav.training.optim import make_optimizer
 
     params = {"out": {"w": jnp.ones(2), "b": jnp.ones(2)}}
     zero = jax.tree_util.tree_map(jnp.zeros_like, params)
-    opt = make_optimizer(C.TrainConfig(learning_rate=0.1, weight_decay=0.5), 10)
+    opt = make_optimizer(optimizer_spec(C.TrainConfig(learning_rate=0.1, weight_decay=0.5), 10))
     upd, _ = opt.update(zero, opt.init(params), params)
     new = optax.apply_updates(params, upd)
     assert float(new["out"]["w"][0]) == pytest.approx(0.95) and float(new["out"]["b"][0]) == 1.0
-    opt = make_optimizer(C.TrainConfig(learning_rate=0.1, schedule="cosine"), 1)
+    opt = make_optimizer(optimizer_spec(C.TrainConfig(learning_rate=0.1, schedule="cosine"), 1))
     grads = jax.tree_util.tree_map(jnp.ones_like, params)
     state = opt.init(params)
     first, state = opt.update(grads, state, params)

@@ -23,7 +23,7 @@ import jaxnav.train as train_cmd
 from jaxnav.agents.models import ModelConfig, init_params, make_policy, sequence_logits
 from jaxnav.errors import JaxnavError
 from jaxnav.training import config as C
-from jaxnav.training import runs
+from jaxnav.training import optim, runs
 from jaxnav.training import trainer as train
 from jaxnav.training.trainer import make_sequences
 
@@ -140,7 +140,7 @@ def test_scanned_epoch_equals_a_python_loop_of_updates():
     cfg = ModelConfig(kind="lstm")
     s = synthetic_stream(32 * 6, 7)
     seqs = jax.device_put(make_sequences(s.obs, s.action, s.path_start, 32))
-    opt = train.make_optimizer("adadelta", 0.1, 0.95, "constant", 10)
+    opt = optim.make_optimizer(optim.OptimizerSpec("adadelta", 0.1, eps=1e-6))
     fwd = train.model_forward(cfg)
     state = train.init_state(cfg, opt, jax.random.key(4))
     key = jax.random.key(5)
@@ -176,7 +176,7 @@ def test_training_learns_a_learnable_label():
     cfg = ModelConfig(kind="mlp")
     s = synthetic_stream(64 * 32, 9)
     seqs = jax.device_put(make_sequences(s.obs, s.action, s.path_start, 64))
-    opt = train.make_optimizer("adam", 0.01, 0.95, "constant", 1)
+    opt = optim.make_optimizer(optim.OptimizerSpec("adam", 0.01))
     fwd = train.model_forward(cfg)
     state = train.init_state(cfg, opt, jax.random.key(6))
     ev = jax.jit(functools.partial(train.eval_stats, fwd))

@@ -25,7 +25,7 @@ from jaxnav.robot import lidar
 from jaxnav.robot import model as M
 from jaxnav.robot.traces import Dataset, build_dataset, cached_dataset
 from jaxnav.robot.world import World, load_movingai, office_floor
-from jaxnav.training import harness
+from jaxnav.training import harness, optim
 
 
 class Sequences(NamedTuple):
@@ -140,16 +140,12 @@ def weight_matrices(params):
     return jax.tree_util.tree_map_with_path(lambda k, _: "w" in str(k[-1]), params)
 
 
-def optimizer_spec(cfg: C.TrainConfig, steps: int = 1) -> harness.OptimizerSpec:
-    """The harness spec of a train config's optimizer (``steps`` updates in all, for the cosine schedule)."""
+def optimizer_spec(cfg: C.TrainConfig, steps: int = 1) -> optim.OptimizerSpec:
+    """The optimizer of a train config (``steps`` updates in all, for the cosine schedule; built by
+    :func:`jaxnav.training.optim.make_optimizer`)."""
     decay = cfg.weight_decay if cfg.optimizer == "adam" else 0.0
-    return harness.OptimizerSpec(cfg.optimizer, cfg.learning_rate, cfg.schedule, steps, cfg.rho,
+    return optim.OptimizerSpec(cfg.optimizer, cfg.learning_rate, cfg.schedule, steps, cfg.rho,
                                  weight_decay=decay, decay_mask=weight_matrices if decay > 0 else None)
-
-
-def make_optimizer(cfg: C.TrainConfig, steps: int = 1):
-    """The optax optimizer a train config names (``steps`` updates in all, for the cosine schedule)."""
-    return harness.make_optimizer(optimizer_spec(cfg, steps))
 
 
 def turned_headings(key, x):
@@ -221,7 +217,7 @@ RESUME_IGNORES = ("data.cache_dir", "eval")  # what a resumed robot run may chan
 def robot_plan(cfg: C.RobotConfig, tr: Sequences, va: Sequences, steps: int, t0: float) -> harness.Plan:
     """The harness plan of the robot's epochs: a checkpoint every :data:`CHECKPOINT_EVERY` epochs and after the last."""
     scaling = scaling_of(cfg)
-    optimizer = make_optimizer(cfg.train, steps)
+    optimizer = optim.make_optimizer(optimizer_spec(cfg.train, steps))
     k_init, k_epochs = jax.random.split(jax.random.key(cfg.seed))
     k = cfg.train.ensemble if cfg.train.ensemble > 1 else 0
     epoch, evaluate = train_programs(scaling, optimizer, cfg.train.l1, cfg.train.batch_size,

@@ -18,7 +18,7 @@ Each generation ``g``:
    walk is deterministic, so one rollout gives every smaller budget), which rewards shorter walks as well as
    reaching the goal, and is smoother in ``theta`` than one budget's success;
 4. the gradient estimate ``sum_i (F(theta + sigma eps_i) - F(theta - sigma eps_i)) eps_i / (2 pairs sigma)`` is
-   ascended by Adam (:func:`jaxnav.training.harness.make_optimizer`), one step a generation.
+   ascended by Adam (:func:`optimizer_spec`), one step a generation.
 
 The host loop, checkpoints (``theta`` and Adam's state after every generation: ``--resume`` continues bitwise),
 ``metrics.jsonl`` (one line per generation: the centre's fitness and success, the candidates' mean, ``theta``)
@@ -42,7 +42,7 @@ from jaxnav.agents.window import COST_FEATURES
 from jaxnav.fileio import atomic_write_text
 from jaxnav.sim.env import Protocol, step_budget
 from jaxnav.training import config as config_lib
-from jaxnav.training import harness
+from jaxnav.training import harness, optim
 from jaxnav.training.config import FitConfig
 
 RESUME_IGNORES = ("keep_checkpoints", "max_seconds")
@@ -69,6 +69,11 @@ def gradient(scores: np.ndarray, eps: np.ndarray, sigma: float) -> np.ndarray:
     return (diff[:, None] * eps).sum(axis=0).astype(np.float32) / np.float32(2 * p * sigma)
 
 
+def optimizer_spec(cfg: FitConfig) -> optim.OptimizerSpec:
+    """The weights' optimizer: Adam at ``learning_rate``, constant, optax's epsilon."""
+    return optim.OptimizerSpec("adam", cfg.learning_rate)
+
+
 def fit_plan(cfg: FitConfig, pairs, bank, files: dict[str, str]) -> harness.Plan:
     """The harness plan of ``cfg``: one unit per generation over the training ``pairs`` (their ``bank``)."""
     from jaxnav.sim.bank import problem_batch
@@ -77,7 +82,7 @@ def fit_plan(cfg: FitConfig, pairs, bank, files: dict[str, str]) -> harness.Plan
 
     policy = field_lib.costed_field_policy(dataclasses.replace(cfg.window, unknown_cost=()))
     protocol = Protocol.strict(budget_factor=float(max(cfg.budgets)))
-    optimizer = harness.make_optimizer(harness.OptimizerSpec("adam", cfg.learning_rate))
+    optimizer = optim.make_optimizer(optimizer_spec(cfg))
     start = np.asarray(cfg.window.unknown_cost or (0.0,) * len(COST_FEATURES), np.float32)
 
     def init():

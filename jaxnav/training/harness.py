@@ -1,4 +1,4 @@
-"""The one host loop of every trainer (supervised, DAgger, PPO, robot): run folder, resume, metrics, bar, optimizer.
+"""The one host loop of every trainer (supervised, DAgger, PPO, robot): run folder, resume, metrics, bar.
 
 An algorithm hands the harness a :class:`Plan`: how many units it runs (epochs over all models, PPO
 updates), how to make a fresh state, how to advance it (its own jitted pieces, PureJaxRL's ``make_train``
@@ -7,8 +7,8 @@ newest readable one, damaged ones skipped with a note, an incompatible one an er
 ``metrics.jsonl`` (rewritten atomically after every advance, cut back to the checkpoint on resume), the
 progress bar (:func:`jaxnav.progress.progress_bar`) and the wall-clock stop (``max_seconds``). With several
 processes (``jax.distributed``) every process runs the loop and writes its checkpoint shards, process 0
-alone (``writer``) the other files. :func:`guard` is the run folder's rule, :func:`make_optimizer` the one
-optimizer builder, :func:`write_summary` the last file. The folder's format: ``docs/run-folder.md``.
+alone (``writer``) the other files. :func:`guard` is the run folder's rule, :func:`write_summary` the last file
+(the one optimizer builder: :mod:`jaxnav.training.optim`). The folder's format: ``docs/run-folder.md``.
 """
 
 from __future__ import annotations
@@ -21,9 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import optax
-
-from jaxnav.errors import CheckpointUnreadable, ConfigError, JaxnavError
+from jaxnav.errors import CheckpointUnreadable, JaxnavError
 from jaxnav.fileio import atomic_write_text
 from jaxnav.fileio import read_jsonl as read_metrics
 from jaxnav.progress import progress_bar
@@ -64,51 +62,6 @@ def write_metrics(path: Path, lines: list[dict]) -> None:
 def write_summary(out: Path, summary: dict) -> None:
     """``summary.json``, atomically."""
     atomic_write_text(Path(out) / "summary.json", json.dumps(summary, indent=1))
-
-
-# ---------------------------------------------------------------------------- the optimizer
-
-
-OPTIMIZERS = ("adam", "adadelta")
-SCHEDULES = ("constant", "cosine", "linear")
-
-
-@dataclasses.dataclass(frozen=True)
-class OptimizerSpec:
-    """Plain values that define an optax optimizer (hashable: programs may be cached on them)."""
-
-    name: str  # adam | adadelta
-    learning_rate: float
-    schedule: str = "constant"  # constant | cosine (to 0 over total_updates) | linear (to 0 over total_updates)
-    total_updates: int = 1  # updates the schedule spans
-    rho: float = 0.95  # adadelta's decay
-    eps: float | None = None  # the optimizer's epsilon; None: optax's default for it
-    weight_decay: float = 0.0  # adam only, > 0: decoupled weight decay (AdamW) on the leaves decay_mask selects
-    decay_mask: Callable | None = None  # params -> bool pytree (None: every leaf)
-    clip_norm: float | None = None  # clip the gradient's global norm first
-
-
-def make_optimizer(spec: OptimizerSpec):
-    """The optax optimizer of ``spec``: the supervised, DAgger, robot and PPO trainers all build theirs here."""
-    lr = spec.learning_rate
-    if spec.schedule == "cosine":
-        lr = optax.cosine_decay_schedule(spec.learning_rate, max(int(spec.total_updates), 1))
-    elif spec.schedule == "linear":
-        lr = optax.linear_schedule(spec.learning_rate, 0.0, int(spec.total_updates))
-    elif spec.schedule != "constant":
-        raise ConfigError(f"schedule = {spec.schedule!r}: one of {', '.join(SCHEDULES)}")
-    eps = {} if spec.eps is None else {"eps": spec.eps}
-    if spec.name == "adadelta":
-        opt = optax.adadelta(learning_rate=lr, rho=spec.rho, **eps)
-    elif spec.name == "adam" and spec.weight_decay > 0:
-        opt = optax.adamw(lr, weight_decay=spec.weight_decay, mask=spec.decay_mask, **eps)
-    elif spec.name == "adam":
-        opt = optax.adam(learning_rate=lr, **eps)
-    else:
-        raise ConfigError(f"optimizer = {spec.name!r}: one of {', '.join(OPTIMIZERS)}")
-    if spec.clip_norm is not None:
-        opt = optax.chain(optax.clip_by_global_norm(spec.clip_norm), opt)
-    return opt
 
 
 # ---------------------------------------------------------------------------- the loop

@@ -69,6 +69,7 @@ from jaxnav.sim.environment import start_episode as start_agent
 from jaxnav.sim.environment import step_episode as step_agent
 from jaxnav.sim.policy import restart_where
 from jaxnav.sim.sensing import OBS_SIZE
+from jaxnav.training import optim
 
 AXIS = "envs"
 
@@ -368,11 +369,12 @@ def ppo_loss(model: ModelConfig, s: PPOSettings, params, batch: Batch, bc_weight
     return loss, (pg, v_loss, entropy, kl, clip_frac, bc)
 
 
-def make_optimizer(s: PPOSettings):
-    """Gradient clipping then Adam, the learning rate annealed linearly to 0 over all minibatch steps."""
+def optimizer_spec(s: PPOSettings) -> optim.OptimizerSpec:
+    """Gradient clipping (``max_grad_norm``) then Adam with eps 1e-5, the learning rate annealed linearly to 0 over
+    all minibatch steps (``anneal_lr``; else constant)."""
     steps = s.num_updates * s.update_epochs * s.num_minibatches
-    lr = optax.linear_schedule(s.learning_rate, 0.0, steps) if s.anneal_lr else s.learning_rate
-    return optax.chain(optax.clip_by_global_norm(s.max_grad_norm), optax.adam(lr, eps=1e-5))
+    return optim.OptimizerSpec("adam", s.learning_rate, "linear" if s.anneal_lr else "constant", steps, eps=1e-5,
+                               clip_norm=s.max_grad_norm)
 
 
 def ppo_update(model: ModelConfig, s: PPOSettings, optimizer, params, opt_state, carry0, traj: Transition,
@@ -546,7 +548,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Tra
     has started (``num_envs`` then split over all of them); jit ``init`` with ``out_shardings=shardings``.
     """
     s.validate()
-    optimizer = make_optimizer(s)
+    optimizer = optim.make_optimizer(optimizer_spec(s))
     mesh = make_mesh(device_count(s))
     if s.num_envs % (mesh.size * s.num_minibatches):
         raise ConfigError(f"ppo.num_envs = {s.num_envs}: must split evenly into the {mesh.size} devices of "
@@ -604,7 +606,7 @@ def run_updates(program: Program, runner: Runner, n: int):
 def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int):
     """A jitted ``(params, opt_state, carry0, traj, advantages, targets, key) -> (params, opt_state, losses)``
     over ``num_devices`` local devices (envs split, gradient mean): the data-parallel update alone, for tests."""
-    optimizer = make_optimizer(s)
+    optimizer = optim.make_optimizer(optimizer_spec(s))
     mesh = make_mesh(num_devices)
     fn = functools.partial(ppo_update, model, s, optimizer, axis=AXIS)
 

@@ -51,14 +51,6 @@ def protocol_of(name: str) -> Protocol:
     return Protocol.strict() if name == "strict" else Protocol.paper(move_rule="masked")
 
 
-def optimizer_spec(s: ppo_lib.PPOSettings) -> harness.OptimizerSpec:
-    """The harness spec of PPO's optimizer (:func:`jaxnav.training.ppo.make_optimizer`: clipping, then Adam with
-    eps 1e-5, the rate annealed linearly to 0 over every minibatch step); tested to give the same updates."""
-    steps = s.num_updates * s.update_epochs * s.num_minibatches
-    return harness.OptimizerSpec("adam", s.learning_rate, "linear" if s.anneal_lr else "constant", steps, eps=1e-5,
-                                 clip_norm=s.max_grad_norm)
-
-
 # ---------------------------------------------------------------------------- inputs
 
 

@@ -42,7 +42,7 @@ from jaxnav.sim.policy import Policy, restart_where
 from jaxnav.sim.sensing import OBS_SIZE
 from jaxnav.training import checkpoint as ckpt
 from jaxnav.training import config as config_lib
-from jaxnav.training import harness
+from jaxnav.training import harness, optim
 from jaxnav.training.config import Config
 from jaxnav.training.runs import model_file, save_params
 
@@ -219,11 +219,19 @@ def loss_fn(forward: Callable, l1: float, params, seqs: Sequences):
 # ---------------------------------------------------------------------------- optimizer, update, epoch
 
 
-def make_optimizer(name: str, learning_rate: float, rho: float, schedule: str, total_updates: int,
-                   adadelta_eps: float = 1e-6):
-    """The optax optimizer: ``adadelta`` (Table II: lr 0.1, rho 0.95) or ``adam``; optional cosine decay
-    (:func:`jaxnav.training.harness.make_optimizer` of :meth:`OptimizerSettings.spec`)."""
-    return OptimizerSettings(name, learning_rate, rho, schedule, total_updates, adadelta_eps).build()
+def optimizer_spec(t: config_lib.TrainConfig, total_updates: int) -> optim.OptimizerSpec:
+    """The supervised epochs' optimizer (built by :func:`jaxnav.training.optim.make_optimizer`): ``adadelta``
+    (Table II: lr 0.1, rho 0.95; ``adadelta_eps``) or ``adam`` (optax's own epsilon), the schedule spanning
+    ``total_updates``."""
+    eps = t.adadelta_eps if t.optimizer == "adadelta" else None
+    return optim.OptimizerSpec(t.optimizer, t.learning_rate, t.schedule, total_updates, t.rho, eps)
+
+
+def dagger_optimizer_spec(t: config_lib.TrainConfig, d: config_lib.DaggerConfig,
+                          total_updates: int) -> optim.OptimizerSpec:
+    """A DAgger round's optimizer: Adam at ``dagger.learning_rate`` (optax's epsilon), cosine-decayed over the
+    round's ``total_updates``."""
+    return optim.OptimizerSpec("adam", d.learning_rate, "cosine", total_updates, t.rho)
 
 
 class TrainState(NamedTuple):
@@ -320,35 +328,13 @@ def featured_programs(model_cfg: ModelConfig, programs: Programs) -> Programs:
                     eval_stats=lambda params, seqs: programs.eval_stats(params, featured(seqs)))
 
 
-class OptimizerSettings(NamedTuple):
-    """The plain values that define an optimizer (hashable, so programs can be cached on them)."""
-
-    name: str
-    learning_rate: float
-    rho: float
-    schedule: str
-    total_updates: int
-    adadelta_eps: float
-
-    def spec(self) -> harness.OptimizerSpec:
-        """The harness's optimizer spec (``adadelta_eps`` only for Adadelta: Adam keeps optax's epsilon)."""
-        if self.name not in harness.OPTIMIZERS:
-            raise InputError(f"unknown optimizer {self.name!r}")
-        return harness.OptimizerSpec(self.name, self.learning_rate, self.schedule, self.total_updates, self.rho,
-                                     self.adadelta_eps if self.name == "adadelta" else None)
-
-    def build(self):
-        """The optax optimizer."""
-        return harness.make_optimizer(self.spec())
-
-
 @functools.lru_cache(maxsize=32)
-def programs_for(model_cfg: ModelConfig, opt: OptimizerSettings, l1: float,
+def programs_for(model_cfg: ModelConfig, opt: optim.OptimizerSpec, l1: float,
                  batch_size: int, loss: str = "full") -> tuple[Programs, Callable]:
     """``(programs, init)`` of one model, cached on plain settings so repeated runs in one process
     (tests, notebooks, resume) reuse the compiled code; ``init(key) -> TrainState`` is jitted.
     ``loss``: ``full`` (cross-entropy over all 8 moves) or ``masked`` (:func:`masked_forward`)."""
-    optimizer = opt.build()
+    optimizer = optim.make_optimizer(opt)
     init = jax.jit(functools.partial(init_state, model_cfg, optimizer))
     forward = model_forward(model_cfg)
     if loss == "masked":
@@ -500,8 +486,7 @@ def run(cfg: Config, out: str | Path, resume: bool = False, streams: Streams | N
     if num_train < t.batch_size:
         raise ConfigError(f"train.batch_size = {t.batch_size}: more than the {num_train} training sequences "
                           f"of {t.seq_len} steps")
-    opt = OptimizerSettings(t.optimizer, t.learning_rate, t.rho, t.schedule, (num_train // t.batch_size) * t.epochs,
-                            t.adadelta_eps)
+    opt = optimizer_spec(t, (num_train // t.batch_size) * t.epochs)
     compiled = {m.model_key: programs_for(m, opt, t.l1, t.batch_size, t.loss) for m in cfg.models}
     programs = {k: p for k, (p, _) in compiled.items()}
     rounds = DaggerRounds(cfg, streams, val_seqs, log) if cfg.dagger.rounds > 0 else None
@@ -550,9 +535,9 @@ class DaggerRounds:
             seqs = jax.device_put(make_sequences(steps.obs, steps.action, steps.path_start, t.seq_len,
                                                  t.align_paths))
             nb = int(seqs.action.shape[0]) // t.batch_size
-            opt = OptimizerSettings("adam", d.learning_rate, t.rho, "cosine", nb * d.epochs, t.adadelta_eps)
+            opt = dagger_optimizer_spec(t, d, nb * d.epochs)
             programs, _ = programs_for(m, opt, t.l1, t.batch_size, t.loss)
-            state = TrainState(state.params, opt.build().init(state.params))
+            state = TrainState(state.params, optim.make_optimizer(opt).init(state.params))
             for epoch in range(d.epochs):
                 tic_epoch = time.perf_counter()
                 key = jax.random.fold_in(jax.random.fold_in(self.key_shuffle, i), round_number * 10_000 + epoch)
