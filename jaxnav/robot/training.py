@@ -145,7 +145,7 @@ def optimizer_spec(cfg: C.TrainConfig, steps: int = 1) -> optim.OptimizerSpec:
     :func:`jaxnav.training.optim.make_optimizer`)."""
     decay = cfg.weight_decay if cfg.optimizer == "adam" else 0.0
     return optim.OptimizerSpec(cfg.optimizer, cfg.learning_rate, cfg.schedule, steps, cfg.rho,
-                                 weight_decay=decay, decay_mask=weight_matrices if decay > 0 else None)
+                               weight_decay=decay, decay_mask=weight_matrices if decay > 0 else None)
 
 
 def turned_headings(key, x):
