@@ -45,9 +45,10 @@ def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
     """Rows of (variant, batch, compile s, update ms, sequences/s)."""
     from jaxnav.agents.config import ModelConfig
     from jaxnav.agents.networks import flax_policy
+    from jaxnav.training import optim
     from jaxnav.training import trainer as train
 
-    opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)
+    opt = optim.make_optimizer(optim.OptimizerSpec("adam", 0.05))
     variants = {
         "lstm fused (training path)": (ModelConfig(kind="lstm"), None),
         "lstm stepped LSTMCell policy (baseline)": (ModelConfig(kind="lstm"), "policy"),
@@ -71,10 +72,11 @@ def bench_updates(seqs, batch_sizes, repeats: int) -> list[dict]:
 def bench_epoch(seqs, batch_size: int, repeats: int) -> list[dict]:
     """One epoch of the fused LSTM: the scanned epoch program against a Python loop of updates."""
     from jaxnav.agents.config import ModelConfig
+    from jaxnav.training import optim
     from jaxnav.training import trainer as train
 
     cfg = ModelConfig(kind="lstm")
-    opt = train.make_optimizer("adam", 0.05, 0.95, "constant", 1)
+    opt = optim.make_optimizer(optim.OptimizerSpec("adam", 0.05))
     fwd = train.model_forward(cfg)
     state = train.init_state(cfg, opt, jax.random.key(0))
     key = jax.random.key(1)

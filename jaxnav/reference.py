@@ -150,7 +150,7 @@ def _budget_np(protocol, astar_steps: int) -> int:
 
 def rollout_one(init_carry, apply_np, blocked: np.ndarray, start, goal, astar_steps: int, protocol,
                 max_steps: int | None = None, ranges: np.ndarray | None = None) -> ReferenceEpisode:
-    """One scenario, one step at a time, in plain NumPy, under the rules of :mod:`jaxnav.sim.env`.
+    """One scenario, one step at a time, in plain NumPy, under the rules of :mod:`jaxnav.sim.rules`.
 
     ``apply_np(carry, obs f32[11]) -> (carry, logits f32[8])``; ``blocked``: bool[H, W];
     ``ranges``: optional f32[8, H, W] range maps (else every range is a ray walk);

@@ -5,14 +5,14 @@ training and ``jax.vmap(train)(keys)`` runs seeds side by side. The pieces are e
 host loop that checkpoints between chunks (:mod:`jaxnav.training.ppo_adapter`): ``init(key) ->
 Runner`` and ``run_updates(runner, n) -> (Runner, metrics)``.
 
-One update: ``num_steps`` steps of ``num_envs`` agents (:mod:`jaxnav.sim.environment`,
+One update: ``num_steps`` steps of ``num_envs`` agents (:mod:`jaxnav.sim.gymnax_env`,
 auto-resetting), the LSTM carry put back to the path-start carry where an episode starts;
 GAE; ``update_epochs`` passes of ``num_minibatches`` minibatches (split over environments,
 whole sequences, replayed from the carry saved at the segment's start); clipped policy
 objective, clipped value loss, entropy bonus, and an optional fading behaviour-cloning term
 (-log of the probability of the distance field's optimal legal moves: a privileged label, loss only).
 
-Actor: any model of :mod:`jaxnav.agents.models` (``step_network``; the deployed policy keeps its
+Actor: any model of :mod:`jaxnav.agents.networks` (``step_network``; the deployed policy keeps its
 parameter count). Critic: a separate small MLP (``params["critic"]``) on the scaled
 observation and the actor's hidden state (gradient stopped), so it can read the memory but
 never trains the actor.
@@ -65,6 +65,7 @@ from jaxnav.sim.gymnax_env import (
 from jaxnav.sim.policy import restart_where
 from jaxnav.sim.rules import Protocol, mask_logits
 from jaxnav.sim.sensing import OBS_SIZE
+from jaxnav.training import optim
 
 AXIS = "envs"
 
@@ -98,7 +99,7 @@ class PPOSettings:
     goal_reward: float = 1.0
     step_cost: float = 0.01
     shaping: float = 0.1
-    shaping_gamma: float = 1.0  # the shaping's discount: 1 = phi(s') - phi(s) (see sim.environment.RewardSettings)
+    shaping_gamma: float = 1.0  # the shaping's discount: 1 = phi(s') - phi(s) (see sim.gymnax_env.RewardSettings)
     revisit_penalty: float = 0.0
     revisit_window: int = 8
 
@@ -138,7 +139,7 @@ class Runner(NamedTuple):
 
     params: Any  # {"actor": model params, "critic": critic params}
     opt_state: Any
-    agents: Any  # sim.environment.NavState[N]
+    agents: Any  # sim.gymnax_env.NavState[N]
     carry: Any  # the actor's carry, leaves f32[N, hidden]
     key: Any  # u32[2]
     update: Any  # i32[]: updates done
@@ -240,7 +241,7 @@ def _reset_carry(model: ModelConfig, carry, reset):
 
 def sense(model: ModelConfig, carry, obs):
     """``(carry, obs f32[N, 11 + F])``: a kind with a carried state senses the raw ``obs`` f32[N, 11] into it and its
-    features are appended to the observation (:func:`jaxnav.agents.models.carried_features`); other kinds: as given.
+    features are appended to the observation (:func:`jaxnav.agents.networks.carried_features`); other kinds: as given.
     The rollout stores what this returns, so the replay never runs the window or the memory again."""
     if not has_memory(model):
         return carry, obs
@@ -283,9 +284,9 @@ def _actor_scan(model: ModelConfig, actor, carry0, obs, reset, fused: bool | Non
     """``(logits f32[T, N, 8], pre-step hidden f32[T, N, hidden])`` of the actor along a segment from ``carry0``.
 
     ``obs``: f32[T, N, 11 + F], the rollout's (a carried state's features appended, :func:`sense`): the network
-    alone is replayed (:func:`jaxnav.agents.models.step_network`), from the network part of ``carry0``.
+    alone is replayed (:func:`jaxnav.agents.networks.step_network`), from the network part of ``carry0``.
     The paper's single-layer LSTM (and the planner LSTM) takes a fused path (the input projection of every step as
-    one matmul before the scan, as :func:`jaxnav.agents.models.sequence_logits`); other kinds step the network.
+    one matmul before the scan, as :func:`jaxnav.agents.networks.sequence_logits`); other kinds step the network.
     Tested equal to stepping the policy.
     """
     if fused is None:
@@ -364,11 +365,12 @@ def ppo_loss(model: ModelConfig, s: PPOSettings, params, batch: Batch, bc_weight
     return loss, (pg, v_loss, entropy, kl, clip_frac, bc)
 
 
-def make_optimizer(s: PPOSettings):
-    """Gradient clipping then Adam, the learning rate annealed linearly to 0 over all minibatch steps."""
+def optimizer_spec(s: PPOSettings) -> optim.OptimizerSpec:
+    """Gradient clipping (``max_grad_norm``) then Adam with eps 1e-5, the learning rate annealed linearly to 0 over
+    all minibatch steps (``anneal_lr``; else constant)."""
     steps = s.num_updates * s.update_epochs * s.num_minibatches
-    lr = optax.linear_schedule(s.learning_rate, 0.0, steps) if s.anneal_lr else s.learning_rate
-    return optax.chain(optax.clip_by_global_norm(s.max_grad_norm), optax.adam(lr, eps=1e-5))
+    return optim.OptimizerSpec("adam", s.learning_rate, "linear" if s.anneal_lr else "constant", steps, eps=1e-5,
+                               clip_norm=s.max_grad_norm)
 
 
 def ppo_update(model: ModelConfig, s: PPOSettings, optimizer, params, opt_state, carry0, traj: Transition,
@@ -542,7 +544,7 @@ def make_train(model: ModelConfig, s: PPOSettings, protocol: Protocol, data: Env
     has started (``num_envs`` then split over all of them); jit ``init`` with ``out_shardings=shardings``.
     """
     s.validate()
-    optimizer = make_optimizer(s)
+    optimizer = optim.make_optimizer(optimizer_spec(s))
     mesh = make_mesh(device_count(s))
     if s.num_envs % (mesh.size * s.num_minibatches):
         raise ConfigError(f"ppo.num_envs = {s.num_envs}: must split evenly into the {mesh.size} devices of "
@@ -600,7 +602,7 @@ def run_updates(program: Program, runner: Runner, n: int):
 def make_sharded_update(model: ModelConfig, s: PPOSettings, num_devices: int):
     """A jitted ``(params, opt_state, carry0, traj, advantages, targets, key) -> (params, opt_state, losses)``
     over ``num_devices`` local devices (envs split, gradient mean): the data-parallel update alone, for tests."""
-    optimizer = make_optimizer(s)
+    optimizer = optim.make_optimizer(optimizer_spec(s))
     mesh = make_mesh(num_devices)
     fn = functools.partial(ppo_update, model, s, optimizer, axis=AXIS)
 

@@ -6,7 +6,7 @@ The preset is a :class:`~jaxnav.training.config.PPOConfig` (``algo: ppo``; ``con
 model of that run; default its first recurrent one), ``maps`` (a Moving AI folder whose training split is
 used; null = the start's own training maps: its ``data.mix`` mixture, else the generated default maps),
 ``protocol``, ``seed``, ``chunk_updates`` (updates per jitted chunk: checkpoint and log period),
-``keep_checkpoints``, ``max_seconds``, ``data`` (the pool: :func:`jaxnav.sim.environment.build_params`) and
+``keep_checkpoints``, ``max_seconds``, ``data`` (the pool: :func:`jaxnav.sim.gymnax_env.build_params`) and
 ``ppo`` (:class:`~jaxnav.training.ppo.PPOSettings`).
 
 This module only connects them: the host loop, checkpoints, resume, metrics and progress bar are
@@ -49,14 +49,6 @@ RESUME_IGNORES = ("chunk_updates", "keep_checkpoints", "max_seconds", "ppo.num_u
 def protocol_of(name: str) -> Protocol:
     """The protocol a preset names (strict or paper-masked: the policy always masks)."""
     return Protocol.strict() if name == "strict" else Protocol.paper(move_rule="masked")
-
-
-def optimizer_spec(s: ppo_lib.PPOSettings) -> harness.OptimizerSpec:
-    """The harness spec of PPO's optimizer (:func:`jaxnav.training.ppo.make_optimizer`: clipping, then Adam with
-    eps 1e-5, the rate annealed linearly to 0 over every minibatch step); tested to give the same updates."""
-    steps = s.num_updates * s.update_epochs * s.num_minibatches
-    return harness.OptimizerSpec("adam", s.learning_rate, "linear" if s.anneal_lr else "constant", steps, eps=1e-5,
-                                 clip_norm=s.max_grad_norm)
 
 
 # ---------------------------------------------------------------------------- inputs
