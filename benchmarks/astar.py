@@ -5,7 +5,7 @@ Solvers, all on the same problems:
 - ``ours``        :func:`jaxnav.planning.optimal.astar` with a reused workspace, one call per path
                   (returns the path); ``ours_batch`` is :func:`jaxnav.planning.optimal.solve_many`
                   (lengths only, one compiled loop).
-- ``reference``   :func:`jaxnav.reference.astar_python`, plain Python + heapq (same rules).
+- ``reference``   :func:`jaxnav.testing.paths.astar_python`, plain Python + heapq (same rules).
 - ``pathfinding`` the ``pathfinding`` package (pure Python), ``AStarFinder`` with
                   ``DiagonalMovement.only_when_no_obstacle`` (the same no-corner-cutting rule
                   and octile costs); it ignores its ``weight`` argument, so weight 25 is given
@@ -52,7 +52,7 @@ sys.path.insert(0, str(REPO))
 from jaxnav.maps.mapio import load_pair  # noqa: E402
 from jaxnav.moves import STEP_COST, move_index, move_legal  # noqa: E402
 from jaxnav.planning import optimal as A  # noqa: E402
-from jaxnav.reference import astar_python  # noqa: E402
+from jaxnav.testing.paths import astar_python  # noqa: E402
 
 PAPER_SECONDS = 3.37e-4  # the paper's A* time per Dragon Age path
 

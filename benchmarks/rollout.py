@@ -47,15 +47,13 @@ from jaxnav.agents.networks import flax_policy, init_params, make_policy, param_
 from jaxnav.cli import positive_int  # noqa: E402
 from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.maps.mapio import load_pair  # noqa: E402
-from jaxnav.reference import (
-    numpy_policy,  # noqa: E402
-    rollout_one,  # noqa: E402
-)
 from jaxnav.sim.bank import pack  # noqa: E402
 from jaxnav.sim.policy import Policy  # noqa: E402
 from jaxnav.sim.rollout import AXIS, CHUNK, lower_rollout, make_mesh  # noqa: E402
 from jaxnav.sim.rules import Protocol  # noqa: E402
 from jaxnav.sim.sensing import OBS_SIZE, range_maps  # noqa: E402
+from jaxnav.testing.networks import numpy_policy  # noqa: E402
+from jaxnav.testing.rollout import rollout_one  # noqa: E402
 
 
 def default_folder() -> Path:

@@ -29,7 +29,7 @@ Layout (one room per concern; a room imports only rooms above it in this list, s
 - front door  ``api``: make, load_agent, problems, rollout, plot_paths, agent_names (re-exported here, imported
   lazily)
 - commands    ``python -m jaxnav.train`` / ``evaluate`` / ``astar`` / ``generate`` / ``dataset`` / ``diagnose``
-- ``reference``   slow, obvious twins of every fast path (tests and benchmark baselines)
+- ``testing``     slow, obvious twins of every fast path (tests and benchmark baselines), split by concern
 """
 
 from __future__ import annotations

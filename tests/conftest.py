@@ -74,12 +74,12 @@ WATER_PROBLEMS = [((1, 6), (3, 6)), ((0, 5), (4, 6)), ((4, 5), (0, 6))]
 
 def random_scenarios(maps, per_map: int, rng: np.random.Generator, accept=lambda length, cells: True):
     """A :class:`~jaxnav.sim.bank.ScenarioBatch` of ``per_map`` random reachable problems on each of ``maps``
-    (bool[H, W] each), A* solved by the slow :func:`jaxnav.reference.astar_python`; a drawn (start, goal) is kept
+    (bool[H, W] each), A* solved by the slow :func:`jaxnav.testing.paths.astar_python`; a drawn (start, goal) is kept
     when ``accept(length, cells)`` holds."""
     import math
 
-    from jaxnav.reference import astar_python
     from jaxnav.sim.bank import ScenarioBatch
+    from jaxnav.testing.paths import astar_python
 
     rows = []
     for m, blocked in enumerate(maps):
@@ -97,10 +97,10 @@ def random_scenarios(maps, per_map: int, rng: np.random.Generator, accept=lambda
 
 def legacy_problems(rows, water_problems=(), count: int = 24, seed: int = 0):
     """``[(start, goal, length)]``: ``count`` seeded land problems (start != goal, reachable) and
-    ``water_problems``, lengths from :func:`jaxnav.reference.terrain_dijkstra` (the slow character rule)."""
+    ``water_problems``, lengths from :func:`jaxnav.testing.paths.terrain_dijkstra` (the slow character rule)."""
     import math
 
-    from jaxnav.reference import terrain_dijkstra
+    from jaxnav.testing.paths import terrain_dijkstra
 
     land = [(r, c) for r, row in enumerate(rows) for c, ch in enumerate(row) if ch in ".GS"]
     rng = np.random.default_rng(seed)

@@ -18,8 +18,9 @@ from jaxnav.agents.networks import init_params, make_policy
 from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.moves import DCOL, DROW, NUM_MOVES
 from jaxnav.planning.optimal import distance_field
-from jaxnav.reference import numpy_policy, rollout_reference
 from jaxnav.sim.policy import Policy
+from jaxnav.testing.networks import numpy_policy
+from jaxnav.testing.rollout import rollout_reference
 
 E, SE, S, SW, W, NW, N, NE = range(8)
 

@@ -15,7 +15,7 @@ import jaxnav.astar as astar_cmd
 from jaxnav.maps.mapio import GridMap, Scenarios, load_pair, map_path_for_scen, write_map, write_scen
 from jaxnav.moves import DCOL, DROW, STEP_COST, move_legal
 from jaxnav.planning import optimal as A
-from jaxnav.reference import astar_python
+from jaxnav.testing.paths import astar_python
 
 PER_FILE = 15  # problems per scenario file, spread evenly over the file (so over all buckets)
 RTOL = 1e-5
@@ -450,7 +450,7 @@ def test_terrain_classes_match_the_character_rule(tmp_path, cut_corners):
     """A* on each terrain class's blocked grid (``class_blocked``, what the check and the evaluation use) gives the
     length of the slow Dijkstra that reads the format's characters, for every pair of cells of one class."""
     from jaxnav.maps.mapio import class_blocked, read_map
-    from jaxnav.reference import terrain_dijkstra
+    from jaxnav.testing.paths import terrain_dijkstra
 
     rng = np.random.default_rng(7)
     pairs = unreachable = water_paths = 0
@@ -474,7 +474,7 @@ def test_terrain_classes_match_the_character_rule(tmp_path, cut_corners):
 
 
 def test_reference_terrain_rule_by_hand(terrain_rows):
-    from jaxnav.reference import terrain_dijkstra
+    from jaxnav.testing.paths import terrain_dijkstra
 
     # water: (1,6) -> (3,6) cannot cut the land notch at (2,6): W, S, S, E = 4 (2 sqrt 2 with corner cutting)
     assert terrain_dijkstra(terrain_rows, (1, 6), (3, 6)) == pytest.approx(4.0)

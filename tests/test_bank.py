@@ -10,9 +10,9 @@ import pytest
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
 from jaxnav.moves import NUM_MOVES, move_legal
-from jaxnav.reference import astar_python
 from jaxnav.sim.bank import MapBank, build_bank, build_scenarios, cell_index, free_moves_at, is_free, pack, ranges_at
 from jaxnav.sim.sensing import range_maps
+from jaxnav.testing.paths import astar_python
 
 
 def random_grid(rng, name, height, width, density=0.3):

@@ -42,7 +42,7 @@ TWO_LEVEL = W.WindowConfig(size=16, sweeps=2, coarse=C.CoarseConfig(size=8, bloc
 
 
 def twin_planner(cfg: W.WindowConfig):
-    from jaxnav.reference import NumpyFieldPlanner
+    from jaxnav.testing.window import NumpyFieldPlanner
 
     return NumpyFieldPlanner(cfg.size, cfg.sweeps, cfg.border, cfg.unknown_cost, cfg.coarse)
 
@@ -140,10 +140,11 @@ def test_two_level_field_planner_rollout_equals_the_numpy_twin_cell_for_cell():
     from conftest import random_scenarios
 
     from jaxnav.maps.mapio import GridMap
-    from jaxnav.reference import NumpyFieldPlanner, rollout_reference
     from jaxnav.sim.bank import build_bank
     from jaxnav.sim.rollout import rollout
     from jaxnav.sim.rules import Protocol
+    from jaxnav.testing.rollout import rollout_reference
+    from jaxnav.testing.window import NumpyFieldPlanner
 
     cfg = TWO_LEVEL
     rng = np.random.default_rng(3)

@@ -16,7 +16,7 @@ from test_window import converged, observations, random_walk, run_window, small_
 from jaxnav.agents import field as F
 from jaxnav.agents import window as W
 from jaxnav.errors import ConfigError
-from jaxnav.reference import NumpyWindow
+from jaxnav.testing.window import NumpyWindow
 
 THETA = (0.3, 0.25, 0.1, -0.05, -0.02)  # a cost map that matters: unknown cells cost more, more beside walls
 
@@ -90,9 +90,10 @@ def _scenarios():
 
 
 def test_costed_planner_rollout_equals_the_numpy_twin_cell_for_cell():
-    from jaxnav.reference import NumpyFieldPlanner, rollout_reference
     from jaxnav.sim.rollout import rollout
     from jaxnav.sim.rules import Protocol
+    from jaxnav.testing.rollout import rollout_reference
+    from jaxnav.testing.window import NumpyFieldPlanner
 
     cfg = W.WindowConfig(size=16, sweeps=2, unknown_cost=THETA)
     maps, batch, bank = _scenarios()

@@ -181,7 +181,7 @@ def test_last_paths_keeps_whole_newest_paths():
 @pytest.mark.parametrize("kind", ["gru", "gru-stack"])
 def test_gru_fast_paths_equal_flax_and_numpy(kind):
     from jaxnav.agents.networks import flax_policy, init_params, make_policy, sequence_logits
-    from jaxnav.reference import numpy_policy
+    from jaxnav.testing.networks import numpy_policy
     from jaxnav.training.trainer import policy_sequence_logits
 
     cfg = ModelConfig(kind=kind, hidden=5, extra_inputs=("goal-sincos",))

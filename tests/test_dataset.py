@@ -20,8 +20,8 @@ from jaxnav.maps.generators import MapSpec, generate_pair, write_pair
 from jaxnav.maps.mapio import load_pair
 from jaxnav.moves import DCOL, DROW, STEP_COST, move_legal
 from jaxnav.planning.optimal import astar, distance_field, field_action
-from jaxnav.reference import astar_python, ray_walk_ranges
 from jaxnav.sim.sensing import initial_prev_action, observe
+from jaxnav.testing.paths import astar_python, ray_walk_ranges
 
 SIZE = 40
 TINY = dict(train_steps=600, val_steps=150, max_path_length=40.0)

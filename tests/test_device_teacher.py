@@ -17,10 +17,10 @@ from jaxnav.agents.networks import init_params, make_policy
 from jaxnav.agents.window import WindowConfig
 from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap
-from jaxnav.reference import NumpyFieldPlanner
 from jaxnav.sim.bank import build_bank
 from jaxnav.sim.rollout import rollout
 from jaxnav.sim.rules import Protocol
+from jaxnav.testing.window import NumpyFieldPlanner
 from jaxnav.training import config as C
 from jaxnav.training import device_teacher as D
 

@@ -21,7 +21,8 @@ from jaxnav.maps.generators import (
 )
 from jaxnav.maps.mapio import load_pair
 from jaxnav.planning.optimal import astar, distance_field
-from jaxnav.reference import astar_python, bfs_component_count
+from jaxnav.testing.maps import bfs_component_count
+from jaxnav.testing.paths import astar_python
 
 GAME_KINDS = ("rooms", "caves", "open")
 PARAMS = {"rooms": (1, 4), "caves": (42, 48), "open": (5, 30)}

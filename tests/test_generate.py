@@ -26,7 +26,8 @@ from jaxnav.maps.generators import (
     write_pair,
 )
 from jaxnav.maps.mapio import load_pair, read_map
-from jaxnav.reference import astar_python, bfs_component_count
+from jaxnav.testing.maps import bfs_component_count
+from jaxnav.testing.paths import astar_python
 
 
 def rng(seed):

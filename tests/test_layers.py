@@ -30,7 +30,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("front door", ("jaxnav.api",)),  # make, load_agent, problems, rollout, plot_paths (``import jaxnav``)
     ("commands", ("jaxnav.train", "jaxnav.evaluate", "jaxnav.astar", "jaxnav.generate", "jaxnav.dataset",
                   "jaxnav.diagnose", "jaxnav.__main__")),
-    ("reference", ("jaxnav.reference",)),  # the slow twins: may import anything
+    ("testing", ("jaxnav.testing",)),  # the slow twins: may import anything; nothing of the package imports them
 )
 
 

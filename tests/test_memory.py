@@ -17,11 +17,13 @@ from jaxnav.agents.networks import init_carry_for, init_params, make_policy, par
 from jaxnav.errors import InputError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import DCOL, DROW, move_legal
-from jaxnav.reference import NumpyMemory, _observe_np, memory_facts_np, numpy_policy, rollout_reference
 from jaxnav.sim.bank import build_bank
 from jaxnav.sim.rollout import rollout
 from jaxnav.sim.rules import Protocol
 from jaxnav.sim.sensing import initial_prev_action, observe, range_maps
+from jaxnav.testing.memory import NumpyMemory, memory_facts_np
+from jaxnav.testing.networks import numpy_policy
+from jaxnav.testing.rollout import _observe_np, rollout_reference
 from jaxnav.training import runs
 from jaxnav.training import trainer as train
 from jaxnav.training.trainer import make_sequences

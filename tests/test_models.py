@@ -12,7 +12,7 @@ import pytest
 
 from jaxnav.agents.config import ModelConfig, scale_obs, scale_obs_np
 from jaxnav.agents.networks import flax_policy, init_params, make_policy, param_count, param_shapes
-from jaxnav.reference import numpy_policy
+from jaxnav.testing.networks import numpy_policy
 
 NO_KEY = np.zeros(2, np.uint32)  # the networks are deterministic: Policy.apply's key is unused
 

@@ -64,7 +64,7 @@ def test_move_of_delta_numpy_and_jax_equal_the_slow_rule_on_a_grid():
 
 
 def test_octile_known_answers_and_the_slow_twin():
-    from jaxnav.reference import octile_heuristic
+    from jaxnav.testing.paths import octile_heuristic
 
     assert octile(0, 0, 0, 0) == 0.0
     assert octile(2, 3, 2, 7) == 4.0

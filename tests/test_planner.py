@@ -18,10 +18,11 @@ from jaxnav.agents.networks import init_carry_for, init_params, make_policy, par
 from jaxnav.agents.window import WindowConfig, WindowState
 from jaxnav.errors import ConfigError
 from jaxnav.maps.mapio import GridMap
-from jaxnav.reference import numpy_policy, rollout_reference
 from jaxnav.sim.bank import build_bank
 from jaxnav.sim.rollout import rollout
 from jaxnav.sim.rules import Protocol
+from jaxnav.testing.networks import numpy_policy
+from jaxnav.testing.rollout import rollout_reference
 from jaxnav.training import config as C
 from jaxnav.training import trainer as train
 

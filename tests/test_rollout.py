@@ -17,12 +17,14 @@ import pytest
 from jaxnav.agents.config import ModelConfig
 from jaxnav.agents.networks import init_params, make_policy
 from jaxnav.maps.mapio import GridMap
-from jaxnav.reference import astar_python, numpy_policy, rollout_reference
 from jaxnav.sim import rollout as rollout_mod
 from jaxnav.sim.bank import ScenarioBatch, build_bank
 from jaxnav.sim.policy import Policy
 from jaxnav.sim.rollout import RolloutResult, rollout
 from jaxnav.sim.rules import Protocol
+from jaxnav.testing.networks import numpy_policy
+from jaxnav.testing.paths import astar_python
+from jaxnav.testing.rollout import rollout_reference
 
 REPO = Path(__file__).resolve().parents[1]
 MOVE_ANGLES = (np.arange(8) * (math.pi / 4)).astype(np.float32)

@@ -14,9 +14,9 @@ from hypothesis.extra.numpy import arrays
 
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import SQRT2
-from jaxnav.reference import ray_walk_ranges
 from jaxnav.sim.bank import build_bank, ranges_at
 from jaxnav.sim.sensing import initial_prev_action, legal_moves_map, observe, range_maps
+from jaxnav.testing.paths import ray_walk_ranges
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -17,8 +17,9 @@ from jaxnav.agents.ring import slot_offsets
 from jaxnav.errors import ConfigError
 from jaxnav.moves import DCOL, DROW
 from jaxnav.planning import knowledge as kn
-from jaxnav.reference import NumpyWindow, _leaving_bits, _observe_np
 from jaxnav.sim.sensing import range_maps
+from jaxnav.testing.rollout import _observe_np
+from jaxnav.testing.window import NumpyWindow, _leaving_bits
 
 
 def random_walk(blocked: np.ndarray, steps: int, seed: int, drift: list | None = None):
@@ -266,10 +267,11 @@ def test_field_planner_rollout_equals_the_numpy_twin_cell_for_cell():
     from conftest import random_scenarios
 
     from jaxnav.maps.mapio import GridMap
-    from jaxnav.reference import NumpyFieldPlanner, rollout_reference
     from jaxnav.sim.bank import build_bank
     from jaxnav.sim.rollout import rollout
     from jaxnav.sim.rules import Protocol
+    from jaxnav.testing.rollout import rollout_reference
+    from jaxnav.testing.window import NumpyFieldPlanner
 
     cfg = W.WindowConfig(size=16, sweeps=2)
     rng = np.random.default_rng(5)

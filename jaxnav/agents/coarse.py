@@ -35,7 +35,7 @@ a ``(M/b - 1)^2`` patch of the ring written, and ``sweeps`` passes over ``C^2`` 
 sweep touches as many slots as one sweep of a 32-cell fine window, and reaches 8x as far.
 
 Memory per agent: ``blocked`` u8[C, C], ``memory`` and ``field`` f32[C, C], ``centre`` i32[2]: ``9 C^2 + 8`` bytes
-(9,224 B at ``C = 32``). The slow twin is :class:`jaxnav.reference.NumpyCoarse`.
+(9,224 B at ``C = 32``). The slow twin is :class:`jaxnav.testing.window.NumpyCoarse`.
 """
 
 from __future__ import annotations

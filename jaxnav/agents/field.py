@@ -86,7 +86,7 @@ _COST = np.asarray(STEP_COST, np.float32)
 # The logit of a move with no known path: finite, below minus any distance (the field's bound is under
 # sqrt2 * 512^2 + the largest source) and ABOVE the masking rule's ILLEGAL_LOGIT (-1e9), so a masked argmax takes a
 # legal move with no known path before an illegal one (with -1e30 it took the illegal move and stood still; found by
-# the cell-for-cell test against jaxnav.reference.NumpyFieldPlanner).
+# the cell-for-cell test against jaxnav.testing.window.NumpyFieldPlanner).
 _LOGIT_FLOOR = -1e8
 W_MIN, W_MAX = 0.25, 4.0  # the learned cost map's weights are clipped to this range (every edge costs > 0)
 

@@ -8,7 +8,7 @@
   stepping the policy;
 - :func:`make_policy` (the packed fast step) and :func:`flax_policy` (the Flax module, its reference): the model as
   a :class:`jaxnav.sim.policy.Policy`, a pure function of ``(params, carry, obs)`` for ONE agent and ONE step.
-  :func:`jaxnav.reference.numpy_policy` is a plain-NumPy forward pass of every model from the same parameters.
+  :func:`jaxnav.testing.networks.numpy_policy` is a plain-NumPy forward pass of every model from the same parameters.
 
 The carry of an LSTM layer is ``(c, h)``, two f32[hidden] (Flax's order), of a GRU layer ``h``; a model's
 network carry is a tuple of those, one per recurrent layer (``()`` for the MLP). Memory kinds keep

@@ -22,7 +22,7 @@ What a slot holds is exactly the knowledge of :mod:`jaxnav.planning.knowledge`, 
 
 With no forgetting (a map smaller than ``M/2 - 1`` cells a side, padded with blocked cells) the window is the
 knowledge map of :mod:`jaxnav.planning.knowledge` cropped to the window (tested); with forgetting it equals
-the slow twin :class:`jaxnav.reference.NumpyWindow` (tested). Everything is dense ``M x M`` array work
+the slow twin :class:`jaxnav.testing.window.NumpyWindow` (tested). Everything is dense ``M x M`` array work
 (wrapped slices and compares, no scatter), one agent per call: vmap it.
 
 The code is shaped for XLA's CPU backend, where a vmapped batch makes every materialised intermediate a pass

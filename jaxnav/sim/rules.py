@@ -5,7 +5,7 @@ Static versus traced: everything in :class:`Protocol` is a Python value fixed at
 (changing it recompiles); everything in :class:`EnvState` and in the
 :class:`~jaxnav.sim.bank.MapBank` is an array (changing it never recompiles).
 
-Rules of one step (the same in :func:`jaxnav.reference.rollout_reference`):
+Rules of one step (the same in :func:`jaxnav.testing.rollout.rollout_reference`):
 
 1. the legal moves: without corner cutting, ``range > 0`` (the A* rule); with it, "the
    destination is inside the map and free";
