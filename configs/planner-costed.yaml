@@ -10,6 +10,7 @@ models:
     hidden: 32
     field_prior: 4.0
     field_scale: 4.0
+    safe_moves: true  # it never takes a move its own ranges show illegal (issue 26)
     window:
       size: 128
       sweeps: 8

@@ -13,6 +13,7 @@ from jaxnav.cli import ArgumentParser, nonneg_int, positive_float, positive_int
 from jaxnav.errors import JaxnavError, cli_main
 from jaxnav.evaluation.experiments import (
     PROTOCOL_NAMES,
+    SAFETY_MODES,
     EvalSettings,
     Evaluation,
     default_test_maps,
@@ -22,6 +23,8 @@ from jaxnav.evaluation.experiments import (
     run_windows,
     select_agents,
     training_scenario_files,
+    with_safety,
+    with_safety_names,
     write_curves_csv,
     write_pictures,
 )
@@ -102,6 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "deg (e.g. 180,360,720; the trained scanner has 720)")
     p.add_argument("--protocol", choices=("strict", "paper", "both"), default="strict",
                    help="strict (default), paper (the authors' rules) or both side by side")
+    p.add_argument("--safe-moves", choices=SAFETY_MODES, default="as-trained",
+                   help="each model's own safety (it never takes a move its ranges show illegal; model setting "
+                        "safe_moves): as-trained (default), on, off, or both (the model beside its twin with the "
+                        "setting flipped, named KEY-safe or KEY-unsafe); the weights are the run's")
     p.add_argument("--curves", action="store_true", help="also success rate vs max path length (CSV + PNG)")
     p.add_argument("--curve-lengths", type=_lengths, default=EvalSettings.curve_lengths, metavar="L1,L2,...",
                    help="length limits of the curves (default 25,50,...,300)")
@@ -172,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     if run_kind(args.run) == "robot":  # the laser-scanner robot (issue 12)
-        for flag, given in (("--split", args.split != "all"), ("--families", args.families is not None)):
+        for flag, given in (("--split", args.split != "all"), ("--families", args.families is not None),
+                            ("--safe-moves", args.safe_moves != "as-trained")):
             if given:
                 raise JaxnavError(f"{flag}: only for a grid run; a robot run (task: robot) draws its own problems")
         return robot_commands.evaluate(args.run, args.problems_per_bin, args.seed, plots=not args.no_plots,
@@ -189,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
         initialize(args.coordinator, args.num_processes, args.process_id)
     writer = args.process_id == 0  # every process computes the same report; process 0 writes it
     run, models = load_agents(args.run)
-    agents = select_agents(models, args.agents, run_windows(run))
+    models = with_safety(run, models, args.safe_moves)
+    agents = select_agents(models, with_safety_names(args.agents, models), run_windows(run))
     sources = args.maps if args.maps else default_test_maps()
     # the dev / test split is made on the maps as given (before the run's own maps are dropped), so the same
     # folders always give the same parts

@@ -17,6 +17,7 @@ from jaxnav.maps.generators import MapSpec, generate_pair
 from jaxnav.planning.online import run_planner
 from jaxnav.planning.optimal import distance_field, field_actions
 from jaxnav.planning.teacher import teacher_labels
+from jaxnav.sim.rules import mask_own_moves
 from jaxnav.training import dagger, optim
 from jaxnav.training.config import Config, DaggerConfig, DataConfig, from_dict
 from jaxnav.training.trainer import (
@@ -25,7 +26,6 @@ from jaxnav.training.trainer import (
     batch_stats,
     init_state,
     make_sequences,
-    mask_logits,
     masked_forward,
     programs_for,
 )
@@ -93,7 +93,7 @@ def test_masked_loss_ignores_illegal_logits():
     assert np.all(np.asarray(grad)[illegal] == 0) and np.abs(np.asarray(grad)[~illegal]).sum() > 0
     full = batch_stats(lambda p, obs, reset: p, base + noise, seqs)  # the plain loss does see them
     assert not np.isclose(float(full.loss_sum), float(b.loss_sum))
-    assert np.all(np.asarray(mask_logits(base, seqs.obs))[illegal] < -1e8)
+    assert np.all(np.asarray(mask_own_moves(base, seqs.obs))[illegal] < -1e8)
 
 
 # ---------------------------------------------------------------------------- teacher

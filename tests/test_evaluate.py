@@ -404,6 +404,31 @@ def test_cli_json_schema_and_report(tiny_maps, tiny_run, capsys):
     assert set(single) == {"protocol", "families"} and single["protocol"] == "paper"
 
 
+def test_cli_safe_moves_twins(tiny_maps, tiny_run, capsys):
+    """``--safe-moves both``: the run's model beside its safe twin (same weights), ``--agents lstm`` naming both;
+    under the paper's rules the twin never collides; ``on`` renames, ``off`` keeps the untrained model as it is."""
+    argv = ["--run", str(tiny_run), "--maps", str(tiny_maps), "--paths-per-map", "20", "--maps-per-family", "2",
+            "--seed", "2", "--protocol", "paper", "--time-paths", "0", "--no-plots", "--agents", "lstm", "--json"]
+    assert evaluate_cmd.main(argv + ["--safe-moves", "both"]) == 0
+    agents = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["families"]["tiny"]
+    assert set(agents) == {"astar", "lstm", "lstm-safe"}
+    assert agents["lstm-safe"]["collisions"] == 0 and agents["lstm"]["collisions"] > 0  # border walls: untrained
+    assert evaluate_cmd.main(argv + ["--safe-moves", "on"]) == 0
+    on = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["families"]["tiny"]
+    assert set(on) == {"astar", "lstm-safe"} and on["lstm-safe"] == agents["lstm-safe"]
+    assert evaluate_cmd.main(argv + ["--safe-moves", "off"]) == 0
+    off = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["families"]["tiny"]
+    assert set(off) == {"astar", "lstm"} and off["lstm"] == agents["lstm"]
+
+
+def test_with_safety_bad_mode(tiny_run):
+    run, models = ev.load_agents(tiny_run)
+    with pytest.raises(JaxnavError, match="safety mode 'maybe'"):
+        ev.with_safety(run, models, "maybe")
+    assert ev.with_safety(run, models) == models
+    assert ev.with_safety_names(None, models) is None
+
+
 def test_cli_bad_run_folder(tmp_path, tiny_maps, capsys):
     assert evaluate_cmd.main(["--run", str(tmp_path / "nope"), "--maps", str(tiny_maps)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -422,7 +447,8 @@ def test_cli_maps_without_scenarios(tmp_path, tiny_run, capsys):
 
 
 @pytest.mark.parametrize("flag, value", [("--paths-per-map", "0"), ("--max-length", "-3"), ("--seed", "x"),
-                                         ("--protocol", "fast"), ("--curve-lengths", "10,abc")])
+                                         ("--protocol", "fast"), ("--curve-lengths", "10,abc"),
+                                         ("--safe-moves", "maybe")])
 def test_cli_bad_values(tiny_run, flag, value, capsys):
     assert evaluate_cmd.main(["--run", str(tiny_run), flag, value]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -25,7 +25,8 @@ REPO = Path(__file__).resolve().parents[1]
 # (git show e178227:configs/NAME.yaml, read by this loader, which the old readers agreed with key for key).
 # Two entries were changed on purpose since (issue 18): best-small and best point at the best agent of their size,
 # planner-small and planner-costed (the agents they named before are still memory-small and, renamed, ppo/best-ppo;
-# between them best was planner).
+# between them best was planner); their models own their safety since issue 26 (safe_moves: true, which changes no
+# trained weight and no move under the strict rules).
 RESOLVED = json.loads((REPO / "tests" / "data" / "presets_resolved.json").read_text())
 LOADERS = {"supervised": C.load_yaml, "ppo": C.resolve_ppo, "field-fit": C.resolve_fit, "robot": robot_config.load}
 
@@ -44,12 +45,12 @@ def test_preset_names_are_unique_and_every_old_one_is_there():
 # Settings added after the snapshot (issue 18: the planner kinds and the device teacher): absent from the old configs,
 # they must resolve to their defaults there, so no old preset changes meaning.
 # The field's learned cost map (window.unknown_cost) came later still: empty, the free-space field; then the coarse
-# level of the memory (window.coarse, issue 24): size 0, none.
+# level of the memory (window.coarse, issue 24): size 0, none; then a model's own safety (safe_moves, issue 26): off.
 _NO_COARSE = {"size": 0, "block": 8, "sweeps": 2, "wall_cost": 1.0}
 NEW_SETTINGS = {"dagger.mixing": "problem",
                 "dagger.window": {"size": 32, "sweeps": 4, "border": "all", "unknown_cost": [], "coarse": _NO_COARSE},
                 "window": {"size": 64, "sweeps": 2, "border": "all", "unknown_cost": [], "coarse": _NO_COARSE},
-                "field_scale": 4.0, "field_prior": 0.0, "unknown_cost": [], "coarse": _NO_COARSE}
+                "field_scale": 4.0, "field_prior": 0.0, "unknown_cost": [], "coarse": _NO_COARSE, "safe_moves": False}
 
 
 def _is_new_default(key: str, old, new) -> bool:

@@ -78,6 +78,12 @@ class ModelConfig:
     window: WindowConfig = WindowConfig()  # planner-* kinds: the knowledge window and its field's sweeps
     field_scale: float = 4.0  # planner-* kinds: the relative neighbour distances are capped here and divided by it
     field_prior: float = 0.0  # planner-* kinds: > 0 adds -gain * features to the logits, gain learned from this
+    # True: the agent owns its safety: when it acts (make_policy), the moves its own eight ranges prove illegal
+    # (range 0: a wall, the map's edge or a cut corner) get the masking rule's logit, so it never walks into a wall
+    # it sees, under either rule set. The training loss is not touched (train.loss: masked masks the same moves);
+    # under the strict rules no move changes (its mask is the simulator's); the paper's plain argmax then counts
+    # only true timeouts. Off by default: the paper's LSTM is its reproduction.
+    safe_moves: bool = False
 
     @property
     def model_key(self) -> str:
@@ -117,6 +123,8 @@ class ModelConfig:
                 raise InputError(f"field_scale must be positive and finite, got {self.field_scale}")
             if not (self.field_prior >= 0 and math.isfinite(self.field_prior)):
                 raise InputError(f"field_prior must be >= 0 and finite, got {self.field_prior}")
+        if not isinstance(self.safe_moves, bool | np.bool_):  # "no" would be truthy silently
+            raise InputError(f"safe_moves must be true or false, got {self.safe_moves!r}")
         if self.activation not in ACTIVATIONS:
             raise InputError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
         if self.hidden < 1:

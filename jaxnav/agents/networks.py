@@ -41,7 +41,7 @@ from jaxnav.agents.config import (
 )
 from jaxnav.agents.lstm import lstm_layer_sequence, lstm_update, packed_lstm
 from jaxnav.agents.window import empty_window
-from jaxnav.sim.policy import Policy
+from jaxnav.sim.policy import Policy, safe
 from jaxnav.sim.sensing import OBS_SIZE
 
 # ---------------------------------------------------------------------------- the Flax module
@@ -262,10 +262,12 @@ def _policy_apply(cfg: ModelConfig, params, carry, obs, key):
 
 @functools.cache
 def make_policy(cfg: ModelConfig) -> Policy:
-    """The :class:`Policy` of ``cfg`` (cached: one config gives one object, so jit caches hit)."""
+    """The :class:`Policy` of ``cfg`` (cached: one config gives one object, so jit caches hit); with
+    ``cfg.safe_moves`` it owns its safety (:func:`jaxnav.sim.policy.safe`)."""
     cfg.validate()
     apply = functools.partial(_policy_apply, cfg)
-    return Policy(name=cfg.model_key, init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+    policy = Policy(name=cfg.model_key, init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+    return safe(policy, name=policy.name) if cfg.safe_moves else policy
 
 
 def flax_policy(cfg: ModelConfig) -> Policy:
@@ -277,4 +279,5 @@ def flax_policy(cfg: ModelConfig) -> Policy:
         del key  # deterministic
         return step_with_memory(cfg, carry, obs, lambda net, x: module.apply({"params": params}, net, x))
 
-    return Policy(name=f"{cfg.model_key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+    policy = Policy(name=f"{cfg.model_key}-flax", init_carry=functools.partial(init_carry_for, cfg), apply=apply)
+    return safe(policy, name=policy.name) if cfg.safe_moves else policy

@@ -452,6 +452,44 @@ def load_agents(run_dir: str | Path):
     return run, dict(run.agents)
 
 
+SAFETY_MODES = ("as-trained", "on", "off", "both")
+
+
+def with_safety(run, models: Mapping[str, tuple], mode: str = "as-trained") -> dict[str, tuple]:
+    """``models`` (:func:`load_agents`'s) with each model's own safety (``ModelConfig.safe_moves``:
+    :func:`jaxnav.sim.policy.safe`) as ``mode`` says: ``as-trained`` (the run's config), ``on``, ``off``, or ``both``
+    (the model as trained beside its twin with the flag flipped). A model whose flag the evaluation changed is named
+    ``KEY-safe`` or ``KEY-unsafe``; the weights are the run's either way (the flag changes no trained weight)."""
+    if mode not in SAFETY_MODES:
+        raise ConfigError(f"safety mode {mode!r} is not one of {', '.join(SAFETY_MODES)}")
+    if mode == "as-trained":
+        return dict(models)
+    from jaxnav.agents.networks import make_policy
+
+    out: dict[str, tuple] = {}
+    for cfg in run.config.models:
+        key, (policy, params) = cfg.model_key, models[cfg.model_key]
+        flags = {"on": (True,), "off": (False,), "both": (cfg.safe_moves, not cfg.safe_moves)}[mode]
+        for flag in flags:
+            if flag == cfg.safe_moves:
+                out[key] = policy, params
+            else:
+                out[f"{key}-{'safe' if flag else 'unsafe'}"] = make_policy(
+                    dataclasses.replace(cfg, safe_moves=flag, name=f"{key}-{'safe' if flag else 'unsafe'}")), params
+    return out
+
+
+def with_safety_names(names: Sequence[str] | None, models: Mapping[str, tuple]) -> list[str] | None:
+    """``names`` (``--agents``) with each model name replaced by its keys in ``models`` (:func:`with_safety`'s):
+    ``lstm`` stands for ``lstm`` and ``lstm-safe`` under ``both``, for ``lstm-safe`` alone under ``on``."""
+    if names is None:
+        return None
+    out: list[str] = []
+    for name in names:
+        out += [k for k in (name, f"{name}-safe", f"{name}-unsafe") if k in models] or [name]
+    return out
+
+
 def training_scenario_files(run) -> set[Path]:
     """The resolved ``.map.scen`` paths a run trained and validated on (without generating anything)."""
     data = run.config.data

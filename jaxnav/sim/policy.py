@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxnav.errors import InputError
+from jaxnav.sim.rules import mask_own_moves
 
 Params = Any
 Carry = Any
@@ -66,6 +67,19 @@ def sampling(policy: Policy, temperature: float = 1.0) -> Policy:
         return carry, logits / jnp.float32(temperature) + noise
 
     return Policy(name=f"{policy.name}-sampling", init_carry=policy.init_carry, apply=apply)
+
+
+def safe(policy: Policy, name: str | None = None) -> Policy:
+    """``policy`` owning its safety: the logits it acts on have every move its own raw ``obs`` f32[11] proves
+    illegal (range 0: :func:`jaxnav.sim.rules.own_legal`) at the masking rule's logit
+    (:func:`jaxnav.sim.rules.mask_own_moves`), computed from its own inputs, never from the simulator's mask. Under
+    either rule set it then never walks into a wall its ranges show; under the strict rules no move changes (the
+    two masks are the same). ``name``: the new policy's name (default ``policy.name + "-safe"``)."""
+    def apply(params, carry, obs, key):
+        carry, logits = policy.apply(params, carry, obs, key)
+        return carry, mask_own_moves(logits, obs)
+
+    return Policy(name=f"{policy.name}-safe" if name is None else name, init_carry=policy.init_carry, apply=apply)
 
 
 def restart_where(reset, init: Carry, carry: Carry) -> Carry:

@@ -35,7 +35,7 @@ from flax import struct
 from jaxnav.errors import ConfigError
 from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
 from jaxnav.sim.bank import MapBank, ScenarioBatch, free_moves_at, ranges_at
-from jaxnav.sim.sensing import initial_prev_action, observe
+from jaxnav.sim.sensing import RANGE_SLICE, initial_prev_action, observe
 
 MOVE_RULES = ("masked", "argmax")
 DEFAULT_BUDGET_FACTOR = 2.0
@@ -196,6 +196,21 @@ def mask_logits(logits, legal):
     return jnp.where(legal | ~anything, logits, jnp.float32(ILLEGAL_LOGIT))
 
 
+def own_legal(obs):
+    """bool[..., 8]: the moves an agent's own raw observation ``obs`` f32[..., 11+] proves legal: range > 0 (the ranges
+    end where a move would enter a blocked cell, leave the map or cut a corner, so a positive range is a legal move
+    under both rule sets, with or without corner cutting; a range is capped, if at all, at a positive value)."""
+    return obs[..., RANGE_SLICE] > 0
+
+
+def mask_own_moves(logits, obs):
+    """f32[..., 8]: THE masking rule (:func:`mask_logits`) with the moves the agent's own ``obs`` proves legal
+    (:func:`own_legal`): the masked loss of training and an agent's own safety (``ModelConfig.safe_moves``), computed
+    from the agent's inputs, never from the simulator's mask. Under the strict rules it equals :func:`mask_logits`
+    with :func:`legal_moves`."""
+    return mask_logits(logits, own_legal(obs))
+
+
 def choose_action(logits, legal, move_rule: str):
     """i32[]: the move taken: the most probable legal one (``masked``) or the most probable one (``argmax``)."""
     if move_rule == "masked":
@@ -251,7 +266,8 @@ def step(bank: MapBank, state: EnvState, action, protocol: Protocol, legal=None)
 
 
 __all__ = ["ILLEGAL_LOGIT", "MOVE_RULES", "NUM_MOVES", "EnvState", "Protocol", "apply_move", "at_goal",
-           "choose_action", "freeze_done", "judge", "legal_moves", "mask_logits", "observe_state", "reset", "step",
+           "choose_action", "freeze_done", "judge", "legal_moves", "mask_logits", "mask_own_moves", "observe_state",
+           "own_legal", "reset", "step",
            "step_budget", "transition"]
 
 

@@ -46,7 +46,7 @@ def numpy_policy(cfg, params):
     """``(init_carry, apply_np)``: a plain-NumPy forward pass of ``cfg`` (a ModelConfig) with ``params``.
 
     ``apply_np(carry, obs f32[11]) -> (carry, logits f32[8])`` for one agent and one step, equal (to float
-    rounding) to :func:`jaxnav.agents.networks.make_policy`'s ``apply``, read from the same
+    rounding) to :func:`jaxnav.agents.networks.make_policy`'s ``apply`` (``safe_moves`` included), read from the same
     :func:`~jaxnav.agents.config.layer_plan`; the carry has the Flax structure, as NumPy arrays.
     """
     import jax
@@ -76,6 +76,14 @@ def numpy_policy(cfg, params):
         return init_net()
 
     def apply_np(carry, obs):
+        carry, logits = apply_model(carry, obs)
+        if cfg.safe_moves:  # the agent's own safety: a move its ranges show illegal (range 0) gets the masking logit
+            own = np.asarray(obs[:8]) > 0
+            if own.any():
+                logits = np.where(own, logits, np.float32(-1e9)).astype(np.float32)
+        return carry, logits
+
+    def apply_model(carry, obs):
         x = scale_obs_np(cfg, obs)
         if planner:  # the window and field are updated in place, as the memory is
             carry[0].step(obs)

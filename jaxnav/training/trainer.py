@@ -172,18 +172,14 @@ def model_forward(model_cfg: ModelConfig) -> Callable:
     return functools.partial(sequence_logits, model_cfg)
 
 
-def mask_logits(logits, obs):
-    """f32[..., 8]: THE masking rule (:func:`jaxnav.sim.rules.mask_logits`) with the legal moves of the raw ``obs``
-    f32[..., 11] (range > 0: no corner cutting)."""
-    return env_lib.mask_logits(logits, obs[..., :8] > 0)
-
-
 def masked_forward(forward: Callable) -> Callable:
-    """``forward`` whose logits are :func:`mask_logits`-ed: the loss and accuracy of ``train.loss: masked``
-    (cross-entropy over the legal moves only; an illegal move's logit has no effect and gets no gradient)."""
+    """``forward`` whose logits are :func:`jaxnav.sim.rules.mask_own_moves`-ed: the loss and accuracy of ``train.loss:
+    masked`` (cross-entropy over the moves the raw ``obs`` f32[..., 11] proves legal only; an illegal move's logit has
+    no effect and gets no gradient). The same rule as an agent's own safety when it acts (``ModelConfig.safe_moves``).
+    """
 
     def masked(params, obs, reset):
-        return mask_logits(forward(params, obs, reset), obs)
+        return env_lib.mask_own_moves(forward(params, obs, reset), obs)
 
     return masked
 
