@@ -131,3 +131,26 @@ def test_bad_safe_moves_is_a_one_line_error_naming_the_key(value):
     with pytest.raises(ConfigError) as err:
         C.from_dict({"models": [{"kind": "planner-lstm", "name": "p", "safe_moves": value}]})
     assert "safe_moves" in str(err.value) and "models.0" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_window_planner_under_the_papers_rules_equals_its_numpy_twin_and_never_collides():
+    """The free-space planner on the window (``window-field-*``, the device teacher) under plain argmax: before its
+    field reaches the agent (one sweep a step, goals far across the window) it takes the lowest move its window does
+    not know illegal, never a wall; through the batched rollout = NumpyFieldPlanner cell for cell."""
+    from jaxnav.agents.field import field_policy
+    from jaxnav.testing.window import NumpyFieldPlanner
+
+    cfg = WindowConfig(size=16, sweeps=1)
+    maps = _maps(11)
+    batch = _scenarios(maps, 6, 11)
+    bank = build_bank([GridMap(f"m{i}", b) for i, b in enumerate(maps)])
+    proto = Protocol.paper()
+    res = rollout(field_policy(cfg), {}, bank, batch, proto, record_cells=True)
+    init_np, apply_np = NumpyFieldPlanner.as_policy(cfg.size, cfg.sweeps, cfg.border)
+    episodes = rollout_reference(init_np, apply_np, maps, batch, proto)
+    for i, ep in enumerate(episodes):
+        assert (bool(res.success[i]), bool(res.collision[i]), int(res.steps[i])) == (ep.success, ep.collision,
+                                                                                     ep.steps), i
+        np.testing.assert_array_equal(res.cells[i, : ep.steps + 1], np.array(ep.cells), err_msg=f"scenario {i}")
+    assert not np.asarray(res.collision).any()
+    assert np.asarray(res.success).mean() > 0.5

@@ -88,6 +88,7 @@ _COST = np.asarray(STEP_COST, np.float32)
 # legal move with no known path before an illegal one (with -1e30 it took the illegal move and stood still; found by
 # the cell-for-cell test against jaxnav.testing.window.NumpyFieldPlanner).
 _LOGIT_FLOOR = -1e8
+_ILLEGAL_FLOOR = -5e8  # a move the window knows illegal: below every open move, still above ILLEGAL_LOGIT
 W_MIN, W_MAX = 0.25, 4.0  # the learned cost map's weights are clipped to this range (every edge costs > 0)
 
 
@@ -241,31 +242,42 @@ def step(cfg: WindowConfig, state: WindowState, obs, theta=None) -> WindowState:
     return relax(cfg, state, theta=theta)
 
 
-def neighbour_distances(state: WindowState):
-    """f32[8]: for each move ``k`` from the agent's cell, ``cost_k`` plus the field at its end; inf where the move is
-    known illegal (or no path is known from there)."""
+def neighbour_open(state: WindowState):
+    """bool[8]: for each move ``k`` from the agent's cell, whether the window does not know it illegal (at the agent's
+    own cell exactly ``ranges > 0``: the cell was just sensed)."""
     m = state.cell.shape[0]
     near = jnp.mod(state.centre[:, None] + jnp.arange(-2, 3, dtype=jnp.int32)[None, :], m)  # i32[2, 5]
     cells = state.cell[near[0][:, None], near[1][None, :]]  # u8[5, 5] around the agent
     clauses = state.clause[near[0][:, None], near[1][None, :]]
-    open_ = jnp.stack(move_open(lambda a, b: cells[2 + a, 2 + b], lambda a, b: clauses[2 + a, 2 + b]))
-    ends = state.field[near[0][2 + DROW], near[1][2 + DCOL]]  # f32[8]
-    return jnp.where(open_, jnp.asarray(_COST) + ends, jnp.inf)
+    return jnp.stack(move_open(lambda a, b: cells[2 + a, 2 + b], lambda a, b: clauses[2 + a, 2 + b]))
+
+
+def neighbour_distances(state: WindowState):
+    """f32[8]: for each move ``k`` from the agent's cell, ``cost_k`` plus the field at its end; inf where the move is
+    known illegal (or no path is known from there)."""
+    m = state.cell.shape[0]
+    ends = state.field[jnp.mod(state.centre[0] + DROW, m), jnp.mod(state.centre[1] + DCOL, m)]  # f32[8]
+    return jnp.where(neighbour_open(state), jnp.asarray(_COST) + ends, jnp.inf)
 
 
 def field_move(state: WindowState):
     """i32[]: the free-space planner's move: the lowest ``k`` whose neighbour distance is within :data:`TIE` of the
-    least (0 when none is finite)."""
+    least; while no path is known yet (the field has not reached the agent) the lowest move not known illegal, never
+    a move into a wall the window knows (0 when every move is known illegal)."""
     dist = neighbour_distances(state)
     best = jnp.min(dist)
-    return jnp.argmax(dist <= best + jnp.float32(TIE)).astype(jnp.int32)
+    candidates = jnp.where(jnp.isfinite(best), dist <= best + jnp.float32(TIE), neighbour_open(state))
+    return jnp.argmax(candidates).astype(jnp.int32)
 
 
 def field_logits(state: WindowState):
-    """f32[8]: ``-neighbour_distances`` (a floor for inf) with :data:`TIE` added on :func:`field_move`, so the plain or
-    masked argmax is the field's move."""
+    """f32[8]: ``-neighbour_distances`` where finite, :data:`_LOGIT_FLOOR` on a move with no known path,
+    :data:`_ILLEGAL_FLOOR` on a known-illegal one, and :data:`TIE` added on :func:`field_move`, so the plain or
+    masked argmax is the field's move: under the paper's plain argmax the planner never walks into a wall its window
+    knows, not even before its field has reached it."""
     dist = neighbour_distances(state)
-    logits = jnp.where(jnp.isfinite(dist), -dist, jnp.float32(_LOGIT_FLOOR))
+    floor = jnp.where(neighbour_open(state), jnp.float32(_LOGIT_FLOOR), jnp.float32(_ILLEGAL_FLOOR))
+    logits = jnp.where(jnp.isfinite(dist), -dist, floor)
     return logits + jnp.where(jnp.arange(NUM_MOVES) == field_move(state), jnp.float32(TIE), 0.0)
 
 
@@ -303,5 +315,5 @@ def costed_field_policy(cfg: WindowConfig) -> Policy:
 
 
 __all__ = ["TIE", "W_MAX", "W_MIN", "converge", "cost_features", "cost_map", "cost_theta", "costed_field_policy",
-           "field_logits", "field_move", "field_name", "field_policy", "neighbour_distances", "octile_to_goal",
-           "relax", "sources", "step"]
+           "field_logits", "field_move", "field_name", "field_policy", "neighbour_distances", "neighbour_open",
+           "octile_to_goal", "relax", "sources", "step"]

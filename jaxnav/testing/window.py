@@ -163,7 +163,9 @@ class NumpyWindow:
         for k in range(NUM_MOVES):
             if not self._illegal[h, h] >> k & 1:
                 near[k] = STEP_COST[k] + dist[h + int(DROW[k]), h + int(DCOL[k])]
-        return near, int(np.argmax(near <= near.min() + tie))
+        if np.isfinite(near).any():
+            return near, int(np.argmax(near <= near.min() + tie))
+        return near, int(np.argmax([not self._illegal[h, h] >> k & 1 for k in range(NUM_MOVES)]))  # no path known yet
 
 
 class NumpyCoarse:
@@ -299,6 +301,7 @@ class NumpyFieldPlanner:
 
     TIE = np.float32(1e-3)
     FLOOR = np.float32(-1e8)  # jaxnav.agents.field's: above ILLEGAL_LOGIT (-1e9), below any -distance
+    ILLEGAL_FLOOR = np.float32(-5e8)  # a move the window knows illegal: below FLOOR, above ILLEGAL_LOGIT
 
     def __init__(self, size: int, sweeps: int, border: str = "all", unknown_cost=(), coarse=None):
         self.size, self.sweeps, self.border = size, sweeps, border
@@ -374,8 +377,13 @@ class NumpyFieldPlanner:
     def logits(self) -> np.ndarray:
         """f32[8]: the policy's logits: minus the neighbour distances (a floor for inf), ``TIE`` added on the move."""
         near = self.neighbour_distances()
-        move = int(np.argmax(near <= near.min() + self.TIE)) if np.isfinite(near).any() else 0
-        logits = np.where(np.isfinite(near), -near, self.FLOOR).astype(np.float32)
+        h = self.size // 2
+        open_ = np.array([not self.window.illegal()[h, h] >> k & 1 for k in range(NUM_MOVES)])
+        if np.isfinite(near).any():
+            move = int(np.argmax(near <= near.min() + self.TIE))
+        else:  # no path known yet: the lowest move not known illegal (0 when none)
+            move = int(np.argmax(open_))
+        logits = np.where(np.isfinite(near), -near, np.where(open_, self.FLOOR, self.ILLEGAL_FLOOR)).astype(np.float32)
         logits[move] += self.TIE
         return logits
 
