@@ -64,8 +64,11 @@ def test_slug_matches_github():
     assert slug("Data pipeline (`benchmarks/data.py`)") == "data-pipeline-benchmarksdatapy"
 
 
-def test_readme_is_at_most_300_lines():
-    assert len((ROOT / "README.md").read_text().splitlines()) <= 300
+def test_readme_is_a_users_guide_of_at_most_200_lines():
+    """A user's guide: at most 200 lines, and no issue numbers (the project's history lives in docs/)."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    assert re.search(r"\bissues? \d+", text, re.I) is None
 
 
 def test_architecture_lists_every_module():
