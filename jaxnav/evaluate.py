@@ -35,7 +35,8 @@ from jaxnav.evaluation.problems import (
     keep_families,
     split_families,
 )
-from jaxnav.reporting.tables import json_summary, results_markdown, results_payload, write_results
+from jaxnav.evaluation.report import json_summary, results_markdown, results_payload
+from jaxnav.reporting.tables import write_results
 from jaxnav.robot import commands as robot_commands
 from jaxnav.sim.distributed import initialize
 from jaxnav.training.presets import read_kind

@@ -5,6 +5,7 @@ one-at-a-time NumPy reference."""
 from __future__ import annotations
 
 import json
+import re
 
 import chex
 import jax
@@ -599,3 +600,27 @@ def test_env_step_equals_the_functional_core(protocol):
         np.testing.assert_array_equal(obs, new.obs)
         state = new
     assert int(np.asarray(state.env.steps).min()) < 40  # episodes ended and were reset on the way
+
+
+@pytest.mark.parametrize("field, value", [("revisit_penalty", -1.0), ("step_cost", -0.1), ("step_cost", float("inf")),
+                                          ("shaping_gamma", 1.5), ("shaping", float("nan")), ("goal_reward", -1.0),
+                                          ("revisit_window", 0), ("goal_reward", 0.0), ("shaping_gamma", 1.0)])
+def test_reward_settings_follow_makes_rule(field, value):
+    """One reward settings object and one rule (sim.gymnax_env.reward_error) for jaxnav.make and PPO: a value is
+    refused by both, naming the key (``ppo.KEY`` / ``make: KEY``), or accepted by both, with the same defaults."""
+    from jaxnav.sim.gymnax_env import MAKE_OPTIONS, REWARD_DEFAULTS, RewardSettings, reward_error
+    from jaxnav.training import ppo
+
+    assert {k: getattr(ppo.PPOSettings(), k) for k in REWARD_DEFAULTS} == REWARD_DEFAULTS
+    assert {k: MAKE_OPTIONS[k][0] for k in REWARD_DEFAULTS} == REWARD_DEFAULTS
+    settings = ppo.PPOSettings(**{field: value})
+    message = reward_error({**REWARD_DEFAULTS, field: value})
+    if message is None:  # accepted: PPO trains on exactly these settings
+        assert settings.validate().rewards == RewardSettings.from_options({**REWARD_DEFAULTS, field: value})
+        return
+    with pytest.raises(ConfigError, match=rf"^ppo\.{field} must be .*, got {re.escape(repr(value))}$"):
+        settings.validate()
+    with pytest.raises(InputError, match=rf"^make: {field} must be .*, got {re.escape(repr(value))}$"):
+        jaxnav.make(maps=[wall_map()], **{field: value})
+    with pytest.raises(ConfigError, match=rf"^rewards: {field} must be"):
+        RewardSettings.from_options({**REWARD_DEFAULTS, field: value})

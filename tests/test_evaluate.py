@@ -21,9 +21,8 @@ from jaxnav.agents.registry import PlannerAgent
 from jaxnav.errors import JaxnavError
 from jaxnav.evaluation import experiments as ev
 from jaxnav.evaluation import problems as probs
-from jaxnav.evaluation import solvers
+from jaxnav.evaluation import report, solvers
 from jaxnav.maps.mapio import GridMap, Scenarios, write_map, write_scen
-from jaxnav.reporting import tables
 from jaxnav.reporting.stats import JSON_AGENT_KEYS, outcome_stats, wilson_interval
 from jaxnav.sim.policy import Policy
 
@@ -324,7 +323,7 @@ def test_protocol_pieces(tiny_maps):
     assert stats["paper"].collisions > 0 and stats["paper with legal-move masking"].collisions == 0
     # a goal radius of 1 only adds successes on the same problems
     assert stats["strict + goal radius 1"].successes >= stats["strict"].successes
-    md = tables.pieces_markdown(rows, settings)
+    md = report.pieces_markdown(rows, settings)
     assert md.count("| tiny | east |") == len(variants) + 2  # + the direction rows of strict and paper
     # always east under argmax: only goals towards the east can be reached
     directions = next(r["directions"] for r in rows if r["variant"] == "paper")

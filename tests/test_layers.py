@@ -145,3 +145,58 @@ def test_imports_of_sees_function_level_imports(tmp_path):
     path = tmp_path / "m.py"
     path.write_text("def f():\n    from jaxnav.sim import bank\n    import jaxnav.moves\n")
     assert imports_of(path, {"jaxnav.sim.bank", "jaxnav.moves", "jaxnav.sim"}) == {"jaxnav.sim.bank", "jaxnav.moves"}
+
+
+def _module_names(tree: ast.Module) -> set[str]:
+    """The names a module defines or imports at any level (classes, functions, assignments, imports)."""
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            names |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ClassDef | ast.FunctionDef):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign):
+            names |= {t.id for t in node.targets if isinstance(t, ast.Name)}
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            names.add(node.target.id)
+    return names
+
+
+def unannotated_reads(path: Path) -> list[str]:
+    """Where a function of ``path`` takes a parameter with no annotation, or one naming what the module neither
+    defines nor imports: an object read by duck typing, a dependency no import shows."""
+    import builtins
+
+    tree = ast.parse(path.read_text(), filename=str(path))
+    known = _module_names(tree) | set(dir(builtins))
+    bad = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.FunctionDef):
+            continue
+        a = node.args
+        params = a.posonlyargs + a.args + a.kwonlyargs + [p for p in (a.vararg, a.kwarg) if p is not None]
+        for param in params:
+            if param.arg in ("self", "cls"):
+                continue
+            if param.annotation is None:
+                bad.append(f"{path.name}:{node.lineno} {node.name}({param.arg}): no annotation")
+                continue
+            names = {n.id for n in ast.walk(param.annotation) if isinstance(n, ast.Name)}
+            if names - known:
+                bad.append(f"{path.name}:{node.lineno} {node.name}({param.arg}): {sorted(names - known)}")
+    return bad
+
+
+def test_what_reporting_reads_is_visible_to_the_layer_test():
+    """Reporting reads only its own types, the core's and plain values: every parameter of every function in
+    ``jaxnav/reporting`` is annotated with names its module defines or imports, so an object of a higher layer read
+    by duck typing (as the evaluation's report once was) cannot hide from :func:`test_no_upward_import`."""
+    bad = [line for path in sorted((PACKAGE / "reporting").glob("*.py")) for line in unannotated_reads(path)]
+    assert not bad, "\n".join(bad)
+
+
+def test_unannotated_reads_finds_duck_typing(tmp_path):
+    src = tmp_path / "m.py"
+    src.write_text("from pathlib import Path\n\ndef f(ev, p: Path, q: 'x') -> str:\n    return ev.name\n\n"
+                   "def g(x: Evaluation) -> None:\n    pass\n")
+    assert unannotated_reads(src) == ["m.py:3 f(ev): no annotation", "m.py:6 g(x): ['Evaluation']"]

@@ -441,10 +441,9 @@ def test_ppo_takes_the_other_recurrent_kinds(data, model):
                                                         jax.tree_util.tree_leaves(after.params["actor"])))
 
 
-@pytest.mark.parametrize("field, value", [("revisit_penalty", -1.0), ("step_cost", -0.1), ("shaping_gamma", 1.5),
-                                          ("ent_coef", -0.01), ("bc_updates", -3), ("goal_reward", 0.0)])
+@pytest.mark.parametrize("field, value", [("ent_coef", -0.01), ("bc_updates", -3), ("clip_eps", 0.0)])
 def test_settings_name_a_value_out_of_range(field, value):
-    """A reward or loss weight of the wrong sign would train silently towards the wrong goal: one-line error."""
+    """A loss weight of the wrong sign would train silently towards the wrong goal: one-line error."""
     from jaxnav.errors import ConfigError
 
     with pytest.raises(ConfigError, match=rf"^ppo\.{field} = .*: out of range$"):
@@ -502,3 +501,4 @@ def test_replay_of_a_carried_state_kind_equals_its_rollout_and_the_policy(data, 
         carry, out = step(carry, traj.obs[t, :, :11])
         want.append(out)
     np.testing.assert_allclose(np.stack(want), np.asarray(logits), rtol=1e-5, atol=1e-5)
+

@@ -12,6 +12,7 @@ import io
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -19,6 +20,9 @@ from matplotlib.figure import Figure
 
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 COLORS = {"astar": "#1f77b4", "lstm": "#d62728", "mlp": "#2ca02c"}
 _CYCLE = ["#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f"]
@@ -36,14 +40,14 @@ def agent_color(agent: str, index: int = 0) -> str:
     return COLORS.get(agent, _CYCLE[index % len(_CYCLE)])
 
 
-def _subplots(rows: int, columns: int, figsize, **options):
+def _subplots(rows: int, columns: int, figsize: tuple[float, float], **options: Any):
     """A new Figure (not pyplot's) and its ``axes`` array (always 2-D)."""
     layout = options.pop("layout", None)
     fig = Figure(figsize=figsize, layout=layout)
     return fig, fig.subplots(rows, columns, squeeze=False, **options)
 
 
-def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
     """Render ``fig`` to PNG bytes, write them atomically to ``path`` and close the figure."""
     buf = io.BytesIO()
     FigureCanvasAgg(fig)  # the figure gets an Agg canvas of its own: pyplot's (a notebook's) backend is untouched
@@ -93,7 +97,7 @@ def _crop(example: PathExample, margin: int = 8) -> tuple[int, int, int, int]:
     return int(r0), int(r1), int(c0), int(c1)
 
 
-def draw_example(ax, example: PathExample) -> None:
+def draw_example(ax: Axes, example: PathExample) -> None:
     """Draw one :class:`PathExample` on ``ax``: map (black = blocked), A* path, agent path."""
     r0, r1, c0, c1 = _crop(example)
     ax.imshow(example.blocked[r0:r1, c0:c1], cmap="gray_r", vmin=0, vmax=1.6, interpolation="nearest",
@@ -292,7 +296,7 @@ def plot_training_curves(path: str | Path, records: Sequence[Mapping], title: st
     return save_figure(fig, path)
 
 
-def plot_walks(blocked: np.ndarray, starts: np.ndarray, goals: np.ndarray, walks: Sequence, ax=None,
+def plot_walks(blocked: np.ndarray, starts: np.ndarray, goals: np.ndarray, walks: Sequence, ax: Axes | None = None,
                path: str | Path | None = None):
     """The whole map ``blocked`` (bool[H, W]) with every start (``starts`` i32[N, 2], green) and goal (star) and each
     agent's walks (``walks``: ``(name, cells per problem i32[L_i, 2], success bool[N])``; a failed walk ends in an

@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from jaxnav.errors import InputError
 
@@ -122,7 +123,8 @@ def _finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def solved_length_stats(success, length, reference) -> tuple[float, float, float, float]:
+def solved_length_stats(success: ArrayLike, length: ArrayLike,
+                        reference: ArrayLike | None) -> tuple[float, float, float, float]:
     """``(mean, median)`` of the length travelled over the solved problems and ``(mean, median)`` of its ratio
     to ``reference`` (A*'s length, f64[N]) on the same problems; problems with no finite positive reference are
     left out of the ratio. NaN where nothing is solved."""
@@ -143,18 +145,18 @@ def solved_length_stats(success, length, reference) -> tuple[float, float, float
 
 def outcome_stats(
     agent: str,
-    success,
-    collision,
-    timeout,
-    length,
-    expanded,
+    success: ArrayLike,
+    collision: ArrayLike,
+    timeout: ArrayLike,
+    length: ArrayLike,
+    expanded: ArrayLike,
     seconds_per_path: float,
     seconds_per_path_batched: float | None = None,
-    average_over=None,
+    average_over: ArrayLike | None = None,
     averaged_over: str = "all",
     *,
-    reference_length=None,
-    generous=None,
+    reference_length: ArrayLike | None = None,
+    generous: ArrayLike | None = None,
     generous_factor: float = math.nan,
     seconds_per_step: float = math.nan,
     memory_bytes: float = math.nan,

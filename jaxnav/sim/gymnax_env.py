@@ -55,7 +55,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxnav.errors import InputError, JaxnavError
+from jaxnav.errors import ConfigError, InputError, JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.moves import DCOL, DROW, NUM_MOVES, STEP_COST
 from jaxnav.sim import spaces
@@ -162,6 +162,53 @@ class RewardSettings:
     gamma: float = 1.0  # the discount of the shaping term; see below
     revisit_penalty: float = 0.0
     revisit_window: int = 8
+
+    def __post_init__(self):
+        message = reward_error(self.options())
+        if message is not None:
+            raise ConfigError(f"rewards: {message}")
+
+    def options(self) -> dict:
+        """The settings under their option names (:data:`REWARD_OPTIONS`: ``gamma`` is ``shaping_gamma``)."""
+        return {"goal_reward": self.goal_reward, "step_cost": self.step_cost, "shaping": self.shaping,
+                "shaping_gamma": self.gamma, "revisit_penalty": self.revisit_penalty,
+                "revisit_window": self.revisit_window}
+
+    @classmethod
+    def from_options(cls, options) -> RewardSettings:
+        """The settings of a mapping with (at least) the :data:`REWARD_OPTIONS` keys; raises
+        :class:`~jaxnav.errors.ConfigError` naming the first one out of range (:func:`reward_error`)."""
+        return cls(goal_reward=options["goal_reward"], step_cost=options["step_cost"], shaping=options["shaping"],
+                   gamma=options["shaping_gamma"], revisit_penalty=options["revisit_penalty"],
+                   revisit_window=options["revisit_window"])
+
+
+REWARD_OPTIONS = ("goal_reward", "step_cost", "shaping", "shaping_gamma", "revisit_penalty", "revisit_window")
+
+
+def reward_error(options) -> str | None:
+    """The one rule of the reward settings, for :func:`make`, PPO (``ppo.*``) and :class:`RewardSettings` alike:
+    ``"NAME must be ..., got VALUE"`` for the first of :data:`REWARD_OPTIONS` in ``options`` out of range, None when
+    all are good. Rewards and costs are finite numbers >= 0, ``shaping_gamma`` in (0, 1], ``revisit_window`` a
+    positive integer."""
+    for key in ("goal_reward", "step_cost", "shaping", "revisit_penalty"):
+        value = options[key]
+        if not _is_number(value) or not (math.isfinite(value) and value >= 0):
+            return f"{key} must be a finite number >= 0, got {value!r}"
+    gamma = options["shaping_gamma"]
+    if not _is_number(gamma) or not 0 < gamma <= 1:
+        return f"shaping_gamma must be a number in (0, 1], got {gamma!r}"
+    window = options["revisit_window"]
+    if not _is_number(window) or not math.isfinite(window) or int(window) != window or window < 1:
+        return f"revisit_window must be a positive integer, got {window!r}"
+    return None
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+REWARD_DEFAULTS = RewardSettings().options()  # option -> default: the one source of make's and PPO's defaults
 
 
 class NavState(struct.PyTreeNode):
@@ -520,12 +567,12 @@ MAKE_OPTIONS = {  # option -> (default, what it is); jaxnav.make's keyword argum
     "max_distance": (math.inf, "reset draws problems of optimal length <= this (a curriculum; params.max_distance)"),
     "seed": (0, "the seed of the goals and starts (host)"),
     "field_dtype": ("float32", "float32 | float16: the distance fields' storage"),
-    "goal_reward": (1.0, "reward on reaching the goal"),
-    "step_cost": (0.01, "cost of every step"),
-    "shaping": (0.1, "weight of the potential shaping phi(s') - phi(s), phi = -A* distance"),
-    "shaping_gamma": (1.0, "the shaping's discount"),
-    "revisit_penalty": (0.0, "cost of entering one of the last revisit_window cells"),
-    "revisit_window": (8, "cells remembered for the revisit penalty"),
+    "goal_reward": (REWARD_DEFAULTS["goal_reward"], "reward on reaching the goal"),
+    "step_cost": (REWARD_DEFAULTS["step_cost"], "cost of every step"),
+    "shaping": (REWARD_DEFAULTS["shaping"], "weight of the potential shaping phi(s') - phi(s), phi = -A* distance"),
+    "shaping_gamma": (REWARD_DEFAULTS["shaping_gamma"], "the shaping's discount"),
+    "revisit_penalty": (REWARD_DEFAULTS["revisit_penalty"], "cost of entering one of the last revisit_window cells"),
+    "revisit_window": (REWARD_DEFAULTS["revisit_window"], "cells remembered for the revisit penalty"),
     "mask_in_obs": (False, "observations as Observation(vector, action_mask)"),
     "cache_dir": (None, "where the embedded default maps are generated (maps=None)"),
 }
@@ -578,10 +625,6 @@ def grid_from_array(blocked, name: str = "map") -> GridMap:
     return GridMap(name, arr.copy())
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
-
-
 def check_make_options(opt: dict) -> None:
     """A one-line :class:`~jaxnav.errors.InputError` naming the first of :func:`make`'s options (all of
     :data:`MAKE_OPTIONS`, defaults filled in) that is of the wrong type or out of range: counts are positive integers
@@ -591,16 +634,17 @@ def check_make_options(opt: dict) -> None:
     def bad(key, want):
         return InputError(f"make: {key} must be {want}, got {opt[key]!r}")
 
-    for key in ("goals_per_map", "starts_per_goal", "revisit_window", "seed"):
+    for key in ("goals_per_map", "starts_per_goal", "seed"):
         value = opt[key]
         low = 0 if key == "seed" else 1
         if not _is_number(value) or not math.isfinite(value) or int(value) != value or value < low:
             raise bad(key, "an integer >= 0" if key == "seed" else "a positive integer")
-    for key in ("goal_reward", "step_cost", "shaping", "revisit_penalty", "min_length", "max_length"):
+    message = reward_error(opt)  # the rule PPO's settings follow too
+    if message is not None:
+        raise InputError(f"make: {message}")
+    for key in ("min_length", "max_length"):
         if not _is_number(opt[key]) or not (math.isfinite(opt[key]) and opt[key] >= 0):
             raise bad(key, "a finite number >= 0")
-    if not _is_number(opt["shaping_gamma"]) or not 0 < opt["shaping_gamma"] <= 1:
-        raise bad("shaping_gamma", "a number in (0, 1]")
     if opt["max_length"] < opt["min_length"]:
         raise bad("max_length", f"at least min_length ({opt['min_length']!r})")
     if not _is_number(opt["max_distance"]) or not opt["max_distance"] >= opt["min_length"]:
@@ -634,9 +678,8 @@ def make(maps=None, protocol="strict", **options) -> tuple[NavEnv, EnvParams]:
     params = build_params(grids, int(opt["goals_per_map"]), int(opt["starts_per_goal"]), float(opt["min_length"]),
                           float(opt["max_length"]), int(opt["seed"]), str(opt["field_dtype"]))
     params = params.replace(max_distance=jnp.float32(opt["max_distance"]))
-    rewards = RewardSettings(goal_reward=float(opt["goal_reward"]), step_cost=float(opt["step_cost"]),
-                             shaping=float(opt["shaping"]), gamma=float(opt["shaping_gamma"]),
-                             revisit_penalty=float(opt["revisit_penalty"]), revisit_window=int(opt["revisit_window"]))
+    rewards = RewardSettings.from_options({k: float(opt[k]) for k in REWARD_OPTIONS if k != "revisit_window"}
+                                          | {"revisit_window": int(opt["revisit_window"])})
     return NavEnv(protocol=proto, rewards=rewards, mask_in_obs=bool(opt["mask_in_obs"]), params=params), params
 
 

@@ -54,11 +54,14 @@ from jaxnav.agents.networks import (
 )
 from jaxnav.errors import ConfigError
 from jaxnav.sim.gymnax_env import (
+    REWARD_DEFAULTS,
+    REWARD_OPTIONS,
     EnvParams,
     RewardSettings,
     draw_problem,
     expert_moves,
     observe_episode,
+    reward_error,
     start_episode,
     step_episode,
 )
@@ -96,12 +99,13 @@ class PPOSettings:
     curriculum_start: float = 20.0
     max_distance: float = 1e9  # problems longer than this are never drawn
     num_devices: int = 1  # local devices per process; 0: as many as there are that split num_envs evenly
-    goal_reward: float = 1.0
-    step_cost: float = 0.01
-    shaping: float = 0.1
-    shaping_gamma: float = 1.0  # the shaping's discount: 1 = phi(s') - phi(s) (see sim.gymnax_env.RewardSettings)
-    revisit_penalty: float = 0.0
-    revisit_window: int = 8
+    # the environment's reward settings (sim.gymnax_env.RewardSettings: the same defaults and the same rule as make's)
+    goal_reward: float = REWARD_DEFAULTS["goal_reward"]
+    step_cost: float = REWARD_DEFAULTS["step_cost"]
+    shaping: float = REWARD_DEFAULTS["shaping"]
+    shaping_gamma: float = REWARD_DEFAULTS["shaping_gamma"]  # 1 = phi(s') - phi(s) (see RewardSettings)
+    revisit_penalty: float = REWARD_DEFAULTS["revisit_penalty"]
+    revisit_window: int = REWARD_DEFAULTS["revisit_window"]
 
     def validate(self) -> PPOSettings:
         """Raise ConfigError naming the first bad field."""
@@ -110,18 +114,18 @@ class PPOSettings:
                   ("num_minibatches", self.num_minibatches >= 1), ("learning_rate", self.learning_rate > 0),
                   ("gamma", 0 < self.gamma <= 1), ("gae_lambda", 0 <= self.gae_lambda <= 1),
                   ("clip_eps", self.clip_eps > 0), ("num_devices", self.num_devices >= 0),
-                  ("critic_hidden", self.critic_hidden >= 1), ("revisit_window", self.revisit_window >= 1),
+                  ("critic_hidden", self.critic_hidden >= 1),
                   ("critic_dtype", self.critic_dtype in ("float32", "bfloat16")), ("unroll", self.unroll >= 1),
                   ("ent_coef", self.ent_coef >= 0), ("vf_coef", self.vf_coef >= 0),
                   ("max_grad_norm", self.max_grad_norm > 0), ("bc_coef", self.bc_coef >= 0),
                   ("bc_updates", self.bc_updates >= 0), ("curriculum_updates", self.curriculum_updates >= 0),
-                  ("curriculum_start", self.curriculum_start > 0), ("max_distance", self.max_distance > 0),
-                  ("goal_reward", self.goal_reward > 0), ("step_cost", self.step_cost >= 0),
-                  ("shaping", self.shaping >= 0), ("shaping_gamma", 0 < self.shaping_gamma <= 1),
-                  ("revisit_penalty", self.revisit_penalty >= 0)]
+                  ("curriculum_start", self.curriculum_start > 0), ("max_distance", self.max_distance > 0)]
         for name, ok in checks:
             if not ok:
                 raise ConfigError(f"ppo.{name} = {getattr(self, name)!r}: out of range")
+        message = reward_error({key: getattr(self, key) for key in REWARD_OPTIONS})  # make's rule
+        if message is not None:
+            raise ConfigError(f"ppo.{message}")
         if self.num_envs % (max(self.num_devices, 1) * self.num_minibatches):
             raise ConfigError(f"ppo.num_envs = {self.num_envs}: must split evenly into num_devices x num_minibatches "
                               f"({self.num_devices} x {self.num_minibatches})")
@@ -130,8 +134,7 @@ class PPOSettings:
     @property
     def rewards(self) -> RewardSettings:
         """The reward settings of the environment."""
-        return RewardSettings(self.goal_reward, self.step_cost, self.shaping, self.shaping_gamma,
-                              self.revisit_penalty, self.revisit_window)
+        return RewardSettings.from_options({key: getattr(self, key) for key in REWARD_OPTIONS})
 
 
 class Runner(NamedTuple):
