@@ -174,6 +174,40 @@ def with_split_note(markdown: str, split: str) -> str:
     return "\n".join(lines[:at] + ["", note] + lines[at:])
 
 
+OCCUPANCY_REFUSES = ("--agents", "--protocol", "--safe-moves", "--curves", "--pieces", "--problems-per-bin", "--beams",
+                     "--coordinator", "--num-processes")
+
+
+def evaluate_occupancy(args, command: str) -> int:
+    """An ``algo: occupancy`` run: its calibration on the given maps (:mod:`jaxnav.evaluation.occupancy`), written
+    to ``calibration.md`` / ``calibration.json`` in the run folder."""
+    from jaxnav.evaluation import occupancy as occ_eval
+    from jaxnav.fileio import atomic_write_text
+
+    given = {"--agents": args.agents is not None, "--protocol": args.protocol != "strict",
+             "--safe-moves": args.safe_moves != "as-trained", "--curves": args.curves, "--pieces": args.pieces,
+             "--problems-per-bin": args.problems_per_bin is not None, "--beams": bool(args.beams),
+             "--coordinator": args.coordinator is not None, "--num-processes": args.num_processes > 1}
+    for flag in OCCUPANCY_REFUSES:
+        if given[flag]:
+            raise JaxnavError(f"{flag}: not for an occupancy run (algo: occupancy), whose report is a calibration")
+    sources = args.maps if args.maps else default_test_maps()
+    families = split_families(keep_families(discover_families(sources), args.families), args.split)
+    report = occ_eval.calibrate(args.run, families, args.paths_per_map, args.maps_per_family, args.max_length,
+                                0 if args.seed is None else args.seed)
+    report["command"], report["split"] = command, args.split
+    run_dir = Path(args.run)
+    md = with_split_note(occ_eval.calibration_markdown(report, command), args.split)
+    atomic_write_text(run_dir / "calibration.md", md)
+    atomic_write_text(run_dir / "calibration.json", json.dumps(report, indent=1, allow_nan=False) + "\n")
+    for line in occ_eval.summary_lines(report):
+        print(line)
+    print(f"wrote {run_dir / 'calibration.md'} and {run_dir / 'calibration.json'}")
+    if args.json:
+        print(json.dumps(report["families"], allow_nan=False))
+    return 0
+
+
 @cli_main
 def main(argv: list[str] | None = None) -> int:
     """``python -m jaxnav.evaluate``: tables, curves, pictures and report into the run folder."""
@@ -186,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise JaxnavError(f"{flag}: only for a grid run; a robot run (task: robot) draws its own problems")
         return robot_commands.evaluate(args.run, args.problems_per_bin, args.seed, plots=not args.no_plots,
                                        as_json=args.json, command=command, beams=args.beams)
+    if run_kind(args.run) == "occupancy":  # the occupancy network: its calibration, not an agent's tables
+        return evaluate_occupancy(args, command)
     if args.problems_per_bin is not None:
         raise JaxnavError("--problems-per-bin: only for a robot run (task: robot); a grid run takes --paths-per-map")
     if args.beams:

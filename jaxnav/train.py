@@ -189,8 +189,30 @@ def train_fit(args, source) -> int:
     return 0
 
 
+def train_occupancy(args, source) -> int:
+    """The occupancy network (``algo: occupancy``)."""
+    from jaxnav.training import occupancy
+    from jaxnav.training.harness import default_out
+
+    _refuse(args, "occupancy", "--init", "--coordinator", "--num-processes", "--process-id")
+    sets = list(args.sets)
+    if args.maps is not None:
+        sets.append(f"data.maps={args.maps}")
+    if args.cache_dir is not None:
+        sets.append(f"data.cache_dir={args.cache_dir}")
+    cfg = config_lib.resolve_occupancy(source, sets)
+    out = args.out if args.out is not None else default_out(cfg.name)
+    summary = occupancy.run(cfg, out, resume=args.resume, quiet=args.quiet)
+    val = summary["val"] or {}
+    scores = ", ".join(f"{k} {v['log_loss']:.4f} / {v['brier']:.4f}" for k, v in val.items() if v["cells"])
+    print(f"validation log loss / Brier on unknown cells: {scores}")
+    print(f"run folder: {out}  ({summary['updates']} updates, {summary['weights']} weights, "
+          f"{summary['seconds']:.1f} s)")
+    return 0
+
+
 TRAINERS: dict[str, Callable] = {"supervised": train_supervised, "ppo": train_ppo, "field-fit": train_fit,
-                                 "robot": train_robot}
+                                 "occupancy": train_occupancy, "robot": train_robot}
 
 
 @cli_main

@@ -28,7 +28,8 @@ REPO = Path(__file__).resolve().parents[1]
 # between them best was planner); their models own their safety since issue 26 (safe_moves: true, which changes no
 # trained weight and no move under the strict rules).
 RESOLVED = json.loads((REPO / "tests" / "data" / "presets_resolved.json").read_text())
-LOADERS = {"supervised": C.load_yaml, "ppo": C.resolve_ppo, "field-fit": C.resolve_fit, "robot": robot_config.load}
+LOADERS = {"supervised": C.load_yaml, "ppo": C.resolve_ppo, "field-fit": C.resolve_fit,
+           "occupancy": C.resolve_occupancy, "robot": robot_config.load}
 
 
 def _resolved(source) -> tuple[str, dict]:
@@ -125,6 +126,7 @@ def test_kind_of_reads_the_discriminator():
     assert presets.kind_of({}) == presets.kind_of({"algo": "supervised"}) == "supervised"
     assert presets.kind_of({"algo": "ppo"}) == "ppo" and presets.kind_of({"task": "robot"}) == "robot"
     assert presets.kind_of({"algo": "field-fit"}) == "field-fit"
+    assert presets.kind_of({"algo": "occupancy"}) == "occupancy"
     for bad in ({"task": "boat"}, {"algo": "sac"}, {"task": "robot", "algo": "ppo"}):
         with pytest.raises(ConfigError):
             presets.kind_of(bad)

@@ -171,15 +171,17 @@ def cost_map(cfg: WindowConfig, state: WindowState, theta):
     return jnp.where(state.cell == UNKNOWN, w, jnp.float32(1.0))
 
 
-def _sweep_fn(cfg: WindowConfig, state: WindowState, theta=None):
+def _sweep_fn(cfg: WindowConfig, state: WindowState, theta=None, weight=None):
     """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges, sources and cost map fixed
     (implementation notes: module docstring)."""
     bits = edge_bits(state)
     src = sources(cfg, state)
     theta = cost_theta(cfg, theta)
-    span = jnp.float32(SQRT2 * cfg.size * cfg.size) * (1.0 if theta is None else jnp.float32(W_MAX))
+    priced = theta is not None or weight is not None
+    span = jnp.float32(SQRT2 * cfg.size * cfg.size) * (jnp.float32(W_MAX) if priced else 1.0)
     bound = _largest_finite_source(cfg, state, src) + span
-    weight = None if theta is None else cost_map(cfg, state, theta)
+    if weight is None and theta is not None:
+        weight = cost_map(cfg, state, theta)
 
     def sweep(d):
         # The barrier ties the packed edges to the field: without it XLA hoists the eight per-move masks out of
@@ -200,13 +202,14 @@ def _sweep_fn(cfg: WindowConfig, state: WindowState, theta=None):
     return sweep
 
 
-def relax(cfg: WindowConfig, state: WindowState, sweeps: int | None = None, theta=None) -> WindowState:
+def relax(cfg: WindowConfig, state: WindowState, sweeps: int | None = None, theta=None, weight=None) -> WindowState:
     """``state`` with ``sweeps`` (static, default ``cfg.sweeps``) Jacobi sweeps applied to its field (``theta``: the
-    cost map's weights f32[5] instead of the config's)."""
+    cost map's weights f32[5] instead of the config's; ``weight``: a step-cost weight of every slot f32[M, M] in
+    [W_MIN, W_MAX], ring layout, instead of either: the occupancy prior's, :mod:`jaxnav.agents.occupancy`)."""
     count = cfg.sweeps if sweeps is None else sweeps
     if count == 0:
         return state
-    sweep = _sweep_fn(cfg, state, theta)
+    sweep = _sweep_fn(cfg, state, theta, weight)
     # the first sweep outside the loop: XLA fuses the field's reset of forgotten slots (:func:`sense`) into its read
     # instead of writing the reset field out as the loop's input
     return state._replace(field=jax.lax.fori_loop(1, count, lambda _, d: sweep(d), sweep(state.field)))

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from jaxnav.agents.config import ModelConfig
+from jaxnav.agents.occupancy import OccupancyConfig
 from jaxnav.agents.window import WindowConfig
 from jaxnav.data.streams import LABELS
 from jaxnav.errors import ConfigError
@@ -264,6 +265,65 @@ def resolve_fit(source: str | Path | dict | None = None, sets: list[str] | tuple
     """The field-fit preset ``source`` (path, name or mapping) over ``base`` (else the defaults), then each
     ``--set``."""
     return presets.load(FitConfig, validate_fit, source, sets, base=base)
+
+
+# ---------------------------------------------------------------------------- occupancy anticipation
+
+
+@dataclasses.dataclass(frozen=True)
+class OccupancyRunConfig:
+    """Training the occupancy network by supervised learning (``algo: occupancy``,
+    :mod:`jaxnav.training.occupancy`)."""
+
+    algo: str = "occupancy"
+    name: str = "occupancy"
+    data: DataConfig = DataConfig()  # the training maps (data.maps / data.mix; data.max_path_length); no datasets
+    window: WindowConfig = WindowConfig(size=32, sweeps=4)  # the planner whose walks leave the windows
+    occupancy: OccupancyConfig = OccupancyConfig()  # the network
+    seed: int = 0  # problem draws, sampled steps, initial weights, minibatches
+    problems: int = 1024  # walks of the free-space planner on the training maps (strict, 2x the A* steps)
+    samples_per_walk: int = 4  # windows kept from each walk, at uniformly drawn steps
+    val_fraction: float = 0.2  # this share of the training maps (the last by name) gives the validation windows
+    updates: int = 1500  # Adam steps
+    batch: int = 32  # windows a step
+    learning_rate: float = 3e-3
+    log_every: int = 250  # updates per progress unit (a metrics line and a checkpoint)
+    prices: tuple[float, ...] = (0.5, 1.0, 2.0)  # the evaluation's planner: unknown cells cost 1 + price * p
+    keep_checkpoints: int = 3
+    max_seconds: float | None = None  # stop after the first unit past this wall time
+
+
+def validate_occupancy(cfg: OccupancyRunConfig) -> OccupancyRunConfig:
+    """Check an occupancy config; ConfigError naming the first bad field. Returns ``cfg``."""
+    if cfg.algo != "occupancy":
+        raise ConfigError(f"algo = {cfg.algo!r}: this command runs algo: occupancy")
+    cfg.window.validate()
+    cfg.occupancy.validate()
+    checks = [("problems", cfg.problems >= 2, "must be >= 2"),
+              ("samples_per_walk", 1 <= cfg.samples_per_walk <= 64, "must be in 1..64"),
+              ("val_fraction", math.isfinite(cfg.val_fraction) and 0 < cfg.val_fraction < 1, "must be in (0, 1)"),
+              ("updates", cfg.updates >= 1, "must be >= 1"),
+              ("batch", cfg.batch >= 1, "must be >= 1"),
+              ("learning_rate", math.isfinite(cfg.learning_rate) and cfg.learning_rate > 0, "must be > 0"),
+              ("log_every", cfg.log_every >= 1, "must be >= 1"),
+              ("prices", len(cfg.prices) <= 8 and all(math.isfinite(x) and 0 < x <= 3 for x in cfg.prices),
+               "must be up to 8 prices in (0, 3]"),
+              ("keep_checkpoints", cfg.keep_checkpoints >= 1, "must be >= 1"),
+              ("max_seconds", cfg.max_seconds is None or cfg.max_seconds >= 0, "must be >= 0"),
+              ("data.max_path_length", cfg.data.max_path_length > 0, "must be > 0")]
+    for key, ok, rule in checks:
+        if not ok:
+            raise ConfigError(f"{key} = {_get(cfg, key)!r}: {rule}")
+    if cfg.data.maps is not None and not Path(cfg.data.maps).is_dir():
+        raise ConfigError(f"data.maps = {cfg.data.maps!r}: no such maps folder")
+    return cfg
+
+
+def resolve_occupancy(source: str | Path | dict | None = None, sets: list[str] | tuple[str, ...] = (),
+                      base: OccupancyRunConfig | None = None) -> OccupancyRunConfig:
+    """The occupancy preset ``source`` (path, name or mapping) over ``base`` (else the defaults), then each
+    ``--set``."""
+    return presets.load(OccupancyRunConfig, validate_occupancy, source, sets, base=base)
 
 
 # ---------------------------------------------------------------------------- PPO

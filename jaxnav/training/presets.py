@@ -32,7 +32,7 @@ import yaml
 from jaxnav.errors import ConfigError
 
 PRESETS_PACKAGE = "jaxnav.configs"  # the presets: pyproject maps this package onto the repository's configs/
-KINDS = ("supervised", "ppo", "field-fit", "robot")  # what a config trains (the discriminator's values)
+KINDS = ("supervised", "ppo", "field-fit", "occupancy", "robot")  # what a config trains (the discriminator's values)
 
 # ---------------------------------------------------------------------------- preset files and names
 
@@ -155,12 +155,13 @@ def read_preset(source: str | Path, _chain: tuple[Path, ...] = ()) -> tuple[dict
 
 def kind_of(data: dict) -> str:
     """What a config mapping trains: ``robot`` (``task: robot``), ``ppo`` (``algo: ppo``), ``field-fit`` (``algo:
-    field-fit``: the field's cost map) or ``supervised``."""
+    field-fit``: the field's cost map), ``occupancy`` (``algo: occupancy``: the occupancy network) or
+    ``supervised``."""
     task, algo = data.get("task"), data.get("algo")
     if task is not None and task != "robot":
         raise ConfigError(f"task = {task!r}: expected robot (or no task: a grid run)")
-    if algo is not None and algo not in ("ppo", "field-fit", "supervised"):
-        raise ConfigError(f"algo = {algo!r}: expected ppo or field-fit (or no algo: supervised training)")
+    if algo is not None and algo not in ("ppo", "field-fit", "occupancy", "supervised"):
+        raise ConfigError(f"algo = {algo!r}: expected ppo, field-fit or occupancy (or no algo: supervised training)")
     if task == "robot":
         if algo is not None:
             raise ConfigError(f"algo = {algo!r}: a task: robot config takes no algo")
