@@ -148,11 +148,39 @@ def _loss(logits, truth, mask):
     return jnp.sum(jnp.where(mask, bce, 0.0)) / jnp.maximum(jnp.sum(mask), 1)
 
 
+def _optimizer(learning_rate: float):
+    """The network's and the baseline's optimizer: Adam at ``learning_rate``, constant (the one builder)."""
+    return optim.make_optimizer(optim.OptimizerSpec("adam", learning_rate))
+
+
+def _loss_fn(net: occ.OccupancyNet, models, cells, truth):
+    mask = occ.unknown_mask(cells)
+    return (_loss(net.apply(models["net"], cells), truth, mask)
+            + _loss(occ.features_logit(models["features"], occ.map_features(cells)), truth, mask))
+
+
+@functools.partial(jax.jit, static_argnames=("net", "learning_rate"))
+def _run_unit(net: occ.OccupancyNet, learning_rate: float, state, picks, cells, truth):
+    """``log_every`` Adam steps (a scan over the minibatch indices ``picks`` i32[U, B]) of both models; the windows
+    are arguments, not constants of the program, and one program serves every run of the same network."""
+    optimizer = _optimizer(learning_rate)
+
+    def body(state, idx):
+        models = {"net": state["net"], "features": state["features"]}
+        loss, grads = jax.value_and_grad(functools.partial(_loss_fn, net))(models, cells[idx], truth[idx])
+        up_net, opt_net = optimizer.update(grads["net"], state["opt_net"], state["net"])
+        up_f, opt_f = optimizer.update(grads["features"], state["opt_features"], state["features"])
+        return {"net": optax.apply_updates(state["net"], up_net), "opt_net": opt_net,
+                "features": optax.apply_updates(state["features"], up_f), "opt_features": opt_f}, loss
+
+    return jax.lax.scan(body, state, picks)
+
+
 def occupancy_plan(cfg: OccupancyRunConfig, train, val, files: dict[str, str]) -> harness.Plan:
     """The harness plan of ``cfg``: one unit per ``log_every`` Adam steps on the training windows ``train`` (``(cells,
     truth)``), the validation windows ``val`` scored after each unit."""
     net = occ.make_net(cfg.occupancy)
-    optimizer = optim.make_optimizer(optim.OptimizerSpec("adam", cfg.learning_rate))
+    optimizer = _optimizer(cfg.learning_rate)
     cells, truth = jnp.asarray(train[0]), jnp.asarray(train[1])
     mask = occ.unknown_mask(train[0])
     fill = float(np.asarray(train[1])[mask].mean()) if mask.any() else 0.5
@@ -164,28 +192,11 @@ def occupancy_plan(cfg: OccupancyRunConfig, train, val, files: dict[str, str]) -
         return {"net": params, "features": theta, "opt_net": optimizer.init(params),
                 "opt_features": optimizer.init(theta)}
 
-    def loss_fn(models, c, t):
-        m = occ.unknown_mask(c)
-        return (_loss(net.apply(models["net"], c), t, m)
-                + _loss(occ.features_logit(models["features"], occ.map_features(c)), t, m))
-
-    @jax.jit
-    def run_unit(state, picks, cells, truth):  # the windows as arguments, not as constants of the program
-        def body(state, idx):
-            models = {"net": state["net"], "features": state["features"]}
-            loss, grads = jax.value_and_grad(loss_fn)(models, cells[idx], truth[idx])
-            up_net, opt_net = optimizer.update(grads["net"], state["opt_net"], state["net"])
-            up_f, opt_f = optimizer.update(grads["features"], state["opt_features"], state["features"])
-            return {"net": optax.apply_updates(state["net"], up_net), "opt_net": opt_net,
-                    "features": optax.apply_updates(state["features"], up_f), "opt_features": opt_f}, loss
-
-        return jax.lax.scan(body, state, picks)
-
     def advance(state, done, wall):
         t0 = time.perf_counter()
         n = min(cfg.log_every, cfg.updates - done * cfg.log_every)
         picks = np.random.default_rng([cfg.seed, 1, done]).integers(0, cells.shape[0], (n, cfg.batch))
-        state, losses = run_unit(state, jnp.asarray(picks, jnp.int32), cells, truth)
+        state, losses = _run_unit(net, cfg.learning_rate, state, jnp.asarray(picks, jnp.int32), cells, truth)
         scores = report(net, state["net"], state["features"], fill, *val)
         line = {"unit": done + 1, "updates": done * cfg.log_every + n, "train_loss": float(np.mean(losses)),
                 "val": scores, "seconds": time.perf_counter() - t0}
