@@ -1,6 +1,7 @@
 """Occupancy anticipation (issue 26): the network's inputs and targets against slow twins (map order against the
 window's own unrolling, the 3 x 3 features against the cost map's, the truth against a NumPy crop, the windows
-replayed along a walk against the planner's own windows), the calibration scores against their formulas, a tiny
+replayed along a walk against the planner's own windows), the network against its NumPy twin on random windows,
+the calibration scores against their formulas, a tiny
 training run that learns, resumes bitwise and is reported by ``python -m jaxnav.evaluate``, and bad settings."""
 
 from __future__ import annotations
@@ -170,3 +171,16 @@ def test_the_prior_prices_unknown_cells_and_with_no_belief_is_the_free_space_pla
     b = rollout(F.field_policy(CFG), {}, bank, batch, Protocol.strict(), record_cells=True)
     np.testing.assert_array_equal(np.asarray(a.cells), np.asarray(b.cells))
     assert np.asarray(b.success).any()
+
+
+def test_the_networks_predictions_equal_the_numpy_twin_on_random_windows():
+    from jaxnav.testing.occupancy import numpy_occupancy
+
+    cfg = occ.OccupancyConfig(channels=5, dilations=(1, 3, 2))
+    net = occ.make_net(cfg)
+    params = net.init(jax.random.key(3), jnp.zeros((1, 16, 16), jnp.uint8))
+    cells = np.random.default_rng(4).integers(0, 3, (6, 16, 16)).astype(np.uint8)
+    got = np.asarray(net.apply(params, jnp.asarray(cells)))
+    for i in range(len(cells)):
+        np.testing.assert_allclose(got[i], numpy_occupancy(params, cells[i], cfg.dilations), rtol=1e-5, atol=1e-5)
+    assert np.std(got) > 1e-3  # the logits vary over the windows: the comparison is not of constants
