@@ -174,10 +174,6 @@ def with_split_note(markdown: str, split: str) -> str:
     return "\n".join(lines[:at] + ["", note] + lines[at:])
 
 
-OCCUPANCY_REFUSES = ("--agents", "--protocol", "--safe-moves", "--curves", "--pieces", "--problems-per-bin", "--beams",
-                     "--coordinator", "--num-processes")
-
-
 def evaluate_occupancy(args, command: str) -> int:
     """An ``algo: occupancy`` run: its calibration on the given maps (:mod:`jaxnav.evaluation.occupancy`), written
     to ``calibration.md`` / ``calibration.json`` in the run folder."""
@@ -188,8 +184,8 @@ def evaluate_occupancy(args, command: str) -> int:
              "--safe-moves": args.safe_moves != "as-trained", "--curves": args.curves, "--pieces": args.pieces,
              "--problems-per-bin": args.problems_per_bin is not None, "--beams": bool(args.beams),
              "--coordinator": args.coordinator is not None, "--num-processes": args.num_processes > 1}
-    for flag in OCCUPANCY_REFUSES:
-        if given[flag]:
+    for flag, on in given.items():
+        if on:
             raise JaxnavError(f"{flag}: not for an occupancy run (algo: occupancy), whose report is a calibration")
     sources = args.maps if args.maps else default_test_maps()
     families = split_families(keep_families(discover_families(sources), args.families), args.split)

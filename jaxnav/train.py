@@ -168,17 +168,24 @@ def train_robot(args, source) -> int:
     return robot_commands.train(cfg, out, resume=args.resume, quiet=args.quiet)
 
 
+def _data_sets(args) -> list[str]:
+    """``--set`` assignments with ``--maps`` and ``--cache-dir`` as the config's ``data.maps`` / ``data.cache_dir``
+    (the trainers on the training maps without datasets: field-fit, occupancy)."""
+    sets = list(args.sets)
+    if args.maps is not None:
+        sets.append(f"data.maps={args.maps}")
+    if args.cache_dir is not None:
+        sets.append(f"data.cache_dir={args.cache_dir}")
+    return sets
+
+
 def train_fit(args, source) -> int:
     """Fitting the field's learned cost map (``algo: field-fit``)."""
     from jaxnav.training import fit
     from jaxnav.training.harness import default_out
 
     _refuse(args, "field-fit", "--init", "--coordinator", "--num-processes", "--process-id")
-    sets = list(args.sets)
-    if args.maps is not None:
-        sets.append(f"data.maps={args.maps}")
-    if args.cache_dir is not None:
-        sets.append(f"data.cache_dir={args.cache_dir}")
+    sets = _data_sets(args)
     cfg = config_lib.resolve_fit(source, sets)
     _split_cpu()  # the candidates' rollouts spread their problems over every core (agents are independent)
     out = args.out if args.out is not None else default_out(cfg.name)
@@ -195,11 +202,7 @@ def train_occupancy(args, source) -> int:
     from jaxnav.training.harness import default_out
 
     _refuse(args, "occupancy", "--init", "--coordinator", "--num-processes", "--process-id")
-    sets = list(args.sets)
-    if args.maps is not None:
-        sets.append(f"data.maps={args.maps}")
-    if args.cache_dir is not None:
-        sets.append(f"data.cache_dir={args.cache_dir}")
+    sets = _data_sets(args)
     cfg = config_lib.resolve_occupancy(source, sets)
     out = args.out if args.out is not None else default_out(cfg.name)
     summary = occupancy.run(cfg, out, resume=args.resume, quiet=args.quiet)

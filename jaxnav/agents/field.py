@@ -234,15 +234,20 @@ def converge(cfg: WindowConfig, state: WindowState, max_sweeps: int | None = Non
     return state._replace(field=d)
 
 
-def step(cfg: WindowConfig, state: WindowState, obs, theta=None) -> WindowState:
-    """One step of the planner in the carry: sense ``obs`` (f32[11], raw) into the window, update the coarse level
-    (when the config has one: :func:`jaxnav.agents.coarse.update`), then ``cfg.sweeps`` sweeps of the field
-    (``theta``: :func:`relax`'s). One agent; vmap it."""
+def observe_step(cfg: WindowConfig, state: WindowState, obs) -> WindowState:
+    """The memory's part of a step: sense ``obs`` (f32[11], raw) into the window, then update the coarse level (when
+    the config has one: :func:`jaxnav.agents.coarse.update`); the field is left to :func:`relax`."""
     state = sense(cfg, state, obs)
     if cfg.coarse.on:
         state = state._replace(coarse=coarse_lib.update(cfg.coarse, state.coarse, state.cell, state.field,
                                                         state.centre))
-    return relax(cfg, state, theta=theta)
+    return state
+
+
+def step(cfg: WindowConfig, state: WindowState, obs, theta=None) -> WindowState:
+    """One step of the planner in the carry: :func:`observe_step`, then ``cfg.sweeps`` sweeps of the field
+    (``theta``: :func:`relax`'s). One agent; vmap it."""
+    return relax(cfg, observe_step(cfg, state, obs), theta=theta)
 
 
 def neighbour_open(state: WindowState):
@@ -255,22 +260,32 @@ def neighbour_open(state: WindowState):
     return jnp.stack(move_open(lambda a, b: cells[2 + a, 2 + b], lambda a, b: clauses[2 + a, 2 + b]))
 
 
+def _distances(state: WindowState, open_):
+    """f32[8]: ``cost_k`` plus the field at each neighbour, inf where ``open_`` (bool[8]) is False."""
+    m = state.cell.shape[0]
+    ends = state.field[jnp.mod(state.centre[0] + DROW, m), jnp.mod(state.centre[1] + DCOL, m)]  # f32[8]
+    return jnp.where(open_, jnp.asarray(_COST) + ends, jnp.inf)
+
+
+def _move(dist, open_):
+    """i32[]: :func:`field_move` from the neighbour distances and the open moves."""
+    best = jnp.min(dist)
+    candidates = jnp.where(jnp.isfinite(best), dist <= best + jnp.float32(TIE), open_)
+    return jnp.argmax(candidates).astype(jnp.int32)
+
+
 def neighbour_distances(state: WindowState):
     """f32[8]: for each move ``k`` from the agent's cell, ``cost_k`` plus the field at its end; inf where the move is
     known illegal (or no path is known from there)."""
-    m = state.cell.shape[0]
-    ends = state.field[jnp.mod(state.centre[0] + DROW, m), jnp.mod(state.centre[1] + DCOL, m)]  # f32[8]
-    return jnp.where(neighbour_open(state), jnp.asarray(_COST) + ends, jnp.inf)
+    return _distances(state, neighbour_open(state))
 
 
 def field_move(state: WindowState):
     """i32[]: the free-space planner's move: the lowest ``k`` whose neighbour distance is within :data:`TIE` of the
     least; while no path is known yet (the field has not reached the agent) the lowest move not known illegal, never
     a move into a wall the window knows (0 when every move is known illegal)."""
-    dist = neighbour_distances(state)
-    best = jnp.min(dist)
-    candidates = jnp.where(jnp.isfinite(best), dist <= best + jnp.float32(TIE), neighbour_open(state))
-    return jnp.argmax(candidates).astype(jnp.int32)
+    open_ = neighbour_open(state)
+    return _move(_distances(state, open_), open_)
 
 
 def field_logits(state: WindowState):
@@ -278,10 +293,11 @@ def field_logits(state: WindowState):
     :data:`_ILLEGAL_FLOOR` on a known-illegal one, and :data:`TIE` added on :func:`field_move`, so the plain or
     masked argmax is the field's move: under the paper's plain argmax the planner never walks into a wall its window
     knows, not even before its field has reached it."""
-    dist = neighbour_distances(state)
-    floor = jnp.where(neighbour_open(state), jnp.float32(_LOGIT_FLOOR), jnp.float32(_ILLEGAL_FLOOR))
+    open_ = neighbour_open(state)
+    dist = _distances(state, open_)
+    floor = jnp.where(open_, jnp.float32(_LOGIT_FLOOR), jnp.float32(_ILLEGAL_FLOOR))
     logits = jnp.where(jnp.isfinite(dist), -dist, floor)
-    return logits + jnp.where(jnp.arange(NUM_MOVES) == field_move(state), jnp.float32(TIE), 0.0)
+    return logits + jnp.where(jnp.arange(NUM_MOVES) == _move(dist, open_), jnp.float32(TIE), 0.0)
 
 
 def field_policy(cfg: WindowConfig) -> Policy:
@@ -319,4 +335,4 @@ def costed_field_policy(cfg: WindowConfig) -> Policy:
 
 __all__ = ["TIE", "W_MAX", "W_MIN", "converge", "cost_features", "cost_map", "cost_theta", "costed_field_policy",
            "field_logits", "field_move", "field_name", "field_policy", "neighbour_distances", "neighbour_open",
-           "octile_to_goal", "relax", "sources", "step"]
+           "observe_step", "octile_to_goal", "relax", "sources", "step"]

@@ -109,8 +109,7 @@ def prior_field_policy(window: WindowConfig, cfg: OccupancyConfig, price: float)
     (:func:`prior_weight`), as a :class:`~jaxnav.sim.policy.Policy` whose parameters are the network's; the logits
     are the field's (:func:`jaxnav.agents.field.field_logits`). One network call a step."""
     from jaxnav.agents import field as field_lib
-    from jaxnav.agents.coarse import update as coarse_update
-    from jaxnav.agents.window import empty_window, sense
+    from jaxnav.agents.window import empty_window
     from jaxnav.sim.policy import Policy
 
     window.validate()
@@ -119,10 +118,7 @@ def prior_field_policy(window: WindowConfig, cfg: OccupancyConfig, price: float)
         raise ConfigError("window.unknown_cost must be empty under the occupancy prior (it prices unknown cells)")
 
     def apply(params, carry, obs, key):
-        state = sense(window, carry, obs)
-        if window.coarse.on:
-            state = state._replace(coarse=coarse_update(window.coarse, state.coarse, state.cell, state.field,
-                                                        state.centre))
+        state = field_lib.observe_step(window, carry, obs)
         state = field_lib.relax(window, state, weight=prior_weight(net, params, state, price))
         return state, field_lib.field_logits(state)
 

@@ -10,6 +10,7 @@ planner's own step (batched, compile apart, median of 3). Writes ``calibration.m
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -47,8 +48,6 @@ def load_occupancy(run_dir: str | Path):
             raise JaxnavError(f"{path}: not this run's weights ({str(err).splitlines()[0] if str(err) else err})") \
                 from None
         loaded.append(tree)
-    import json
-
     try:
         summary = json.loads((run_dir / "summary.json").read_text())
     except (FileNotFoundError, ValueError):
@@ -111,7 +110,7 @@ def calibrate(run_dir: str | Path, families: Mapping[str, Sequence[Path]], paths
     from jaxnav.evaluation.solvers import MapCache
     from jaxnav.planning.optimal import step_counts
     from jaxnav.sim.bank import build_bank, problem_batch
-    from jaxnav.training.occupancy import calibration, collect, predict
+    from jaxnav.training.occupancy import calibration, collect, report
 
     cfg, net, params, theta, summary = load_occupancy(run_dir)
     cache = MapCache()
@@ -125,19 +124,16 @@ def calibrate(run_dir: str | Path, families: Mapping[str, Sequence[Path]], paths
                                                          problems.start, problems.goal))
         bank = build_bank(grids)
         rng = np.random.default_rng([seed, len(family)] + [ord(c) for c in family])
-        cells, truth = collect(cfg.window, bank, problem_batch(bank, problems), cfg.samples_per_walk, rng)
+        batch = problem_batch(bank, problems)
+        cells, truth = collect(cfg.window, bank, batch, cfg.samples_per_walk, rng)
         m = cfg.window.size
         cells, truth = cells.reshape(-1, m, m), truth.reshape(-1, m, m)
-        p_net, p_lin = predict(net, params, theta, cells)
-        mask = occ.unknown_mask(cells)
         family_fill = float(np.mean(np.concatenate([g.blocked.ravel() for g in grids])))
-        out[family] = {"occupancy-net": calibration(p_net, truth, mask),
-                       "cost-features": calibration(p_lin, truth, mask),
-                       "fill-rate": calibration(np.full(cells.shape, summary["fill_rate"]), truth, mask),
-                       "family-fill-rate": calibration(np.full(cells.shape, family_fill), truth, mask),
+        out[family] = {**report(net, params, theta, summary["fill_rate"], cells, truth),
+                       "family-fill-rate": calibration(np.full(cells.shape, family_fill), truth,
+                                                       occ.unknown_mask(cells)),
                        "windows": int(len(cells)), "problems": int(len(problems)), "maps": list(problems.map_names),
-                       "family_fill": family_fill}
-        out[family]["success"] = planner_success(cfg, params, bank, problem_batch(bank, problems))
+                       "family_fill": family_fill, "success": planner_success(cfg, params, bank, batch)}
         timing_cells = cells if timing_cells is None else timing_cells
     if timing_cells is None:
         raise JaxnavError("no family to calibrate on")

@@ -237,6 +237,21 @@ class FitConfig:
     max_seconds: float | None = None  # stop after the first generation past this wall time
 
 
+def _check_map_run(cfg, checks: list):
+    """``checks`` (``(key, ok, rule)``) and the ones every run on the training maps without datasets shares
+    (field-fit, occupancy: checkpoints kept, the time limit, the path length, the maps folder); ConfigError naming
+    the first bad key. Returns ``cfg``."""
+    checks = checks + [("keep_checkpoints", cfg.keep_checkpoints >= 1, "must be >= 1"),
+                       ("max_seconds", cfg.max_seconds is None or cfg.max_seconds >= 0, "must be >= 0"),
+                       ("data.max_path_length", cfg.data.max_path_length > 0, "must be > 0")]
+    for key, ok, rule in checks:
+        if not ok:
+            raise ConfigError(f"{key} = {_get(cfg, key)!r}: {rule}")
+    if cfg.data.maps is not None and not Path(cfg.data.maps).is_dir():
+        raise ConfigError(f"data.maps = {cfg.data.maps!r}: no such maps folder")
+    return cfg
+
+
 def validate_fit(cfg: FitConfig) -> FitConfig:
     """Check a field-fit config; ConfigError naming the first bad field. Returns ``cfg``."""
     if cfg.algo != "field-fit":
@@ -248,16 +263,8 @@ def validate_fit(cfg: FitConfig) -> FitConfig:
               ("learning_rate", math.isfinite(cfg.learning_rate) and cfg.learning_rate > 0, "must be > 0"),
               ("problems", cfg.problems >= 1, "must be >= 1"),
               ("budgets", len(cfg.budgets) >= 1 and all(math.isfinite(b) and b > 0 for b in cfg.budgets),
-               "must be one or more positive factors"),
-              ("keep_checkpoints", cfg.keep_checkpoints >= 1, "must be >= 1"),
-              ("max_seconds", cfg.max_seconds is None or cfg.max_seconds >= 0, "must be >= 0"),
-              ("data.max_path_length", cfg.data.max_path_length > 0, "must be > 0")]
-    for key, ok, rule in checks:
-        if not ok:
-            raise ConfigError(f"{key} = {_get(cfg, key)!r}: {rule}")
-    if cfg.data.maps is not None and not Path(cfg.data.maps).is_dir():
-        raise ConfigError(f"data.maps = {cfg.data.maps!r}: no such maps folder")
-    return cfg
+               "must be one or more positive factors")]
+    return _check_map_run(cfg, checks)
 
 
 def resolve_fit(source: str | Path | dict | None = None, sets: list[str] | tuple[str, ...] = (),
@@ -307,16 +314,8 @@ def validate_occupancy(cfg: OccupancyRunConfig) -> OccupancyRunConfig:
               ("learning_rate", math.isfinite(cfg.learning_rate) and cfg.learning_rate > 0, "must be > 0"),
               ("log_every", cfg.log_every >= 1, "must be >= 1"),
               ("prices", len(cfg.prices) <= 8 and all(math.isfinite(x) and 0 < x <= 3 for x in cfg.prices),
-               "must be up to 8 prices in (0, 3]"),
-              ("keep_checkpoints", cfg.keep_checkpoints >= 1, "must be >= 1"),
-              ("max_seconds", cfg.max_seconds is None or cfg.max_seconds >= 0, "must be >= 0"),
-              ("data.max_path_length", cfg.data.max_path_length > 0, "must be > 0")]
-    for key, ok, rule in checks:
-        if not ok:
-            raise ConfigError(f"{key} = {_get(cfg, key)!r}: {rule}")
-    if cfg.data.maps is not None and not Path(cfg.data.maps).is_dir():
-        raise ConfigError(f"data.maps = {cfg.data.maps!r}: no such maps folder")
-    return cfg
+               "must be up to 8 prices in (0, 3]")]
+    return _check_map_run(cfg, checks)
 
 
 def resolve_occupancy(source: str | Path | dict | None = None, sets: list[str] | tuple[str, ...] = (),

@@ -22,7 +22,6 @@ calibration of the three: log loss, Brier score, expected calibration error).
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import sys
 import time
@@ -218,14 +217,13 @@ def split_pairs(pairs, val_fraction: float):
     return pairs[: len(pairs) - n_val], pairs[len(pairs) - n_val:]
 
 
-def windows_of(cfg: OccupancyRunConfig, pairs, rng: np.random.Generator):
-    """``(cells u8[N S, M, M], truth bool[N S, M, M])`` of ``cfg.problems`` (shared out by map count) walks on
-    ``pairs``."""
+def windows_of(cfg: OccupancyRunConfig, pairs, count: int, rng: np.random.Generator):
+    """``(cells u8[N S, M, M], truth bool[N S, M, M])`` of ``count`` walks on ``pairs``."""
     from jaxnav.sim.bank import build_bank, problem_batch
     from jaxnav.training.dagger import draw_problems
 
     bank = build_bank([g for g, _ in pairs])
-    problems = draw_problems(pairs, cfg.problems, cfg.data.max_path_length, rng)
+    problems = draw_problems(pairs, count, cfg.data.max_path_length, rng)
     cells, truth = collect(cfg.window, bank, problem_batch(bank, problems), cfg.samples_per_walk, rng)
     m = cfg.window.size
     return cells.reshape(-1, m, m), truth.reshape(-1, m, m)
@@ -250,9 +248,8 @@ def run(cfg: OccupancyRunConfig, out: str | Path, resume: bool = False, quiet: b
     train_pairs, val_pairs = split_pairs(training_pairs(cfg.data, progress=not quiet), cfg.val_fraction)
     share = len(train_pairs) / (len(train_pairs) + len(val_pairs))
     rng = np.random.default_rng([cfg.seed, 0])
-    train = windows_of(dataclasses.replace(cfg, problems=max(1, round(cfg.problems * share))), train_pairs, rng)
-    val = windows_of(dataclasses.replace(cfg, problems=max(1, cfg.problems - round(cfg.problems * share))),
-                     val_pairs, rng)
+    train = windows_of(cfg, train_pairs, max(1, round(cfg.problems * share)), rng)
+    val = windows_of(cfg, val_pairs, max(1, cfg.problems - round(cfg.problems * share)), rng)
     log(f"occupancy: {len(train[0])} training windows on {len(train_pairs)} maps, {len(val[0])} validation windows on "
         f"{len(val_pairs)} maps ({time.perf_counter() - t0:.1f} s); window {cfg.window.size}, receptive field "
         f"{cfg.occupancy.receptive_field} cells")
