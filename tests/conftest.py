@@ -24,6 +24,22 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
     atexit.register(shutil.rmtree, _cache, ignore_errors=True)
 
+# Compiling is most of what the suite does (hundreds of small programs, each run on a few steps), so the tests ask
+# XLA's CPU backend for its lowest LLVM optimization level: the same HLO and the same IEEE arithmetic (no fast math
+# at either level), compiled in about two thirds of the time. Bit-for-bit checks against the NumPy twins hold at both
+# levels (the suite passes at the default level too: `JAXNAV_TEST_XLA_OPT=2 python -m pytest -n 2`). Inherited by the
+# workers and every subprocess a test starts, before jax makes its backend.
+_OPT_FLAG = f"--xla_backend_optimization_level={os.environ.get('JAXNAV_TEST_XLA_OPT', '0')}"
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_OPT_FLAG}".strip()
+
+
+def xla_env(env: dict, devices: int | None = None) -> dict:
+    """``env`` (a subprocess's environment) with ``XLA_FLAGS`` the suite's optimization level and, when ``devices``
+    is given, that many host devices (else XLA's default of one)."""
+    count = "" if devices is None else f" --xla_force_host_platform_device_count={devices}"
+    return {**env, "XLA_FLAGS": _OPT_FLAG + count}
+
 
 def movingai_root() -> Path:
     """``$JAXNAV_MOVINGAI``, or ``../shared/movingai`` beside the repository root."""
@@ -168,3 +184,10 @@ def rewound_copy(run: Path, copy: Path, keep_through: int) -> Path:
     (copy / "summary.json").unlink()
     shutil.rmtree(copy / "models", ignore_errors=True)
     return copy
+
+
+def pytest_collection_modifyitems(config, items):
+    """The ``slow`` tests first (a stable sort: the rest keep their order). Under ``pytest -n 2`` the scheduler then
+    starts the long end-to-end tests while the many short ones are still queued, and the short ones even out the two
+    workers at the end; collected last, one long test could leave a worker running alone for a minute."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

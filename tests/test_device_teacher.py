@@ -117,6 +117,7 @@ def test_bad_dagger_settings_are_one_line_errors_naming_the_key(changes, needle)
     assert needle in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("window", [WINDOW, TWO_LEVEL], ids=["one-level", "two-level"])
 def test_a_dagger_run_with_the_device_teacher_resumes_to_identical_parameters(tmp_path, window):
     """Train (2 supervised epochs, then a device-teacher round, its window one- or two-level); then drop the

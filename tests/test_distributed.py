@@ -153,7 +153,9 @@ def test_two_processes_on_localhost_equal_one(tmp_path):
     maps = _tiny_maps(tmp_path / "maps")
     single, double = _tiny_run(tmp_path / "run-1"), _tiny_run(tmp_path / "run-2")
     env = {**os.environ, "PYTHONPATH": str(REPO), "JAX_PLATFORMS": "cpu"}
-    env.pop("XLA_FLAGS", None)  # one device per process
+    from conftest import xla_env
+
+    env = xla_env(env)  # one device per process
     coordinator = f"localhost:{_free_port()}"
 
     procs = [_spawn(tmp_path / f"p{n}-{i}", [SCRIPT, coordinator, str(n), str(i), str(run), str(maps)], env)
@@ -195,8 +197,10 @@ def test_ppo_training_across_two_processes_killed_and_resumed_equals_two_devices
     common = ["-m", "jaxnav.train", "--config", str(REPO / "configs/ppo-tiny.yaml"), "--init", "scratch",
               "--maps", str(maps), "--quiet", "--no-eval", "--set", "chunk_updates=2", "--set", "ppo.num_updates=4"]
     env = {**os.environ, "PYTHONPATH": str(REPO), "JAX_PLATFORMS": "cpu"}
-    env.pop("XLA_FLAGS", None)
-    two_devices = {**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    from conftest import xla_env
+
+    env = xla_env(env)
+    two_devices = xla_env(env, devices=2)
 
     def spawn(stem, args, environ):
         out, err = stem.with_suffix(".out"), stem.with_suffix(".err")

@@ -105,6 +105,7 @@ TINY = {"algo": "occupancy", "name": "occupancy-tiny", "window": {"size": 16, "s
         "batch": 8, "log_every": 10, "learning_rate": 0.01, "prices": [1.0]}
 
 
+@pytest.mark.slow
 def test_a_tiny_run_learns_resumes_bitwise_and_is_reported(tmp_path, movingai):
     cfg = C.resolve_occupancy(TINY)
     whole = T.run(cfg, tmp_path / "whole", quiet=True, log=lambda m: None)

@@ -348,7 +348,9 @@ DEVICES_SCRIPT = textwrap.dedent("""
 
 @pytest.mark.slow
 def test_two_devices_give_the_same_update_as_one():
-    env = {**os.environ, "PYTHONPATH": str(REPO), "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    from conftest import xla_env
+
+    env = xla_env({**os.environ, "PYTHONPATH": str(REPO)}, devices=2)
     res = subprocess.run([sys.executable, "-c", DEVICES_SCRIPT], env=env, cwd=REPO, capture_output=True, text=True,
                          timeout=240)
     assert res.returncode == 0 and "OK" in res.stdout, res.stderr[-3000:]

@@ -149,6 +149,7 @@ def test_training_augments_touch_only_their_inputs():
     assert not np.allclose(noisy[..., :F.DISTANCE + 1], x[..., :F.DISTANCE + 1])
 
 
+@pytest.mark.slow
 def test_an_ensemble_run_trains_saves_and_drives(tmp_path):
     from jaxnav.robot.evaluation import evaluate_run
 

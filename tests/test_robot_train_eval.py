@@ -77,6 +77,7 @@ def test_config_errors_name_the_key(tmp_path):
     assert C.from_dict(yaml.safe_load(C.to_yaml(faithful))) == faithful
 
 
+@pytest.mark.slow
 def test_train_then_evaluate_through_the_commands(tmp_path, capsys, monkeypatch):
     import shutil
 

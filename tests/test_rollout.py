@@ -209,7 +209,9 @@ def four_device_check() -> None:
 
 
 def test_sharded_over_four_devices_equals_one_device():
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    from conftest import xla_env
+
+    env = xla_env({**os.environ, "JAX_PLATFORMS": "cpu"}, devices=4)
     code = "import sys; sys.path.insert(0, 'tests'); import test_rollout; test_rollout.four_device_check()"
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
                           timeout=300)

@@ -90,6 +90,7 @@ def test_a_safe_walk_never_takes_a_move_its_ranges_show_illegal(rules):
 CFG = ModelConfig(kind="planner-lstm", hidden=5, window=WindowConfig(size=16, sweeps=2), field_prior=0.5)
 
 
+@pytest.mark.slow
 def test_a_safe_planner_agent_under_the_papers_rules_equals_its_numpy_twin_and_never_collides():
     maps = _maps(8)
     batch = _scenarios(maps, 4, 8)

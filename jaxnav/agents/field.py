@@ -61,6 +61,8 @@ free-space planner's move on the window: the device teacher's label.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -300,9 +302,11 @@ def field_logits(state: WindowState):
     return logits + jnp.where(jnp.arange(NUM_MOVES) == _move(dist, open_), jnp.float32(TIE), 0.0)
 
 
+@functools.cache
 def field_policy(cfg: WindowConfig) -> Policy:
     """The free-space planner on the window as a :class:`~jaxnav.sim.policy.Policy`: the carry is the
-    :class:`WindowState`, the logits :func:`field_logits` (its argmax is :func:`field_move`); no parameters."""
+    :class:`WindowState`, the logits :func:`field_logits` (its argmax is :func:`field_move`); no parameters. Cached: one
+    config gives one object, so the rollout's jit cache hits when the same planner is rolled out again."""
     cfg.validate()
 
     def apply(params, carry, obs, key):
@@ -320,9 +324,10 @@ def field_name(cfg: WindowConfig) -> str:
     return f"window-field-m{cfg.size}-k{cfg.sweeps}{coarse}" + ("-costed" if cfg.unknown_cost else "")
 
 
+@functools.cache
 def costed_field_policy(cfg: WindowConfig) -> Policy:
     """The planner on the window with the cost map's weights as its parameters (f32[5], traced: one compiled
-    rollout for every ``theta``; what :mod:`jaxnav.training.fit` evaluates)."""
+    rollout for every ``theta``; what :mod:`jaxnav.training.fit` evaluates). Cached as :func:`field_policy`."""
     cfg.validate()
 
     def apply(params, carry, obs, key):

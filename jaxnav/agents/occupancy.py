@@ -17,6 +17,7 @@ constant). Everything is one window, one agent (vmap it); shapes in each docstri
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import flax.linen as nn
 import jax
@@ -104,10 +105,12 @@ def prior_weight(net: OccupancyNet, params, state: WindowState, price: float):
     return jnp.where(state.cell == UNKNOWN, w, jnp.float32(1.0))
 
 
+@functools.cache
 def prior_field_policy(window: WindowConfig, cfg: OccupancyConfig, price: float):
     """The free-space planner on ``window`` with unknown cells priced by the occupancy prior
     (:func:`prior_weight`), as a :class:`~jaxnav.sim.policy.Policy` whose parameters are the network's; the logits
-    are the field's (:func:`jaxnav.agents.field.field_logits`). One network call a step."""
+    are the field's (:func:`jaxnav.agents.field.field_logits`). One network call a step. Cached (one object per
+    settings: the rollout's jit cache hits)."""
     from jaxnav.agents import field as field_lib
     from jaxnav.agents.window import empty_window
     from jaxnav.sim.policy import Policy
