@@ -3,7 +3,7 @@
     python benchmarks/planner.py [--part rollout|dagger|all] [--json] [--host-devices N]
         rollout: [--folder ../shared/movingai/dao] [--scenarios 4096] [--steps 128] [--size 32] [--sweeps 4]
                  [--hidden 11] [--prior 4.0] [--unknown-cost W1,..,W5] [--repeats 3] [--breakdown-agents 2048]
-                 [--breakdown-steps 16]
+                 [--breakdown-steps 16] [--budget-factor F] [--stream-slots S]
         dagger:  [--dagger-folder ../shared/movingai/maze] [--problems 512] [--max-length 300] [--maps 0]
                  [--learner planner|lstm] [--beta 0.5] [--host-beta 0.5] [--dagger-repeats 3]
 
@@ -22,6 +22,11 @@ falls on all of them. Then where the time goes: one jitted ``lax.scan`` of ``vma
 ``--breakdown-agents`` random walks of ``--breakdown-steps`` steps on the folder's first map (``benchmarks/window.py``'s
 method, one device, interleaved the same way): the paper LSTM's step, the whole planner agent's step, the window's
 sensing alone (:func:`jaxnav.agents.window.sense`), the window + ``--sweeps`` sweeps and the window + 1 sweep.
+
+``--budget-factor F`` gives each problem its own budget, F times its A* steps (as the evaluation's strict protocol
+does: problems of every length, so walks end at very different steps), instead of ``--steps`` for all.
+``--stream-slots S`` adds the paper LSTM and the planner agent rolled out with ``loop="stream"`` through S slots a
+device (a slot whose agent is done takes the next scenario), each beside its own while-loop row of the same run.
 
 ``dagger``: labelled learner steps per second of one DAgger round on the same ``--problems`` problems (optimal
 length <= ``--max-length``, drawn by :func:`jaxnav.training.dagger.draw_problems` from ``--dagger-folder``'s maps,
@@ -124,22 +129,27 @@ def rollout_rows(policies, bank, batch, protocol, repeats: int) -> list[dict]:
     """Per ``(name, policy, params)``: compile time, median run time, agent-steps/s and slot-steps/s of its rollout
     on the batch (each compiled apart and run once to warm, then the timed runs interleaved)."""
     rows, runs = [], []
-    for name, policy, params in policies:
+    for name, policy, params, *options in policies:
+        options = options[0] if options else {}
         t0 = time.perf_counter()
-        compiled, args = lower_rollout(policy, params, bank, batch, protocol)
+        compiled, args = lower_rollout(policy, params, bank, batch, protocol, **options)
         compile_s = time.perf_counter() - t0
         out = jax.block_until_ready(compiled(*args))  # warm
         steps = np.asarray(out.steps)[: len(batch)]
+        stream = options.get("loop") == "stream"
         rows.append({"policy": name, "weights": param_count(params) if params else 0,
                      "carry_bytes_per_agent": carry_bytes(policy), "compile_s": compile_s,
-                     "agent_steps": int(steps.sum()),
-                     "slot_steps": len(batch) * int(steps.max()),  # the while loop runs to the last agent's budget
+                     "agent_steps": int(steps.sum()), "loop": options.get("loop", "while"),
+                     "slots": options.get("slots"),
+                     # the while loop runs every agent to the last agent's budget; a stream's slots take the next
+                     # scenario when theirs is done (idle only at the end): its slot-steps are not counted
+                     "slot_steps": None if stream else len(batch) * int(steps.max()),
                      "success": float(np.mean(np.asarray(out.success)[: len(batch)]))})
         runs.append(lambda compiled=compiled, args=args: compiled(*args))
     for row, times in zip(rows, interleaved(runs, repeats)):
         run_s = statistics.median(times)
         row.update(run_s=run_s, run_s_all=times, agent_steps_per_s=row["agent_steps"] / run_s,
-                   slot_steps_per_s=row["slot_steps"] / run_s)
+                   slot_steps_per_s=None if row["slot_steps"] is None else row["slot_steps"] / run_s)
     return rows
 
 
@@ -205,38 +215,59 @@ def baseline_policies(args) -> list:
 def rollout_part(args) -> dict:
     t0 = time.perf_counter()
     pairs, source = load_problems(args.folder, args.scenarios, args.seed)
-    bank, batch = pack(pairs, astar_steps=[np.zeros(len(s), np.int32) for _, s in pairs])
+    if args.budget_factor:  # each problem's own budget: the strict protocol's factor times its A* steps
+        bank, batch = pack(pairs)
+        protocol = Protocol.strict(name="bench", budget_factor=args.budget_factor)
+        budget = f"{args.budget_factor:g}x the A* steps (longest {int(np.max(batch.astar_steps)) * args.budget_factor:.0f})"
+    else:
+        bank, batch = pack(pairs, astar_steps=[np.zeros(len(s), np.int32) for _, s in pairs])
+        protocol = Protocol.strict(name="bench", budget_steps=args.steps)
+        budget = f"{args.steps} steps"
     load_s = time.perf_counter() - t0
-    protocol = Protocol.strict(name="bench", budget_steps=args.steps)
     lstm_cfg, planner_cfg = ModelConfig(kind="lstm"), planner_config(args)
     devices = jax.local_devices()
     print(f"rollout: {source}: {len(batch)} scenarios on {bank.num_maps} maps (loaded in {load_s:.1f} s), budget "
-          f"{args.steps} steps; {len(devices)} x {devices[0].device_kind}, load average {load():.1f}", flush=True)
-    rows = rollout_rows([("lstm", make_policy(lstm_cfg), init_params(lstm_cfg, jax.random.key(args.seed))),
-                         ("planner-lstm", make_policy(planner_cfg), init_params(planner_cfg, jax.random.key(args.seed))),
+          f"{budget}; {len(devices)} x {devices[0].device_kind}, load average {load():.1f}", flush=True)
+    lstm_params = init_params(lstm_cfg, jax.random.key(args.seed))
+    planner_params = init_params(planner_cfg, jax.random.key(args.seed))
+    stream = ([] if not args.stream_slots else
+              [(f"lstm stream-{args.stream_slots}", make_policy(lstm_cfg), lstm_params,
+                {"loop": "stream", "slots": args.stream_slots}),
+               (f"planner-lstm stream-{args.stream_slots}", make_policy(planner_cfg), planner_params,
+                {"loop": "stream", "slots": args.stream_slots})])
+    rows = rollout_rows([("lstm", make_policy(lstm_cfg), lstm_params),
+                         ("planner-lstm", make_policy(planner_cfg), planner_params),
                          ("field", F.field_policy(planner_cfg.window), {}),
                          ("field-costed", F.field_policy(dataclasses.replace(planner_cfg.window,
                                                                              unknown_cost=args.unknown_cost)), {}),
-                         *baseline_policies(args)],
+                         *baseline_policies(args), *stream],
                         bank, batch, protocol, args.repeats)
     for r in rows:
+        slot = "-" if r["slot_steps_per_s"] is None else f"{r['slot_steps_per_s'] / 1e6:7.4f} M"
         print(f"  {r['policy']:<24} {r['weights']:>5,} weights, carry {r['carry_bytes_per_agent']:>6,} B/agent, "
               f"compile {r['compile_s']:5.2f} s, run {r['run_s']:7.3f} s (median of {args.repeats}), "
               f"{r['agent_steps_per_s'] / 1e6:7.4f} M agent-steps/s ({r['agent_steps']:,} steps; "
-              f"{r['slot_steps_per_s'] / 1e6:7.4f} M slot-steps/s), success {r['success']:.3f}", flush=True)
+              f"{slot} slot-steps/s), success {r['success']:.3f}", flush=True)
     base = rows[0]
     for r in rows:
         r["agent_steps_ratio_to_lstm"] = r["agent_steps_per_s"] / base["agent_steps_per_s"]
-        r["slot_steps_ratio_to_lstm"] = r["slot_steps_per_s"] / base["slot_steps_per_s"]
+        r["slot_steps_ratio_to_lstm"] = (None if r["slot_steps_per_s"] is None
+                                         else r["slot_steps_per_s"] / base["slot_steps_per_s"])
     for r in rows[1:]:
-        print(f"  {r['policy']} / lstm: {r['agent_steps_ratio_to_lstm']:.4f} (agent-steps/s), "
-              f"{r['slot_steps_ratio_to_lstm']:.4f} (slot-steps/s); lstm is "
-              f"{1 / r['slot_steps_ratio_to_lstm']:.1f}x faster per slot")
+        slot = ("" if r["slot_steps_ratio_to_lstm"] is None else f", {r['slot_steps_ratio_to_lstm']:.4f} (slot-steps/s); "
+                f"lstm is {1 / r['slot_steps_ratio_to_lstm']:.1f}x faster per slot")
+        print(f"  {r['policy']} / lstm: {r['agent_steps_ratio_to_lstm']:.4f} (agent-steps/s){slot}")
+    by_name = {r["policy"]: r for r in rows}
+    if args.stream_slots:
+        for name in ("lstm", "planner-lstm"):
+            r = by_name[f"{name} stream-{args.stream_slots}"]
+            r["ratio_to_while"] = r["agent_steps_per_s"] / by_name[name]["agent_steps_per_s"]
+            print(f"  {r['policy']} / {name} (while loop): {r['ratio_to_while']:.2f}x agent-steps/s")
     print(f"  load average {load():.1f}")
     print(f"where the time goes: one step alone, {args.breakdown_agents} agents x {args.breakdown_steps} steps of "
           f"random walks on {pairs[0][0].name}, one device", flush=True)
     steps = breakdown(args, pairs[0][0].blocked)
-    return {"source": source, "scenarios": len(batch), "maps": bank.num_maps, "steps": args.steps,
+    return {"source": source, "scenarios": len(batch), "maps": bank.num_maps, "steps": args.steps, "budget_factor": args.budget_factor, "stream_slots": args.stream_slots,
             "load_s": load_s, "size": args.size, "sweeps": args.sweeps, "hidden": args.hidden, "prior": args.prior,
             "coarse": dataclasses.asdict(args.coarse), "baseline": args.baseline,
             "devices": len(devices), "device_kind": devices[0].device_kind, "rows": rows, "breakdown": steps,
@@ -403,6 +434,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--folder", type=Path, default=default_folder(), help="rollout: Moving AI folder (default dao)")
     p.add_argument("--scenarios", type=positive_int, default=4096)
     p.add_argument("--steps", type=positive_int, default=128, help="rollout: step budget of every scenario")
+    p.add_argument("--budget-factor", type=float, default=0.0,
+                   help="rollout: instead of --steps, each problem's budget is this times its A* steps (0: off)")
+    p.add_argument("--stream-slots", type=int, default=0,
+                   help="rollout: also the lstm and the planner agent with loop=stream through this many slots (0: off)")
     p.add_argument("--size", type=positive_int, default=32, help="window size M (agent and teacher)")
     p.add_argument("--sweeps", type=positive_int, default=4, help="field sweeps K a step (agent and teacher)")
     p.add_argument("--coarse", type=coarse_spec, default=C.CoarseConfig(), metavar="C:B:K[:WALL]",

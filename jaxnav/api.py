@@ -252,7 +252,7 @@ def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome
         raise InputError(f"rollout: agent must be a jaxnav.Agent (jaxnav.load_agent) or a planner name, got "
                          f"{type(agent).__name__}")
     result = batched_rollout(agent.policy, agent.params, problems.bank, problems.batch, proto, record_cells=True,
-                             key=key)
+                             loop="stream", key=key)
     return _outcome(agent.name, result, problems)
 
 

@@ -16,6 +16,7 @@ import pytest
 
 from jaxnav.agents.config import ModelConfig
 from jaxnav.agents.networks import init_params, make_policy
+from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.sim import rollout as rollout_mod
 from jaxnav.sim.bank import ScenarioBatch, build_bank
@@ -164,6 +165,34 @@ def test_while_loop_and_chunks_equal_scan_and_max_steps_cuts_budgets(world):
     cut = rollout(policy, params, bank, batch, proto, max_steps=5)
     assert int(cut.steps.max()) <= 5 and cut.timeout.any()
     assert_matches_reference(cut, rollout_reference(init_np, apply_np, maps, batch, proto, max_steps=5), "max_steps")
+
+
+@pytest.mark.parametrize("slots", [1, 5, 64])
+def test_stream_loop_equals_the_reference_and_the_scan_for_any_slot_count(world, slots):
+    """``loop="stream"`` (a slot takes the next scenario once its agent is done) gives every scenario the walk of the
+    NumPy reference rollout and of the scan, cells included, under every protocol; a sampling agent draws the same
+    moves (each agent's key at its own step), whatever the slot count (1: one at a time; 64: all at once)."""
+    from jaxnav.sim.policy import sampling
+
+    maps, bank, batch = world
+    policy, params, init_np, apply_np = agent("lstm")
+    for label, proto in PROTOCOLS.items():
+        res = rollout(policy, params, bank, batch, proto, record_cells=True, loop="stream", slots=slots)
+        assert_matches_reference(res, rollout_reference(init_np, apply_np, maps, batch, proto), f"stream/{label}")
+        plain = rollout(policy, params, bank, batch, proto, loop="stream", slots=slots)
+        for a, b in zip(res[:5], plain[:5]):
+            np.testing.assert_array_equal(a, b)
+    sampler, proto = sampling(policy), PROTOCOLS["strict"]
+    scan = rollout(sampler, params, bank, batch, proto, record_cells=True, key=jax.random.key(5))
+    stream = rollout(sampler, params, bank, batch, proto, record_cells=True, key=jax.random.key(5), loop="stream",
+                     slots=slots)
+    for a, b in zip(scan, stream):
+        np.testing.assert_array_equal(a, b)
+    other = rollout(sampler, params, bank, batch, proto, record_cells=True, key=jax.random.key(6), loop="stream",
+                    slots=slots)
+    assert not np.array_equal(other.cells, stream.cells)  # the key matters: the test can fail
+    with pytest.raises(JaxnavError, match="slots must be a positive integer, got 0"):
+        rollout(policy, params, bank, batch, proto, loop="stream", slots=0)
 
 
 def test_rollout_traces_once_per_shape(world):

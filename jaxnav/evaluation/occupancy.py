@@ -95,7 +95,7 @@ def planner_success(cfg, params, bank, batch) -> dict:
         runs[f"occupancy x{price:g}"] = (prior_field_policy(cfg.window, cfg.occupancy, price), params)
     out = {}
     for name, (policy, p) in runs.items():
-        res = rollout(policy, p, bank, batch, Protocol.strict(), record_cells=False)
+        res = rollout(policy, p, bank, batch, Protocol.strict(), loop="stream")
         out[name] = {"success": float(np.mean(np.asarray(res.success))),
                      "collisions": int(np.sum(np.asarray(res.collision)))}
     return out

@@ -80,8 +80,9 @@ def results_markdown(ev: Evaluation, settings: EvalSettings, command: str, run_d
         "*alone* is one problem on one thread (the others running beside it), *batched* the family's wall time "
         "over its problems. "
         "Time *alone*: one path rolled out by itself (a batch of 1, compiled apart, median of 3 runs, mean over "
-        f"{settings.time_paths} problems); *batched*: amortized over one batch of at least {settings.timing_batch} "
-        "paths. The 95% interval is Wilson's. The paper's columns repeat Tables IV-VI (50 paths, 5 from each of "
+        f"{settings.time_paths} problems); *batched*: amortized over at least {settings.timing_batch} paths streamed "
+        "through the simulator's slots (a finished agent's slot takes the next path). The 95% interval is "
+        "Wilson's. The paper's columns repeat Tables IV-VI (50 paths, 5 from each of "
         "10 maps, length <= 300).",
         "",
     ]

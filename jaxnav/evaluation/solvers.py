@@ -243,7 +243,8 @@ def _device_like(placed, host):
 class AgentTimer:
     """Times one agent per path, two ways, compiling each program once for every family:
     *alone* (a batch of 1 per device, median of ``repeats`` runs of each timed problem) and
-    *batched* (exactly ``batch_rows`` paths in one batch, the family's problems repeated)."""
+    *batched* (exactly ``batch_rows`` paths, the family's problems repeated, streamed through the rollout's slots:
+    ``loop="stream"``)."""
 
     def __init__(self, policy, params, bank, protocol, max_steps: int, batch_rows: int, repeats: int = 3):
         self.policy, self.params, self.bank, self.protocol = policy, params, bank, protocol
@@ -258,7 +259,7 @@ class AgentTimer:
         slot = getattr(self, which)
         if slot is None:
             compiled, args = lower_rollout(self.policy, self.params, self.bank, host_batch, self.protocol,
-                                           max_steps=self.max_steps)
+                                           max_steps=self.max_steps, loop="stream")
             setattr(self, which, (compiled, args))
             _block(compiled(*args))  # a first run: allocations, caches
         else:
@@ -281,7 +282,7 @@ class AgentTimer:
         return float(np.mean([self._run("_one", batch.take(np.full(ndev, i))) for i in chosen]))
 
     def batched(self, batch) -> float:
-        """Seconds per path amortized over one batch of ``batch_rows`` paths (``batch`` repeated)."""
+        """Seconds per path amortized over ``batch_rows`` paths (``batch`` repeated), streamed."""
         if len(batch) == 0:
             return float("nan")
         return self._run("_big", batch.take(np.resize(np.arange(len(batch)), self.batch_rows))) / self.batch_rows
@@ -305,10 +306,10 @@ def timed_rollout(policy, params, bank, batch, protocol):
 
     if jax.process_count() > 1:
         t0 = time.perf_counter()
-        res = rollout(policy, params, bank, batch, protocol)
+        res = rollout(policy, params, bank, batch, protocol, loop="stream")
         return res, 0.0, time.perf_counter() - t0
     t0 = time.perf_counter()
-    compiled, args = lower_rollout(policy, params, bank, batch, protocol)
+    compiled, args = lower_rollout(policy, params, bank, batch, protocol, loop="stream")
     t1 = time.perf_counter()
     out = _block(compiled(*args))
     t2 = time.perf_counter()
@@ -328,7 +329,7 @@ def rollout_success(policy, params, packed: Packed, protocol) -> list[np.ndarray
     """bool[N_i] per family of ``packed``: the successes of one rollout under ``protocol`` (no cells, no timing)."""
     from jaxnav.sim.rollout import rollout
 
-    res = rollout(policy, params, packed.bank, packed.batch, protocol, record_cells=False)
+    res = rollout(policy, params, packed.bank, packed.batch, protocol, loop="stream")
     return [np.asarray(res.success[rows], bool) for rows in packed.slices]
 
 
@@ -403,7 +404,7 @@ def run_agent(name: str, policy, params, packed: Packed, protocol, timing: tuple
     """
     from jaxnav.sim.rollout import loop_length, rollout
 
-    res = rollout(policy, params, packed.bank, packed.batch, protocol, record_cells=record_cells)
+    res = rollout(policy, params, packed.bank, packed.batch, protocol, record_cells=record_cells, loop="stream")
     timer = None
     if timing is not None:
         timer = AgentTimer(policy, params, packed.bank, protocol, loop_length(protocol, packed.batch), timing[1])

@@ -10,6 +10,10 @@ of :data:`STEP_BUCKET`, so batches with similar budgets share one compiled progr
 Finished agents are frozen by :func:`jaxnav.sim.rules.step`. The default loop is a
 ``lax.while_loop`` that stops as soon as every agent of a device's shard is done; with
 ``record_cells`` a ``lax.scan`` records every position (frozen agents repeat their last cell).
+``loop="stream"`` steps a device's scenarios through ``slots`` agents at a time instead (:func:`_stream_loop`): a slot
+whose agent is done takes the next scenario at once, so the work is the steps the agents take, not the batch times
+its longest budget; each scenario's outcome is the one the other loops give, bit for bit (its key at its own step
+``t`` is the same; tested).
 
 Devices: the batch is padded (with copies of its first scenario, dropped from the results)
 and split over a 1-D mesh (``shard_map``; each device rolls out its own slice against its
@@ -38,12 +42,14 @@ from jax.sharding import PartitionSpec as P
 
 from jaxnav.errors import JaxnavError
 from jaxnav.sim.bank import MapBank, ScenarioBatch
-from jaxnav.sim.policy import Policy, key_data
+from jaxnav.sim.policy import Policy, key_data, restart_where
 from jaxnav.sim.rules import EnvState, Protocol, choose_action, legal_moves, observe_state, reset, step, step_budget
 
 STEP_BUCKET = 64  # the loop length is rounded up to a multiple of this
 CHUNK = 2048  # a device rolls out at most this many agents at once (sequential chunks beyond)
-LOOPS = ("while", "scan")
+SLOTS = 64  # loop="stream": the agents a device steps at once, by default (the fastest of 32-1024 on Dragon Age
+# problems of every length, for the paper LSTM and the window planner alike: benchmarks/README.md)
+LOOPS = ("while", "scan", "stream")
 AXIS = "scenarios"
 
 # How many times the rollout program has been traced (for the trace-count test).
@@ -125,7 +131,59 @@ def _while_loop(batch_step, state, carry, num_steps: int):
     return state
 
 
-def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, params, bank, key, chunk):
+def _stream_loop(agent_step, policy: Policy, start: EnvState, keys, slots: int, num_steps: int,
+                 record_cells: bool):
+    """Every scenario of ``start`` (EnvState[N], the start states) stepped through ``slots`` agents: a slot steps its
+    agent at the agent's own step ``t`` (its steps taken so far: the loop step of the other loops while it is not
+    done), and once the agent is done its state is written to the scenario's row and the slot takes the next
+    scenario in row order (its start state, a fresh carry), until none is left. Returns the final EnvState[N] and,
+    with ``record_cells``, the cells i32[N, T + 1, 2] as the scan loop records them (each position written at its
+    step, a finished walk's last cell repeated after it).
+
+    Every scenario's budget is at most the loop length, so each is done within that many steps of being taken; the
+    loop ends when every slot is idle."""
+    n = start.done.shape[0]
+    s = min(slots, n)
+    init = policy.init_carry()
+
+    def take(tree, idx):
+        return jax.tree_util.tree_map(lambda a: a[idx], tree)
+
+    def where(mask, a, b):
+        return jax.tree_util.tree_map(lambda x, y: jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y),
+                                      a, b)
+
+    vmapped = jax.vmap(agent_step, in_axes=(0, 0, 0, 0))
+
+    def cond(loop_carry):
+        return jnp.any(loop_carry[2] >= 0)
+
+    def body(loop_carry):
+        state, carry, row, nxt, final, cells = loop_carry
+        moving = ~state.done & (row >= 0)
+        state, carry = vmapped(state.steps, state, carry, keys[jnp.maximum(row, 0)])
+        if record_cells:  # the position after this step, at the walk's own step
+            cells = cells.at[jnp.where(moving, row, n), state.steps].set(state.pos, mode="drop")
+        done = state.done & (row >= 0)
+        final = jax.tree_util.tree_map(lambda f, x: f.at[jnp.where(done, row, n)].set(x, mode="drop"), final, state)
+        new = nxt + jnp.cumsum(done.astype(jnp.int32)) - 1  # the finished slots take the next rows, in slot order
+        refill = done & (new < n)
+        state = where(refill, take(start, jnp.minimum(new, n - 1)), state)
+        carry = restart_where(refill, init, carry)
+        row = jnp.where(done, jnp.where(refill, new, -1), row)
+        return state, carry, row, jnp.minimum(nxt + jnp.sum(done.astype(jnp.int32)), n), final, cells
+
+    first = jnp.arange(s, dtype=jnp.int32)
+    cells = jnp.broadcast_to(start.pos[:, None], (n, num_steps + 1, 2)) if record_cells else None
+    loop_carry = (take(start, first), _broadcast(init, s), first, jnp.int32(s), start, cells)
+    *_, final, cells = jax.lax.while_loop(cond, body, loop_carry)
+    if record_cells:  # after its last step a walk stays where it ended
+        after = jnp.arange(num_steps + 1, dtype=jnp.int32)[None, :] > final.steps[:, None]
+        cells = jnp.where(after[..., None], final.pos[:, None], cells)
+    return final, cells
+
+
+def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, params, bank, key, chunk, slots=None):
     """The rollout of one chunk of ``(scenarios, rows)``, all agents at once (batched with vmap)."""
     scenarios, rows = chunk
     state = _start(bank, scenarios, protocol, num_steps)
@@ -137,7 +195,9 @@ def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, para
     def batch_step(t, state, carry):
         return vmapped(t, state, carry, keys)
     cells = None
-    if loop == "scan":
+    if loop == "stream":
+        state, cells = _stream_loop(agent_step, policy, state, keys, slots, num_steps, record_cells)
+    elif loop == "scan":
         state, path = _scan_loop(batch_step, state, carry, num_steps, record_cells, unroll)
         if record_cells:
             start = jnp.asarray(scenarios.start, jnp.int32)[None]
@@ -149,7 +209,8 @@ def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, para
 
 def _shard_rollout(settings, chunks: int, params, bank, key, scenarios, rows):
     """One device's slice: ``chunks`` equal chunks rolled out one after another (``lax.map``)."""
-    run = functools.partial(_chunk_rollout, *settings, params, bank, key)
+    *settings, slots = settings
+    run = functools.partial(_chunk_rollout, *settings, params, bank, key, slots=slots)
     if chunks == 1:
         return run((scenarios, rows))
     split = jax.tree_util.tree_map(lambda a: a.reshape((chunks, -1) + a.shape[1:]), (scenarios, rows))
@@ -158,13 +219,13 @@ def _shard_rollout(settings, chunks: int, params, bank, key, scenarios, rows):
 
 
 @functools.partial(jax.jit, static_argnames=("policy", "protocol", "num_steps", "record_cells", "loop", "unroll",
-                                             "chunks", "mesh"))
+                                             "chunks", "mesh", "slots"))
 def _rollout_program(params, bank, key, scenarios, rows, *, policy, protocol, num_steps, record_cells, loop, unroll,
-                     chunks, mesh):
+                     chunks, mesh, slots=None):
     """The whole batched rollout as one program, split over ``mesh``'s devices."""
     global TRACE_COUNT
     TRACE_COUNT += 1
-    settings = (policy, protocol, num_steps, record_cells, loop, unroll)
+    settings = (policy, protocol, num_steps, record_cells, loop, unroll, slots)
     shard = functools.partial(_shard_rollout, settings, chunks)
     out_specs = RolloutResult(*(P(AXIS),) * 5, P(AXIS) if record_cells else None)
     return jax.shard_map(shard, mesh=mesh, in_specs=(P(), P(), P(), P(AXIS), P(AXIS)), out_specs=out_specs,
@@ -203,7 +264,8 @@ def _pad(scenarios: ScenarioBatch, total: int) -> ScenarioBatch:
 
 def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
             max_steps: int | None = None, record_cells: bool = False, *, key=None, devices=None,
-            loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None) -> RolloutResult:
+            loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None,
+            slots: int = SLOTS) -> RolloutResult:
     """Roll ``policy`` out on every scenario at once; per scenario outcome as host arrays.
 
     ``key``: the PRNG key of a stochastic policy (default ``PRNGKey(0)``): agent ``i`` gets
@@ -212,19 +274,21 @@ def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, pro
 
     ``max_steps`` overrides the loop length (budgets longer than it are cut to it);
     ``record_cells`` also returns the visited cells i32[N, T + 1, 2]; ``devices`` defaults to
-    the local devices; ``loop`` is ``"while"`` (default; stops when all are done) or
-    ``"scan"`` (always used with ``record_cells``); ``unroll`` is the scan's unroll factor;
-    ``chunk`` the most agents a device steps at once (more run as sequential chunks: a
-    smaller working set stays in cache).
+    the local devices; ``loop`` is ``"while"`` (default; stops when all are done),
+    ``"scan"`` (always used with ``record_cells``) or ``"stream"`` (``slots`` agents a device at a time, a finished
+    one replaced by the next scenario: the same outcomes, less work when budgets or walks differ in length);
+    ``unroll`` is the scan's unroll factor; ``chunk`` the most agents a device steps at once with the other loops (more
+    run as sequential chunks: a smaller working set stays in cache).
     """
     n = len(scenarios)
     if n == 0:
         raise JaxnavError("rollout needs at least one scenario")
     if devices is None and jax.process_count() > 1:
         return _rollout_processes(policy, params, bank, scenarios, protocol, max_steps, record_cells, key=key,
-                                  loop=loop, unroll=unroll, chunk=chunk)
+                                  loop=loop, unroll=unroll, chunk=chunk, slots=slots)
     compiled, args = lower_rollout(policy, params, bank, scenarios, protocol, max_steps, record_cells, key=key,
-                                   devices=devices, loop=loop, unroll=unroll, chunk=chunk, rows=rows, compile=False)
+                                   devices=devices, loop=loop, unroll=unroll, chunk=chunk, rows=rows, compile=False,
+                                   slots=slots)
     out = compiled(*args)
     return RolloutResult(*(None if a is None else np.asarray(a)[:n] for a in out))
 
@@ -247,7 +311,8 @@ def _rollout_processes(policy: Policy, params, bank: MapBank, scenarios: Scenari
 
 def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
                   max_steps: int | None = None, record_cells: bool = False, *, key=None, devices=None,
-                  loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None, compile: bool = True):
+                  loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None, compile: bool = True,
+                  slots: int = SLOTS):
     """``(compiled, args)``: the rollout program compiled ahead of time (to time compiling apart
     from running); ``compiled(*args)`` returns the padded, device-resident :class:`RolloutResult`.
 
@@ -257,13 +322,17 @@ def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatc
     loop = loop or ("scan" if record_cells else "while")
     if loop not in LOOPS:
         raise JaxnavError(f"loop {loop!r} is not one of {', '.join(LOOPS)}")
-    if record_cells and loop != "scan":
-        raise JaxnavError("record_cells needs loop='scan'")
+    if record_cells and loop == "while":
+        raise JaxnavError("record_cells needs loop='scan' or 'stream'")
     if int(chunk) < 1:
         raise JaxnavError(f"chunk must be a positive integer, got {chunk}")
+    if isinstance(slots, bool) or not isinstance(slots, (int, np.integer)) or slots < 1:
+        raise JaxnavError(f"slots must be a positive integer, got {slots!r}")
     num_steps = loop_length(protocol, scenarios, max_steps)
     mesh = make_mesh(devices)
-    chunks, total = _layout(len(scenarios), mesh.size, int(chunk))
+    stream = loop == "stream"  # one chunk a device: its slots are the working set
+    chunks, total = _layout(len(scenarios), mesh.size, len(scenarios) if stream else int(chunk))
+    slots = int(slots) if stream else None
     replicated = NamedSharding(mesh, P())
     n = len(scenarios)
     rows = np.arange(n, dtype=np.int32) if rows is None else np.asarray(rows, np.int32).reshape(n)
@@ -274,10 +343,11 @@ def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatc
             jax.device_put(key, replicated), jax.device_put(_pad(scenarios, total), sharded),
             jax.device_put(rows, sharded))
     program = functools.partial(_rollout_program, policy=policy, protocol=protocol, num_steps=num_steps,
-                                record_cells=record_cells, loop=loop, unroll=int(unroll), chunks=chunks, mesh=mesh)
+                                record_cells=record_cells, loop=loop, unroll=int(unroll), chunks=chunks, mesh=mesh,
+                                slots=slots)
     if not compile:
         return program, args
     lowered = _rollout_program.lower(*args, policy=policy, protocol=protocol, num_steps=num_steps,
                                      record_cells=record_cells, loop=loop, unroll=int(unroll), chunks=chunks,
-                                     mesh=mesh)
+                                     mesh=mesh, slots=slots)
     return lowered.compile(), args

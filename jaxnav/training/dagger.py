@@ -116,7 +116,7 @@ def agent_walks(model_cfg, params, pairs, problems: Problems, bank=None) -> tupl
 
     bank = bank if bank is not None else build_bank([g for g, _ in pairs])
     batch = problem_batch(bank, problems)
-    res = rollout(make_policy(model_cfg), params, bank, batch, Protocol.strict(), record_cells=True)
+    res = rollout(make_policy(model_cfg), params, bank, batch, Protocol.strict(), record_cells=True, loop="stream")
     return walks(res.cells, res.steps, problems.goal), np.asarray(res.success)
 
 

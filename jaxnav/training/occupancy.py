@@ -86,7 +86,7 @@ def collect(window: W.WindowConfig, bank: MapBank, batch: ScenarioBatch, samples
     from jaxnav.agents.field import field_policy
     from jaxnav.sim.rollout import rollout
 
-    res = rollout(field_policy(window), {}, bank, batch, Protocol.strict(), record_cells=True)
+    res = rollout(field_policy(window), {}, bank, batch, Protocol.strict(), record_cells=True, loop="stream")
     steps = np.asarray(res.steps)
     picks = np.floor(rng.random((steps.size, samples)) * (steps[:, None] + 1)).astype(np.int32)
     cells, truth = windows_along(window, bank, batch, np.asarray(res.cells), picks)
