@@ -359,9 +359,11 @@ def dagger_part(args) -> dict:
     n = int(lab.active.sum())
     d.update(labelled_steps=n, to_steps=int(len(st.action)), compile_s_approx=d["first_call_s"] - d["run_s"],
              steps_per_s=n / d["run_s"], teacher_steps=int(lab.by_teacher.sum()), loop_steps=int(lab.active.shape[1]),
-             active_fraction=n / lab.active.size, mixed_success=float(np.mean(lab.success)))
-    print(f"  device teacher   {n:>8,} labelled steps ({d['teacher_steps']:,} by the teacher; "
-          f"{lab.active.shape[1]} loop steps, {d['active_fraction']:.0%} of the slots active), "
+             active_fraction=n / lab.active.size, mixed_success=float(np.mean(lab.success)),
+             slots=device_teacher.SLOTS)
+    print(f"  device teacher   {n:>8,} labelled steps ({d['teacher_steps']:,} by the teacher; budgets up to "
+          f"{lab.active.shape[1]} steps, {d['active_fraction']:.0%} of problems x budget walked; streamed through "
+          f"{device_teacher.SLOTS} slots), "
           f"first call {d['first_call_s']:6.2f} s, run {d['run_s']:6.3f} s (median of {args.dagger_repeats}), "
           f"{n / d['run_s'] / 1e3:8.1f} k steps/s; mixed success {d['mixed_success']:.3f}", flush=True)
     for name, host_beta in (("host", 0.0), ("host-round", args.host_beta)):

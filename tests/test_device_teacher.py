@@ -97,6 +97,25 @@ def test_a_planner_learner_shares_its_window_with_the_teacher_bit_for_bit():
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("mixing", ["step", "problem"])
+def test_streamed_walks_label_the_same_steps_as_the_scan(mixing):
+    """Through a few slots (a finished walk's slot takes the next problem) every walk is keyed, executed and labelled
+    as in the one scan over all problems: the same active steps, observations, labels, executors and successes."""
+    maps, batch, bank = _world(5, per_map=4)
+    args = (make_policy(LEARNER), init_params(LEARNER, jax.random.key(0)), WINDOW, bank, batch, Protocol.strict(), 0.5,
+            jax.random.key(3))
+    scan = D.collect(*args, mixing=mixing, slots=None)
+    for slots in (1, 3):
+        stream = D.collect(*args, mixing=mixing, slots=slots)
+        np.testing.assert_array_equal(stream.active, scan.active)
+        np.testing.assert_array_equal(stream.success, scan.success)
+        for a, b in zip(stream[:4], scan[:4]):
+            np.testing.assert_array_equal(a[scan.active], b[scan.active])
+        for a, b in zip(D.to_steps(stream), D.to_steps(scan)):
+            np.testing.assert_array_equal(a, b)
+    assert scan.by_teacher.any() and (scan.active & ~scan.by_teacher).any()
+
+
 def test_problem_mixing_keeps_one_executor_per_walk():
     maps, batch, bank = _world(5, per_map=6)
     out = D.collect(make_policy(LEARNER), init_params(LEARNER, jax.random.key(0)), WINDOW, bank, batch,

@@ -258,8 +258,9 @@ class AgentTimer:
 
         slot = getattr(self, which)
         if slot is None:
+            # alone: the plain while loop (one agent a device: nothing to stream); batched: streamed
             compiled, args = lower_rollout(self.policy, self.params, self.bank, host_batch, self.protocol,
-                                           max_steps=self.max_steps, loop="stream")
+                                           max_steps=self.max_steps, loop="stream" if which == "_big" else "while")
             setattr(self, which, (compiled, args))
             _block(compiled(*args))  # a first run: allocations, caches
         else:

@@ -47,8 +47,10 @@ from jaxnav.sim.rules import EnvState, Protocol, choose_action, legal_moves, obs
 
 STEP_BUCKET = 64  # the loop length is rounded up to a multiple of this
 CHUNK = 2048  # a device rolls out at most this many agents at once (sequential chunks beyond)
-SLOTS = 64  # loop="stream": the agents a device steps at once, by default (the fastest of 32-1024 on Dragon Age
-# problems of every length, for the paper LSTM and the window planner alike: benchmarks/README.md)
+# loop="stream": the agents a device steps at once, by default. Fewer slots idle less behind the last long walk, more
+# amortize the loop's per-step cost; with 64 the streamed rollout of problems of every length is 4-7x the while loop
+# for the paper LSTM and the window planner alike (benchmarks/README.md, "Streaming the problems through slots")
+SLOTS = 64
 LOOPS = ("while", "scan", "stream")
 AXIS = "scenarios"
 

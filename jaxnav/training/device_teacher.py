@@ -30,8 +30,8 @@ import numpy as np
 from jaxnav.agents import field as field_lib
 from jaxnav.agents.window import WindowConfig, empty_window
 from jaxnav.sim.bank import MapBank, ScenarioBatch
-from jaxnav.sim.policy import Policy, key_data
-from jaxnav.sim.rollout import loop_length
+from jaxnav.sim.policy import Policy, key_data, restart_where
+from jaxnav.sim.rollout import SLOTS, loop_length
 from jaxnav.sim.rules import Protocol, choose_action, legal_moves, observe_state, reset, step
 
 MIXINGS = ("problem", "step")
@@ -91,18 +91,94 @@ def _program(params, bank, scenarios, key, beta, *, policy, window, protocol, nu
     return swap(obs), swap(label), swap(active), swap(used), state.success
 
 
+@functools.partial(jax.jit, static_argnames=("policy", "window", "protocol", "num_steps", "mixing", "shared",
+                                             "slots"))
+def _stream_program(params, bank, scenarios, key, beta, *, policy, window, protocol, num_steps, mixing, shared,
+                    slots):
+    """:func:`_program` through ``slots`` agents (:func:`jaxnav.sim.rollout._stream_loop`'s scheme): a slot whose
+    walk is done takes the next scenario, each walk keyed and stepped at its own step, every active step recorded at
+    ``[row, step]`` (the scan's records on the active steps, bit for bit; zeros elsewhere)."""
+    n = scenarios.map_index.shape[0]
+    s = min(slots, n)
+    start = _start(bank, scenarios, protocol, num_steps)
+    agent_keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n, dtype=jnp.int32))
+    whole_walk = jax.vmap(lambda k: jax.random.uniform(k) < beta)(agent_keys)
+    init = policy.init_carry()
+    init_teacher = () if shared else empty_window(window)
+
+    def take(tree, idx):
+        return jax.tree_util.tree_map(lambda a: a[idx], tree)
+
+    def broadcast(tree):
+        return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (s,) + jnp.shape(x)), tree)
+
+    def agent(t, state, carry, teacher, agent_key, by_problem):
+        obs = observe_state(bank, state, protocol.range_cap)
+        legal = legal_moves(bank, state, protocol, obs)
+        step_key = jax.random.fold_in(agent_key, t)
+        carry, logits = policy.apply(params, carry, obs, jax.random.fold_in(step_key, 1))
+        teacher = () if shared else field_lib.step(window, teacher, obs)
+        label = choose_action(field_lib.field_logits(carry[0] if shared else teacher), legal, "masked")
+        own = choose_action(logits, legal, protocol.move_rule)
+        use = (jax.random.uniform(step_key) < beta) if mixing == "step" else by_problem
+        action = jnp.where(use, label, own)
+        return step(bank, state, action, protocol, legal), carry, teacher, (obs, label, use)
+
+    batch = jax.vmap(agent)
+
+    def cond(loop):
+        return jnp.any(loop[3] >= 0)
+
+    def body(loop):
+        state, carry, teacher, row, nxt, success, rec = loop
+        safe_row = jnp.maximum(row, 0)
+        moving = ~state.done & (row >= 0)
+        t = state.steps
+        state, carry, teacher, (obs, label, use) = batch(t, state, carry, teacher, agent_keys[safe_row],
+                                                         whole_walk[safe_row])
+        at = (jnp.where(moving, row, n), t)
+        rec = (rec[0].at[at].set(obs, mode="drop"), rec[1].at[at].set(label, mode="drop"),
+               rec[2].at[at].set(True, mode="drop"), rec[3].at[at].set(use, mode="drop"))
+        done = state.done & (row >= 0)
+        success = success.at[jnp.where(done, row, n)].set(state.success, mode="drop")
+        new = nxt + jnp.cumsum(done.astype(jnp.int32)) - 1
+        refill = done & (new < n)
+        fresh = take(start, jnp.minimum(new, n - 1))
+        state = jax.tree_util.tree_map(lambda a, b: jnp.where(refill.reshape((s,) + (1,) * (a.ndim - 1)), a, b),
+                                       fresh, state)
+        carry = restart_where(refill, init, carry)
+        teacher = teacher if shared else restart_where(refill, init_teacher, teacher)
+        row = jnp.where(done, jnp.where(refill, new, -1), row)
+        return state, carry, teacher, row, jnp.minimum(nxt + jnp.sum(done.astype(jnp.int32)), n), success, rec
+
+    rec = (jnp.zeros((n, num_steps, 11), jnp.float32), jnp.zeros((n, num_steps), jnp.int32),
+           jnp.zeros((n, num_steps), bool), jnp.zeros((n, num_steps), bool))
+    first = jnp.arange(s, dtype=jnp.int32)
+    loop = (take(start, first), broadcast(init), broadcast(init_teacher), first, jnp.int32(s), start.success, rec)
+    *_, success, (obs, label, active, used) = jax.lax.while_loop(cond, body, loop)
+    return obs, label, active, used, success
+
+
 def collect(policy: Policy, params, window: WindowConfig, bank: MapBank, scenarios: ScenarioBatch,
-            protocol: Protocol, beta: float, key, mixing: str = "step", shared: bool = False) -> Labelled:
-    """One round's labelled walks: ``policy`` (with ``params``) and the window teacher in one jitted scan over every
-    scenario at once (see the module docstring); ``key`` a PRNG key (or its raw u32[2] data). ``shared``: the learner
+            protocol: Protocol, beta: float, key, mixing: str = "step", shared: bool = False,
+            slots: int | None = SLOTS) -> Labelled:
+    """One round's labelled walks: ``policy`` (with ``params``) and the window teacher in one jitted program over every
+    scenario (see the module docstring); ``key`` a PRNG key (or its raw u32[2] data). ``shared``: the learner
     is a planner agent whose carry is ``(WindowState, ...)`` with the settings ``window``: the teacher reads that
-    window instead of keeping its own (the same labels, half the work)."""
+    window instead of keeping its own (the same labels, half the work). ``slots``: the walks go through that many
+    agents at a time (a finished walk's slot takes the next scenario: the same labelled steps, far fewer idle
+    slots); None: one scan over every scenario at once (the records of finished walks' steps are then their frozen
+    states, not zeros; :func:`to_steps` reads the active steps only, the same either way)."""
     if mixing not in MIXINGS:
         raise ValueError(f"mixing {mixing!r} is not one of {', '.join(MIXINGS)}")
     num_steps = loop_length(protocol, scenarios)
     key = jax.random.wrap_key_data(jnp.asarray(key_data(key, "device teacher"), jnp.uint32))
-    out = _program(params, bank, scenarios, key, jnp.float32(beta), policy=policy, window=window.validate(),
-                   protocol=protocol, num_steps=num_steps, mixing=mixing, shared=bool(shared))
+    settings = dict(policy=policy, window=window.validate(), protocol=protocol, num_steps=num_steps, mixing=mixing,
+                    shared=bool(shared))
+    if slots is None:
+        out = _program(params, bank, scenarios, key, jnp.float32(beta), **settings)
+    else:
+        out = _stream_program(params, bank, scenarios, key, jnp.float32(beta), slots=int(slots), **settings)
     return Labelled(*(np.asarray(a) for a in out))
 
 
