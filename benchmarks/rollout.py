@@ -49,7 +49,7 @@ from jaxnav.errors import JaxnavError, cli_main  # noqa: E402
 from jaxnav.maps.mapio import load_pair  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402
 from jaxnav.sim.policy import Policy  # noqa: E402
-from jaxnav.sim.rollout import AXIS, CHUNK, lower_rollout, make_mesh  # noqa: E402
+from jaxnav.sim.rollout import AXIS, CHUNK, SLOTS, lower_rollout, make_mesh  # noqa: E402
 from jaxnav.sim.rules import Protocol  # noqa: E402
 from jaxnav.sim.sensing import OBS_SIZE, range_maps  # noqa: E402
 from jaxnav.testing.networks import numpy_policy  # noqa: E402
@@ -208,7 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=positive_int, default=512, help="step budget of every scenario")
     p.add_argument("--reference-sample", type=positive_int, default=32, help="scenarios for the NumPy reference")
     p.add_argument("--repeats", type=positive_int, default=3, help="timed runs (best kept)")
-    p.add_argument("--loop", choices=("while", "scan"), default="while")
+    p.add_argument("--loop", choices=("while", "scan", "stream"), default="while")
+    p.add_argument("--slots", type=positive_int, default=SLOTS, help="agents a device steps at once (loop=stream)")
     p.add_argument("--unroll", type=positive_int, default=1, help="scan unroll factor (loop=scan)")
     p.add_argument("--chunk", type=positive_int, default=CHUNK, help="most agents a device steps at once")
     p.add_argument("--policy", choices=("packed", "flax"), default="packed",
@@ -241,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     n = len(batch)
 
     timing = measure_rollout(policy, params, bank, batch, protocol, args.repeats, loop=args.loop, unroll=args.unroll,
-                             chunk=args.chunk)
+                             chunk=args.chunk, slots=args.slots)
     compile_s, run_s, agent_steps, outcome = timing.compile_s, min(timing.times), timing.agent_steps, timing.outcomes
     rate = agent_steps / run_s
 
@@ -288,6 +289,7 @@ def main(argv: list[str] | None = None) -> int:
         "budget_steps": args.steps,
         "agent_steps": agent_steps,
         "loop": args.loop,
+        "slots": args.slots if args.loop == "stream" else None,
         "unroll": args.unroll,
         "chunk": args.chunk,
         "load_average_1min": os.getloadavg()[0],
@@ -304,7 +306,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"source            {source}")
     print(f"scenarios         {n} on {bank.num_maps} maps ({bank.total_cells:,} cells, bank {result['bank_mb']:.0f} MiB)")
     print(f"network           LSTMCell(12) + Dense(8), {result['params']} weights, random ({policy.name})")
-    print(f"budget            {args.steps} steps, loop={args.loop}, unroll={args.unroll}, chunk={args.chunk}")
+    slots = f", slots={args.slots}" if args.loop == "stream" else ""
+    print(f"budget            {args.steps} steps, loop={args.loop}{slots}, unroll={args.unroll}, chunk={args.chunk}")
     print(f"devices           {len(devices)} x {devices[0].device_kind} ({os.cpu_count()} CPU cores, "
           f"load average {os.getloadavg()[0]:.1f})")
     print(f"compile           {compile_s:.2f} s")
