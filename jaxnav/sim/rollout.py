@@ -133,6 +133,28 @@ def _while_loop(batch_step, state, carry, num_steps: int):
     return state
 
 
+def next_rows(done, row, nxt, n: int):
+    """The streaming rule, one step (:func:`_stream_loop`, DAgger's device teacher): the slots whose walk is done
+    (``done`` bool[S]) take the next rows ``nxt, nxt + 1, ...`` in slot order while rows remain, the others idle.
+    ``row`` i32[S]: each slot's row (-1: idle); ``nxt`` i32[]: the first row not taken yet, of ``n``. Returns
+    ``(refill bool[S], taken i32[S] the row each refilled slot takes, clipped to a valid row, row', nxt')``."""
+    done_i = done.astype(jnp.int32)
+    new = nxt + jnp.cumsum(done_i) - 1
+    refill = done & (new < n)
+    row = jnp.where(done, jnp.where(refill, new, -1), row)
+    return refill, jnp.minimum(new, n - 1), row, jnp.minimum(nxt + jnp.sum(done_i), n)
+
+
+def take_rows(tree, idx):
+    """Every leaf of ``tree`` [N, ...] at rows ``idx`` i32[S]."""
+    return jax.tree_util.tree_map(lambda a: a[idx], tree)
+
+
+def where_rows(mask, a, b):
+    """Per leaf, ``a`` where ``mask`` (bool[S]) else ``b`` (leaves [S, ...])."""
+    return jax.tree_util.tree_map(lambda x, y: jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y), a, b)
+
+
 def _stream_loop(agent_step, policy: Policy, start: EnvState, keys, slots: int, num_steps: int,
                  record_cells: bool):
     """Every scenario of ``start`` (EnvState[N], the start states) stepped through ``slots`` agents: a slot steps its
@@ -147,14 +169,6 @@ def _stream_loop(agent_step, policy: Policy, start: EnvState, keys, slots: int, 
     n = start.done.shape[0]
     s = min(slots, n)
     init = policy.init_carry()
-
-    def take(tree, idx):
-        return jax.tree_util.tree_map(lambda a: a[idx], tree)
-
-    def where(mask, a, b):
-        return jax.tree_util.tree_map(lambda x, y: jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y),
-                                      a, b)
-
     vmapped = jax.vmap(agent_step, in_axes=(0, 0, 0, 0))
 
     def cond(loop_carry):
@@ -168,16 +182,14 @@ def _stream_loop(agent_step, policy: Policy, start: EnvState, keys, slots: int, 
             cells = cells.at[jnp.where(moving, row, n), state.steps].set(state.pos, mode="drop")
         done = state.done & (row >= 0)
         final = jax.tree_util.tree_map(lambda f, x: f.at[jnp.where(done, row, n)].set(x, mode="drop"), final, state)
-        new = nxt + jnp.cumsum(done.astype(jnp.int32)) - 1  # the finished slots take the next rows, in slot order
-        refill = done & (new < n)
-        state = where(refill, take(start, jnp.minimum(new, n - 1)), state)
+        refill, taken, row, nxt = next_rows(done, row, nxt, n)
+        state = where_rows(refill, take_rows(start, taken), state)
         carry = restart_where(refill, init, carry)
-        row = jnp.where(done, jnp.where(refill, new, -1), row)
-        return state, carry, row, jnp.minimum(nxt + jnp.sum(done.astype(jnp.int32)), n), final, cells
+        return state, carry, row, nxt, final, cells
 
     first = jnp.arange(s, dtype=jnp.int32)
     cells = jnp.broadcast_to(start.pos[:, None], (n, num_steps + 1, 2)) if record_cells else None
-    loop_carry = (take(start, first), _broadcast(init, s), first, jnp.int32(s), start, cells)
+    loop_carry = (take_rows(start, first), _broadcast(init, s), first, jnp.int32(s), start, cells)
     *_, final, cells = jax.lax.while_loop(cond, body, loop_carry)
     if record_cells:  # after its last step a walk stays where it ended
         after = jnp.arange(num_steps + 1, dtype=jnp.int32)[None, :] > final.steps[:, None]

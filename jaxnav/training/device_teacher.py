@@ -31,7 +31,7 @@ from jaxnav.agents import field as field_lib
 from jaxnav.agents.window import WindowConfig, empty_window
 from jaxnav.sim.bank import MapBank, ScenarioBatch
 from jaxnav.sim.policy import Policy, key_data, restart_where
-from jaxnav.sim.rollout import SLOTS, loop_length
+from jaxnav.sim.rollout import SLOTS, loop_length, next_rows, take_rows, where_rows
 from jaxnav.sim.rules import Protocol, choose_action, legal_moves, observe_state, reset, step
 
 MIXINGS = ("problem", "step")
@@ -106,9 +106,6 @@ def _stream_program(params, bank, scenarios, key, beta, *, policy, window, proto
     init = policy.init_carry()
     init_teacher = () if shared else empty_window(window)
 
-    def take(tree, idx):
-        return jax.tree_util.tree_map(lambda a: a[idx], tree)
-
     def broadcast(tree):
         return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (s,) + jnp.shape(x)), tree)
 
@@ -141,20 +138,17 @@ def _stream_program(params, bank, scenarios, key, beta, *, policy, window, proto
                rec[2].at[at].set(True, mode="drop"), rec[3].at[at].set(use, mode="drop"))
         done = state.done & (row >= 0)
         success = success.at[jnp.where(done, row, n)].set(state.success, mode="drop")
-        new = nxt + jnp.cumsum(done.astype(jnp.int32)) - 1
-        refill = done & (new < n)
-        fresh = take(start, jnp.minimum(new, n - 1))
-        state = jax.tree_util.tree_map(lambda a, b: jnp.where(refill.reshape((s,) + (1,) * (a.ndim - 1)), a, b),
-                                       fresh, state)
+        refill, taken, row, nxt = next_rows(done, row, nxt, n)
+        state = where_rows(refill, take_rows(start, taken), state)
         carry = restart_where(refill, init, carry)
         teacher = teacher if shared else restart_where(refill, init_teacher, teacher)
-        row = jnp.where(done, jnp.where(refill, new, -1), row)
-        return state, carry, teacher, row, jnp.minimum(nxt + jnp.sum(done.astype(jnp.int32)), n), success, rec
+        return state, carry, teacher, row, nxt, success, rec
 
     rec = (jnp.zeros((n, num_steps, 11), jnp.float32), jnp.zeros((n, num_steps), jnp.int32),
            jnp.zeros((n, num_steps), bool), jnp.zeros((n, num_steps), bool))
     first = jnp.arange(s, dtype=jnp.int32)
-    loop = (take(start, first), broadcast(init), broadcast(init_teacher), first, jnp.int32(s), start.success, rec)
+    loop = (take_rows(start, first), broadcast(init), broadcast(init_teacher), first, jnp.int32(s), start.success,
+            rec)
     *_, success, (obs, label, active, used) = jax.lax.while_loop(cond, body, loop)
     return obs, label, active, used, success
 
