@@ -80,7 +80,8 @@ def loop_length(protocol: Protocol, scenarios: ScenarioBatch, max_steps: int | N
     return -(-longest // STEP_BUCKET) * STEP_BUCKET
 
 
-def _broadcast(tree, n: int):
+def broadcast_rows(tree, n: int):
+    """Every leaf of ``tree`` (one agent's) repeated over ``n`` agents: [n, ...]."""
     return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), tree)
 
 
@@ -100,7 +101,7 @@ def agent_keys(key, rows):
     return jax.vmap(lambda r: jax.random.fold_in(key, r))(rows)
 
 
-def _start(bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol, num_steps: int) -> EnvState:
+def start_states(bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol, num_steps: int) -> EnvState:
     """The batched start states, each budget cut to the loop length."""
     state = jax.vmap(reset, in_axes=(None, 0, None))(bank, scenarios, protocol)
     budget = jnp.minimum(state.budget, num_steps)
@@ -189,7 +190,7 @@ def _stream_loop(agent_step, policy: Policy, start: EnvState, keys, slots: int, 
 
     first = jnp.arange(s, dtype=jnp.int32)
     cells = jnp.broadcast_to(start.pos[:, None], (n, num_steps + 1, 2)) if record_cells else None
-    loop_carry = (take_rows(start, first), _broadcast(init, s), first, jnp.int32(s), start, cells)
+    loop_carry = (take_rows(start, first), broadcast_rows(init, s), first, jnp.int32(s), start, cells)
     *_, final, cells = jax.lax.while_loop(cond, body, loop_carry)
     if record_cells:  # after its last step a walk stays where it ended
         after = jnp.arange(num_steps + 1, dtype=jnp.int32)[None, :] > final.steps[:, None]
@@ -200,18 +201,19 @@ def _stream_loop(agent_step, policy: Policy, start: EnvState, keys, slots: int, 
 def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, params, bank, key, chunk, slots=None):
     """The rollout of one chunk of ``(scenarios, rows)``, all agents at once (batched with vmap)."""
     scenarios, rows = chunk
-    state = _start(bank, scenarios, protocol, num_steps)
-    carry = _broadcast(policy.init_carry(), scenarios.map_index.shape[0])
+    state = start_states(bank, scenarios, protocol, num_steps)
     keys = agent_keys(key, rows)
     agent_step = functools.partial(_agent_step, policy, protocol, params, bank)
     vmapped = jax.vmap(agent_step, in_axes=(None, 0, 0, 0))
 
     def batch_step(t, state, carry):
         return vmapped(t, state, carry, keys)
-    cells = None
-    if loop == "stream":
+    if loop == "stream":  # the slots carry their own agents' state
         state, cells = _stream_loop(agent_step, policy, state, keys, slots, num_steps, record_cells)
-    elif loop == "scan":
+        return RolloutResult(state.success, state.collision, state.timeout, state.steps, state.length, cells)
+    carry = broadcast_rows(policy.init_carry(), scenarios.map_index.shape[0])
+    cells = None
+    if loop == "scan":
         state, path = _scan_loop(batch_step, state, carry, num_steps, record_cells, unroll)
         if record_cells:
             start = jnp.asarray(scenarios.start, jnp.int32)[None]

@@ -31,8 +31,8 @@ from jaxnav.agents import field as field_lib
 from jaxnav.agents.window import WindowConfig, empty_window
 from jaxnav.sim.bank import MapBank, ScenarioBatch
 from jaxnav.sim.policy import Policy, key_data, restart_where
-from jaxnav.sim.rollout import SLOTS, loop_length, next_rows, take_rows, where_rows
-from jaxnav.sim.rules import Protocol, choose_action, legal_moves, observe_state, reset, step
+from jaxnav.sim.rollout import SLOTS, broadcast_rows, loop_length, next_rows, start_states, take_rows, where_rows
+from jaxnav.sim.rules import Protocol, choose_action, legal_moves, observe_state, step
 
 MIXINGS = ("problem", "step")
 
@@ -47,36 +47,37 @@ class Labelled(NamedTuple):
     success: np.ndarray  # bool[N]: the walk reached its goal
 
 
-def _start(bank, scenarios, protocol, num_steps):
-    state = jax.vmap(reset, in_axes=(None, 0, None))(bank, scenarios, protocol)
-    budget = jnp.minimum(state.budget, num_steps)
-    timeout = ~state.success & (budget <= 0)
-    return state.replace(budget=budget, timeout=timeout, done=state.success | timeout)
+def _agent_step(params, bank, beta, policy, window, protocol, mixing, shared, t, state, carry, teacher, agent_key,
+                by_problem):
+    """One agent's step at its own step ``t`` (both programs): the learner's logits, the teacher's label (its own
+    window, or with ``shared`` the learner's window ``carry[0]``, the same settings, computed once), the executor's
+    coin, the move. Returns ``(state', carry', teacher', (obs, label, use))``."""
+    obs = observe_state(bank, state, protocol.range_cap)
+    legal = legal_moves(bank, state, protocol, obs)
+    step_key = jax.random.fold_in(agent_key, t)
+    carry, logits = policy.apply(params, carry, obs, jax.random.fold_in(step_key, 1))
+    teacher = () if shared else field_lib.step(window, teacher, obs)
+    label = choose_action(field_lib.field_logits(carry[0] if shared else teacher), legal, "masked")
+    own = choose_action(logits, legal, protocol.move_rule)
+    use = (jax.random.uniform(step_key) < beta) if mixing == "step" else by_problem
+    action = jnp.where(use, label, own)
+    return step(bank, state, action, protocol, legal), carry, teacher, (obs, label, use)
 
 
 @functools.partial(jax.jit, static_argnames=("policy", "window", "protocol", "num_steps", "mixing", "shared"))
 def _program(params, bank, scenarios, key, beta, *, policy, window, protocol, num_steps, mixing, shared):
     n = scenarios.map_index.shape[0]
-    state = _start(bank, scenarios, protocol, num_steps)
+    state = start_states(bank, scenarios, protocol, num_steps)
     agent_keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n, dtype=jnp.int32))
-    carry = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), policy.init_carry())
-    teacher = () if shared else jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)),
-                                                       empty_window(window))
+    carry = broadcast_rows(policy.init_carry(), n)
+    teacher = () if shared else broadcast_rows(empty_window(window), n)
     whole_walk = jax.vmap(lambda k: jax.random.uniform(k) < beta)(agent_keys)
+    agent_step = functools.partial(_agent_step, params, bank, beta, policy, window, protocol, mixing, shared)
 
     def agent(t, state, carry, teacher, agent_key, by_problem):
-        obs = observe_state(bank, state, protocol.range_cap)
-        legal = legal_moves(bank, state, protocol, obs)
-        step_key = jax.random.fold_in(agent_key, t)
-        carry, logits = policy.apply(params, carry, obs, jax.random.fold_in(step_key, 1))
-        # shared: the learner's own window (carry[0], the same settings) is the teacher's, computed once
-        teacher = () if shared else field_lib.step(window, teacher, obs)
-        label = choose_action(field_lib.field_logits(carry[0] if shared else teacher), legal, "masked")
-        own = choose_action(logits, legal, protocol.move_rule)
-        use = (jax.random.uniform(step_key) < beta) if mixing == "step" else by_problem
-        action = jnp.where(use, label, own)
         active = ~state.done
-        return step(bank, state, action, protocol, legal), carry, teacher, (obs, label, active, use & active)
+        state, carry, teacher, (obs, label, use) = agent_step(t, state, carry, teacher, agent_key, by_problem)
+        return state, carry, teacher, (obs, label, active, use & active)
 
     batch = jax.vmap(agent, in_axes=(None, 0, 0, 0, 0, 0))
 
@@ -100,28 +101,12 @@ def _stream_program(params, bank, scenarios, key, beta, *, policy, window, proto
     ``[row, step]`` (the scan's records on the active steps, bit for bit; zeros elsewhere)."""
     n = scenarios.map_index.shape[0]
     s = min(slots, n)
-    start = _start(bank, scenarios, protocol, num_steps)
+    start = start_states(bank, scenarios, protocol, num_steps)
     agent_keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n, dtype=jnp.int32))
     whole_walk = jax.vmap(lambda k: jax.random.uniform(k) < beta)(agent_keys)
     init = policy.init_carry()
     init_teacher = () if shared else empty_window(window)
-
-    def broadcast(tree):
-        return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (s,) + jnp.shape(x)), tree)
-
-    def agent(t, state, carry, teacher, agent_key, by_problem):
-        obs = observe_state(bank, state, protocol.range_cap)
-        legal = legal_moves(bank, state, protocol, obs)
-        step_key = jax.random.fold_in(agent_key, t)
-        carry, logits = policy.apply(params, carry, obs, jax.random.fold_in(step_key, 1))
-        teacher = () if shared else field_lib.step(window, teacher, obs)
-        label = choose_action(field_lib.field_logits(carry[0] if shared else teacher), legal, "masked")
-        own = choose_action(logits, legal, protocol.move_rule)
-        use = (jax.random.uniform(step_key) < beta) if mixing == "step" else by_problem
-        action = jnp.where(use, label, own)
-        return step(bank, state, action, protocol, legal), carry, teacher, (obs, label, use)
-
-    batch = jax.vmap(agent)
+    batch = jax.vmap(functools.partial(_agent_step, params, bank, beta, policy, window, protocol, mixing, shared))
 
     def cond(loop):
         return jnp.any(loop[3] >= 0)
@@ -147,8 +132,8 @@ def _stream_program(params, bank, scenarios, key, beta, *, policy, window, proto
     rec = (jnp.zeros((n, num_steps, 11), jnp.float32), jnp.zeros((n, num_steps), jnp.int32),
            jnp.zeros((n, num_steps), bool), jnp.zeros((n, num_steps), bool))
     first = jnp.arange(s, dtype=jnp.int32)
-    loop = (take_rows(start, first), broadcast(init), broadcast(init_teacher), first, jnp.int32(s), start.success,
-            rec)
+    loop = (take_rows(start, first), broadcast_rows(init, s), broadcast_rows(init_teacher, s), first, jnp.int32(s),
+            start.success, rec)
     *_, success, (obs, label, active, used) = jax.lax.while_loop(cond, body, loop)
     return obs, label, active, used, success
 
