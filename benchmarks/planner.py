@@ -82,7 +82,7 @@ from jaxnav.agents import field as F  # noqa: E402
 from jaxnav.agents import window as W  # noqa: E402
 from jaxnav.agents.config import ModelConfig  # noqa: E402
 from jaxnav.agents.networks import init_params, make_policy, param_count  # noqa: E402
-from jaxnav.cli import positive_int  # noqa: E402
+from jaxnav.cli import nonneg_float, nonneg_int, positive_int  # noqa: E402
 from jaxnav.errors import cli_main  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402
 from jaxnav.sim.rollout import lower_rollout  # noqa: E402
@@ -436,9 +436,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--folder", type=Path, default=default_folder(), help="rollout: Moving AI folder (default dao)")
     p.add_argument("--scenarios", type=positive_int, default=4096)
     p.add_argument("--steps", type=positive_int, default=128, help="rollout: step budget of every scenario")
-    p.add_argument("--budget-factor", type=float, default=0.0,
+    p.add_argument("--budget-factor", type=nonneg_float, default=0.0,
                    help="rollout: instead of --steps, each problem's budget is this times its A* steps (0: off)")
-    p.add_argument("--stream-slots", type=int, default=0,
+    p.add_argument("--stream-slots", type=nonneg_int, default=0,
                    help="rollout: also the lstm and the planner agent with loop=stream through this many slots (0: off)")
     p.add_argument("--size", type=positive_int, default=32, help="window size M (agent and teacher)")
     p.add_argument("--sweeps", type=positive_int, default=4, help="field sweeps K a step (agent and teacher)")

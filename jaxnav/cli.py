@@ -62,6 +62,11 @@ def positive_float(text: str) -> float:
     return _checked(text, float, lambda v: math.isfinite(v) and v > 0, "a positive number")
 
 
+def nonneg_float(text: str) -> float:
+    """A finite number >= 0."""
+    return _checked(text, float, lambda v: math.isfinite(v) and v >= 0, "a finite number >= 0")
+
+
 def existing_folder(text: str, what: str = "folder") -> Path:
     """A path to an existing folder (``what`` names it in the message, e.g. "maps folder")."""
     path = Path(text)
