@@ -29,7 +29,10 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
 # at either level), compiled in about two thirds of the time. Bit-for-bit checks against the NumPy twins hold at both
 # levels (the suite passes at the default level too: `JAXNAV_TEST_XLA_OPT=2 python -m pytest -n 2`). Inherited by the
 # workers and every subprocess a test starts, before jax makes its backend.
-_OPT_FLAG = f"--xla_backend_optimization_level={os.environ.get('JAXNAV_TEST_XLA_OPT', '0')}"
+_OPT_LEVEL = os.environ.get("JAXNAV_TEST_XLA_OPT", "0")
+if _OPT_LEVEL not in ("0", "1", "2", "3"):
+    raise SystemExit(f"error: JAXNAV_TEST_XLA_OPT must be 0, 1, 2 or 3 (XLA's LLVM optimization level), got {_OPT_LEVEL!r}")
+_OPT_FLAG = f"--xla_backend_optimization_level={_OPT_LEVEL}"
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_OPT_FLAG}".strip()
 
