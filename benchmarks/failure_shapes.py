@@ -20,7 +20,7 @@ from jaxnav.training.runs import load_run
 
 run = load_run(sys.argv[1])
 name = run.config.models[0].model_key
-policy, params = run.agents[name]
+policy, params = run.agents[name].policy, run.agents[name].params
 fams = {"dao": sorted(glob.glob("/work/shared/movingai/dao/*.scen"))[::20][:8],
         "maze-8": sorted(glob.glob("/work/shared/movingai/maze/maze512-8-*.scen"))[:4],
         "random-25": sorted(glob.glob("/work/shared/movingai/random/random512-25-*.scen"))[:4]}

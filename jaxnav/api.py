@@ -16,48 +16,17 @@ from __future__ import annotations
 import dataclasses
 import functools
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from jaxnav.agents.registry import PlannerAgent, agent_names, build_agent
+from jaxnav.agents.registry import Agent, agent_names, build_agent
 from jaxnav.errors import InputError, JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.sim.bank import MapBank, ScenarioBatch, build_bank
 from jaxnav.sim.gymnax_env import Observation, grids_of, make, protocol_of
-from jaxnav.sim.policy import Policy, sampling
-from jaxnav.sim.rules import Protocol, choose_action, step_budget
+from jaxnav.sim.rules import Protocol, step_budget
 
-# ---------------------------------------------------------------------------- agents
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Agent:
-    """A trained agent: its :class:`~jaxnav.sim.policy.Policy` (static) and its parameters (a pytree)."""
-
-    name: str
-    policy: Policy
-    params: Any
-    run: Path | None = None
-
-    def init_carry(self):
-        """The carry of one agent at the start of a path."""
-        return self.policy.init_carry()
-
-    def act(self, params, carry, obs, key, action_mask=None, move_rule: str = "masked"):
-        """``(carry, action i32[])``: one step of ONE agent (vmap it). ``obs``: f32[11] or an
-        :class:`~jaxnav.sim.gymnax_env.Observation`; the move is the most probable legal one (``action_mask``
-        bool[8], default the observation's mask, else "range > 0") or, with ``move_rule="argmax"``, the most
-        probable one."""
-        if isinstance(obs, Observation):
-            obs, action_mask = obs.vector, obs.action_mask if action_mask is None else action_mask
-        carry, logits = self.policy.apply(params, carry, obs, key)
-        legal = obs[:8] > 0 if action_mask is None else action_mask
-        return carry, choose_action(logits, legal, move_rule)
-
-    def sampling(self, temperature: float = 1.0) -> Agent:
-        """This agent choosing by sampling its softmax (logits / temperature) instead of taking the argmax."""
-        return dataclasses.replace(self, name=f"{self.name}-sampling", policy=sampling(self.policy, temperature))
+# ---------------------------------------------------------------------------- agents (jaxnav.agents.registry.Agent)
 
 
 def _run_task(run_dir: Path) -> str | None:
@@ -90,8 +59,7 @@ def load_agent(run_dir, name: str | None = None) -> Agent:
         name = next(iter(run.agents))
     if name not in run.agents:
         raise JaxnavError(f"{run_dir}: no model {name!r} (models: {', '.join(run.agents)})")
-    policy, params = run.agents[name]
-    return Agent(name=name, policy=policy, params=params, run=run_dir)
+    return run.agents[name]
 
 
 # ---------------------------------------------------------------------------- problems
@@ -240,17 +208,17 @@ def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome
         if built is None:
             raise InputError(f"rollout: unknown planner {agent!r} (planners: {', '.join(agent_names())}; or an agent "
                              f"from jaxnav.load_agent)")
-        if isinstance(built, PlannerAgent):
-            from jaxnav.planning.online import as_rollout_result, run_problems
-
-            b = problems.batch
-            result = as_rollout_result(run_problems(built.name, list(problems.grids), b.map_index, b.start, b.goal,
-                                                    b.astar_steps, proto, record_cells=True))
-            return _outcome(built.name, result, problems)
-        agent = Agent(name=agent, policy=built[0], params=built[1])
+        agent = built
     if not isinstance(agent, Agent):
         raise InputError(f"rollout: agent must be a jaxnav.Agent (jaxnav.load_agent) or a planner name, got "
                          f"{type(agent).__name__}")
+    if agent.on_host:
+        from jaxnav.planning.online import as_rollout_result, run_problems
+
+        b = problems.batch
+        result = as_rollout_result(run_problems(agent.name, list(problems.grids), b.map_index, b.start, b.goal,
+                                                b.astar_steps, proto, record_cells=True))
+        return _outcome(agent.name, result, problems)
     result = batched_rollout(agent.policy, agent.params, problems.bank, problems.batch, proto, record_cells=True,
                              loop="stream", key=key)
     return _outcome(agent.name, result, problems)

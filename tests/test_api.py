@@ -382,7 +382,7 @@ def test_rollout_of_the_planners_by_name():
 
 
 def test_agent_names_are_the_one_registry():
-    from jaxnav.agents.registry import PlannerAgent, build_agent
+    from jaxnav.agents.registry import Agent, build_agent
     from jaxnav.evaluation.experiments import select_agents
     from jaxnav.planning.online import PLANNERS
 
@@ -390,10 +390,14 @@ def test_agent_names_are_the_one_registry():
     assert names == (*PLANNERS, "window-field-mM-kK")
     assert {"greedy", "bug2", "lrta", "dstar-lite", "replan-astar"} <= set(names)
     for name in PLANNERS:  # the library and the evaluation build the same agent of a name
-        assert build_agent(name) == PlannerAgent(name) == select_agents({}, [name])[name]
-    policy, params = build_agent("window-field-m16-k4")
-    assert policy.name == "window-field-m16-k4" and params == {}
-    assert select_agents({}, ["window-field-m16-k4"])["window-field-m16-k4"][0].name == policy.name
+        assert build_agent(name) == Agent(name) == select_agents({}, [name])[name]
+        assert build_agent(name).on_host and build_agent(name).policy is None
+    device = build_agent("window-field-m16-k4")
+    assert isinstance(device, jaxnav.Agent) and not device.on_host
+    assert device.name == device.policy.name == "window-field-m16-k4" and device.params == {}
+    assert select_agents({}, ["window-field-m16-k4"])["window-field-m16-k4"].policy.name == device.policy.name
+    with pytest.raises(JaxnavError, match="'dstar-lite' is a classic planner run on the host"):
+        build_agent("dstar-lite").init_carry()
     assert build_agent("window-field-m16") is None and build_agent("astar") is None
 
 

@@ -168,7 +168,7 @@ def test_memory_per_agent_and_name():
     assert F.field_name(cfg) == "window-field-m32-k4-c32x8k2w1"
     from jaxnav.agents.registry import window_field_agent
 
-    policy, _ = window_field_agent(F.field_name(cfg))  # the evaluation's name for it builds the same planner
+    policy = window_field_agent(F.field_name(cfg)).policy  # the evaluation's name for it builds the same planner
     assert policy.name == F.field_name(cfg)
     with pytest.raises(ConfigError, match="window.coarse.block"):
         window_field_agent("window-field-m32-k4-c32x3k2w1")

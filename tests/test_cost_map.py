@@ -137,8 +137,8 @@ def test_the_evaluation_names_a_runs_costed_window_and_refuses_others():
     windows = run_windows(run)
     assert list(windows) == ["window-field-m16-k2-costed"]
     agents = select_agents({}, ["window-field-m16-k2-costed", "window-field-m16-k2"], windows)
-    assert agents["window-field-m16-k2-costed"][0].name == "window-field-m16-k2-costed"
-    assert agents["window-field-m16-k2"][0].name == "window-field-m16-k2"  # the free-space one stays generic
+    assert agents["window-field-m16-k2-costed"].policy.name == "window-field-m16-k2-costed"
+    assert agents["window-field-m16-k2"].policy.name == "window-field-m16-k2"  # the free-space one stays generic
     with pytest.raises(ConfigError, match="window-field-m32-k2-costed") as err:
         select_agents({}, ["window-field-m32-k2-costed"], windows)
     assert "\n" not in str(err.value)

@@ -162,7 +162,7 @@ def test_a_dagger_run_with_the_device_teacher_resumes_to_identical_parameters(tm
     assert 0 < rounds[0]["teacher_steps"] < rounds[0]["new_steps"]  # a coin per step: both executed
     copy = rewound_copy(out, tmp_path / "b", keep_through=1)
     train.run(cfg, copy, resume=True, streams=streams, progress=False, log=lambda m: None)
-    a, b = runs.load_run(out).agents[model.model_key][1], runs.load_run(copy).agents[model.model_key][1]
+    a, b = runs.load_run(out).agents[model.model_key].params, runs.load_run(copy).agents[model.model_key].params
     before = init_params(model, jax.random.key(0))
     assert jax.tree_util.tree_structure(a) == jax.tree_util.tree_structure(before)
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):

@@ -225,7 +225,7 @@ def test_ppo_training_across_two_processes_killed_and_resumed_equals_two_devices
 
     from jaxnav.training.runs import load_run
 
-    a, b = (load_run(tmp_path / name).agents["lstm"][1] for name in ("one", "two"))
+    a, b = (load_run(tmp_path / name).agents["lstm"].params for name in ("one", "two"))
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=2e-4, atol=2e-5)
     lines = [[json.loads(x) for x in (tmp_path / name / "metrics.jsonl").read_text().splitlines()]

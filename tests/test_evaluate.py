@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import jaxnav.evaluate as evaluate_cmd
-from jaxnav.agents.registry import PlannerAgent
+from jaxnav.agents.registry import Agent
 from jaxnav.errors import JaxnavError
 from jaxnav.evaluation import experiments as ev
 from jaxnav.evaluation import problems as probs
@@ -272,7 +272,7 @@ def test_family_table_on_open_maps(tiny_maps):
     its averages equal A*'s and the scenario file's; the paper rule's A* averages are over
     the agent's solved problems."""
     families = probs.discover_families([tiny_maps])
-    agents = {"greedy": (greedy_policy(), {"gain": jnp.float32(1.0)})}
+    agents = {"greedy": Agent("greedy", greedy_policy(), {"gain": jnp.float32(1.0)})}
     settings = ev.EvalSettings(paths_per_map=6, maps_per_family=2, max_length=300, time_paths=2, timing_batch=32)
     [res] = ev.evaluate_protocol(ev.protocol_spec("strict"), families, agents, settings, solvers.BankCache(solvers.MapCache()))
     assert len(res.problems) == 12
@@ -288,7 +288,7 @@ def test_family_table_on_open_maps(tiny_maps):
                for c, s, g in zip(cells, res.problems.start, res.problems.goal))
 
     # A policy that always goes east fails most problems; the paper protocol averages over successes.
-    east = {"east": (Policy("east", lambda: (), lambda p, c, o, k: (c, jnp.eye(8)[0])), {})}
+    east = {"east": Agent("east", Policy("east", lambda: (), lambda p, c, o, k: (c, jnp.eye(8)[0])), {})}
     [paper] = ev.evaluate_protocol(ev.protocol_spec("paper"), families, east, settings, solvers.BankCache(solvers.MapCache()),
                                    timing=False)
     out = paper.outcomes["east"]
@@ -307,7 +307,7 @@ def east_policy() -> Policy:
 
 def test_protocol_pieces(tiny_maps):
     families = probs.discover_families([tiny_maps])
-    agents = {"east": (east_policy(), {})}
+    agents = {"east": Agent("east", east_policy(), {})}
     settings = ev.EvalSettings(paths_per_map=5, maps_per_family=2, piece_paths=30, time_paths=0)
     labels = [label for label, _, _ in ev.piece_variants(300)]
     assert len(labels) == len(set(labels)) == 12
@@ -461,12 +461,13 @@ def test_cli_unknown_agent(tiny_run, tiny_maps, capsys):
 
 
 def test_select_agents():
-    models = {"lstm": ("policy", "params"), "mlp": ("p2", "q2")}
+    models = {"lstm": Agent("lstm", east_policy(), {"w": 1}), "mlp": Agent("mlp", east_policy(), {"w": 2})}
     default = ev.select_agents(models)
     assert list(default) == ["lstm", "mlp", "greedy", "bug2", "lrta", "dstar-lite"]
-    assert default["lstm"] == models["lstm"] and default["bug2"] == PlannerAgent("bug2")
+    assert default["lstm"] is models["lstm"] and default["bug2"] == Agent("bug2") and default["bug2"].on_host
     chosen = ev.select_agents(models, ["astar", "replan-astar", "mlp"])
-    assert list(chosen) == ["replan-astar", "mlp"] and solvers.is_planner(chosen["replan-astar"])
+    assert list(chosen) == ["replan-astar", "mlp"] and chosen["replan-astar"].on_host and not chosen["mlp"].on_host
+    assert list(ev.models_only(chosen)) == ["mlp"]
     with pytest.raises(JaxnavError, match="unknown agent 'gpt'"):
         ev.select_agents(models, ["gpt"])
 
@@ -493,7 +494,7 @@ def test_planners_through_the_harness_equal_run_problems(tiny_maps):
     from jaxnav.planning.online import as_rollout_result, run_problems
 
     families = probs.discover_families([tiny_maps])
-    agents = {"lrta": PlannerAgent("lrta"), "dstar-lite": PlannerAgent("dstar-lite")}
+    agents = {"lrta": Agent("lrta"), "dstar-lite": Agent("dstar-lite")}
     settings = ev.EvalSettings(paths_per_map=6, maps_per_family=2, max_length=300, time_paths=1, timing_batch=8)
     cache = solvers.MapCache()
     for protocol in ("strict", "paper"):
@@ -522,7 +523,7 @@ def test_planners_through_the_harness_equal_run_problems(tiny_maps):
 
 def test_planner_curves_use_fewer_problems(tiny_maps):
     families = probs.discover_families([tiny_maps])
-    agents = {"lstm_like": (greedy_policy(), {"gain": jnp.float32(1.0)}), "greedy": PlannerAgent("greedy")}
+    agents = {"lstm_like": Agent("lstm_like", greedy_policy(), {"gain": jnp.float32(1.0)}), "greedy": Agent("greedy")}
     settings = ev.EvalSettings(curve_lengths=(5.0, 20.0), curve_paths=30, planner_curve_paths=4)
     points, timings = ev.success_curves(ev.protocol_spec("strict"), families, {"tiny": (0, 1)}, agents, settings,
                                         solvers.BankCache(solvers.MapCache()))

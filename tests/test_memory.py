@@ -206,7 +206,7 @@ def test_memory_model_trains_saves_and_loads(tmp_path):
     assert C.load_yaml(out / "config.yaml") == cfg and loaded.model_configs[CFG.model_key].memory == SMALL
     lines = loaded.metrics
     assert lines[-1]["train_loss"] < lines[0]["train_loss"]
-    policy, params = loaded.agents[CFG.model_key]
+    params = loaded.agents[CFG.model_key].params
     s = streams.val
     seqs = make_sequences(s.obs, s.action, s.path_start, 32)
     acc = train.loss_accuracy(jax.jit(functools.partial(train.eval_stats, train.model_forward(CFG)))(params, seqs))[1]

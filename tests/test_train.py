@@ -225,7 +225,9 @@ def test_summary_accuracy_is_recomputable_from_saved_params(finished_run):
     assert set(loaded.agents) == {"lstm", "mlp"}
     s = tiny_streams().val
     seqs = make_sequences(s.obs, s.action, s.path_start, 32)
-    for key, (policy, params) in loaded.agents.items():
+    for key, agent in loaded.agents.items():
+        policy, params = agent.policy, agent.params
+        assert agent.name == key and agent.run == out
         assert policy.name == key
         acc = train.loss_accuracy(jax.jit(functools.partial(train.eval_stats, train.model_forward(loaded.model_configs[key])))(params, seqs))[1]
         assert acc == pytest.approx(summary["models"][key]["val_accuracy"], abs=1e-9)
@@ -277,7 +279,7 @@ def test_in_process_resume_from_an_earlier_checkpoint_matches(finished_run, tmp_
     assert summary["models"]["mlp"]["val_accuracy"] == runs.load_run(out).summary["models"]["mlp"]["val_accuracy"]
     a, b = runs.load_run(out).agents, runs.load_run(copy).agents
     for key in a:
-        for x, y in zip(jax.tree_util.tree_leaves(a[key][1]), jax.tree_util.tree_leaves(b[key][1])):
+        for x, y in zip(jax.tree_util.tree_leaves(a[key].params), jax.tree_util.tree_leaves(b[key].params)):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     assert len(runs.read_metrics(copy / "metrics.jsonl")) == 6
 
@@ -305,7 +307,7 @@ def test_resume_skips_a_damaged_checkpoint_and_fails_when_all_are(finished_run, 
     assert any(f"checkpoints/{steps[-1]}" in n and "trying the previous checkpoint" in n for n in notes)
     a, b = runs.load_run(out).agents, runs.load_run(copy).agents
     for key in a:
-        for x, y in zip(jax.tree_util.tree_leaves(a[key][1]), jax.tree_util.tree_leaves(b[key][1])):
+        for x, y in zip(jax.tree_util.tree_leaves(a[key].params), jax.tree_util.tree_leaves(b[key].params)):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     for step in sorted(int(p.name) for p in (copy / "checkpoints").iterdir() if p.name.isdigit()):
         damage(step)
@@ -375,7 +377,7 @@ def test_sigkilled_run_resumes_to_identical_parameters(tiny_maps, tmp_path):
 
     a, b = runs.load_run(killed), runs.load_run(reference)
     for key in ("lstm",):
-        for x, y in zip(jax.tree_util.tree_leaves(a.agents[key][1]), jax.tree_util.tree_leaves(b.agents[key][1])):
+        for x, y in zip(jax.tree_util.tree_leaves(a.agents[key].params), jax.tree_util.tree_leaves(b.agents[key].params)):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
         assert a.summary["models"][key]["val_accuracy"] == b.summary["models"][key]["val_accuracy"]
     assert [m["step"] for m in a.metrics] == list(range(1, 26))

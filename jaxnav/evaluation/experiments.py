@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.agents.registry import WINDOW_FIELD_NAME, build_agent, planner_names
+from jaxnav.agents.registry import WINDOW_FIELD_NAME, Agent, build_agent, planner_names
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.evaluation.problems import (
     SamplingRule,
@@ -42,7 +42,6 @@ from jaxnav.evaluation.solvers import (
     Outcomes,
     Packed,
     astar_steps,
-    is_planner,
     pack_families,
     planner_cells,
     rollout_success,
@@ -160,9 +159,9 @@ def run_windows(run) -> dict[str, object]:
     return {field_name(w): w for w in windows if w.unknown_cost}
 
 
-def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = None,
-                  windows: Mapping[str, object] | None = None) -> dict[str, object]:
-    """``{name: (Policy, params) or PlannerAgent}``: the run's ``models`` and planners named in ``names``
+def select_agents(models: Mapping[str, Agent], names: Sequence[str] | None = None,
+                  windows: Mapping[str, object] | None = None) -> dict[str, Agent]:
+    """``{name: Agent}``: the run's ``models`` and planners named in ``names``
     (default: every model plus :data:`DEFAULT_PLANNERS`; a classic planner or ``window-field-mM-kK``: the agent of
     :func:`jaxnav.agents.registry.build_agent`; a name of ``windows`` (:func:`run_windows`): the planner on that
     window, its cost map included); ``astar`` is always the reference and may be named; an unknown name is a
@@ -171,7 +170,7 @@ def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = Non
     planners = planner_names()
     if names is None:
         names = list(models) + list(DEFAULT_PLANNERS)
-    out: dict[str, object] = {}
+    out: dict[str, Agent] = {}
     for name in names:
         if name == "astar":
             continue
@@ -182,7 +181,7 @@ def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = Non
         elif name in windows:
             from jaxnav.agents.field import field_policy
 
-            out[name] = field_policy(windows[name]), {}
+            out[name] = Agent(name, field_policy(windows[name]), {})
         elif (agent := build_agent(name)) is not None:
             out[name] = agent
         else:
@@ -191,9 +190,10 @@ def select_agents(models: Mapping[str, tuple], names: Sequence[str] | None = Non
     return out
 
 
-def models_only(agents: Mapping[str, object]) -> dict[str, tuple]:
-    """The trained models among ``agents`` (the protocol pieces measure only those)."""
-    return {k: v for k, v in agents.items() if not is_planner(v)}
+def models_only(agents: Mapping[str, Agent]) -> dict[str, Agent]:
+    """The agents stepped on the device among ``agents`` (trained models and device planners; the protocol pieces
+    measure only those)."""
+    return {k: v for k, v in agents.items() if not v.on_host}
 
 
 def example_rows(out: Outcomes, successes: int = 2, failures: int = 4) -> list[int]:
@@ -209,7 +209,7 @@ def _generous(spec: ProtocolSpec, factor: float):
     return dataclasses.replace(spec.protocol, name=f"{spec.protocol.name}-{factor:g}x", budget_factor=float(factor))
 
 
-def evaluate_protocol(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], agents: Mapping[str, tuple],
+def evaluate_protocol(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], agents: Mapping[str, Agent],
                       settings: EvalSettings, banks: BankCache, timing: bool = True) -> list[FamilyResult]:
     """The tables of one protocol: A* and every agent on the same sampled problems of each
     family; all families' problems go through each agent as one batch."""
@@ -233,16 +233,16 @@ def evaluate_protocol(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]]
     per_agent = {}
     bar = progress_bar(list(agents.items()), desc=f"{spec.name}: agents", enabled=None, leave=False)
     for name, agent in bar:
-        if is_planner(agent):
+        if agent.on_host:
             outs = run_planner_agent(name, parts, cache, budget_steps, spec.protocol)
             more = (None if generous is None else
                     [o.success for o in run_planner_agent(name, parts, cache, budget_steps, generous)])
         else:
-            policy, params = agent
-            outs = run_agent(name, policy, params, packed, spec.protocol,
+            agent = dataclasses.replace(agent, name=name)
+            outs = run_agent(agent, packed, spec.protocol,
                              timing=(settings.time_paths, settings.timing_batch)
                              if timing and settings.time_paths else None)
-            more = None if generous is None else rollout_success(policy, params, packed, generous)
+            more = None if generous is None else rollout_success(agent.policy, agent.params, packed, generous)
         if more is not None:
             outs = [dataclasses.replace(o, generous=g, generous_factor=float(settings.generous_factor))
                     for o, g in zip(outs, more)]
@@ -252,7 +252,7 @@ def evaluate_protocol(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]]
     for i in range(len(parts)):
         rows = example_rows(per_agent[lead][i] if lead is not None else astar_outs[i])
         for name, agent in agents.items():
-            if is_planner(agent):
+            if agent.on_host:
                 cells = planner_cells(name, parts[i], cache, budget_steps[i], spec.protocol, rows)
                 per_agent[name][i] = dataclasses.replace(per_agent[name][i], cells=cells)
     results = []
@@ -297,7 +297,7 @@ def _family_scens(cache: MapCache, families: Mapping[str, Sequence[Path]], maps:
 
 
 def protocol_pieces(families: Mapping[str, Sequence[Path]], maps: Mapping[str, Sequence[int]],
-                    agents: Mapping[str, tuple], settings: EvalSettings, banks: BankCache,
+                    agents: Mapping[str, Agent], settings: EvalSettings, banks: BankCache,
                     variants: Sequence[tuple] | None = None) -> list[dict]:
     """What moves the numbers: every agent under each protocol of ``variants`` (default
     :func:`piece_variants`), on the same pooled problems per sampling rule (up to
@@ -318,8 +318,8 @@ def protocol_pieces(families: Mapping[str, Sequence[Path]], maps: Mapping[str, S
         packed = pools[rule]
         if packed is None:
             continue
-        for name, (policy, params) in agents.items():
-            res, compile_s, run_s = timed_rollout(policy, params, packed.bank, packed.batch, protocol)
+        for name, agent in agents.items():
+            res, compile_s, run_s = timed_rollout(agent.policy, agent.params, packed.bank, packed.batch, protocol)
             for part, sl in zip(packed.parts, packed.slices):
                 out = Outcomes(name, res.success[sl], res.collision[sl], res.timeout[sl],
                                np.asarray(res.length[sl], np.float64), np.asarray(res.steps[sl], np.float64),
@@ -343,7 +343,7 @@ def direction_breakdown(problems: Problems, success) -> list[list[int]]:
 
 
 def success_curves(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], maps: Mapping[str, Sequence[int]],
-                   agents: Mapping[str, tuple], settings: EvalSettings, banks: BankCache) -> tuple[list, list[dict]]:
+                   agents: Mapping[str, Agent], settings: EvalSettings, banks: BankCache) -> tuple[list, list[dict]]:
     """Success rate vs maximum optimal path length (Figures 8, 9) for every agent and family:
     ``(curve points, timings)``; each point from up to ``curve_paths`` problems (a planner: up to
     ``planner_curve_paths``, the first ones of the same nested draw), all families and limits in one batch per
@@ -373,7 +373,7 @@ def success_curves(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], m
     packed = pack_families(parts, steps, banks) if models_only(agents) else None
     points, timings = [], []
     for name, agent in agents.items():
-        if is_planner(agent):
+        if agent.on_host:
             planner_draw = planner_draw or draw(few)
             t0 = time.perf_counter()
             outs = run_planner_agent(name, planner_draw[0], cache, planner_draw[2], spec.protocol)
@@ -381,13 +381,12 @@ def success_curves(spec: ProtocolSpec, families: Mapping[str, Sequence[Path]], m
             per_part = [(o.success, o.length) for o in outs]
             n_all = sum(len(p) for p in planner_draw[0])
         else:
-            policy, params = agent
-            res, compile_s, run_s = timed_rollout(policy, params, packed.bank, packed.batch, spec.protocol)
+            res, compile_s, run_s = timed_rollout(agent.policy, agent.params, packed.bank, packed.batch, spec.protocol)
             per_part = [(res.success[sl], np.asarray(res.length[sl], np.float64)) for sl in packed.slices]
             n_all = len(packed.batch)
         timings.append({"agent": name, "problems": n_all, "compile_s": compile_s, "run_s": run_s,
                         "families": [p.family for p in parts]})
-        mine = zip(planner_draw[0], per_part, planner_draw[1]) if is_planner(agent) else zip(parts, per_part, indices)
+        mine = zip(planner_draw[0], per_part, planner_draw[1]) if agent.on_host else zip(parts, per_part, indices)
         for part, (success, length), index in mine:
             success = np.asarray(success, bool)
             for limit in limits:
@@ -442,7 +441,7 @@ def default_test_maps(progress: bool = True) -> list[Path]:
 
 
 def load_agents(run_dir: str | Path):
-    """``(run, {name: (Policy, params)})`` of a finished run folder (one-line error when it is not one)."""
+    """``(run, {name: Agent})`` of a finished run folder (one-line error when it is not one)."""
     from jaxnav.training.runs import load_run
 
     run_dir = Path(run_dir)
@@ -455,7 +454,7 @@ def load_agents(run_dir: str | Path):
 SAFETY_MODES = ("as-trained", "on", "off", "both")
 
 
-def with_safety(run, models: Mapping[str, tuple], mode: str = "as-trained") -> dict[str, tuple]:
+def with_safety(run, models: Mapping[str, Agent], mode: str = "as-trained") -> dict[str, Agent]:
     """``models`` (:func:`load_agents`'s) with each model's own safety (``ModelConfig.safe_moves``:
     :func:`jaxnav.sim.policy.safe`) as ``mode`` says: ``as-trained`` (the run's config), ``on``, ``off``, or ``both``
     (the model as trained beside its twin with the flag flipped). A model whose flag the evaluation changed is named
@@ -466,20 +465,21 @@ def with_safety(run, models: Mapping[str, tuple], mode: str = "as-trained") -> d
         return dict(models)
     from jaxnav.agents.networks import make_policy
 
-    out: dict[str, tuple] = {}
+    out: dict[str, Agent] = {}
     for cfg in run.config.models:
-        key, (policy, params) = cfg.model_key, models[cfg.model_key]
+        key, agent = cfg.model_key, models[cfg.model_key]
         flags = {"on": (True,), "off": (False,), "both": (cfg.safe_moves, not cfg.safe_moves)}[mode]
         for flag in flags:
             if flag == cfg.safe_moves:
-                out[key] = policy, params
+                out[key] = agent
             else:
-                out[f"{key}-{'safe' if flag else 'unsafe'}"] = make_policy(
-                    dataclasses.replace(cfg, safe_moves=flag, name=f"{key}-{'safe' if flag else 'unsafe'}")), params
+                name = f"{key}-{'safe' if flag else 'unsafe'}"
+                out[name] = dataclasses.replace(
+                    agent, name=name, policy=make_policy(dataclasses.replace(cfg, safe_moves=flag, name=name)))
     return out
 
 
-def with_safety_names(names: Sequence[str] | None, models: Mapping[str, tuple]) -> list[str] | None:
+def with_safety_names(names: Sequence[str] | None, models: Mapping[str, Agent]) -> list[str] | None:
     """``names`` (``--agents``) with each model name replaced by its keys in ``models`` (:func:`with_safety`'s):
     ``lstm`` stands for ``lstm`` and ``lstm-safe`` under ``both``, for ``lstm-safe`` alone under ``on``."""
     if names is None:
@@ -551,7 +551,7 @@ class Evaluation:
         return "; ".join(parts) if parts else None
 
 
-def evaluate(agents: Mapping[str, tuple], families: Mapping[str, Sequence[Path]], protocols: Sequence[str],
+def evaluate(agents: Mapping[str, Agent], families: Mapping[str, Sequence[Path]], protocols: Sequence[str],
              settings: EvalSettings, curves: bool = False, pieces: bool = False, timing: bool = True) -> Evaluation:
     """Every protocol's tables (and optionally curves and pieces) over ``families``; no files written."""
     cache = MapCache()

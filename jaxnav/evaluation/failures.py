@@ -51,9 +51,9 @@ def diagnose_run(run_dir: str | Path) -> dict:
     run = load_run(run_dir)
     val = train.load_streams(run.config.data, progress=False).val
     out = {}
-    for name, (policy, params) in run.agents.items():
-        forward = jax.jit(train.policy_forward(policy))
-        logits = np.asarray(forward(params, jnp.asarray(val.obs)[None], jnp.asarray(val.path_start)[None]))[0]
+    for name, agent in run.agents.items():
+        forward = jax.jit(train.policy_forward(agent.policy))
+        logits = np.asarray(forward(agent.params, jnp.asarray(val.obs)[None], jnp.asarray(val.path_start)[None]))[0]
         out[name] = diagnose_logits(logits, val.obs, val.action, val.path_start)
     return out
 

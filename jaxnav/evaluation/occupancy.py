@@ -87,16 +87,17 @@ def planner_success(cfg, params, bank, batch) -> dict:
     (:func:`jaxnav.agents.occupancy.prior_field_policy`), the same problems."""
     from jaxnav.agents.field import field_policy
     from jaxnav.agents.occupancy import prior_field_policy
+    from jaxnav.agents.registry import Agent
     from jaxnav.sim.rollout import rollout
     from jaxnav.sim.rules import Protocol
 
-    runs = {"free-space": (field_policy(cfg.window), {})}
+    runs = [Agent("free-space", field_policy(cfg.window), {})]
     for price in cfg.prices:
-        runs[f"occupancy x{price:g}"] = (prior_field_policy(cfg.window, cfg.occupancy, price), params)
+        runs.append(Agent(f"occupancy x{price:g}", prior_field_policy(cfg.window, cfg.occupancy, price), params))
     out = {}
-    for name, (policy, p) in runs.items():
-        res = rollout(policy, p, bank, batch, Protocol.strict(), loop="stream")
-        out[name] = {"success": float(np.mean(np.asarray(res.success))),
+    for agent in runs:
+        res = rollout(agent.policy, agent.params, bank, batch, Protocol.strict(), loop="stream")
+        out[agent.name] = {"success": float(np.mean(np.asarray(res.success))),
                      "collisions": int(np.sum(np.asarray(res.collision)))}
     return out
 

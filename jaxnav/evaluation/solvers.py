@@ -4,7 +4,7 @@ per-problem :class:`Outcomes`, and the timers (one path alone, and amortized ove
 :func:`run_astar` solves the problems on the host with :func:`jaxnav.planning.optimal.solve_each`;
 :func:`run_agent` rolls a trained agent out on the same problems in one batch through
 :func:`jaxnav.sim.rollout.rollout` and times it; :func:`run_planner_agent` runs a classic online planner
-(:data:`jaxnav.planning.online.PLANNERS`, a :class:`~jaxnav.agents.registry.PlannerAgent`) on them through
+(:data:`jaxnav.planning.online.PLANNERS`, an :class:`~jaxnav.agents.registry.Agent` on the host) on them through
 :func:`jaxnav.planning.online.run_problems` (Numba on the host, threads across the cores) into the same record.
 """
 
@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.agents.registry import PlannerAgent
 from jaxnav.maps.mapio import GridMap, Scenarios, land_only, load_pair, on_blocked, passable_only
 from jaxnav.maps.problems import Problems
 
@@ -58,12 +57,6 @@ class Outcomes:
     memory_bytes: float = math.nan  # what one agent holds while solving one problem
     generous: np.ndarray | None = None  # bool[N]: success under the generous budget (strict protocol only)
     generous_factor: float = math.nan
-
-
-def is_planner(agent) -> bool:
-    """Whether an agent of the evaluation is a :class:`~jaxnav.agents.registry.PlannerAgent` (else a
-    ``(Policy, params)`` pair)."""
-    return isinstance(agent, PlannerAgent)
 
 
 class MapCache:
@@ -396,15 +389,16 @@ def planner_cells(name: str, part: Problems, cache: MapCache, budget_steps: np.n
     return cells
 
 
-def run_agent(name: str, policy, params, packed: Packed, protocol, timing: tuple[int, int] | None = (50, 2048),
+def run_agent(agent, packed: Packed, protocol, timing: tuple[int, int] | None = (50, 2048),
               record_cells: bool = True) -> list[Outcomes]:
-    """Roll ``policy`` out on every family of ``packed`` in one batch (cells recorded), and
-    time it per family alone and amortized; one :class:`Outcomes` per family.
+    """Roll ``agent`` (an :class:`~jaxnav.agents.registry.Agent` with a policy) out on every family of ``packed``
+    in one batch (cells recorded), and time it per family alone and amortized; one :class:`Outcomes` per family.
 
     ``timing``: (problems timed alone per family, batch size of the amortized time), or None.
     """
     from jaxnav.sim.rollout import loop_length, rollout
 
+    name, policy, params = agent.name, agent.policy, agent.params
     res = rollout(policy, params, packed.bank, packed.batch, protocol, record_cells=record_cells, loop="stream")
     timer = None
     if timing is not None:

@@ -80,7 +80,7 @@ def load_init(run_dir: str | Path, key: str | None):
     if not candidates:
         raise JaxnavError(f"{run_dir}: no model {key!r}" if key else f"{run_dir}: no recurrent model to start from")
     model = candidates[0]
-    return run.config, model, run.agents[model.key][1]
+    return run.config, model, run.agents[model.key].params
 
 
 def supervised_start(cfg: PPOConfig, out: Path, quiet: bool, log) -> Path:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -18,10 +17,10 @@ from flax import serialization
 
 from jaxnav.agents.config import ModelConfig
 from jaxnav.agents.networks import make_policy, param_shapes
+from jaxnav.agents.registry import Agent
 from jaxnav.errors import JaxnavError
 from jaxnav.fileio import atomic_write_bytes
 from jaxnav.fileio import read_jsonl as read_metrics  # the epoch lines of a metrics.jsonl
-from jaxnav.sim.policy import Policy
 from jaxnav.training import config as config_lib
 from jaxnav.training.config import Config
 
@@ -34,7 +33,7 @@ class Run:
     config: Config
     summary: dict
     metrics: list[dict]
-    agents: dict[str, tuple[Policy, Any]]  # model name -> (policy, params)
+    agents: dict[str, Agent]  # model name -> the trained agent (its policy and parameters)
 
     @property
     def model_configs(self) -> dict[str, ModelConfig]:
@@ -88,7 +87,8 @@ def load_run(run_dir: str | Path) -> Run:
         raise JaxnavError(f"{run_dir}: incomplete run (no summary.json; resume it with --resume)") from None
     except ValueError as err:
         raise JaxnavError(f"{summary_path}: unreadable JSON: {err}") from None
-    agents = {m.model_key: (make_policy(m), load_params(model_file(run_dir, m.model_key), m)) for m in cfg.models}
+    agents = {m.model_key: Agent(m.model_key, make_policy(m), load_params(model_file(run_dir, m.model_key), m), run_dir)
+              for m in cfg.models}
     return Run(path=run_dir, config=cfg, summary=summary, metrics=read_metrics(run_dir / "metrics.jsonl"),
                agents=agents)
 
