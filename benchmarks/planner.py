@@ -281,7 +281,7 @@ def rollout_part(args) -> dict:
 def dagger_part(args) -> dict:
     from jaxnav.maps.mapio import find_scenario_files, land_only, load_pair
     from jaxnav.planning.online import map_steps
-    from jaxnav.sim.bank import build_bank, problem_batch
+    from jaxnav.sim.bank import build_bank
     from jaxnav.training import dagger, device_teacher
 
     t0 = time.perf_counter()
@@ -313,7 +313,7 @@ def dagger_part(args) -> dict:
           f"{devices[0].device_kind}, load average {load():.1f}", flush=True)
 
     def device_round():
-        labelled = device_teacher.collect(policy, params, window, bank, problem_batch(bank, problems),
+        labelled = device_teacher.collect(policy, params, window, bank, problems.batch_on(bank),
                                           Protocol.strict(), args.beta, jax.random.key(args.seed + 1), mixing="step",
                                           shared=shared)
         return labelled, device_teacher.to_steps(labelled)

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-_FRONT_DOOR = ("Agent", "Observation", "Outcome", "ProblemSet", "Protocol", "agent_names", "load_agent", "make",
+_FRONT_DOOR = ("Agent", "Observation", "Outcome", "Problems", "Protocol", "agent_names", "load_agent", "make",
                "plot_paths", "problems", "rollout")
 __all__ = [*_FRONT_DOOR, "__version__"]
 

@@ -2,7 +2,8 @@
 
 - :func:`make` -> ``(env, params)``: the gymnax-style environment (:mod:`jaxnav.sim.gymnax_env`);
 - :func:`load_agent` -> :class:`Agent`: a trained agent from any run folder;
-- :func:`problems` -> :class:`ProblemSet`: problems on one map from NumPy, A* solved on the host;
+- :func:`problems` -> :class:`~jaxnav.sim.problems.Problems`: problems on one map from NumPy, or a scenario file's,
+  A* solved on the host;
 - :func:`rollout` -> :class:`Outcome`: an agent (or a planner, by a name of :func:`agent_names`) on every problem
   at once;
 - :func:`plot_paths`: the walks on the map.
@@ -14,17 +15,15 @@ the same modules.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from pathlib import Path
 
 import numpy as np
 
 from jaxnav.agents.registry import Agent, agent_names, build_agent
 from jaxnav.errors import InputError, JaxnavError
-from jaxnav.maps.mapio import GridMap
-from jaxnav.sim.bank import MapBank, ScenarioBatch, build_bank
 from jaxnav.sim.gymnax_env import Observation, grids_of, make, protocol_of
-from jaxnav.sim.rules import Protocol, step_budget
+from jaxnav.sim.problems import Problems
+from jaxnav.sim.rules import Protocol
 
 # ---------------------------------------------------------------------------- agents (jaxnav.agents.registry.Agent)
 
@@ -65,50 +64,6 @@ def load_agent(run_dir, name: str | None = None) -> Agent:
 # ---------------------------------------------------------------------------- problems
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
-class ProblemSet:
-    """Problems on maps: the maps (``grids``) and the problems as one :class:`~jaxnav.sim.bank.ScenarioBatch`
-    (NumPy: ``start``, ``goal`` i32[N, 2] (row, col), ``optimal`` f32[N] (A*'s length), ``astar_steps`` i32[N]
-    (A*'s moves), ``map_index`` into ``grids``). :func:`problems` admits reachable goals only."""
-
-    grids: tuple[GridMap, ...]
-    batch: ScenarioBatch
-
-    def __len__(self) -> int:
-        return len(self.batch)
-
-    def __repr__(self) -> str:
-        """One line: how many problems on which map(s), never the cells."""
-        maps = ", ".join(f"{g.name!r} {g.height}x{g.width}" for g in self.grids)
-        n = len(self)
-        return f"ProblemSet({n} problems on {maps}; start/goal [{n}, 2], optimal/astar_steps [{n}])"
-
-    @property
-    def start(self) -> np.ndarray:
-        return np.asarray(self.batch.start)
-
-    @property
-    def goal(self) -> np.ndarray:
-        return np.asarray(self.batch.goal)
-
-    @property
-    def optimal(self) -> np.ndarray:
-        return np.asarray(self.batch.optimal)
-
-    @property
-    def astar_steps(self) -> np.ndarray:
-        return np.asarray(self.batch.astar_steps)
-
-    def budgets(self, protocol="strict") -> np.ndarray:
-        """i32[N]: each problem's step budget under ``protocol``."""
-        return step_budget(protocol_of(protocol), self.astar_steps, xp=np)
-
-    @functools.cached_property
-    def bank(self) -> MapBank:
-        """The maps packed for the simulator (built once)."""
-        return build_bank(list(self.grids))
-
-
 def _cells(value, name: str) -> np.ndarray:
     arr = np.asarray(value)
     if arr.ndim == 1 and arr.shape == (2,):
@@ -120,15 +75,54 @@ def _cells(value, name: str) -> np.ndarray:
     return arr.astype(np.int32)
 
 
-def problems(grid_or_map, starts, goals) -> ProblemSet:
-    """Problems from ``starts[i]`` to ``goals[i]`` ((row, col) each) on one map: a NumPy bool array (True =
-    blocked), a :class:`~jaxnav.maps.mapio.GridMap` or a ``.map`` file; A* solves each on the host (optimal
-    length and step count: the step budgets). A one-line :class:`~jaxnav.errors.InputError` names a bad value,
-    also a goal that cannot be reached from its start (no budget and no success rate would mean anything: the
-    problem index, its start and goal are named)."""
+def _is_scenario_files(source) -> bool:
+    items = source if isinstance(source, (list, tuple)) else [source]
+    return bool(items) and all(isinstance(x, (str, Path)) and str(x).endswith(".scen") for x in items)
+
+
+def _scenario_problems(paths) -> Problems:
+    """Every problem of the scenario files ``paths`` the simulator models (those starting or ending on a blocked
+    cell or on water left out, as the evaluation does), on their maps, with A*'s step counts."""
+    from jaxnav.maps.mapio import land_only, load_pair, passable_only
+    from jaxnav.planning.optimal import step_counts
+
+    paths = [Path(p) for p in (paths if isinstance(paths, (list, tuple)) else [paths])]
+    pairs = [load_pair(p, keep_blocked=True) for p in paths]  # a one-line MapFormatError names a bad file or line
+    scens = [land_only(g, passable_only(g, s)) for g, s in pairs]
+    grids = tuple(g for g, _ in pairs)
+    index = np.concatenate([np.full(len(s), i, np.int32) for i, s in enumerate(scens)])
+    cat = {k: np.concatenate([getattr(s, k) for s in scens]) for k in ("start", "goal", "optimal", "lines")}
+    if not len(index):
+        raise InputError(f"problems: no problem on land in {', '.join(map(str, paths))}")
+    steps = step_counts([g.blocked for g in grids], index, cat["start"], cat["goal"])
+    if (steps < 0).any():
+        i = int(np.flatnonzero(steps < 0)[0])
+        raise InputError(f"{paths[index[i]]}:{int(cat['lines'][i])}: the goal cannot be reached from the start")
+    family = paths[0].name.removesuffix(".map.scen") if len(paths) == 1 else "scenarios"
+    return Problems(family=family, map_paths=tuple(str(p) for p in paths), map_names=tuple(g.name for g in grids),
+                    map_index=index, start=cat["start"].astype(np.int32), goal=cat["goal"].astype(np.int32),
+                    optimal=cat["optimal"].astype(np.float64), line=cat["lines"].astype(np.int32),
+                    astar_steps=steps, grids=grids)
+
+
+def problems(source, starts=None, goals=None) -> Problems:
+    """Problems from ``starts[i]`` to ``goals[i]`` ((row, col) each) on one map (``source``: a NumPy bool array,
+    True = blocked, a :class:`~jaxnav.maps.mapio.GridMap` or a ``.map`` file), or -- ``source`` one or several
+    Moving AI ``.map.scen`` files, no starts or goals -- every problem those files list (read with their maps;
+    those on blocked cells or water left out, as the evaluation does). A* solves each on the host (optimal length
+    and step count: the step budgets). A one-line :class:`~jaxnav.errors.InputError` names a bad value, also a
+    goal that cannot be reached from its start (no budget and no success rate would mean anything: the problem
+    index, its start and goal are named)."""
     from jaxnav.planning.optimal import solve_each
 
-    grids = grids_of(grid_or_map)
+    if _is_scenario_files(source):
+        if starts is not None or goals is not None:
+            raise InputError("problems: scenario files list their own starts and goals; give starts and goals only "
+                             "with a map")
+        return _scenario_problems(source)
+    if starts is None or goals is None:
+        raise InputError("problems: give starts and goals with a map (or .map.scen files alone)")
+    grids = grids_of(source)
     if len(grids) != 1:
         raise InputError(f"problems: one map at a time, got {len(grids)}")
     grid = grids[0]
@@ -142,7 +136,7 @@ def problems(grid_or_map, starts, goals) -> ProblemSet:
             if grid.blocked[r, c]:
                 raise InputError(f"{name} {i} ({r}, {c}) is on a blocked cell of map {grid.name!r}")
     solved = [res for res, _ in solve_each([grid.blocked], np.zeros(len(start), np.int32), start, goal)]
-    optimal = np.array([res.length for res in solved], np.float32)
+    optimal = np.array([res.length for res in solved], np.float64)
     unreachable = np.flatnonzero(~np.isfinite(optimal))
     if unreachable.size:
         i = int(unreachable[0])
@@ -150,9 +144,26 @@ def problems(grid_or_map, starts, goals) -> ProblemSet:
                          f"({start[i, 0]}, {start[i, 1]}) on map {grid.name!r} ({unreachable.size} of {len(start)} "
                          f"problems have no path)")
     steps = np.array([len(res.actions) for res in solved], np.int32)
-    batch = ScenarioBatch(map_index=np.zeros(len(start), np.int32), start=start, goal=goal, optimal=optimal,
-                          astar_steps=steps)
-    return ProblemSet(grids=(grid,), batch=batch)
+    n = len(start)
+    return Problems(family="custom", map_paths=("",), map_names=(grid.name,), map_index=np.zeros(n, np.int32),
+                    start=start, goal=goal, optimal=optimal, line=np.arange(1, n + 1, dtype=np.int32),
+                    astar_steps=steps, grids=(grid,))
+
+
+def _with_maps(problems: Problems) -> Problems:
+    """``problems`` holding their maps and A* step counts (read from their scenario files' maps when missing)."""
+    if problems.grids is None:
+        from jaxnav.maps.mapio import load_pair
+
+        if not all(problems.map_paths):
+            raise InputError(f"problems of {problems.family!r} hold no maps and name no scenario file for some")
+        problems = problems.with_grids(load_pair(p, keep_blocked=True)[0] for p in problems.map_paths)
+    if problems.astar_steps is None:
+        from jaxnav.planning.optimal import step_counts
+
+        problems = problems.with_astar_steps(step_counts([g.blocked for g in problems.grids], problems.map_index,
+                                                         problems.start, problems.goal))
+    return problems
 
 
 # ---------------------------------------------------------------------------- rollout
@@ -192,7 +203,7 @@ def _trimmed(cells: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, ...]:
     return tuple(np.asarray(cells[i, : int(steps[i]) + 1]) for i in range(len(steps)))
 
 
-def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome:
+def rollout(agent, problems: Problems, protocol="strict", key=None) -> Outcome:
     """``agent`` (an :class:`Agent` or a planner's name of :func:`agent_names`: the classic planners "greedy",
     "bug2", "lrta", "dstar-lite", "replan-astar", ... on the host, or "window-field-mM-kK", the free-space planner on
     an M-cell knowledge window with K sweeps a step, batched on the device) on every problem of ``problems`` at once
@@ -200,8 +211,9 @@ def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome
     (one key per agent per step)."""
     from jaxnav.sim.rollout import rollout as batched_rollout
 
-    if not isinstance(problems, ProblemSet):
+    if not isinstance(problems, Problems):
         raise InputError(f"rollout: problems must come from jaxnav.problems(...), got {type(problems).__name__}")
+    problems = _with_maps(problems)
     proto = protocol_of(protocol)
     if isinstance(agent, str):
         built = build_agent(agent)
@@ -224,14 +236,14 @@ def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome
     return _outcome(agent.name, result, problems)
 
 
-def _outcome(name: str, result, problems: ProblemSet) -> Outcome:
+def _outcome(name: str, result, problems: Problems) -> Outcome:
     """The :class:`Outcome` of a rollout record (a :class:`~jaxnav.sim.rollout.RolloutResult`) on ``problems``."""
     return Outcome(agent=name, success=result.success, collision=result.collision, timeout=result.timeout,
                    steps=result.steps, length=result.length, optimal=problems.optimal,
                    cells=_trimmed(result.cells, result.steps))
 
 
-def plot_paths(grid_or_problems, problems: ProblemSet | None = None, *outcomes: Outcome, ax=None, path=None):
+def plot_paths(grid_or_problems, problems: Problems | None = None, *outcomes: Outcome, ax=None, path=None):
     """A matplotlib figure of the map with every problem's start (green) and goal (star) and each outcome's walks;
     ``plot_paths(grid, problems, outcome, ...)`` draws ``grid`` (a NumPy bool array, a GridMap or a ``.map``
     file: e.g. the true map under walks planned on another of the same size; a grid of another shape than the
@@ -240,15 +252,20 @@ def plot_paths(grid_or_problems, problems: ProblemSet | None = None, *outcomes: 
     from jaxnav.reporting.plots import plot_walks
 
     grid = None
-    if isinstance(grid_or_problems, ProblemSet):
+    if isinstance(grid_or_problems, Problems):
         if problems is not None:
             outcomes = (problems, *outcomes)
         problems = grid_or_problems
     else:
         grid = grid_or_problems
-    if not isinstance(problems, ProblemSet):
+    if not isinstance(problems, Problems):
         raise InputError("plot_paths: give the problems from jaxnav.problems(...)")
-    own = problems.grids[0]
+    problems = _with_maps(problems)
+    used = np.unique(problems.map_index)
+    if len(used) != 1:
+        raise InputError(f"plot_paths: the problems lie on {len(used)} maps; draw one map's at a time "
+                         f"(problems.take(problems.map_index == i))")
+    own = problems.grids[int(used[0])]
     if grid is not None:
         grids = grids_of(grid)
         if len(grids) != 1:
@@ -266,5 +283,5 @@ def plot_paths(grid_or_problems, problems: ProblemSet | None = None, *outcomes: 
     return plot_walks(grid.blocked, problems.start, problems.goal, walks, ax=ax, path=path)
 
 
-__all__ = ["Agent", "Observation", "Outcome", "ProblemSet", "Protocol", "agent_names", "load_agent", "make",
+__all__ = ["Agent", "Observation", "Outcome", "Problems", "Protocol", "agent_names", "load_agent", "make",
            "plot_paths", "problems", "rollout"]

@@ -506,7 +506,8 @@ def test_outcome_and_problems_print_short():
                            f"1.000, mean steps {n_steps:.1f}; arrays success/collision/timeout/steps/length/optimal "
                            "[3], cells 3 walks of [L_i, 2]")
     assert f"({sum(len(c) for c in out.cells)} cells))" in text
-    assert repr(probs) == ("ProblemSet(3 problems on 'map0' 24x24; start/goal [3, 2], optimal/astar_steps [3])")
+    assert repr(probs) == ("Problems(3 problems of 'custom' on 'map0' 24x24; start/goal [3, 2], "
+                           "optimal/astar_steps [3])")
     assert str(probs) == repr(probs)
 
 

@@ -16,9 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxnav
 import jaxnav.evaluate as evaluate_cmd
 from jaxnav.agents.registry import Agent
-from jaxnav.errors import JaxnavError
+from jaxnav.errors import InputError, JaxnavError
 from jaxnav.evaluation import experiments as ev
 from jaxnav.evaluation import problems as probs
 from jaxnav.evaluation import report, solvers
@@ -643,3 +644,43 @@ def test_cli_counts_the_tree_problems(tmp_path, tiny_run, capsys):
     assert note in (tiny_run / "results.md").read_text().replace("Left out", "left out")
     problems = results["protocols"]["strict"]["families"]["wc3maps512"]["problems"]
     assert not {line for _, line in problems} & {6, 11}
+
+
+def test_problems_of_scenario_files_are_the_evaluations_type(tiny_maps):
+    """jaxnav.problems reads scenario files into the one Problems type; its A* step counts and budgets, the
+    evaluation's Problems of the same file (no maps held: read from their files) rolled out the same."""
+    from jaxnav.evaluation.problems import sample_problems, strict_sampling
+    from jaxnav.evaluation.solvers import MapCache, astar_steps
+    from jaxnav.sim.problems import Problems
+
+    scen = sorted(tiny_maps.glob("*.map.scen"))[1]
+    every = jaxnav.problems(scen)
+    assert isinstance(every, Problems) and every.family == scen.name.removesuffix(".map.scen")
+    assert every.map_paths == (str(scen),) and every.grids[0].name == every.map_names[0]
+    assert len(every) == 40 and (every.astar_steps > 0).all()
+    np.testing.assert_array_equal(every.budgets("strict"), 2 * every.astar_steps)
+    with pytest.raises(InputError, match="scenario files list their own starts"):
+        jaxnav.problems(scen, [(0, 0)], [(1, 1)])
+    with pytest.raises(InputError, match="give starts and goals"):
+        jaxnav.problems(np.zeros((8, 8), bool))
+
+    cache = MapCache()
+    sampled = sample_problems("tiny", cache.scenarios([scen]), strict_sampling(300), 12, 1, 0)
+    assert isinstance(sampled, Problems) and sampled.grids is None and sampled.astar_steps is None
+    out = jaxnav.rollout("greedy", sampled)
+    keys = {k: i for i, k in enumerate(every.keys())}
+    picked = every.take(np.array([keys[k] for k in sampled.keys()]))
+    same = jaxnav.rollout("greedy", picked)
+    np.testing.assert_array_equal(out.success, same.success)
+    np.testing.assert_array_equal(out.steps, same.steps)
+    np.testing.assert_array_equal(picked.astar_steps, astar_steps(sampled, cache.grids(sampled)))
+
+
+def test_plot_paths_draws_one_map_at_a_time(tiny_maps):
+    scens = sorted(tiny_maps.glob("*.map.scen"))
+    both = jaxnav.problems(scens)
+    assert both.family == "scenarios" and len(both.grids) == 2 and set(both.map_index) == {0, 1}
+    first = both.take(np.flatnonzero(both.map_index == 0)[:3])
+    assert jaxnav.plot_paths(first, jaxnav.rollout("greedy", first)) is not None
+    with pytest.raises(InputError, match="lie on 2 maps"):
+        jaxnav.plot_paths(both.take(np.array([0, len(both) - 1])))

@@ -54,7 +54,7 @@ def _sequences(seed: int, length: int = 40):
     from jaxnav.training.dagger import label_walks, walks
 
     cells = walks(res.cells, res.steps, batch.goal)
-    from jaxnav.maps.problems import Problems
+    from jaxnav.sim.problems import Problems
 
     problems = Problems(family="t", map_paths=("", ""), map_names=("m0", "m1"), map_index=batch.map_index,
                         start=batch.start, goal=batch.goal, optimal=batch.optimal.astype(np.float64),

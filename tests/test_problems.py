@@ -1,4 +1,4 @@
-"""The one host problem batch (jaxnav.maps.problems.Problems) and its conversion (jaxnav.sim.bank.problem_batch)."""
+"""The one host problem batch (jaxnav.sim.problems.Problems) and its conversion (Problems.batch_on)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import pytest
 
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
-from jaxnav.maps.problems import Problems
-from jaxnav.sim.bank import build_bank, problem_batch
+from jaxnav.sim.bank import build_bank
+from jaxnav.sim.problems import Problems
 
 
 def four_problems(**overrides) -> Problems:
@@ -44,7 +44,7 @@ def test_with_astar_steps_checks_the_length():
 def test_problem_batch_maps_names_to_bank_indices():
     grids = [GridMap("b", np.zeros((3, 3), bool)), GridMap("z", np.ones((2, 2), bool)), GridMap("a", np.zeros((3, 3), bool))]
     bank = build_bank(grids)  # "a" is bank map 2, "b" bank map 0
-    batch = problem_batch(bank, four_problems(astar_steps=np.array([2, 1, 2, 2], np.int32)))
+    batch = four_problems(astar_steps=np.array([2, 1, 2, 2], np.int32)).batch_on(bank)
     np.testing.assert_array_equal(batch.map_index, [0, 2, 0, 2])
     np.testing.assert_array_equal(batch.start, four_problems().start)
     np.testing.assert_array_equal(batch.goal, four_problems().goal)
@@ -52,9 +52,9 @@ def test_problem_batch_maps_names_to_bank_indices():
     np.testing.assert_array_equal(batch.astar_steps, [2, 1, 2, 2])
     assert batch.optimal.dtype == np.float32 and batch.map_index.dtype == np.int32
     with pytest.raises(JaxnavError, match="no A\\* step counts"):
-        problem_batch(bank, four_problems())
+        four_problems().batch_on(bank)
     with pytest.raises(JaxnavError, match="'a' is not in the bank"):
-        problem_batch(build_bank(grids[:2]), four_problems(astar_steps=np.zeros(4, np.int32)))
+        four_problems(astar_steps=np.zeros(4, np.int32)).batch_on(build_bank(grids[:2]))
 
 
 def test_dagger_draws_problems_of_the_one_class():

@@ -51,9 +51,9 @@ from jaxnav.evaluation.solvers import (
     timed_rollout,
 )
 from jaxnav.maps.mapio import GridMap
-from jaxnav.maps.problems import Problems
 from jaxnav.progress import progress_bar
 from jaxnav.reporting.stats import AgentStats, outcome_stats, solved_length_stats, wilson_interval
+from jaxnav.sim.problems import Problems
 from jaxnav.sim.rules import describe_protocol, short_protocol
 
 # --------------------------------------------------------------------------------------

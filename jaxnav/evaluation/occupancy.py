@@ -110,7 +110,7 @@ def calibrate(run_dir: str | Path, families: Mapping[str, Sequence[Path]], paths
     from jaxnav.evaluation.problems import sample_problems, strict_sampling
     from jaxnav.evaluation.solvers import MapCache
     from jaxnav.planning.optimal import step_counts
-    from jaxnav.sim.bank import build_bank, problem_batch
+    from jaxnav.sim.bank import build_bank
     from jaxnav.training.occupancy import calibration, collect, report
 
     cfg, net, params, theta, summary = load_occupancy(run_dir)
@@ -125,7 +125,7 @@ def calibrate(run_dir: str | Path, families: Mapping[str, Sequence[Path]], paths
                                                          problems.start, problems.goal))
         bank = build_bank(grids)
         rng = np.random.default_rng([seed, len(family)] + [ord(c) for c in family])
-        batch = problem_batch(bank, problems)
+        batch = problems.batch_on(bank)
         cells, truth = collect(cfg.window, bank, batch, cfg.samples_per_walk, rng)
         m = cfg.window.size
         cells, truth = cells.reshape(-1, m, m), truth.reshape(-1, m, m)

@@ -4,7 +4,7 @@
 (:func:`family_of`: ``maze-W``, ``random-P`` or the name of the folder the file is in); :func:`select_maps` and
 :func:`sample_problems` draw the test problems, seeded, under a :class:`SamplingRule` (``strict``: optimal
 length in (0, L]; ``paper``: the first 400 lines of each file, optimal length 10..L), as
-:class:`jaxnav.maps.problems.Problems` (the one problem batch; re-exported here).
+:class:`jaxnav.sim.problems.Problems` (the one problem batch; re-exported here).
 
 :func:`split_of` is the held-apart dev / test split of a family's maps (choose settings on ``dev``, report on
 ``test``); :func:`split_families` applies it to every family and :func:`keep_families` keeps the named ones,
@@ -23,7 +23,7 @@ import numpy as np
 
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.maps.mapio import Scenarios, find_scenario_files
-from jaxnav.maps.problems import Problems
+from jaxnav.sim.problems import Problems
 
 _MAZE = re.compile(r"maze\d+-(\d+)-\d+")
 

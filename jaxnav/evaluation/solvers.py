@@ -1,4 +1,4 @@
-"""Running A* and the agents on :class:`~jaxnav.maps.problems.Problems`: the map and bank caches, the
+"""Running A* and the agents on :class:`~jaxnav.sim.problems.Problems`: the map and bank caches, the
 per-problem :class:`Outcomes`, and the timers (one path alone, and amortized over a big batch).
 
 :func:`run_astar` solves the problems on the host with :func:`jaxnav.planning.optimal.solve_each`;
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxnav.maps.mapio import GridMap, Scenarios, land_only, load_pair, on_blocked, passable_only
-from jaxnav.maps.problems import Problems
+from jaxnav.sim.problems import Problems
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,10 +164,9 @@ def astar_steps(problems: Problems, grids: Sequence[GridMap]) -> np.ndarray:
 
 def scenario_batch(problems: Problems, bank, steps: np.ndarray):
     """The :class:`jaxnav.sim.bank.ScenarioBatch` of ``problems`` (maps by name in ``bank``) with the step
-    budgets' base ``steps`` i32[N] (:func:`jaxnav.sim.bank.problem_batch`)."""
-    from jaxnav.sim.bank import problem_batch
+    budgets' base ``steps`` i32[N] (:meth:`jaxnav.sim.problems.Problems.batch_on`)."""
 
-    return problem_batch(bank, problems.with_astar_steps(steps))
+    return problems.with_astar_steps(steps).batch_on(bank)
 
 
 class BankCache:

@@ -18,7 +18,7 @@ Per cell the bank keeps what the simulator reads each step, precomputed once on 
 
 A :class:`ScenarioBatch` is the problems of an evaluation as arrays (map index, start,
 goal, optimal length, A* step count); ``N`` scenarios over ``M`` maps cost ``O(N)`` ints,
-never a copy of a map. :func:`problem_batch` makes one from the host's :class:`jaxnav.maps.problems.Problems`.
+never a copy of a map. :meth:`jaxnav.sim.problems.Problems.batch_on` makes one from the host's problems.
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ from flax import struct
 
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
-from jaxnav.maps.problems import Problems
 from jaxnav.moves import NUM_MOVES, legal_moves_map, move_bits
 from jaxnav.planning.optimal import step_counts
 from jaxnav.sim.sensing import range_maps
@@ -178,15 +177,6 @@ def batch_of(bank: MapBank, names: Sequence[str], map_index, start, goal, optima
         optimal=np.asarray(optimal, np.float32).reshape(n),
         astar_steps=np.asarray(astar_steps, np.int32).reshape(n),
     )
-
-
-def problem_batch(bank: MapBank, problems: Problems) -> ScenarioBatch:
-    """The :class:`ScenarioBatch` of ``problems`` (its maps, by name, must be in ``bank``; its ``astar_steps``
-    must be known): the one conversion of the host problems to the device form."""
-    if problems.astar_steps is None:
-        raise JaxnavError(f"problems of {problems.family!r} have no A* step counts (Problems.with_astar_steps)")
-    return batch_of(bank, problems.map_names, problems.map_index, problems.start, problems.goal, problems.optimal,
-                    problems.astar_steps)
 
 
 def build_scenarios(bank: MapBank, pairs: Sequence[tuple[GridMap, Scenarios]],

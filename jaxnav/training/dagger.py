@@ -34,8 +34,8 @@ import numpy as np
 
 from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap, Scenarios
-from jaxnav.maps.problems import Problems
 from jaxnav.moves import move_of_delta
+from jaxnav.sim.problems import Problems
 
 
 class Steps(NamedTuple):
@@ -110,12 +110,12 @@ def walks(cells: np.ndarray, steps: np.ndarray, goal: np.ndarray) -> list[np.nda
 def agent_walks(model_cfg, params, pairs, problems: Problems, bank=None) -> tuple[list[np.ndarray], np.ndarray]:
     """``(walks, success bool[N])`` of the agent on ``problems`` (batched JAX rollout, strict protocol)."""
     from jaxnav.agents.networks import make_policy
-    from jaxnav.sim.bank import build_bank, problem_batch
+    from jaxnav.sim.bank import build_bank
     from jaxnav.sim.rollout import rollout
     from jaxnav.sim.rules import Protocol
 
     bank = bank if bank is not None else build_bank([g for g, _ in pairs])
-    batch = problem_batch(bank, problems)
+    batch = problems.batch_on(bank)
     res = rollout(make_policy(model_cfg), params, bank, batch, Protocol.strict(), record_cells=True, loop="stream")
     return walks(res.cells, res.steps, problems.goal), np.asarray(res.success)
 
@@ -204,7 +204,7 @@ def collect_on_device(cfg, model_cfg, params, pairs, problems: Problems, round_n
     """``(steps, info)`` of one round with the device teacher (``teacher: window``) on ``problems``."""
     from jaxnav.agents.config import is_planner
     from jaxnav.agents.networks import make_policy
-    from jaxnav.sim.bank import build_bank, problem_batch
+    from jaxnav.sim.bank import build_bank
     from jaxnav.sim.rules import Protocol
     from jaxnav.training import device_teacher
 
@@ -216,7 +216,7 @@ def collect_on_device(cfg, model_cfg, params, pairs, problems: Problems, round_n
     key = jax.random.fold_in(jax.random.key(int(d.seed)), int(round_number))
     shared = is_planner(model_cfg) and model_cfg.window == d.window  # the learner's window is the teacher's
     out = device_teacher.collect(make_policy(model_cfg), params, d.window, cache["bank"],
-                                 problem_batch(cache["bank"], problems), Protocol.strict(), beta, key, d.mixing,
+                                 problems.batch_on(cache["bank"]), Protocol.strict(), beta, key, d.mixing,
                                  shared=shared)
     steps = Steps(*device_teacher.to_steps(out))
     executed = out.by_teacher.sum(axis=1)

@@ -76,7 +76,6 @@ def optimizer_spec(cfg: FitConfig) -> optim.OptimizerSpec:
 
 def fit_plan(cfg: FitConfig, pairs, bank, files: dict[str, str]) -> harness.Plan:
     """The harness plan of ``cfg``: one unit per generation over the training ``pairs`` (their ``bank``)."""
-    from jaxnav.sim.bank import problem_batch
     from jaxnav.sim.rollout import rollout
     from jaxnav.training.dagger import draw_problems
 
@@ -93,7 +92,7 @@ def fit_plan(cfg: FitConfig, pairs, bank, files: dict[str, str]) -> harness.Plan
         t0 = time.perf_counter()
         rng = np.random.default_rng([cfg.seed, done])
         problems = draw_problems(pairs, cfg.problems, cfg.data.max_path_length, rng)
-        batch = problem_batch(bank, problems)
+        batch = problems.batch_on(bank)
         theta = np.asarray(state["theta"], np.float32)
         eps = rng.standard_normal((cfg.pairs, theta.size)).astype(np.float32)
         scores, solved = [], []

@@ -219,12 +219,12 @@ def split_pairs(pairs, val_fraction: float):
 
 def windows_of(cfg: OccupancyRunConfig, pairs, count: int, rng: np.random.Generator):
     """``(cells u8[N S, M, M], truth bool[N S, M, M])`` of ``count`` walks on ``pairs``."""
-    from jaxnav.sim.bank import build_bank, problem_batch
+    from jaxnav.sim.bank import build_bank
     from jaxnav.training.dagger import draw_problems
 
     bank = build_bank([g for g, _ in pairs])
     problems = draw_problems(pairs, count, cfg.data.max_path_length, rng)
-    cells, truth = collect(cfg.window, bank, problem_batch(bank, problems), cfg.samples_per_walk, rng)
+    cells, truth = collect(cfg.window, bank, problems.batch_on(bank), cfg.samples_per_walk, rng)
     m = cfg.window.size
     return cells.reshape(-1, m, m), truth.reshape(-1, m, m)
 
