@@ -64,7 +64,7 @@ def measure(cfg: ModelConfig, bank, batch, protocol, repeats: int, seed: int) ->
         jax.block_until_ready(compiled(*args))
         times.append(time.perf_counter() - t1)
     run_s = statistics.median(times)
-    steps = int(np.asarray(out.steps)[: len(batch)].sum())
+    steps = int(np.asarray(out["steps"])[: len(batch)].sum())
     return {"kind": cfg.kind, "weights": param_count(params), "carry_bytes_per_agent": carry_bytes(policy),
             "compile_s": compile_s, "run_s": run_s, "agent_steps": steps, "agent_steps_per_s": steps / run_s}
 

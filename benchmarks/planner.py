@@ -135,7 +135,7 @@ def rollout_rows(policies, bank, batch, protocol, repeats: int) -> list[dict]:
         compiled, args = lower_rollout(policy, params, bank, batch, protocol, **options)
         compile_s = time.perf_counter() - t0
         out = jax.block_until_ready(compiled(*args))  # warm
-        steps = np.asarray(out.steps)[: len(batch)]
+        steps = np.asarray(out["steps"])[: len(batch)]
         stream = options.get("loop") == "stream"
         rows.append({"policy": name, "weights": param_count(params) if params else 0,
                      "carry_bytes_per_agent": carry_bytes(policy), "compile_s": compile_s,
@@ -144,7 +144,7 @@ def rollout_rows(policies, bank, batch, protocol, repeats: int) -> list[dict]:
                      # the while loop runs every agent to the last agent's budget; a stream's slots take the next
                      # scenario when theirs is done (idle only at the end): its slot-steps are not counted
                      "slot_steps": None if stream else len(batch) * int(steps.max()),
-                     "success": float(np.mean(np.asarray(out.success)[: len(batch)]))})
+                     "success": float(np.mean(np.asarray(out["success"])[: len(batch)]))})
         runs.append(lambda compiled=compiled, args=args: compiled(*args))
     for row, times in zip(rows, interleaved(runs, repeats)):
         run_s = statistics.median(times)

@@ -135,8 +135,8 @@ def prepare_rollout(policy: Policy, params, bank, batch, protocol: Protocol, **o
     compile_s = time.perf_counter() - t0
     out = jax.block_until_ready(compiled(*call_args))  # first run: allocations
     n = len(batch)
-    agent_steps = int(np.asarray(out.steps)[:n].sum())
-    outcomes = {k: int(np.asarray(getattr(out, k))[:n].sum()) for k in ("success", "collision", "timeout")}
+    agent_steps = int(np.asarray(out["steps"])[:n].sum())
+    outcomes = {k: int(np.asarray(out[k])[:n].sum()) for k in ("success", "collision", "timeout")}
     return PreparedRollout(lambda: compiled(*call_args), compile_s, agent_steps, outcomes)
 
 

@@ -16,7 +16,8 @@ Layout (one room per concern; a room imports only rooms above it in this list, s
 - ground truth ``planning.optimal``: A*, distance fields, optimal moves (the maps' generator needs them)
 - ``maps``        Moving AI file IO (``mapio``) and the seeded generators (``generators``)
 - ``sim``         the JAX simulator: ranges and observation (``sensing``), the map bank, the step rules (``rules``),
-  the gymnax-style environment (``gymnax_env``, ``spaces``), the agent interface (``policy``), the rollout
+  the gymnax-style environment (``gymnax_env``, ``spaces``), the agent interface (``policy``), the rollout, and
+  ``outcome``: THE per-problem record (``jaxnav.Outcome``) of the rollout, the planners and the evaluation
 - ``planning``    the classic online planners
 - ``data``        the on-disk cache and the Table I datasets
 - ``agents``      the networks (one layer description), the knowledge window and its field, the agents by name

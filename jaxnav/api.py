@@ -3,8 +3,8 @@
 - :func:`make` -> ``(env, params)``: the gymnax-style environment (:mod:`jaxnav.sim.gymnax_env`);
 - :func:`load_agent` -> :class:`Agent`: a trained agent from any run folder;
 - :func:`problems` -> :class:`ProblemSet`: problems on one map from NumPy, A* solved on the host;
-- :func:`rollout` -> :class:`Outcome`: an agent (or a planner, by a name of :func:`agent_names`) on every problem
-  at once;
+- :func:`rollout` -> :class:`Outcome` (:class:`jaxnav.sim.outcome.Outcome`, the library's one per-problem
+  record): an agent (or a planner, by a name of :func:`agent_names`) on every problem at once;
 - :func:`plot_paths`: the walks on the map.
 
 Everything here is a thin layer over the library's modules; the commands (``python -m jaxnav.train`` ...) use
@@ -25,6 +25,7 @@ from jaxnav.errors import InputError, JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.sim.bank import MapBank, ScenarioBatch, build_bank
 from jaxnav.sim.gymnax_env import Observation, grids_of, make, protocol_of
+from jaxnav.sim.outcome import Outcome
 from jaxnav.sim.policy import Policy, sampling
 from jaxnav.sim.rules import Protocol, choose_action, step_budget
 
@@ -190,46 +191,14 @@ def problems(grid_or_map, starts, goals) -> ProblemSet:
 # ---------------------------------------------------------------------------- rollout
 
 
-@dataclasses.dataclass(frozen=True)
-class Outcome:
-    """What happened on each of N problems (NumPy)."""
-
-    agent: str
-    success: np.ndarray  # bool[N]
-    collision: np.ndarray  # bool[N]
-    timeout: np.ndarray  # bool[N]
-    steps: np.ndarray  # i32[N]
-    length: np.ndarray  # f32[N]: octile length walked
-    optimal: np.ndarray  # f32[N]: A*'s
-    cells: tuple[np.ndarray, ...]  # i32[steps_i + 1, 2] per problem: the start, then the cell after each step
-
-    @property
-    def success_rate(self) -> float:
-        return float(np.mean(self.success))
-
-    def __repr__(self) -> str:
-        """One line: the counts, the success rate, the mean steps, the arrays' shapes (never the walks' cells)."""
-        n = len(self.success)
-        if n == 0:
-            return f"Outcome(agent={self.agent!r}, 0 problems)"
-        walked = sum(len(c) for c in self.cells)
-        return (f"Outcome(agent={self.agent!r}, {n} problems: {int(np.sum(self.success))} success, "
-                f"{int(np.sum(self.collision))} collision, {int(np.sum(self.timeout))} timeout; success rate "
-                f"{self.success_rate:.3f}, mean steps {float(np.mean(self.steps)):.1f}; arrays "
-                f"success/collision/timeout/steps/length/optimal [{n}], cells {n} walks of [L_i, 2] "
-                f"({walked} cells))")
-
-
-def _trimmed(cells: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, ...]:
-    return tuple(np.asarray(cells[i, : int(steps[i]) + 1]) for i in range(len(steps)))
-
-
 def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome:
     """``agent`` (an :class:`Agent` or a planner's name of :func:`agent_names`: the classic planners "greedy",
     "bug2", "lrta", "dstar-lite", "replan-astar", ... on the host, or "window-field-mM-kK", the free-space planner on
     an M-cell knowledge window with K sweeps a step, batched on the device) on every problem of ``problems`` at once
     under ``protocol`` ("strict", "paper" or a :class:`~jaxnav.sim.rules.Protocol`); ``key`` seeds a sampling agent
-    (one key per agent per step)."""
+    (one key per agent per step). The :class:`Outcome` has the walks (``cells``; :meth:`Outcome.walk` gives problem
+    i's, i32[steps_i + 1, 2]) and ``optimal`` (A*'s lengths); a planner's also ``gave_up`` (counted as timeouts),
+    ``seconds`` and ``trial_lengths``."""
     from jaxnav.sim.rollout import rollout as batched_rollout
 
     if not isinstance(problems, ProblemSet):
@@ -241,26 +210,19 @@ def rollout(agent, problems: ProblemSet, protocol="strict", key=None) -> Outcome
             raise InputError(f"rollout: unknown planner {agent!r} (planners: {', '.join(agent_names())}; or an agent "
                              f"from jaxnav.load_agent)")
         if isinstance(built, PlannerAgent):
-            from jaxnav.planning.online import as_rollout_result, run_problems
+            from jaxnav.planning.online import run_problems
 
             b = problems.batch
-            result = as_rollout_result(run_problems(built.name, list(problems.grids), b.map_index, b.start, b.goal,
-                                                    b.astar_steps, proto, record_cells=True))
-            return _outcome(built.name, result, problems)
+            result = run_problems(built.name, list(problems.grids), b.map_index, b.start, b.goal, b.astar_steps,
+                                  proto, record_cells=True)
+            return dataclasses.replace(result, agent=built.name, optimal=problems.optimal)
         agent = Agent(name=agent, policy=built[0], params=built[1])
     if not isinstance(agent, Agent):
         raise InputError(f"rollout: agent must be a jaxnav.Agent (jaxnav.load_agent) or a planner name, got "
                          f"{type(agent).__name__}")
     result = batched_rollout(agent.policy, agent.params, problems.bank, problems.batch, proto, record_cells=True,
                              loop="stream", key=key)
-    return _outcome(agent.name, result, problems)
-
-
-def _outcome(name: str, result, problems: ProblemSet) -> Outcome:
-    """The :class:`Outcome` of a rollout record (a :class:`~jaxnav.sim.rollout.RolloutResult`) on ``problems``."""
-    return Outcome(agent=name, success=result.success, collision=result.collision, timeout=result.timeout,
-                   steps=result.steps, length=result.length, optimal=problems.optimal,
-                   cells=_trimmed(result.cells, result.steps))
+    return dataclasses.replace(result, agent=agent.name, optimal=problems.optimal)
 
 
 def plot_paths(grid_or_problems, problems: ProblemSet | None = None, *outcomes: Outcome, ax=None, path=None):
@@ -292,9 +254,9 @@ def plot_paths(grid_or_problems, problems: ProblemSet | None = None, *outcomes: 
     else:
         grid = own
     for o in outcomes:
-        if not isinstance(o, Outcome) or len(o.success) != len(problems):
+        if not isinstance(o, Outcome) or len(o.success) != len(problems) or o.cells is None:
             raise InputError("plot_paths: every outcome must be a jaxnav.rollout(...) result on these problems")
-    walks = [(o.agent, o.cells, o.success) for o in outcomes]
+    walks = [(o.agent, o.walks(), o.success) for o in outcomes]
     return plot_walks(grid.blocked, problems.start, problems.goal, walks, ax=ax, path=path)
 
 

@@ -352,7 +352,7 @@ def test_rollout_of_an_agent_equals_the_numpy_reference():
         for i, ep in enumerate(ref):
             assert (bool(out.success[i]), bool(out.collision[i]), bool(out.timeout[i]), int(out.steps[i])) == \
                 (ep.success, ep.collision, ep.timeout, ep.steps), (protocol, i)
-            np.testing.assert_array_equal(out.cells[i], np.asarray(ep.cells))
+            np.testing.assert_array_equal(out.walk(i), np.asarray(ep.cells))
             assert out.length[i] == pytest.approx(ep.length, rel=1e-5)
 
 
@@ -362,7 +362,7 @@ def test_rollout_of_the_planners_by_name():
     for name in ("dstar-lite", "lrta", "bug2", "greedy"):
         out = jaxnav.rollout(name, probs)
         assert out.agent == name and len(out.cells) == 2
-        for i, cells in enumerate(out.cells):
+        for i, cells in enumerate(out.walks()):
             assert cells.shape == (int(out.steps[i]) + 1, 2)
             np.testing.assert_array_equal(cells[0], probs.start[i])
             moves = np.diff(cells, axis=0)
@@ -501,7 +501,7 @@ def test_outcome_and_problems_print_short():
     assert text.startswith("Outcome(agent='dstar-lite', 3 problems: 3 success, 0 collision, 0 timeout; success rate "
                            f"1.000, mean steps {n_steps:.1f}; arrays success/collision/timeout/steps/length/optimal "
                            "[3], cells 3 walks of [L_i, 2]")
-    assert f"({sum(len(c) for c in out.cells)} cells))" in text
+    assert f"({sum(len(c) for c in out.walks())} cells))" in text
     assert repr(probs) == ("ProblemSet(3 problems on 'map0' 24x24; start/goal [3, 2], optimal/astar_steps [3])")
     assert str(probs) == repr(probs)
 

@@ -80,7 +80,8 @@ SCRIPT = textwrap.dedent("""
     batch = batch.take(np.linspace(0, len(batch) - 1, 37).round().astype(int))  # 19 + 18 rows: uneven slices
     res = rollout(greedy, jnp.float32(1.0), bank, batch, Protocol.strict(), record_cells=True)
     print("ROWS", len(distributed.process_rows(len(batch))), flush=True)
-    print("ROLLOUT " + json.dumps({k: np.asarray(v).tolist() for k, v in res._asdict().items()}), flush=True)
+    fields = ("success", "collision", "timeout", "steps", "length", "cells")
+    print("ROLLOUT " + json.dumps({k: np.asarray(getattr(res, k)).tolist() for k in fields}), flush=True)
     argv = ["--run", run, "--maps", maps, "--paths-per-map", "6", "--time-paths", "0", "--no-plots", "--json",
             "--agents", "lstm", "--generous-factor", "0"]
     if n > 1:

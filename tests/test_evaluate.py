@@ -490,7 +490,7 @@ def test_solved_length_ratio_by_hand():
 def test_planners_through_the_harness_equal_run_problems(tiny_maps):
     """The harness's planner outcomes are run_problems' on the same problems and budgets, and their pictures'
     cells are recorded on the lead agent's picked problems only."""
-    from jaxnav.planning.online import as_rollout_result, run_problems
+    from jaxnav.planning.online import run_problems
 
     families = probs.discover_families([tiny_maps])
     agents = {"lrta": PlannerAgent("lrta"), "dstar-lite": PlannerAgent("dstar-lite")}
@@ -503,21 +503,63 @@ def test_planners_through_the_harness_equal_run_problems(tiny_maps):
         grids = cache.grids(p)
         steps = solvers.astar_steps(p, grids) if protocol == "paper" else solvers.run_astar(p, grids, spec.astar)[1]
         for name in agents:
-            direct = as_rollout_result(run_problems(name, grids, p.map_index, p.start, p.goal, steps, spec.protocol))
+            direct = run_problems(name, grids, p.map_index, p.start, p.goal, steps, spec.protocol)
             out = res.outcomes[name]
             np.testing.assert_array_equal(out.success, direct.success)
             np.testing.assert_array_equal(out.timeout, direct.timeout)
             np.testing.assert_array_equal(out.effort, direct.steps)
             np.testing.assert_allclose(out.length, direct.length, rtol=1e-6)
             assert res.stats[name].successes == int(direct.success.sum())
-            drawn = [i for i, c in enumerate(out.cells) if c is not None]
+            drawn = [i for i, c in enumerate(out.walks()) if c is not None]
             assert drawn == ev.example_rows(res.outcomes[res.lead])
             for i in drawn:
-                assert tuple(out.cells[i][0]) == tuple(p.start[i])
+                assert tuple(out.walk(i)[0]) == tuple(p.start[i])
             if protocol == "strict":
                 assert out.generous is not None and (out.generous >= out.success).all()
         examples = ev.pick_examples(res, res.lead, grids)
         assert examples and all(len(e.others) == 1 for e in examples)
+
+
+def test_one_outcome_from_the_rollout_the_planners_the_front_door_and_the_evaluation(tiny_maps):
+    """The device rollout, a host planner (directly and through ``jaxnav.rollout``), A* and every agent of the
+    evaluation give the one Outcome, whose success / collision / timeout partition the problems, a planner's
+    give-up among its timeouts."""
+    import jaxnav
+    from jaxnav.planning.online import run_planner
+    from jaxnav.sim.outcome import Outcome
+    from jaxnav.sim.rollout import rollout
+
+    def partition(out):
+        assert isinstance(out, Outcome), type(out)
+        total = out.success.astype(int) + out.collision + out.timeout
+        np.testing.assert_array_equal(total, np.ones(len(out.success), int))
+        assert not (out.gave_up & ~out.timeout).any()
+
+    grid = np.zeros((5, 10), bool)
+    grid[1:4, 6:9] = True
+    grid[2, 7] = False  # (2, 7): a free cell sealed in a box
+    sealed = run_planner("dstar-lite", grid, [(3, 0), (0, 0)], [(2, 7), (4, 9)], [400, 400], record_cells=True)
+    partition(sealed)
+    assert sealed.gave_up[0] and sealed.timeout[0] and sealed.success[1] and not sealed.gave_up[1]
+    probs_ = jaxnav.problems(grid, [(3, 0), (0, 0)], [(4, 9), (4, 5)])
+    front = [jaxnav.rollout(name, probs_) for name in ("greedy", "dstar-lite")]
+    device = rollout(greedy_policy(), {"gain": jnp.float32(1.0)}, probs_.bank, probs_.batch, jaxnav.Protocol.strict(),
+                     record_cells=True)
+    for out in (*front, device):
+        partition(out)
+        assert out.walk(0)[0].tolist() == [3, 0] and out.walk(1).shape == (int(out.steps[1]) + 1, 2)
+    assert jaxnav.Outcome is Outcome and device.agent == "greedy"
+    families = probs.discover_families([tiny_maps])
+    agents = {"greedy-device": (greedy_policy(), {"gain": jnp.float32(1.0)}), "dstar-lite": PlannerAgent("dstar-lite")}
+    settings = ev.EvalSettings(paths_per_map=4, maps_per_family=2, max_length=300, time_paths=1, timing_batch=8)
+    [res] = ev.evaluate_protocol(ev.protocol_spec("strict"), families, agents, settings,
+                                 solvers.BankCache(solvers.MapCache()))
+    assert set(res.outcomes) == {"astar", *agents}
+    for name, out in res.outcomes.items():
+        partition(out)
+        assert out.agent == name and len(out.success) == len(res.problems)
+        assert out.take(slice(0, 2)).success.tolist() == out.success[:2].tolist()
+    assert res.outcomes["dstar-lite"].seconds_per_step > 0 and res.outcomes["greedy-device"].memory_bytes >= 0
 
 
 def test_planner_curves_use_fewer_problems(tiny_maps):

@@ -12,7 +12,6 @@ from jaxnav.moves import DCOL, DROW
 from jaxnav.planning.knowledge import new_knowledge, sense
 from jaxnav.planning.online import (
     PLANNERS,
-    as_rollout_result,
     memory_per_agent,
     run_planner,
     run_problems,
@@ -88,8 +87,8 @@ def test_sealed_goal_every_agent_fails_cleanly():
     ])
     for name in PLANNERS:
         res = run_planner(name, blocked, [(3, 0)], [(2, 7)], [400])
-        assert not res.success[0] and (res.timeout[0] or res.gave_up[0]), name
-        assert res.timeout[0] != res.gave_up[0]
+        assert not res.success[0] and res.timeout[0] and not res.collision[0], name  # a give-up is a timeout
+        assert res.gave_up[0] or res.steps[0] == 400, name  # it gave up, or its budget ran out
     res = run_planner("dstar-lite", blocked, [(3, 0)], [(2, 7)], [400])
     assert res.gave_up[0] and res.steps[0] < 400
     assert run_planner("replan-astar", blocked, [(3, 0)], [(2, 7)], [400]).gave_up[0]
@@ -195,7 +194,10 @@ def test_batch_equals_one_at_a_time(name):
         assert one.success[0] == batch.success[i] and one.steps[0] == batch.steps[i]
         np.testing.assert_array_equal(one.cells[0, : one.steps[0] + 1], batch.cells[i, : batch.steps[i] + 1])
     assert np.all(batch.success | batch.timeout | batch.gave_up)
-    assert np.all(batch.success.astype(int) + batch.timeout + batch.gave_up == 1)
+    assert np.all(batch.success.astype(int) + batch.collision + batch.timeout == 1)  # a partition
+    assert np.all(batch.success.astype(int) + (batch.timeout & ~batch.gave_up) + batch.gave_up == 1)
+    ran_out = batch.timeout & ~batch.gave_up  # the budget ran out: every move used
+    np.testing.assert_array_equal(batch.steps[ran_out], budgets[ran_out])
 
 
 def test_prange_mode_equals_threads():
@@ -223,10 +225,13 @@ def test_run_problems_protocol_and_rollout_record():
         budget = int(np.ceil(3.0 * steps[i])) if steps[i] >= 0 else 0
         one = run_planner("dstar-lite", b, starts[i:i + 1], goals[i:i + 1], [budget])
         assert one.steps[0] == res.steps[i] and one.success[0] == res.success[i]
-    roll = as_rollout_result(res)
-    assert roll.cells.shape[1] - 1 >= res.steps.max() and (roll.cells.shape[1] - 1) % 64 == 0
-    assert roll.length.dtype == np.float32 and roll.steps.dtype == np.int32
-    np.testing.assert_array_equal(roll.timeout, res.timeout | res.gave_up)
+    budgets = np.where(np.array(steps) >= 0, np.ceil(3.0 * np.array(steps)), 0).astype(int)
+    assert res.cells.shape == (7, budgets.max() + 1, 2) and res.steps.dtype == np.int32
+    assert res.length.dtype == np.float64 and res.agent == "dstar-lite"
+    assert np.all(res.success.astype(int) + res.collision + res.timeout == 1)  # a give-up is a timeout
+    ran_out = res.timeout & ~res.gave_up  # the budget ran out: every move used
+    np.testing.assert_array_equal(res.steps[ran_out], budgets[ran_out])
+    np.testing.assert_array_equal(res.effort, res.steps)  # an online agent's effort: its steps
     radius = run_problems("greedy", grids, map_index, starts, goals, steps, Protocol.paper())
     assert np.all(radius.steps <= 1000)
 

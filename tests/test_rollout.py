@@ -20,8 +20,9 @@ from jaxnav.errors import JaxnavError
 from jaxnav.maps.mapio import GridMap
 from jaxnav.sim import rollout as rollout_mod
 from jaxnav.sim.bank import ScenarioBatch, build_bank
+from jaxnav.sim.outcome import Outcome
 from jaxnav.sim.policy import Policy
-from jaxnav.sim.rollout import RolloutResult, rollout
+from jaxnav.sim.rollout import rollout
 from jaxnav.sim.rules import Protocol
 from jaxnav.testing.networks import numpy_policy
 from jaxnav.testing.paths import astar_python
@@ -121,7 +122,15 @@ def world():
     return random_world()
 
 
-def assert_matches_reference(res: RolloutResult, episodes, label: str):
+ENDS = ("success", "collision", "timeout", "steps", "length")  # how each walk ended
+
+
+def fields(res: Outcome, names=(*ENDS, "cells")) -> list:
+    """The per-problem arrays ``names`` of a rollout's outcome."""
+    return [getattr(res, k) for k in names]
+
+
+def assert_matches_reference(res: Outcome, episodes, label: str):
     for i, ep in enumerate(episodes):
         where = f"{label}, scenario {i}"
         assert (bool(res.success[i]), bool(res.collision[i]), bool(res.timeout[i])) == \
@@ -159,7 +168,7 @@ def test_while_loop_and_chunks_equal_scan_and_max_steps_cuts_budgets(world):
     whole = rollout(policy, params, bank, batch, proto, loop="while")
     chunked = rollout(policy, params, bank, batch, proto, chunk=7)  # 24 scenarios: 4 chunks of 6
     assert rollout_mod._layout(len(batch), 1, 7) == (4, 24)
-    for a, b, c in zip(scan[:5], whole[:5], chunked[:5]):
+    for a, b, c in zip(*(fields(o, ENDS) for o in (scan, whole, chunked))):
         np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(a, c)
     cut = rollout(policy, params, bank, batch, proto, max_steps=5)
@@ -180,13 +189,13 @@ def test_stream_loop_equals_the_reference_and_the_scan_for_any_slot_count(world,
         res = rollout(policy, params, bank, batch, proto, record_cells=True, loop="stream", slots=slots)
         assert_matches_reference(res, rollout_reference(init_np, apply_np, maps, batch, proto), f"stream/{label}")
         plain = rollout(policy, params, bank, batch, proto, loop="stream", slots=slots)
-        for a, b in zip(res[:5], plain[:5]):
+        for a, b in zip(fields(res, ENDS), fields(plain, ENDS)):
             np.testing.assert_array_equal(a, b)
     sampler, proto = sampling(policy), PROTOCOLS["strict"]
     scan = rollout(sampler, params, bank, batch, proto, record_cells=True, key=jax.random.key(5))
     stream = rollout(sampler, params, bank, batch, proto, record_cells=True, key=jax.random.key(5), loop="stream",
                      slots=slots)
-    for a, b in zip(scan, stream):
+    for a, b in zip(fields(scan), fields(stream)):
         np.testing.assert_array_equal(a, b)
     other = rollout(sampler, params, bank, batch, proto, record_cells=True, key=jax.random.key(6), loop="stream",
                     slots=slots)
@@ -231,7 +240,9 @@ def four_device_check() -> None:
         many = rollout(policy, params, bank, batch, proto, record_cells=record)
         one = rollout(policy, params, bank, batch, proto, record_cells=record, devices=devices[:1])
         assert many.success.any() and (many.cells is not None) == record
-        for a, b in zip(many, one):
+        for field in Outcome.PER_PROBLEM:
+            a, b = getattr(many, field), getattr(one, field)
+            assert (a is None) == (b is None), field
             if a is not None:
                 np.testing.assert_array_equal(a, b)
     print("four-device run equals one-device run")

@@ -39,7 +39,6 @@ from jaxnav.evaluation.solvers import (
     AStarSettings,
     BankCache,
     MapCache,
-    Outcomes,
     Packed,
     astar_steps,
     is_planner,
@@ -55,6 +54,7 @@ from jaxnav.maps.mapio import GridMap
 from jaxnav.maps.problems import Problems
 from jaxnav.progress import progress_bar
 from jaxnav.reporting.stats import AgentStats, outcome_stats, solved_length_stats, wilson_interval
+from jaxnav.sim.outcome import Outcome
 from jaxnav.sim.rules import describe_protocol, short_protocol
 
 # --------------------------------------------------------------------------------------
@@ -128,13 +128,13 @@ class FamilyResult:
     family: str
     problems: Problems
     maps: tuple[int, ...]  # the selected scenario files (indices into the family's list)
-    outcomes: dict[str, Outcomes]  # "astar" and every agent
+    outcomes: dict[str, Outcome]  # "astar" and every agent
     stats: dict[str, AgentStats]  # the table rows (and the JSON), same keys
     astar_on_solved: dict[str, AgentStats]  # A* averaged over each agent's solved problems
     lead: str | None = None  # the agent whose successes and failures the pictures show (the others beside it)
 
 
-def _stats(out: Outcomes, average_over: str, mask=None, reference=None):
+def _stats(out: Outcome, average_over: str, mask=None, reference=None):
     """The table row of ``out``; ``reference``: f64[N] A*'s lengths on the same problems (the solved ratio)."""
     if average_over == "solved" and mask is None:
         mask = out.success
@@ -196,7 +196,7 @@ def models_only(agents: Mapping[str, object]) -> dict[str, tuple]:
     return {k: v for k, v in agents.items() if not is_planner(v)}
 
 
-def example_rows(out: Outcomes, successes: int = 2, failures: int = 4) -> list[int]:
+def example_rows(out: Outcome, successes: int = 2, failures: int = 4) -> list[int]:
     """The problems drawn as pictures for ``out``: its first ``successes`` solved and ``failures`` failed ones."""
     return [int(i) for i in np.flatnonzero(out.success)[:successes]] + \
         [int(i) for i in np.flatnonzero(~out.success)[:failures]]
@@ -321,9 +321,7 @@ def protocol_pieces(families: Mapping[str, Sequence[Path]], maps: Mapping[str, S
         for name, (policy, params) in agents.items():
             res, compile_s, run_s = timed_rollout(policy, params, packed.bank, packed.batch, protocol)
             for part, sl in zip(packed.parts, packed.slices):
-                out = Outcomes(name, res.success[sl], res.collision[sl], res.timeout[sl],
-                               np.asarray(res.length[sl], np.float64), np.asarray(res.steps[sl], np.float64),
-                               float("nan"), run_s / len(packed.batch))
+                out = dataclasses.replace(res.take(sl), agent=name, seconds_batched=run_s / len(packed.batch))
                 rows.append({"family": part.family, "agent": name, "variant": label, "stats": _stats(out, "all"),
                              "directions": direction_breakdown(part, res.success[sl]),
                              "settings": short_protocol(protocol) + "; " + rule.describe(),
@@ -412,6 +410,7 @@ def pick_examples(result: FamilyResult, agent: str, grids: Sequence[GridMap], su
     astar_out = result.outcomes["astar"]
     if out.cells is None:
         return []
+    no_walk = np.zeros((0, 2), np.int32)
     examples = []
     for i in example_rows(out, successes, failures):
         kind = "success" if out.success[i] else "collision" if out.collision[i] else "timeout"
@@ -422,15 +421,27 @@ def pick_examples(result: FamilyResult, agent: str, grids: Sequence[GridMap], su
                   f"{agent} {int(out.effort[i])} steps",
             blocked=grids[int(p.map_index[i])].blocked,
             start=tuple(int(v) for v in p.start[i]), goal=tuple(int(v) for v in p.goal[i]),
-            astar_cells=astar_out.cells[i] if astar_out.cells is not None else np.zeros((0, 2), np.int32),
-            agent_cells=out.cells[i], outcome=kind, agent=agent,
-            others=tuple((name, o.cells[i], _kind(o, i)) for name, o in result.outcomes.items()
-                         if name not in ("astar", agent) and o.cells is not None and o.cells[i] is not None),
+            astar_cells=_drawn(astar_out, i, no_walk),
+            agent_cells=_drawn(out, i), outcome=kind, agent=agent,
+            others=tuple((name, _drawn(o, i), _kind(o, i)) for name, o in result.outcomes.items()
+                         if name not in ("astar", agent) and o.walk(i) is not None),
         ))
     return examples
 
 
-def _kind(out: Outcomes, i: int) -> str:
+def _drawn(out: Outcome, i: int, missing=None):
+    """Problem ``i``'s walk of ``out`` as drawn: its cells with repeats (a final collision) dropped, or ``missing``
+    (not recorded)."""
+    path = out.walk(i)
+    if path is None:
+        return missing
+    path = np.asarray(path, np.int32)
+    if len(path) > 1:
+        path = path[np.concatenate([[True], np.any(path[1:] != path[:-1], axis=1)])]
+    return path
+
+
+def _kind(out: Outcome, i: int) -> str:
     return "success" if out.success[i] else "collision" if out.collision[i] else "timeout"
 
 

@@ -1,11 +1,16 @@
 """Running A* and the agents on :class:`~jaxnav.maps.problems.Problems`: the map and bank caches, the
-per-problem :class:`Outcomes`, and the timers (one path alone, and amortized over a big batch).
+per-problem :class:`~jaxnav.sim.outcome.Outcome` of each (with the evaluation's timing and memory figures), and the
+timers (one path alone, and amortized over a big batch).
 
 :func:`run_astar` solves the problems on the host with :func:`jaxnav.planning.optimal.solve_each`;
 :func:`run_agent` rolls a trained agent out on the same problems in one batch through
 :func:`jaxnav.sim.rollout.rollout` and times it; :func:`run_planner_agent` runs a classic online planner
 (:data:`jaxnav.planning.online.PLANNERS`, a :class:`~jaxnav.agents.registry.PlannerAgent`) on them through
-:func:`jaxnav.planning.online.run_problems` (Numba on the host, threads across the cores) into the same record.
+:func:`jaxnav.planning.online.run_problems` (Numba on the host, threads across the cores): the same record.
+
+In the evaluation's outcomes ``length`` is A*'s path (f64, inf where none) and ``effort`` its nodes expanded; an
+online agent's effort is its steps. A planner's walks (``cells``) are recorded only on the problems drawn as
+pictures (:func:`planner_cells`; the other rows -1: not recorded).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import numpy as np
 from jaxnav.agents.registry import PlannerAgent
 from jaxnav.maps.mapio import GridMap, Scenarios, land_only, load_pair, on_blocked, passable_only
 from jaxnav.maps.problems import Problems
+from jaxnav.sim.outcome import Outcome, pad_walks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,30 +40,6 @@ class AStarSettings:
         """A short human text."""
         corners = "corner cutting" if self.cut_corners else "no corner cutting"
         return f"A* weight {self.weight:g}, {corners}"
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Outcomes:
-    """Per-problem outcomes of one agent on one :class:`Problems` (N problems).
-
-    ``success``, ``collision``, ``timeout``: bool[N]; ``length``: f64[N] travelled (A*: the
-    path found); ``effort``: f64[N], the work per problem (A*: nodes expanded; an online agent: steps taken);
-    ``cells``: optional list of N i32[L_i, 2] visited cells.
-    """
-
-    agent: str
-    success: np.ndarray
-    collision: np.ndarray
-    timeout: np.ndarray
-    length: np.ndarray
-    effort: np.ndarray  # f64[N]: A* nodes expanded, or an online agent's steps
-    seconds_alone: float  # per path, run alone
-    seconds_batched: float  # per path, amortized over a big batch
-    cells: list | None = None  # (planners: None except on the problems picked for pictures)
-    seconds_per_step: float = math.nan  # compute time per move (online agents)
-    memory_bytes: float = math.nan  # what one agent holds while solving one problem
-    generous: np.ndarray | None = None  # bool[N]: success under the generous budget (strict protocol only)
-    generous_factor: float = math.nan
 
 
 def is_planner(agent) -> bool:
@@ -132,10 +114,11 @@ class MapCache:
 
 
 def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSettings,
-              keep_cells: bool = False) -> tuple[Outcomes, np.ndarray]:
-    """A* on every problem, timed one by one on the host: ``(outcomes, steps i32[N])``.
+              keep_cells: bool = False) -> tuple[Outcome, np.ndarray]:
+    """A* on every problem, timed one by one on the host: ``(outcome, steps i32[N])``.
 
-    ``steps`` is the number of moves of each path found (-1 if unreachable).
+    ``steps`` is the number of moves of each path found (-1 if unreachable; the outcome's steps: 0 there);
+    ``keep_cells``: the outcome's ``cells`` are the paths found (no walk where none was).
     """
     from jaxnav.planning.optimal import astar, solve_each
 
@@ -144,7 +127,7 @@ def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSetti
     expanded = np.zeros(n)
     steps = np.full(n, -1, np.int32)
     seconds = np.zeros(n)
-    cells: list | None = [None] * n if keep_cells else None
+    cells: list | None = [None] * n if keep_cells else None  # i32[L_i, 2] each
     warm = np.zeros((3, 3), bool)
     astar(warm, (0, 0), (2, 2), settings.weight, settings.cut_corners)  # compile outside the clock
     solved = solve_each([g.blocked for g in grids], problems.map_index, problems.start, problems.goal,
@@ -158,7 +141,9 @@ def run_astar(problems: Problems, grids: Sequence[GridMap], settings: AStarSetti
             cells[i] = np.asarray(res.cells, np.int32)
     ok = np.isfinite(length)
     mean_seconds = float(seconds.mean()) if n else float("nan")
-    out = Outcomes("astar", ok, np.zeros(n, bool), ~ok, length, expanded, mean_seconds, mean_seconds, cells)
+    out = Outcome("astar", ok, np.zeros(n, bool), ~ok, np.maximum(steps, 0), length, effort=expanded,
+                  cells=None if cells is None else pad_walks(cells), seconds=seconds, seconds_alone=mean_seconds,
+                  seconds_batched=mean_seconds)
     return out, steps
 
 
@@ -289,21 +274,12 @@ class AgentTimer:
         return self._run("_big", batch.take(np.resize(np.arange(len(batch)), self.batch_rows))) / self.batch_rows
 
 
-def _trim_path(cells: np.ndarray, steps: int) -> np.ndarray:
-    """The visited cells up to the last step taken (i32[steps + 1, 2]); repeats dropped."""
-    path = np.asarray(cells[: steps + 1], np.int32)
-    if len(path) > 1:
-        keep = np.concatenate([[True], np.any(path[1:] != path[:-1], axis=1)])
-        path = path[keep]
-    return path
-
-
 def timed_rollout(policy, params, bank, batch, protocol):
-    """One batched rollout, compiled apart: ``(RolloutResult, compile seconds, run seconds)`` (across several
+    """One batched rollout, compiled apart: ``(Outcome, compile seconds, run seconds)`` (across several
     processes: the gathered rollout of :func:`jaxnav.sim.rollout.rollout`, its compile time inside run seconds)."""
     import jax
 
-    from jaxnav.sim.rollout import RolloutResult, lower_rollout, rollout
+    from jaxnav.sim.rollout import host_outcome, lower_rollout, rollout
 
     if jax.process_count() > 1:
         t0 = time.perf_counter()
@@ -314,9 +290,7 @@ def timed_rollout(policy, params, bank, batch, protocol):
     t1 = time.perf_counter()
     out = _block(compiled(*args))
     t2 = time.perf_counter()
-    n = len(batch)
-    res = RolloutResult(*(None if a is None else np.asarray(a)[:n] for a in out))
-    return res, t1 - t0, t2 - t1
+    return host_outcome(out, len(batch), policy.name), t1 - t0, t2 - t1
 
 
 def carry_bytes(policy) -> int:
@@ -347,12 +321,13 @@ def _warm_planner(name: str) -> None:
 
 
 def run_planner_agent(name: str, parts: Sequence[Problems], cache: MapCache, budget_steps: Sequence[np.ndarray],
-                      protocol, workers: int | None = None) -> list[Outcomes]:
+                      protocol, workers: int | None = None) -> list[Outcome]:
     """Planner ``name`` on every family of ``parts`` (``budget_steps[i]``: i32[N_i] A* step counts, the budget's
-    base), on a thread pool; one :class:`Outcomes` per family. Time alone: the mean wall time of one problem on
-    its thread; batched: the family's wall time over its problems; per step: all problems' time over all
-    their moves; memory: :func:`jaxnav.planning.online.memory_per_agent` on the family's largest map."""
-    from jaxnav.planning.online import as_rollout_result, memory_per_agent, run_problems
+    base), on a thread pool; one :class:`~jaxnav.sim.outcome.Outcome` per family (no walks). Time alone: the mean
+    wall time of one problem on its thread; batched: the family's wall time over its problems; per step: all
+    problems' time over all their moves; memory: :func:`jaxnav.planning.online.memory_per_agent` on the family's
+    largest map."""
+    from jaxnav.planning.online import memory_per_agent, run_problems
 
     _warm_planner(name)
     out = []
@@ -360,46 +335,43 @@ def run_planner_agent(name: str, parts: Sequence[Problems], cache: MapCache, bud
         grids = cache.grids(part)
         sensed = cache.sensed(part)  # the maps' ranges, computed once, outside the clock
         t0 = time.perf_counter()
-        raw = run_problems(name, grids, part.map_index, part.start, part.goal, steps, protocol,
+        res = run_problems(name, grids, part.map_index, part.start, part.goal, steps, protocol,
                            workers=workers, steps_list=sensed)
         wall = time.perf_counter() - t0
-        res = as_rollout_result(raw)
         n = len(part)
-        moves = int(raw.steps.sum())
-        out.append(Outcomes(
-            agent=name, success=np.asarray(res.success, bool), collision=np.asarray(res.collision, bool),
-            timeout=np.asarray(res.timeout, bool), length=np.asarray(raw.length, np.float64),
-            effort=np.asarray(raw.steps, np.float64),
-            seconds_alone=float(np.nanmean(raw.seconds)) if n else math.nan,
+        moves = int(res.steps.sum())
+        out.append(dataclasses.replace(
+            res, agent=name,
+            seconds_alone=float(np.nanmean(res.seconds)) if n else math.nan,
             seconds_batched=wall / n if n else math.nan,
-            seconds_per_step=float(np.nansum(raw.seconds)) / moves if moves else math.nan,
+            seconds_per_step=float(np.nansum(res.seconds)) / moves if moves else math.nan,
             memory_bytes=float(max((memory_per_agent(name, *g.blocked.shape) for g in grids), default=0)),
         ))
     return out
 
 
 def planner_cells(name: str, part: Problems, cache: MapCache, budget_steps: np.ndarray, protocol,
-                  rows: Sequence[int]) -> list:
-    """A list of N entries: planner ``name``'s visited cells i32[L, 2] on the problems ``rows`` of ``part``
-    (rerun with cells recorded, only those), None elsewhere."""
+                  rows: Sequence[int]) -> np.ndarray | None:
+    """Planner ``name``'s walks on the problems ``rows`` of ``part`` (rerun with cells recorded, only those) as an
+    :attr:`~jaxnav.sim.outcome.Outcome.cells` array i32[N, T + 1, 2] of the N problems, the other rows -1 (not
+    recorded); None when ``rows`` is empty."""
     from jaxnav.planning.online import run_problems
 
-    cells: list = [None] * len(part)
     rows = np.asarray(sorted(set(int(r) for r in rows)), np.int64)
     if rows.size == 0:
-        return cells
+        return None
     sub = part.take(rows)
-    raw = run_problems(name, cache.grids(sub), sub.map_index, sub.start, sub.goal, np.asarray(budget_steps)[rows],
+    res = run_problems(name, cache.grids(sub), sub.map_index, sub.start, sub.goal, np.asarray(budget_steps)[rows],
                        protocol, record_cells=True, steps_list=cache.sensed(sub))
-    for k, r in enumerate(rows):
-        cells[int(r)] = _trim_path(raw.cells[k], int(raw.steps[k]))
+    cells = np.full((len(part),) + res.cells.shape[1:], -1, np.int32)
+    cells[rows] = res.cells
     return cells
 
 
 def run_agent(name: str, policy, params, packed: Packed, protocol, timing: tuple[int, int] | None = (50, 2048),
-              record_cells: bool = True) -> list[Outcomes]:
+              record_cells: bool = True) -> list[Outcome]:
     """Roll ``policy`` out on every family of ``packed`` in one batch (cells recorded), and
-    time it per family alone and amortized; one :class:`Outcomes` per family.
+    time it per family alone and amortized; one :class:`~jaxnav.sim.outcome.Outcome` per family.
 
     ``timing``: (problems timed alone per family, batch size of the amortized time), or None.
     """
@@ -412,24 +384,17 @@ def run_agent(name: str, policy, params, packed: Packed, protocol, timing: tuple
     out = []
     memory = carry_bytes(policy)
     for i, rows in enumerate(packed.slices):
-        cells = None
-        if res.cells is not None:
-            cells = [_trim_path(res.cells[j], int(res.steps[j])) for j in range(rows.start, rows.stop)]
         alone = batched = float("nan")
         if timer is not None:
             fam_batch = packed.part_batch(i)
             alone, batched = timer.alone(fam_batch, timing[0]), timer.batched(fam_batch)
-        out.append(Outcomes(
-            agent=name,
-            success=np.asarray(res.success[rows], bool),
-            collision=np.asarray(res.collision[rows], bool),
-            timeout=np.asarray(res.timeout[rows], bool),
-            length=np.asarray(res.length[rows], np.float64),
-            effort=np.asarray(res.steps[rows], np.float64),
+        part = res.take(rows)
+        out.append(dataclasses.replace(
+            part, agent=name,
+            length=np.asarray(part.length, np.float64),
             seconds_alone=alone,
             seconds_batched=batched,
-            cells=cells,
-            seconds_per_step=alone / max(float(np.mean(res.steps[rows])), 1.0) if rows.stop > rows.start
+            seconds_per_step=alone / max(float(np.mean(part.steps)), 1.0) if rows.stop > rows.start
             else math.nan,
             memory_bytes=float(memory),
         ))

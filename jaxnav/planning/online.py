@@ -4,15 +4,16 @@
 :mod:`jaxnav.planning.planners`). :func:`run_planner` runs one kernel over N problems of one map,
 :func:`run_problems` over problems on several :class:`~jaxnav.maps.mapio.GridMap` s under a
 :class:`~jaxnav.sim.rules.Protocol` (budget :func:`jaxnav.sim.rules.step_budget` of the A* step counts, success within
-``protocol.goal_radius_sq``), and :func:`as_rollout_result` gives the outcome in the record of
-:class:`jaxnav.sim.rollout.RolloutResult`, so an evaluator can treat a planner like the LSTM.
+``protocol.goal_radius_sq``). Both return the :class:`jaxnav.sim.outcome.Outcome` the device rollout returns, so an
+evaluator treats a planner like the LSTM.
 
 Rules: a planner sees the map only through the ranges at its current cell (:func:`jaxnav.sim.sensing.range_steps`,
 computed once per map) and moves only by range-legal moves (range > 0, no corner cutting) under every
 protocol, also ``cut_corners=True`` ones (there a planner is merely more restricted than the rules allow).
 It never collides. It stops at success, after ``budget`` moves (timeout), or early when it knows the goal
 is unreachable (``gave_up``: D* Lite and the A* twin when g(start) = inf, Bug2 after a full loop around an
-obstacle, any planner with no legal move); in the rollout record a give-up counts as a timeout. Planners
+obstacle, any planner with no legal move); a give-up counts as a timeout (success, collision and timeout partition
+the problems), ``timeout & ~gave_up`` are those whose budget ran out. Planners
 aim at the goal cell; a goal radius only ends the walk earlier.
 
 Parallelism: the kernels release the GIL (``nogil``) and allocate their own buffers, so problems run on a
@@ -27,7 +28,6 @@ import concurrent.futures
 import os
 import time
 from collections.abc import Sequence
-from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -49,7 +49,7 @@ from jaxnav.planning.planners import (
     greedy_kernel,
     lrta_kernel,
 )
-from jaxnav.sim.rollout import STEP_BUCKET, RolloutResult
+from jaxnav.sim.outcome import Outcome
 from jaxnav.sim.rules import Protocol, step_budget
 from jaxnav.sim.sensing import range_steps
 
@@ -63,20 +63,6 @@ PLANNERS = {
     "replan-astar-ties": replan_astar_ties_kernel,
 }
 MODES = ("threads", "prange", "serial")
-
-
-class PlannerResult(NamedTuple):
-    """Per problem outcome of a planner over N problems (exactly one of success / timeout / gave_up)."""
-
-    success: np.ndarray  # bool[N]
-    collision: np.ndarray  # bool[N]: always False (planners move only by legal moves)
-    timeout: np.ndarray  # bool[N]: the budget ran out
-    gave_up: np.ndarray  # bool[N]: the planner stopped, knowing it cannot reach the goal
-    steps: np.ndarray  # i32[N]: moves made
-    length: np.ndarray  # f64[N]: octile length travelled
-    seconds: np.ndarray  # f64[N]: wall time of each problem (NaN under mode="prange")
-    trial_lengths: np.ndarray  # f64[N, trials]: length of each LRTA* trial (NaN = failed; others: trial 0 only)
-    cells: np.ndarray | None = None  # i32[N, T + 1, 2]: start then the cell after each move, last cell repeated
 
 
 def memory_per_agent(name: str, height: int, width: int) -> int:
@@ -181,15 +167,21 @@ def _run(name, steps_list, map_index, starts, goals, budgets, goal_r2, record_ce
         t = np.arange(cells.shape[1])[None, :]
         last = np.minimum(t, taken[:, None])
         cells = np.take_along_axis(cells, last[:, :, None], axis=1)
-    return PlannerResult(success=status == SUCCESS, collision=np.zeros(n, bool), timeout=status == TIMEOUT,
-                         gave_up=status == GAVE_UP, steps=taken, length=out[:, 2].copy(), seconds=seconds,
-                         trial_lengths=trial_lengths, cells=cells if record_cells else None)
+    gave_up = status == GAVE_UP
+    return Outcome(agent=name, success=status == SUCCESS, collision=np.zeros(n, bool),
+                   timeout=(status == TIMEOUT) | gave_up, gave_up=gave_up, steps=taken, length=out[:, 2].copy(),
+                   seconds=seconds, trial_lengths=trial_lengths, cells=cells if record_cells else None)
 
 
 def run_planner(name: str, blocked, starts, goals, budgets, goal_radius_sq: int = 0, record_cells: bool = False,
-                trials: int = 1, *, mode: str = "threads", workers: int | None = None) -> PlannerResult:
+                trials: int = 1, *, mode: str = "threads", workers: int | None = None) -> Outcome:
     """Planner ``name`` on N problems of one map ``blocked`` (bool[H, W]); ``starts``, ``goals``: i32[N, 2]
-    (row, col); ``budgets``: i32[N] moves allowed; ``trials`` > 1: repeated LRTA* trials keeping h."""
+    (row, col); ``budgets``: i32[N] moves allowed; ``trials`` > 1: repeated LRTA* trials keeping h.
+
+    The :class:`~jaxnav.sim.outcome.Outcome` has ``collision`` all False (planners move only by legal moves),
+    ``gave_up`` (counted in ``timeout``), ``length`` f64[N], ``seconds`` f64[N] (each problem's wall time; NaN under
+    ``mode="prange"``), ``trial_lengths`` f64[N, trials] (each LRTA* trial's length, NaN = failed; the others: trial
+    0 only) and with ``record_cells`` the walks ``cells`` i32[N, max budget + 1, 2]."""
     blocked = np.asarray(blocked, bool)
     if blocked.ndim != 2 or blocked.size == 0:
         raise JaxnavError(f"blocked must be a non-empty bool[H, W] array, got shape {blocked.shape}")
@@ -214,10 +206,11 @@ def map_steps(grids: Sequence[GridMap], used=None) -> list[np.ndarray]:
 
 def run_problems(name: str, grids: Sequence[GridMap], map_index, starts, goals, astar_steps, protocol: Protocol,
                  record_cells: bool = False, trials: int = 1, *, mode: str = "threads", workers: int | None = None,
-                 steps_list: Sequence[np.ndarray] | None = None) -> PlannerResult:
+                 steps_list: Sequence[np.ndarray] | None = None) -> Outcome:
     """Planner ``name`` on problems over several maps: problem i on ``grids[map_index[i]]`` (i32[N]), with the
     budget ``step_budget(protocol, astar_steps)`` (i32[N], -1 = unreachable: budget 0) and the protocol's goal
-    radius; ``steps_list``: :func:`map_steps` of ``grids``, if already computed."""
+    radius; ``steps_list``: :func:`map_steps` of ``grids``, if already computed. The outcome is
+    :func:`run_planner`'s."""
     map_index = np.asarray(map_index, np.int64)
     starts, goals = _check_cells(starts, "starts"), _check_cells(goals, "goals")
     if not (len(map_index) == len(starts) == len(goals) == len(np.asarray(astar_steps))):
@@ -236,18 +229,4 @@ def run_problems(name: str, grids: Sequence[GridMap], map_index, starts, goals, 
                 mode, workers)
 
 
-def as_rollout_result(result: PlannerResult) -> RolloutResult:
-    """The outcome as a :class:`jaxnav.sim.rollout.RolloutResult` (a give-up counts as a timeout; cells padded to a
-    multiple of :data:`jaxnav.sim.rollout.STEP_BUCKET` steps, last cell repeated, as the LSTM rollout records)."""
-    cells = result.cells
-    if cells is not None:
-        steps = cells.shape[1] - 1
-        bucket = max(-(-steps // STEP_BUCKET) * STEP_BUCKET, STEP_BUCKET)
-        cells = np.concatenate([cells, np.repeat(cells[:, -1:], bucket - steps, axis=1)], axis=1).astype(np.int32)
-    return RolloutResult(success=result.success.copy(), collision=result.collision.copy(),
-                         timeout=result.timeout | result.gave_up, steps=result.steps.astype(np.int32),
-                         length=result.length.astype(np.float32), cells=cells)
-
-
-__all__ = ["MODES", "PLANNERS", "PlannerResult", "as_rollout_result", "map_steps", "memory_per_agent", "run_planner",
-           "run_problems"]
+__all__ = ["MODES", "PLANNERS", "map_steps", "memory_per_agent", "run_planner", "run_problems"]

@@ -32,7 +32,6 @@ bank through :func:`replicate` once so repeated calls do not copy it to every de
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -42,6 +41,7 @@ from jax.sharding import PartitionSpec as P
 
 from jaxnav.errors import JaxnavError
 from jaxnav.sim.bank import MapBank, ScenarioBatch
+from jaxnav.sim.outcome import Outcome
 from jaxnav.sim.policy import Policy, key_data, restart_where
 from jaxnav.sim.rules import EnvState, Protocol, choose_action, legal_moves, observe_state, reset, step, step_budget
 
@@ -58,15 +58,23 @@ AXIS = "scenarios"
 TRACE_COUNT = 0
 
 
-class RolloutResult(NamedTuple):
-    """Per scenario outcome of a rollout (N scenarios, T loop steps)."""
+# The keys of the rollout program's record (a dict of device arrays [N_padded, ...]; "cells" only when recorded):
+# :func:`host_outcome` reads it into an :class:`~jaxnav.sim.outcome.Outcome`.
+RECORD = ("success", "collision", "timeout", "steps", "length", "cells")
 
-    success: np.ndarray  # bool[N]
-    collision: np.ndarray  # bool[N]
-    timeout: np.ndarray  # bool[N]
-    steps: np.ndarray  # i32[N]: steps taken (including a final collision)
-    length: np.ndarray  # f32[N]: octile length travelled
-    cells: np.ndarray | None = None  # i32[N, T + 1, 2]: start then the cell after each step
+
+def _record(state: EnvState, cells) -> dict:
+    """The program's record of the final states (and the cells i32[N, T + 1, 2], if recorded)."""
+    out = {"success": state.success, "collision": state.collision, "timeout": state.timeout, "steps": state.steps,
+           "length": state.length}
+    return out if cells is None else {**out, "cells": cells}
+
+
+def host_outcome(record: dict, n: int, agent: str = "") -> Outcome:
+    """The :class:`~jaxnav.sim.outcome.Outcome` of the first ``n`` rows of a rollout program's record (the padded
+    rows dropped): ``success``, ``collision``, ``timeout`` bool[N], ``steps`` i32[N], ``length`` f32[N] and, if
+    recorded, ``cells`` i32[N, T + 1, 2] (a finished walk's last cell repeated after it)."""
+    return Outcome(agent=agent, **{k: np.asarray(record[k])[:n] for k in RECORD if k in record})
 
 
 def loop_length(protocol: Protocol, scenarios: ScenarioBatch, max_steps: int | None = None) -> int:
@@ -210,7 +218,7 @@ def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, para
         return vmapped(t, state, carry, keys)
     if loop == "stream":  # the slots carry their own agents' state
         state, cells = _stream_loop(agent_step, policy, state, keys, slots, num_steps, record_cells)
-        return RolloutResult(state.success, state.collision, state.timeout, state.steps, state.length, cells)
+        return _record(state, cells)
     carry = broadcast_rows(policy.init_carry(), scenarios.map_index.shape[0])
     cells = None
     if loop == "scan":
@@ -220,7 +228,7 @@ def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, para
             cells = jnp.concatenate([start, path], axis=0).transpose(1, 0, 2)  # i32[N, T + 1, 2]
     else:
         state = _while_loop(batch_step, state, carry, num_steps)
-    return RolloutResult(state.success, state.collision, state.timeout, state.steps, state.length, cells)
+    return _record(state, cells)
 
 
 def _shard_rollout(settings, chunks: int, params, bank, key, scenarios, rows):
@@ -243,7 +251,7 @@ def _rollout_program(params, bank, key, scenarios, rows, *, policy, protocol, nu
     TRACE_COUNT += 1
     settings = (policy, protocol, num_steps, record_cells, loop, unroll, slots)
     shard = functools.partial(_shard_rollout, settings, chunks)
-    out_specs = RolloutResult(*(P(AXIS),) * 5, P(AXIS) if record_cells else None)
+    out_specs = {k: P(AXIS) for k in RECORD if record_cells or k != "cells"}
     return jax.shard_map(shard, mesh=mesh, in_specs=(P(), P(), P(), P(AXIS), P(AXIS)), out_specs=out_specs,
                          check_vma=False)(params, bank, key, scenarios, rows)
 
@@ -281,15 +289,16 @@ def _pad(scenarios: ScenarioBatch, total: int) -> ScenarioBatch:
 def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
             max_steps: int | None = None, record_cells: bool = False, *, key=None, devices=None,
             loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None,
-            slots: int = SLOTS) -> RolloutResult:
-    """Roll ``policy`` out on every scenario at once; per scenario outcome as host arrays.
+            slots: int = SLOTS) -> Outcome:
+    """Roll ``policy`` out on every scenario at once: the :class:`~jaxnav.sim.outcome.Outcome` of each (host arrays,
+    ``agent`` the policy's name).
 
     ``key``: the PRNG key of a stochastic policy (default ``PRNGKey(0)``): agent ``i`` gets
     ``fold_in(key, rows[i])`` and at step ``t`` ``fold_in(that, t)`` (``rows`` default ``arange(N)``),
     so every agent draws independently and its draws do not depend on the devices or the chunking.
 
     ``max_steps`` overrides the loop length (budgets longer than it are cut to it);
-    ``record_cells`` also returns the visited cells i32[N, T + 1, 2]; ``devices`` defaults to
+    ``record_cells`` also records the walks (``cells`` i32[N, T + 1, 2], T the loop length); ``devices`` defaults to
     the local devices; ``loop`` is ``"while"`` (default; stops when all are done),
     ``"scan"`` (always used with ``record_cells``) or ``"stream"`` (``slots`` agents a device at a time, a finished
     one replaced by the next scenario: the same outcomes, less work when budgets or walks differ in length);
@@ -305,12 +314,11 @@ def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, pro
     compiled, args = lower_rollout(policy, params, bank, scenarios, protocol, max_steps, record_cells, key=key,
                                    devices=devices, loop=loop, unroll=unroll, chunk=chunk, rows=rows, compile=False,
                                    slots=slots)
-    out = compiled(*args)
-    return RolloutResult(*(None if a is None else np.asarray(a)[:n] for a in out))
+    return host_outcome(compiled(*args), n, policy.name)
 
 
 def _rollout_processes(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
-                       max_steps, record_cells, **kw) -> RolloutResult:
+                       max_steps, record_cells, **kw) -> Outcome:
     """:func:`rollout` across ``jax.process_count()`` processes: this process's slice of the scenarios on its
     local devices, one loop length for all, the results gathered on every process in scenario order."""
     from jaxnav.sim import distributed
@@ -321,8 +329,8 @@ def _rollout_processes(policy: Policy, params, bank: MapBank, scenarios: Scenari
     mine = scenarios.take(rows if rows.size else np.zeros(1, np.int64))  # a process with no row runs row 0
     local = rollout(policy, params, bank, mine, protocol, num_steps, record_cells, devices=jax.local_devices(),
                     rows=rows if rows.size else np.zeros(1, np.int64), **kw)
-    local = RolloutResult(*(None if a is None else a[: rows.size] for a in local))
-    return distributed.gather_rows(local, n)
+    record = {k: getattr(local, k)[: rows.size] for k in RECORD if getattr(local, k) is not None}
+    return host_outcome(distributed.gather_rows(record, n), n, policy.name)
 
 
 def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
@@ -330,7 +338,8 @@ def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatc
                   loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None, compile: bool = True,
                   slots: int = SLOTS):
     """``(compiled, args)``: the rollout program compiled ahead of time (to time compiling apart
-    from running); ``compiled(*args)`` returns the padded, device-resident :class:`RolloutResult`.
+    from running); ``compiled(*args)`` returns the padded, device-resident record (a dict of :data:`RECORD`'s
+    arrays; :func:`host_outcome` reads it).
 
     Same arguments as :func:`rollout`; ``compile=False`` gives the jitted function instead
     (compiled on first call, cached across calls).
