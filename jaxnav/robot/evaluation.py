@@ -43,8 +43,10 @@ class RobotTrials(NamedTuple):
     astar_m: np.ndarray  # f32[N] A* path length (m)
 
 
-class Outcome(NamedTuple):
-    """``success``/``collided`` bool[N], ``steps`` i32[N], poses f32[T+1, N, 3], sections f32[T, N, 8]."""
+class RobotWalks(NamedTuple):
+    """What the robot drove on N trials: ``success``/``collided`` bool[N], ``steps`` i32[N], and the time-major
+    traces ``poses`` f32[T+1, N, 3] (x, y, heading) and ``sections`` f32[T, N, 8] (the scan's section means).
+    Not :class:`jaxnav.sim.outcome.Outcome`: the continuous world has poses, not cells (see ``README.md``)."""
 
     success: np.ndarray
     collided: np.ndarray
@@ -85,7 +87,8 @@ class _State(NamedTuple):
 
 def make_rollout(scan_map: lidar.ScanMap, scan: lidar.ScanSettings, radius: float, scaling: M.Scaling,
                  goal_angle: str, turn_sign: float, success_radius: float, step_m: float, max_steps: int):
-    """``fn(params, starts f32[N, 3], goals f32[N, 2], budgets i32[N])`` -> the fields of :class:`Outcome`, jitted."""
+    """``fn(params, starts f32[N, 3], goals f32[N, 2], budgets i32[N])`` -> the fields of :class:`RobotWalks`
+    (jitted)."""
     res = scan.resolution
     section, _ = F.beam_sections(scan.angle_min, scan.angle_increment, scan.num_beams)
 
@@ -121,7 +124,7 @@ def make_rollout(scan_map: lidar.ScanMap, scan: lidar.ScanSettings, radius: floa
 
 
 def run_problems(cfg: RobotConfig, params, planner: Planner, problems: RobotTrials,
-                 beams: int | None = None) -> Outcome:
+                 beams: int | None = None) -> RobotWalks:
     """Drive the agent on ``problems`` in ``planner``'s world (``beams``: that many scanner beams); host arrays."""
     from jaxnav.robot.training import scaling_of, scan_settings
 
@@ -131,10 +134,10 @@ def run_problems(cfg: RobotConfig, params, planner: Planner, problems: RobotTria
                       scaling_of(cfg), cfg.labels.goal_angle, cfg.eval.turn_sign, cfg.eval.success_radius,
                       cfg.teacher.speed * cfg.teacher.dt, int(problems.budgets.max()))
     out = fn(params, jnp.asarray(problems.starts), jnp.asarray(problems.goals), jnp.asarray(problems.budgets))
-    return Outcome(*(np.asarray(a) for a in out))
+    return RobotWalks(*(np.asarray(a) for a in out))
 
 
-def bin_table(problems: RobotTrials, outcome: Outcome, bins: tuple[float, ...]) -> list[dict]:
+def bin_table(problems: RobotTrials, outcome: RobotWalks, bins: tuple[float, ...]) -> list[dict]:
     """One row a distance bin: problems, successes, rate and its 95% Wilson interval, collisions."""
     rows = []
     for lo, hi in itertools.pairwise(bins):
@@ -146,7 +149,7 @@ def bin_table(problems: RobotTrials, outcome: Outcome, bins: tuple[float, ...]) 
     return rows
 
 
-def summary_of(problems: RobotTrials, outcome: Outcome, within: float = 3.0) -> dict:
+def summary_of(problems: RobotTrials, outcome: RobotWalks, within: float = 3.0) -> dict:
     """Success within ``within`` metres and overall, with Wilson intervals."""
     out = {}
     for label, sel in ((f"within_{within:g}m", problems.distances < within),
@@ -185,7 +188,7 @@ def results_markdown(cfg: RobotConfig, train_summary: dict, rows: list[dict], su
     return "\n".join(lines)
 
 
-def plot_examples(path: str | Path, world, problems: RobotTrials, outcome: Outcome, picks: list[int],
+def plot_examples(path: str | Path, world, problems: RobotTrials, outcome: RobotWalks, picks: list[int],
                   scan_angles: np.ndarray) -> Path:
     """Figures 13-14 style: map, the robot's trace (red), the goal (green arrow), section averages (purple)."""
     import matplotlib
@@ -250,7 +253,7 @@ def plot_success_curve(path: str | Path, rows: list[dict], title: str) -> Path:
     return save_figure(fig, path)
 
 
-def pick_examples(problems: RobotTrials, outcome: Outcome, count: int) -> list[int]:
+def pick_examples(problems: RobotTrials, outcome: RobotWalks, count: int) -> list[int]:
     """Indices of up to ``count`` examples: the longest successes first, then failures."""
     order = np.argsort(-problems.distances, kind="stable")
     wins = [int(i) for i in order if outcome.success[i]]
@@ -260,7 +263,7 @@ def pick_examples(problems: RobotTrials, outcome: Outcome, count: int) -> list[i
 
 
 def scanner_rows(cfg: RobotConfig, params, planner: Planner, problems: RobotTrials, beams: tuple[int, ...],
-                 base: tuple[int, Outcome] | None = None) -> list[dict]:
+                 base: tuple[int, RobotWalks] | None = None) -> list[dict]:
     """One row a beam count: the same ``problems`` driven with ``beams[i]`` beams (``base``: (count, outcome) run)."""
     out = []
     for b in beams:
