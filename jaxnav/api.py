@@ -4,8 +4,8 @@
 - :func:`load_agent` -> :class:`Agent`: a trained agent from any run folder;
 - :func:`problems` -> :class:`~jaxnav.sim.problems.Problems`: problems on one map from NumPy, or a scenario file's,
   A* solved on the host;
-- :func:`rollout` -> :class:`Outcome`: an agent (or a planner, by a name of :func:`agent_names`) on every problem
-  at once;
+- :func:`rollout` -> :class:`Outcome` (:class:`jaxnav.sim.outcome.Outcome`, the library's one per-problem
+  record): an agent (or a planner, by a name of :func:`agent_names`) on every problem at once;
 - :func:`plot_paths`: the walks on the map.
 
 Everything here is a thin layer over the library's modules; the commands (``python -m jaxnav.train`` ...) use
@@ -22,6 +22,7 @@ import numpy as np
 from jaxnav.agents.registry import Agent, agent_names, build_agent
 from jaxnav.errors import InputError, JaxnavError
 from jaxnav.sim.gymnax_env import Observation, grids_of, make, protocol_of
+from jaxnav.sim.outcome import Outcome
 from jaxnav.sim.problems import Problems
 from jaxnav.sim.rules import Protocol
 
@@ -169,46 +170,14 @@ def _with_maps(problems: Problems) -> Problems:
 # ---------------------------------------------------------------------------- rollout
 
 
-@dataclasses.dataclass(frozen=True)
-class Outcome:
-    """What happened on each of N problems (NumPy)."""
-
-    agent: str
-    success: np.ndarray  # bool[N]
-    collision: np.ndarray  # bool[N]
-    timeout: np.ndarray  # bool[N]
-    steps: np.ndarray  # i32[N]
-    length: np.ndarray  # f32[N]: octile length walked
-    optimal: np.ndarray  # f32[N]: A*'s
-    cells: tuple[np.ndarray, ...]  # i32[steps_i + 1, 2] per problem: the start, then the cell after each step
-
-    @property
-    def success_rate(self) -> float:
-        return float(np.mean(self.success))
-
-    def __repr__(self) -> str:
-        """One line: the counts, the success rate, the mean steps, the arrays' shapes (never the walks' cells)."""
-        n = len(self.success)
-        if n == 0:
-            return f"Outcome(agent={self.agent!r}, 0 problems)"
-        walked = sum(len(c) for c in self.cells)
-        return (f"Outcome(agent={self.agent!r}, {n} problems: {int(np.sum(self.success))} success, "
-                f"{int(np.sum(self.collision))} collision, {int(np.sum(self.timeout))} timeout; success rate "
-                f"{self.success_rate:.3f}, mean steps {float(np.mean(self.steps)):.1f}; arrays "
-                f"success/collision/timeout/steps/length/optimal [{n}], cells {n} walks of [L_i, 2] "
-                f"({walked} cells))")
-
-
-def _trimmed(cells: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, ...]:
-    return tuple(np.asarray(cells[i, : int(steps[i]) + 1]) for i in range(len(steps)))
-
-
 def rollout(agent, problems: Problems, protocol="strict", key=None) -> Outcome:
     """``agent`` (an :class:`Agent` or a planner's name of :func:`agent_names`: the classic planners "greedy",
     "bug2", "lrta", "dstar-lite", "replan-astar", ... on the host, or "window-field-mM-kK", the free-space planner on
     an M-cell knowledge window with K sweeps a step, batched on the device) on every problem of ``problems`` at once
     under ``protocol`` ("strict", "paper" or a :class:`~jaxnav.sim.rules.Protocol`); ``key`` seeds a sampling agent
-    (one key per agent per step)."""
+    (one key per agent per step). The :class:`Outcome` has the walks (``cells``; :meth:`Outcome.walk` gives problem
+    i's, i32[steps_i + 1, 2]) and ``optimal`` (A*'s lengths); a planner's also ``gave_up`` (counted as timeouts),
+    ``seconds`` and ``trial_lengths``."""
     from jaxnav.sim.rollout import rollout as batched_rollout
 
     if not isinstance(problems, Problems):
@@ -225,22 +194,15 @@ def rollout(agent, problems: Problems, protocol="strict", key=None) -> Outcome:
         raise InputError(f"rollout: agent must be a jaxnav.Agent (jaxnav.load_agent) or a planner name, got "
                          f"{type(agent).__name__}")
     if agent.on_host:
-        from jaxnav.planning.online import as_rollout_result, run_problems
+        from jaxnav.planning.online import run_problems
 
         b = problems.batch
-        result = as_rollout_result(run_problems(agent.name, list(problems.grids), b.map_index, b.start, b.goal,
-                                                b.astar_steps, proto, record_cells=True))
-        return _outcome(agent.name, result, problems)
-    result = batched_rollout(agent.policy, agent.params, problems.bank, problems.batch, proto, record_cells=True,
-                             loop="stream", key=key)
-    return _outcome(agent.name, result, problems)
-
-
-def _outcome(name: str, result, problems: Problems) -> Outcome:
-    """The :class:`Outcome` of a rollout record (a :class:`~jaxnav.sim.rollout.RolloutResult`) on ``problems``."""
-    return Outcome(agent=name, success=result.success, collision=result.collision, timeout=result.timeout,
-                   steps=result.steps, length=result.length, optimal=problems.optimal,
-                   cells=_trimmed(result.cells, result.steps))
+        result = run_problems(agent.name, list(problems.grids), b.map_index, b.start, b.goal, b.astar_steps, proto,
+                              record_cells=True)
+    else:
+        result = batched_rollout(agent.policy, agent.params, problems.bank, problems.batch, proto, record_cells=True,
+                                 loop="stream", key=key)
+    return dataclasses.replace(result, agent=agent.name, optimal=problems.optimal)
 
 
 def plot_paths(grid_or_problems, problems: Problems | None = None, *outcomes: Outcome, ax=None, path=None):
@@ -277,9 +239,9 @@ def plot_paths(grid_or_problems, problems: Problems | None = None, *outcomes: Ou
     else:
         grid = own
     for o in outcomes:
-        if not isinstance(o, Outcome) or len(o.success) != len(problems):
+        if not isinstance(o, Outcome) or len(o.success) != len(problems) or o.cells is None:
             raise InputError("plot_paths: every outcome must be a jaxnav.rollout(...) result on these problems")
-    walks = [(o.agent, o.cells, o.success) for o in outcomes]
+    walks = [(o.agent, o.walks(), o.success) for o in outcomes]
     return plot_walks(grid.blocked, problems.start, problems.goal, walks, ax=ax, path=path)
 
 
