@@ -36,7 +36,7 @@ class Outcome:
     steps: np.ndarray  # i32[N]: steps taken (including a final collision)
     length: np.ndarray  # f32[N] (device) or f64[N] (host): octile length travelled (A*: the path found)
     cells: np.ndarray | None = None  # i32[N, T + 1, 2]: the walks, padded (module doc); None: not recorded
-    optimal: np.ndarray | None = None  # f32[N]: A*'s length (the front door's)
+    optimal: np.ndarray | None = None  # f64[N]: A*'s length (the front door's: the problems' own)
     effort: np.ndarray | None = None  # f64[N]: the work per problem (A*: nodes expanded); default: the steps
     gave_up: np.ndarray | None = None  # bool[N]: a planner stopped early (counted in timeout); default: none
     seconds: np.ndarray | None = None  # f64[N]: wall time of each problem (host planners; NaN where not timed)
