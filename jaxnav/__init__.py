@@ -8,6 +8,7 @@ The front door (:mod:`jaxnav.api`)::
     result = jaxnav.rollout(agent, probs)              # or jaxnav.rollout("dstar-lite", probs)
     jaxnav.agent_names()                               # the planners rollout takes by name
     jaxnav.plot_paths(probs, result)
+    jaxnav.ablation_table([jaxnav.Stage("+ network", "planner11", ("runs/s0", "runs/s1"))])   # evaluated runs, a table
 
 Layout (one room per concern; a room imports only rooms above it in this list, see
 ``docs/architecture.md`` and ``tests/test_layers.py``):
@@ -27,9 +28,10 @@ Layout (one room per concern; a room imports only rooms above it in this list, s
 - ``reporting``   statistics, Markdown/JSON tables, pictures
 - ``evaluation``  problems, solvers and timers, experiments, diagnostics
 - ``robot``       the laser-scanner robot
-- front door  ``api``: make, load_agent, problems, rollout, plot_paths, agent_names (re-exported here, imported
-  lazily)
-- commands    ``python -m jaxnav.train`` / ``evaluate`` / ``astar`` / ``generate`` / ``dataset`` / ``diagnose``
+- front door  ``api``: make, load_agent, problems, rollout, plot_paths, agent_names, ablation_table (re-exported here,
+  imported lazily)
+- commands    ``python -m jaxnav.train`` / ``evaluate`` / ``astar`` / ``generate`` / ``dataset`` / ``diagnose`` /
+  ``ablation``
 - ``testing``     slow, obvious twins of every fast path (tests and benchmark baselines), split by concern
 """
 
@@ -37,8 +39,8 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-_FRONT_DOOR = ("Agent", "Observation", "Outcome", "Problems", "Protocol", "agent_names", "load_agent", "make",
-               "plot_paths", "problems", "rollout")
+_FRONT_DOOR = ("Agent", "Observation", "Outcome", "Problems", "Protocol", "Stage", "ablation_table", "agent_names",
+               "load_agent", "make", "plot_paths", "problems", "rollout")
 __all__ = [*_FRONT_DOOR, "__version__"]
 
 

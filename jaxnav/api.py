@@ -6,7 +6,9 @@
   A* solved on the host;
 - :func:`rollout` -> :class:`Outcome` (:class:`jaxnav.sim.outcome.Outcome`, the library's one per-problem
   record): an agent (or a planner, by a name of :func:`agent_names`) on every problem at once;
-- :func:`plot_paths`: the walks on the map.
+- :func:`plot_paths`: the walks on the map;
+- :func:`ablation_table` -> :class:`~jaxnav.reporting.stages.Ablation`: what each training stage adds, from
+  evaluated run folders on the same problems (a :class:`Stage` a row), the planners beside.
 
 Everything here is a thin layer over the library's modules; the commands (``python -m jaxnav.train`` ...) use
 the same modules.
@@ -21,6 +23,7 @@ import numpy as np
 
 from jaxnav.agents.registry import Agent, agent_names, build_agent
 from jaxnav.errors import InputError, JaxnavError
+from jaxnav.reporting.stages import Stage, ablation_table
 from jaxnav.sim.gymnax_env import Observation, grids_of, make, protocol_of
 from jaxnav.sim.outcome import Outcome
 from jaxnav.sim.problems import Problems
@@ -245,5 +248,5 @@ def plot_paths(grid_or_problems, problems: Problems | None = None, *outcomes: Ou
     return plot_walks(grid.blocked, problems.start, problems.goal, walks, ax=ax, path=path)
 
 
-__all__ = ["Agent", "Observation", "Outcome", "Problems", "Protocol", "agent_names", "load_agent", "make",
-           "plot_paths", "problems", "rollout"]
+__all__ = ["Agent", "Observation", "Outcome", "Problems", "Protocol", "Stage", "ablation_table", "agent_names",
+           "load_agent", "make", "plot_paths", "problems", "rollout"]

@@ -727,3 +727,35 @@ def test_plot_paths_draws_one_map_at_a_time(tiny_maps):
     assert jaxnav.plot_paths(first, jaxnav.rollout("greedy", first)) is not None
     with pytest.raises(InputError, match="lie on 2 maps"):
         jaxnav.plot_paths(both.take(np.array([0, len(both) - 1])))
+
+
+def test_ablation_table_of_real_evaluations(tiny_maps, tiny_run, tmp_path, capsys):
+    """``python -m jaxnav.ablation`` over run folders ``python -m jaxnav.evaluate`` wrote: each cell is the runs' own
+    entries (strict, its 10x budget, the paper's rules and collisions), the planners beside; runs evaluated on other
+    problems are refused."""
+    import shutil
+
+    import jaxnav.ablation as ablation_cmd
+
+    runs = [tmp_path / name for name in ("a", "b", "other")]
+    for run, seed in zip(runs, (1, 1, 2)):
+        shutil.copytree(tiny_run, run)
+        argv = ["--run", str(run), "--maps", str(tiny_maps), "--paths-per-map", "4", "--maps-per-family", "2",
+                "--seed", str(seed), "--protocol", "both", "--time-paths", "0", "--no-plots",
+                "--agents", "lstm,greedy" if run.name == "a" else "lstm"]
+        assert evaluate_cmd.main(argv) == 0
+    capsys.readouterr()
+    table = jaxnav.ablation_table([jaxnav.Stage("net", "lstm", (str(runs[0]), str(runs[1])))], beside=("greedy",))
+    a = json.loads((runs[0] / "results.json").read_text())["protocols"]
+    cells = {row.label: row.cells for row in table.rows}
+    for view, proto, key in (("strict", "strict", "success_rate"), ("strict-10x", "strict", "generous_success_rate"),
+                             ("paper", "paper", "success_rate"), ("paper-collisions", "paper", "collisions")):
+        for name, label in (("lstm", "net"), ("greedy", "greedy")):
+            want = a[proto]["families"]["tiny"]["agents"][name][key]
+            got = cells[label][view]["tiny"]
+            assert got.values == ((want, want) if label == "net" else (want,))  # b is a's twin: same weights, problems
+    assert table.problems == {"tiny": 8}
+    assert ablation_cmd.main(["--stage", f"net=lstm@{runs[0]},{runs[2]}", "--beside", ""]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"error: {runs[2]}: other problems than {runs[0]} on tiny (strict): evaluate both with the same "
+                   f"--families/--split/--paths-per-map/--maps-per-family/--seed")

@@ -29,7 +29,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("robot", ("jaxnav.robot",)),  # the laser-scanner robot: its own world, scanner, data, trainer and report
     ("front door", ("jaxnav.api",)),  # make, load_agent, problems, rollout, plot_paths (``import jaxnav``)
     ("commands", ("jaxnav.train", "jaxnav.evaluate", "jaxnav.astar", "jaxnav.generate", "jaxnav.dataset",
-                  "jaxnav.diagnose", "jaxnav.__main__")),
+                  "jaxnav.diagnose", "jaxnav.ablation", "jaxnav.__main__")),
     ("testing", ("jaxnav.testing",)),  # the slow twins: may import anything; nothing of the package imports them
 )
 

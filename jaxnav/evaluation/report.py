@@ -1,7 +1,8 @@
 """The report of one evaluation: ``results.md``, ``results.json`` and the ``--json`` line, from the evaluation's
 own objects (:class:`~jaxnav.evaluation.experiments.Evaluation`, :class:`~jaxnav.evaluation.experiments.ProtocolSpec`,
 :class:`~jaxnav.evaluation.experiments.FamilyResult`, :class:`~jaxnav.evaluation.experiments.EvalSettings`), built
-from the layer below's pieces (:mod:`jaxnav.reporting.tables`: a family's table, an ablation table, the JSON line).
+from the layer below's pieces (:mod:`jaxnav.reporting.tables`: a family's table, the protocol pieces' table, the JSON
+line).
 Plain Python on the host; nothing here runs an agent."""
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from jaxnav.moves import MOVE_NAMES
-from jaxnav.reporting.tables import ablation_table, agent_label, family_table, json_line
+from jaxnav.reporting.tables import agent_label, family_table, json_line, pieces_table
 
 if TYPE_CHECKING:
     from jaxnav.evaluation.experiments import EvalSettings, Evaluation, FamilyResult, ProtocolSpec
@@ -49,7 +50,7 @@ def pieces_markdown(rows: Sequence[dict], settings: EvalSettings) -> str:
         f"seed {settings.seed}). Success over all problems."
     )
 
-    lines = [ablation_table(rows, caption), "",
+    lines = [pieces_table(rows, caption), "",
              "Success (%) by the goal's direction from the start (problems in brackets): the angle input wraps "
              "from +pi to -pi at W.", "",
              "| Family | Agent | Variant | " + " | ".join(MOVE_NAMES) + " |", "|---|---|---|" + "---|" * 8]

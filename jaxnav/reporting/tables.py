@@ -1,5 +1,5 @@
 """The pieces of the results report, Markdown and JSON: the paper's own numbers, a family's table of Tables
-IV-VI, an ablation table, the ``--json`` line, writing ``results.md`` / ``results.json``.
+IV-VI, the protocol pieces' table, the ``--json`` line, writing ``results.md`` / ``results.json``.
 
 Everything here is plain Python on the host: it turns :class:`~jaxnav.reporting.stats.AgentStats`, mappings and
 plain values into text; it reads no object of a higher layer (the layer test checks every parameter's annotation).
@@ -144,7 +144,7 @@ def family_table(
     return "\n".join(lines)
 
 
-def ablation_table(rows: Sequence[Mapping], caption: str) -> str:
+def pieces_table(rows: Sequence[Mapping], caption: str) -> str:
     """A Markdown table of protocol-piece effects: rows of {family, agent, variant, stats, settings}."""
     lines = [
         caption,
