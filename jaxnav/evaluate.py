@@ -90,7 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "classic online planners greedy, bug2, lrta, dstar-lite, replan-astar; "
                         "window-field-mM-kK (the free-space planner on an M-cell window, K sweeps a step) and "
                         "window-field-mM-kK-costed (the run's own window with its learned cost map) "
-                        "(default: the run's models,greedy,bug2,lrta,dstar-lite)")
+                        "(default: the run's models,greedy,bug2,lrta,dstar-lite); occupancy-xP with --prior")
+    p.add_argument("--prior", type=Path, default=None, metavar="OCC_RUN",
+                   help="an occupancy run (python -m jaxnav.train --config occupancy): adds the agents occupancy-xP, "
+                        "the free-space planner on its window with unknown cells priced 1 + P x its network's "
+                        "probability, for each of its prices (name them in --agents)")
     p.add_argument("--generous-factor", type=_factor, default=EvalSettings.generous_factor, metavar="F",
                    help="also the strict protocol's success with F x the A* steps as the budget (default 10; 0: no)")
     p.add_argument("--paths-per-map", type=positive_int, default=5, metavar="N", help="problems per map (default 5)")
@@ -180,7 +184,8 @@ def evaluate_occupancy(args, command: str) -> int:
     from jaxnav.evaluation import occupancy as occ_eval
     from jaxnav.fileio import atomic_write_text
 
-    given = {"--agents": args.agents is not None, "--protocol": args.protocol != "strict",
+    given = {"--agents": args.agents is not None, "--prior": args.prior is not None,
+             "--protocol": args.protocol != "strict",
              "--safe-moves": args.safe_moves != "as-trained", "--curves": args.curves, "--pieces": args.pieces,
              "--problems-per-bin": args.problems_per_bin is not None, "--beams": bool(args.beams),
              "--coordinator": args.coordinator is not None, "--num-processes": args.num_processes > 1}
@@ -211,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m jaxnav.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     if run_kind(args.run) == "robot":  # the laser-scanner robot (issue 12)
         for flag, given in (("--split", args.split != "all"), ("--families", args.families is not None),
-                            ("--safe-moves", args.safe_moves != "as-trained")):
+                            ("--safe-moves", args.safe_moves != "as-trained"), ("--prior", args.prior is not None)):
             if given:
                 raise JaxnavError(f"{flag}: only for a grid run; a robot run (task: robot) draws its own problems")
         return robot_commands.evaluate(args.run, args.problems_per_bin, args.seed, plots=not args.no_plots,
@@ -231,6 +236,10 @@ def main(argv: list[str] | None = None) -> int:
     writer = args.process_id == 0  # every process computes the same report; process 0 writes it
     run, models = load_agents(args.run)
     models = with_safety(run, models, args.safe_moves)
+    if args.prior is not None:
+        from jaxnav.evaluation.occupancy import prior_agents
+
+        models = {**models, **prior_agents(args.prior)}
     agents = select_agents(models, with_safety_names(args.agents, models), run_windows(run))
     sources = args.maps if args.maps else default_test_maps()
     # the dev / test split is made on the maps as given (before the run's own maps are dropped), so the same

@@ -81,6 +81,26 @@ def _time_per_window(cfg, net, params, cells: np.ndarray, repeats: int = 3) -> t
     return median(lambda: predict(params, batch)), median(lambda: step(states, obs))
 
 
+def prior_agents(run_dir: str | Path) -> dict:
+    """``{"occupancy-xP": Agent}``: the free-space planner on an occupancy run's window with unknown cells priced by
+    its network at each of the run's ``prices`` (:func:`jaxnav.agents.occupancy.prior_field_policy`), as agents of
+    the evaluation's tables (``python -m jaxnav.evaluate --prior OCC_RUN --agents ...,occupancy-x0.5``); a one-line
+    error when ``run_dir`` is not a finished occupancy run."""
+    from jaxnav.agents.occupancy import prior_field_policy
+    from jaxnav.agents.registry import Agent
+    from jaxnav.training.presets import read_kind
+
+    config = Path(run_dir) / "config.yaml"
+    if not config.is_file():
+        raise JaxnavError(f"{run_dir}: not a run folder (no config.yaml)")
+    if read_kind(config)[0] != "occupancy":
+        raise JaxnavError(f"{run_dir}: not an occupancy run (algo: occupancy); --prior takes one")
+    cfg, _, params, _, _ = load_occupancy(run_dir)
+    return {f"occupancy-x{price:g}": Agent(f"occupancy-x{price:g}", prior_field_policy(cfg.window, cfg.occupancy,
+                                                                                        price), params, Path(run_dir))
+            for price in cfg.prices}
+
+
 def planner_success(cfg, params, bank, batch) -> dict:
     """Success (strict, 2x the A* steps) on ``batch`` of the free-space planner on the run's window and of the same
     planner with unknown cells priced by the occupancy prior at each of ``cfg.prices``
@@ -189,4 +209,4 @@ def summary_lines(report: dict) -> list[str]:
             for family, fam in report["families"].items()]
 
 
-__all__ = ["SCORED", "calibrate", "calibration_markdown", "load_occupancy", "summary_lines"]
+__all__ = ["SCORED", "calibrate", "calibration_markdown", "load_occupancy", "prior_agents", "summary_lines"]
