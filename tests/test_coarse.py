@@ -130,7 +130,8 @@ def test_fine_field_with_the_coarse_border_converges_to_the_dijkstra_transform()
         assert int(F.field_move(s)) == move, f"step {t}"
         p = state_at(plain, ts.index(t))
         a, b = np.asarray(p.field), np.asarray(s.field)
-        differ += int(np.sum(np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) > 1e-3)))
+        both = np.isfinite(a) & np.isfinite(b)
+        differ += int(np.sum(np.abs(a[both] - b[both]) > 1e-3))
     assert differ > 0
 
 

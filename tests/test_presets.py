@@ -179,9 +179,12 @@ def test_pyproject_ships_every_preset_and_every_package():
     wanted = {p.relative_to(REPO / "configs") for p in (REPO / "configs").rglob("*") if p.suffix in (".yaml", ".md")}
     assert wanted >= {Path("tiny.yaml"), Path("README.md"), Path("ppo/ppo.yaml"), Path("robot/robot.yaml")}
     assert wanted <= _shipped_presets()  # every preset and the README go into the wheel
-    # packages is a list (find cannot see configs/ as jaxnav.configs): a new subpackage must be added to it
+    # packages is a list (find cannot see configs/ as jaxnav.configs): a new subpackage must be added to it, and so
+    # must every folder of presets (else setuptools warns that Python sees it as a package it would leave out)
     found = {".".join(p.parent.relative_to(REPO).parts) for p in (REPO / "jaxnav").rglob("__init__.py")}
-    assert set(setup["packages"]) == found | {presets.PRESETS_PACKAGE}
+    folders = {".".join((presets.PRESETS_PACKAGE, *p.relative_to(REPO / "configs").parts))
+               for p in (REPO / "configs").rglob("*") if p.is_dir() and p.name != "__pycache__"}
+    assert set(setup["packages"]) == found | {presets.PRESETS_PACKAGE} | folders
 
 
 def test_presets_dir_is_the_package_data_of_this_tree(monkeypatch):
