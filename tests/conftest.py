@@ -189,6 +189,26 @@ def rewound_copy(run: Path, copy: Path, keep_through: int) -> Path:
     return copy
 
 
+def untrained_lstm_run(folder: Path, name: str, seed: int = 0) -> Path:
+    """A run folder as :mod:`jaxnav.training.trainer` writes it, with one untrained paper LSTM (initialised from
+    ``seed``): what the evaluation's tables need of a grid run. ``folder`` is made if absent."""
+    import json
+
+    import jax
+
+    from jaxnav.agents.config import ModelConfig
+    from jaxnav.agents.networks import init_params
+    from jaxnav.training import config as config_lib
+    from jaxnav.training.runs import model_file, save_params
+
+    folder.mkdir(parents=True, exist_ok=True)
+    cfg = config_lib.Config(name=name, models=(ModelConfig(kind="lstm"),))
+    (folder / "config.yaml").write_text(config_lib.to_yaml(cfg))
+    (folder / "summary.json").write_text(json.dumps({"models": {}}))
+    save_params(model_file(folder, "lstm"), init_params(cfg.models[0], jax.random.key(seed)))
+    return folder
+
+
 def pytest_collection_modifyitems(config, items):
     """The ``slow`` tests first (a stable sort: the rest keep their order). Under ``pytest -n 2`` the scheduler then
     starts the long end-to-end tests while the many short ones are still queued, and the short ones even out the two

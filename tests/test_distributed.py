@@ -20,6 +20,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from conftest import untrained_lstm_run
 
 from jaxnav.errors import ConfigError
 from jaxnav.sim import distributed
@@ -111,17 +112,7 @@ def _wait(proc, out: Path, err: Path) -> str:
 
 def _tiny_run(folder: Path) -> Path:
     """A run folder with one untrained paper LSTM (seeded)."""
-    from jaxnav.agents.config import ModelConfig
-    from jaxnav.agents.networks import init_params
-    from jaxnav.training import config as config_lib
-    from jaxnav.training.runs import model_file, save_params
-
-    folder.mkdir()
-    cfg = config_lib.Config(name="tiny-distributed", models=(ModelConfig(kind="lstm"),))
-    (folder / "config.yaml").write_text(config_lib.to_yaml(cfg))
-    (folder / "summary.json").write_text(json.dumps({"models": {}}))
-    save_params(model_file(folder, "lstm"), init_params(cfg.models[0], jax.random.key(3)))
-    return folder
+    return untrained_lstm_run(folder, "tiny-distributed", seed=3)
 
 
 def _tiny_maps(folder: Path) -> Path:

@@ -11,10 +11,10 @@ import json
 import math
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import untrained_lstm_run
 
 import jaxnav
 import jaxnav.evaluate as evaluate_cmd
@@ -87,16 +87,7 @@ def greedy_policy() -> Policy:
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory) -> Path:
     """A run folder as :mod:`jaxnav.training.trainer` writes it, with one untrained paper LSTM."""
-    from jaxnav.agents.config import ModelConfig
-    from jaxnav.agents.networks import init_params
-    from jaxnav.training import config as config_lib
-    from jaxnav.training.runs import model_file, save_params
-
-    run = tmp_path_factory.mktemp("run")
-    cfg = config_lib.Config(name="tiny-eval", models=(ModelConfig(kind="lstm"),))
-    (run / "config.yaml").write_text(config_lib.to_yaml(cfg))
-    (run / "summary.json").write_text(json.dumps({"models": {}}))
-    save_params(model_file(run, "lstm"), init_params(cfg.models[0], jax.random.key(0)))
+    run = untrained_lstm_run(tmp_path_factory.mktemp("run"), "tiny-eval")
     lines = [{"epoch": e, "models": {"lstm": {"train_loss": 2.0 / e, "train_accuracy": 0.5, "val_loss": 2.1 / e,
                                               "val_accuracy": 0.4, "seconds": float(e)}}} for e in (1, 2)]
     (run / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import untrained_lstm_run
 from test_window import observations, random_walk, run_window, state_at
 
 from jaxnav.agents import field as F
@@ -130,7 +131,7 @@ def test_a_tiny_run_learns_resumes_bitwise_and_is_reported(tmp_path, movingai):
     assert fam["occupancy-net"]["cells"] > 0 and "maze-2" in (tmp_path / "whole" / "calibration.md").read_text()
     # the priced planner as an agent of a grid run's tables (--prior): the calibration's own figure on the same
     # problems (both sample them the same way), and a grid run is refused as the prior
-    grid = _grid_run(tmp_path / "grid")
+    grid = untrained_lstm_run(tmp_path / "grid", "grid")
     argv = ["--run", str(grid), "--maps", *map(str, maze), "--paths-per-map", "3", "--max-length", "60",
             "--no-plots", "--time-paths", "0", "--prior", str(tmp_path / "whole"), "--agents", "occupancy-x1"]
     assert evaluate(argv) == 0
@@ -138,20 +139,6 @@ def test_a_tiny_run_learns_resumes_bitwise_and_is_reported(tmp_path, movingai):
     assert row["occupancy-x1"]["success_rate"] == pytest.approx(fam["success"]["occupancy x1"]["success"])
     with pytest.raises(JaxnavError, match=r"grid: not an occupancy run \(algo: occupancy\); --prior takes one$"):
         evaluate_main_raising(argv[:-4] + ["--prior", str(grid)])
-
-
-def _grid_run(run):
-    """A grid run folder with one untrained paper LSTM (what the tables need of a run)."""
-    from jaxnav.agents.config import ModelConfig
-    from jaxnav.agents.networks import init_params
-    from jaxnav.training.runs import model_file, save_params
-
-    run.mkdir()
-    cfg = C.Config(name="grid", models=(ModelConfig(kind="lstm"),))
-    (run / "config.yaml").write_text(C.to_yaml(cfg))
-    (run / "summary.json").write_text(json.dumps({"models": {}}))
-    save_params(model_file(run, "lstm"), init_params(cfg.models[0], jax.random.key(0)))
-    return run
 
 
 def evaluate_main_raising(argv):

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import untrained_lstm_run
 
 import jaxnav.evaluate as evaluate_cmd
 from jaxnav.errors import ConfigError, JaxnavError
@@ -133,19 +134,7 @@ def split_maps(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def split_run(tmp_path_factory) -> Path:
     """A run folder with one untrained paper LSTM (as the trainer writes it)."""
-    import jax
-
-    from jaxnav.agents.config import ModelConfig
-    from jaxnav.agents.networks import init_params
-    from jaxnav.training import config as config_lib
-    from jaxnav.training.runs import model_file, save_params
-
-    run = tmp_path_factory.mktemp("splitrun")
-    cfg = config_lib.Config(name="split-eval", models=(ModelConfig(kind="lstm"),))
-    (run / "config.yaml").write_text(config_lib.to_yaml(cfg))
-    (run / "summary.json").write_text(json.dumps({"models": {}}))
-    save_params(model_file(run, "lstm"), init_params(cfg.models[0], jax.random.key(0)))
-    return run
+    return untrained_lstm_run(tmp_path_factory.mktemp("splitrun"), "split-eval")
 
 
 def _one_error(capsys) -> str:
