@@ -25,14 +25,21 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     atexit.register(shutil.rmtree, _cache, ignore_errors=True)
 
 # Compiling is most of what the suite does (hundreds of small programs, each run on a few steps), so the tests ask
-# XLA's CPU backend for its lowest LLVM optimization level: the same HLO and the same IEEE arithmetic (no fast math
-# at either level), compiled in about two thirds of the time. Bit-for-bit checks against the NumPy twins hold at both
-# levels (the suite passes at the default level too: `JAXNAV_TEST_XLA_OPT=2 python -m pytest -n 2`). Inherited by the
-# workers and every subprocess a test starts, before jax makes its backend.
+# XLA's CPU backend for its cheapest code generation: the lowest LLVM optimization level, the classic loop emitters
+# instead of the newer fusion emitters, and no XNNPACK rewrites. The same HLO and the same IEEE arithmetic (no fast
+# math in any of them), compiled faster: a compile-bound sample of 3 files took 57 s at level 0 alone and 38-40 s
+# with the two switches; the whole suite 611.7 s before and 422.7 s after (`pytest -n 2`, 2026-12-25, AMD), green
+# both times, the bit-for-bit checks against the NumPy twins included. `JAXNAV_TEST_XLA_OPT=2
+# JAXNAV_TEST_XLA_DEFAULT_CODEGEN=1 python -m pytest -n 2` runs it with XLA's default code generation (what users
+# get). Inherited by the workers and every subprocess a test starts, before jax makes its backend.
 _OPT_LEVEL = os.environ.get("JAXNAV_TEST_XLA_OPT", "0")
 if _OPT_LEVEL not in ("0", "1", "2", "3"):
     raise SystemExit(f"error: JAXNAV_TEST_XLA_OPT must be 0, 1, 2 or 3 (XLA's LLVM optimization level), got {_OPT_LEVEL!r}")
-_OPT_FLAG = f"--xla_backend_optimization_level={_OPT_LEVEL}"
+_DEFAULT_CODEGEN = os.environ.get("JAXNAV_TEST_XLA_DEFAULT_CODEGEN", "0")
+if _DEFAULT_CODEGEN not in ("0", "1"):
+    raise SystemExit(f"error: JAXNAV_TEST_XLA_DEFAULT_CODEGEN must be 0 or 1, got {_DEFAULT_CODEGEN!r}")
+_OPT_FLAG = f"--xla_backend_optimization_level={_OPT_LEVEL}" + (
+    "" if _DEFAULT_CODEGEN == "1" else " --xla_cpu_use_fusion_emitters=false --xla_cpu_use_xnnpack=false")
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_OPT_FLAG}".strip()
 
