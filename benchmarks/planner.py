@@ -5,7 +5,8 @@
                  [--hidden 11] [--prior 4.0] [--unknown-cost W1,..,W5] [--repeats 3] [--breakdown-agents 2048]
                  [--breakdown-steps 16] [--budget-factor F] [--stream-slots S]
         dagger:  [--dagger-folder ../shared/movingai/maze] [--problems 512] [--max-length 300] [--maps 0]
-                 [--learner planner|lstm] [--beta 0.5] [--host-beta 0.5] [--dagger-repeats 3]
+                 [--learner planner|lstm] [--beta 0.5] [--host-beta 0.5] [--dagger-repeats 3] [--dagger-slots S]
+                 [--dagger-ablations]
 
 ``rollout``: four policies through :func:`jaxnav.sim.rollout.rollout`'s program in one process, on the same
 ``--scenarios`` problems of ``--folder`` (:func:`benchmarks.rollout.load_problems`; generated maps when it is
@@ -42,8 +43,11 @@ weights, or the paper LSTM) for both:
 - host, a round as ``dagger.collect`` runs it (when ``--host-beta`` > 0): a coin per problem, the teacher's own
   D* Lite walks (:func:`~jaxnav.training.dagger.teacher_walks`) for those, the learner for the rest, then the labels.
 
-Each is called once first (compile, warm: its time is printed), then the timed calls of the three are interleaved;
-medians of ``--dagger-repeats``. The device program runs on one XLA device; the host labels use a thread per core.
+With ``--dagger-ablations`` also the device teacher in the problems' own order on every device, and on one device
+(the program before the round was split over the devices, longest problems first): the same labels, asserted.
+Each is called once first (compile, warm: its time is printed), then the timed calls of all are interleaved;
+medians of ``--dagger-repeats``. The device program streams through ``--dagger-slots`` slots (default
+``device_teacher.SLOTS``) on every local device; the host labels use a thread per core.
 
 Both parts print the 1-minute load average; the JSON also has the process's CPU seconds beside its wall seconds
 (``cpu_s`` / ``wall_s``: well under the cores the run could use means other jobs took the CPU). Each part takes
@@ -85,7 +89,7 @@ from jaxnav.agents.networks import init_params, make_policy, param_count  # noqa
 from jaxnav.cli import nonneg_float, nonneg_int, positive_int  # noqa: E402
 from jaxnav.errors import cli_main  # noqa: E402
 from jaxnav.sim.bank import pack  # noqa: E402
-from jaxnav.sim.rollout import lower_rollout  # noqa: E402
+from jaxnav.sim.rollout import SLOTS, lower_rollout  # noqa: E402
 from jaxnav.sim.rules import Protocol  # noqa: E402
 
 PARTS = ("rollout", "dagger", "all")
@@ -312,11 +316,13 @@ def dagger_part(args) -> dict:
           f"random weights); teacher window M={args.size} K={args.sweeps}; {len(devices)} x "
           f"{devices[0].device_kind}, load average {load():.1f}", flush=True)
 
-    def device_round():
-        labelled = device_teacher.collect(policy, params, window, bank, problems.batch_on(bank),
-                                          Protocol.strict(), args.beta, jax.random.key(args.seed + 1), mixing="step",
-                                          shared=shared)
-        return labelled, device_teacher.to_steps(labelled)
+    def device_round(**options):
+        def run():
+            labelled = device_teacher.collect(policy, params, window, bank, problems.batch_on(bank),
+                                              Protocol.strict(), args.beta, jax.random.key(args.seed + 1),
+                                              mixing="step", shared=shared, slots=args.dagger_slots, **options)
+            return labelled, device_teacher.to_steps(labelled)
+        return run
 
     range_maps: dict = {}  # map index -> ranges, filled by the first call and kept (dagger.collect's cache)
     parts: dict[str, list] = {}  # host: (learner rollout, teacher walks, labels) seconds of each call
@@ -343,7 +349,12 @@ def dagger_part(args) -> dict:
             return steps
         return run
 
-    rounds = [("device", device_round), ("host", host_round("host", 0.0))]
+    # the device teacher as it runs (every local device, longest problems first) and, for the record of what each of
+    # those two choices pays, in the problems' own order and on one device in that order (the same labels)
+    rounds = [("device", device_round()), ("host", host_round("host", 0.0))]
+    if args.dagger_ablations:
+        rounds += [("device-given-order", device_round(longest_first=False)),
+                   ("device-one-given-order", device_round(longest_first=False, devices=devices[:1]))]
     if args.host_beta > 0:
         rounds.append(("host-round", host_round("host-round", args.host_beta)))
     rows, outs = {}, {}
@@ -360,12 +371,23 @@ def dagger_part(args) -> dict:
     d.update(labelled_steps=n, to_steps=int(len(st.action)), compile_s_approx=d["first_call_s"] - d["run_s"],
              steps_per_s=n / d["run_s"], teacher_steps=int(lab.by_teacher.sum()), loop_steps=int(lab.active.shape[1]),
              active_fraction=n / lab.active.size, mixed_success=float(np.mean(lab.success)),
-             slots=device_teacher.SLOTS)
+             slots=args.dagger_slots, devices=len(devices))
     print(f"  device teacher   {n:>8,} labelled steps ({d['teacher_steps']:,} by the teacher; budgets up to "
           f"{lab.active.shape[1]} steps, {d['active_fraction']:.0%} of problems x budget walked; streamed through "
-          f"{device_teacher.SLOTS} slots), "
+          f"{args.dagger_slots} slots a device, {len(devices)} device(s)), "
           f"first call {d['first_call_s']:6.2f} s, run {d['run_s']:6.3f} s (median of {args.dagger_repeats}), "
           f"{n / d['run_s'] / 1e3:8.1f} k steps/s; mixed success {d['mixed_success']:.3f}", flush=True)
+    for name, what in (("device-given-order", "every device, the problems in their order"),
+                       ("device-one-given-order", "one device, the problems in their order")):
+        if name not in rows:
+            continue
+        other, r = outs[name][0], rows[name]
+        for a, b in zip(lab, other, strict=True):  # the same labels, walks and outcomes: only the time may differ
+            np.testing.assert_array_equal(a, b)
+        r.update(labelled_steps=n, steps_per_s=n / r["run_s"], longest_first_over_this=r["run_s"] / d["run_s"])
+        print(f"  device teacher   {n:>8,} labelled steps ({what}; the same labels), run {r['run_s']:6.3f} s (median "
+              f"of {args.dagger_repeats}), {n / r['run_s'] / 1e3:8.1f} k steps/s; as it runs / this: "
+              f"{r['longest_first_over_this']:.2f}x", flush=True)
     for name, host_beta in (("host", 0.0), ("host-round", args.host_beta)):
         if name not in rows:
             continue
@@ -379,7 +401,7 @@ def dagger_part(args) -> dict:
         print(f"  {name:<16} {n:>8,} labelled steps ({what}), first call {r['first_call_s']:6.2f} s, run "
               f"{r['run_s']:6.3f} s (median of {args.dagger_repeats}: rollout {roll:.3f} s, teacher walks {walk:.3f} s, "
               f"labels {label:.3f} s), {n / r['run_s'] / 1e3:8.1f} k steps/s", flush=True)
-    for name in [k for k in rows if k != "device"]:
+    for name in [k for k in rows if not k.startswith("device")]:
         ratio = rows["device"]["steps_per_s"] / rows[name]["steps_per_s"]
         rows[name]["device_over_this"] = ratio
         print(f"  device / {name}: {ratio:.2f} (labelled steps per second)")
@@ -463,6 +485,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host-beta", type=float, default=0.5,
                    help="dagger: also time a host round with this per-problem beta (0: skip)")
     p.add_argument("--dagger-repeats", type=positive_int, default=3)
+    p.add_argument("--dagger-ablations", action="store_true",
+                   help="dagger: also the device teacher in the problems' own order, on every device and on one")
+    p.add_argument("--dagger-slots", type=positive_int, default=None,
+                   help="dagger: the device teacher's slots a device (default: device_teacher.SLOTS)")
     p.add_argument("--host-devices", type=positive_int, default=None,
                    help="split the CPU into this many XLA devices (set before jax is imported)")
     p.add_argument("--seed", type=int, default=0)
@@ -474,6 +500,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     window_config(args)  # a bad --size / --sweeps / --coarse: one line
+    if args.dagger_slots is None:
+        args.dagger_slots = SLOTS
     if args.baseline is not None:
         W.WindowConfig(size=args.baseline[0], sweeps=args.baseline[1]).validate()
     wall0 = time.perf_counter()

@@ -116,6 +116,40 @@ def test_streamed_walks_label_the_same_steps_as_the_scan(mixing):
     assert scan.by_teacher.any() and (scan.active & ~scan.by_teacher).any()
 
 
+def three_device_check():
+    """Run in a process with three host devices (:func:`test_split_over_three_devices_labels_the_same_steps`)."""
+    assert len(jax.devices()) == 3
+    maps, batch, bank = _world(5, per_map=4)  # 8 problems: 3 + 3 + 2 and a padding row
+    assert len(batch.goal) % 3
+    args = (make_policy(LEARNER), init_params(LEARNER, jax.random.key(0)), WINDOW, bank, batch, Protocol.strict(), 0.5,
+            jax.random.key(3))
+    for mixing in ("step", "problem"):
+        for slots in (None, 2):
+            one = D.collect(*args, mixing=mixing, slots=slots, devices=jax.devices()[:1])
+            three = D.collect(*args, mixing=mixing, slots=slots)
+            assert one.by_teacher.any() and (one.active & ~one.by_teacher).any()
+            for a, b in zip(one, three, strict=True):
+                assert a.shape == b.shape
+                np.testing.assert_array_equal(a, b)
+    print("three devices label as one")
+
+
+def test_split_over_three_devices_labels_the_same_steps():
+    """The round's problems split over the local devices (each streaming its slice through its own slots; a padding
+    row when they do not divide) give every walk the labels, executors and outcome of one device, bit for bit."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import REPO, xla_env
+
+    env = xla_env({**os.environ, "JAX_PLATFORMS": "cpu"}, devices=3)
+    code = "import sys; sys.path.insert(0, 'tests'); import test_device_teacher; test_device_teacher.three_device_check()"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "three devices label as one" in proc.stdout
+
+
 def test_problem_mixing_keeps_one_executor_per_walk():
     maps, batch, bank = _world(5, per_map=6)
     out = D.collect(make_policy(LEARNER), init_params(LEARNER, jax.random.key(0)), WINDOW, bank, batch,

@@ -14,6 +14,12 @@ on :func:`jaxnav.agents.field.field_logits`). The observation recorded is the on
 input the executor's previous move, as :func:`jaxnav.training.dagger.label_walks` recomputes it). One program
 per round: the steps come back to the host once, as :class:`jaxnav.training.dagger.Steps`.
 
+The round's problems are split over the local devices (``python -m jaxnav.train`` makes one host device a core), the
+longest first (most A* steps, dealt round-robin), each device streaming its share through its own slots. A walk is
+keyed by its index in the round, so where and when it runs changes nothing: the labels are those of one device in
+the problems' order, bit for bit (tested on three devices). ``benchmarks/planner.py --part dagger
+--dagger-ablations`` times the three ways side by side.
+
 The teacher is realizable: it sees exactly what the agent sees. Its own success with the same window is the
 success of :func:`jaxnav.agents.field.field_policy` (``benchmarks/window.py --success``).
 """
@@ -26,12 +32,23 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import PartitionSpec as P
 
 from jaxnav.agents import field as field_lib
 from jaxnav.agents.window import WindowConfig, empty_window
 from jaxnav.sim.bank import MapBank, ScenarioBatch
 from jaxnav.sim.policy import Policy, key_data, restart_where
-from jaxnav.sim.rollout import SLOTS, broadcast_rows, loop_length, next_rows, start_states, take_rows, where_rows
+from jaxnav.sim.rollout import (
+    AXIS,
+    SLOTS,
+    broadcast_rows,
+    loop_length,
+    make_mesh,
+    next_rows,
+    start_states,
+    take_rows,
+    where_rows,
+)
 from jaxnav.sim.rules import Protocol, choose_action, legal_moves, observe_state, step
 
 MIXINGS = ("problem", "step")
@@ -64,11 +81,13 @@ def _agent_step(params, bank, beta, policy, window, protocol, mixing, shared, t,
     return step(bank, state, action, protocol, legal), carry, teacher, (obs, label, use)
 
 
-@functools.partial(jax.jit, static_argnames=("policy", "window", "protocol", "num_steps", "mixing", "shared"))
-def _program(params, bank, scenarios, key, beta, *, policy, window, protocol, num_steps, mixing, shared):
+def _program(params, bank, scenarios, rows, key, beta, *, policy, window, protocol, num_steps, mixing, shared,
+             slots=None):
+    """One scan over every scenario of a device at once (``rows`` i32[n]: their indices in the whole round, which key
+    their walks); returns ``(obs, label, active, used, success)`` of :class:`Labelled`."""
     n = scenarios.map_index.shape[0]
     state = start_states(bank, scenarios, protocol, num_steps)
-    agent_keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n, dtype=jnp.int32))
+    agent_keys = _walk_keys(key, rows)
     carry = broadcast_rows(policy.init_carry(), n)
     teacher = () if shared else broadcast_rows(empty_window(window), n)
     whole_walk = jax.vmap(lambda k: jax.random.uniform(k) < beta)(agent_keys)
@@ -92,9 +111,7 @@ def _program(params, bank, scenarios, key, beta, *, policy, window, protocol, nu
     return swap(obs), swap(label), swap(active), swap(used), state.success
 
 
-@functools.partial(jax.jit, static_argnames=("policy", "window", "protocol", "num_steps", "mixing", "shared",
-                                             "slots"))
-def _stream_program(params, bank, scenarios, key, beta, *, policy, window, protocol, num_steps, mixing, shared,
+def _stream_program(params, bank, scenarios, rows, key, beta, *, policy, window, protocol, num_steps, mixing, shared,
                     slots):
     """:func:`_program` through ``slots`` agents (:func:`jaxnav.sim.rollout._stream_loop`'s scheme): a slot whose
     walk is done takes the next scenario, each walk keyed and stepped at its own step, every active step recorded at
@@ -102,7 +119,7 @@ def _stream_program(params, bank, scenarios, key, beta, *, policy, window, proto
     n = scenarios.map_index.shape[0]
     s = min(slots, n)
     start = start_states(bank, scenarios, protocol, num_steps)
-    agent_keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n, dtype=jnp.int32))
+    agent_keys = _walk_keys(key, rows)
     whole_walk = jax.vmap(lambda k: jax.random.uniform(k) < beta)(agent_keys)
     init = policy.init_carry()
     init_teacher = () if shared else empty_window(window)
@@ -138,27 +155,67 @@ def _stream_program(params, bank, scenarios, key, beta, *, policy, window, proto
     return obs, label, active, used, success
 
 
+def _walk_keys(key, rows):
+    """The key of each walk: ``fold_in(key, row)``, ``row`` its index in the round (whatever device runs it)."""
+    return jax.vmap(lambda i: jax.random.fold_in(key, i))(rows)
+
+
+@functools.partial(jax.jit, static_argnames=("policy", "window", "protocol", "num_steps", "mixing", "shared",
+                                             "slots", "mesh"))
+def _sharded_program(params, bank, scenarios, rows, key, beta, *, policy, window, protocol, num_steps, mixing,
+                     shared, slots, mesh):
+    """:func:`_program` (``slots`` None) or :func:`_stream_program` on each device of ``mesh``, over its own slice of
+    the scenarios (the records and outcomes come back in scenario order, split along the same axis)."""
+    program = _program if slots is None else _stream_program
+    body = functools.partial(program, policy=policy, window=window, protocol=protocol, num_steps=num_steps,
+                             mixing=mixing, shared=shared, slots=slots)
+    return jax.shard_map(body, mesh=mesh, in_specs=(P(), P(), P(AXIS), P(AXIS), P(), P()), out_specs=P(AXIS),
+                         check_vma=False)(params, bank, scenarios, rows, key, beta)
+
+
 def collect(policy: Policy, params, window: WindowConfig, bank: MapBank, scenarios: ScenarioBatch,
             protocol: Protocol, beta: float, key, mixing: str = "step", shared: bool = False,
-            slots: int | None = SLOTS) -> Labelled:
+            slots: int | None = SLOTS, devices=None, longest_first: bool = True) -> Labelled:
     """One round's labelled walks: ``policy`` (with ``params``) and the window teacher in one jitted program over every
     scenario (see the module docstring); ``key`` a PRNG key (or its raw u32[2] data). ``shared``: the learner
     is a planner agent whose carry is ``(WindowState, ...)`` with the settings ``window``: the teacher reads that
     window instead of keeping its own (the same labels, half the work). ``slots``: the walks go through that many
     agents at a time (a finished walk's slot takes the next scenario: the same labelled steps, far fewer idle
     slots); None: one scan over every scenario at once (the records of finished walks' steps are then their frozen
-    states, not zeros; :func:`to_steps` reads the active steps only, the same either way)."""
+    states, not zeros; :func:`to_steps` reads the active steps only, the same either way). ``devices`` (default: this
+    process's local devices): the scenarios are split over them, each device streaming its slice through its own
+    ``slots``; every walk is keyed by its index in the round, so the labels are the same bit for bit on any number of
+    devices. ``longest_first``: the problems with the most A* steps start first (:func:`_longest_first`; False: in
+    their order, for benchmarks), the same labels either way."""
     if mixing not in MIXINGS:
         raise ValueError(f"mixing {mixing!r} is not one of {', '.join(MIXINGS)}")
     num_steps = loop_length(protocol, scenarios)
     key = jax.random.wrap_key_data(jnp.asarray(key_data(key, "device teacher"), jnp.uint32))
-    settings = dict(policy=policy, window=window.validate(), protocol=protocol, num_steps=num_steps, mixing=mixing,
-                    shared=bool(shared))
-    if slots is None:
-        out = _program(params, bank, scenarios, key, jnp.float32(beta), **settings)
-    else:
-        out = _stream_program(params, bank, scenarios, key, jnp.float32(beta), slots=int(slots), **settings)
-    return Labelled(*(np.asarray(a) for a in out))
+    mesh = make_mesh(devices)
+    steps = np.asarray(scenarios.astar_steps)
+    index = _longest_first(steps if longest_first else np.zeros_like(steps), mesh.size)
+    rows = np.maximum(index, 0).astype(np.int32)  # a padding row (-1) repeats scenario 0; its records are dropped
+    out = _sharded_program(params, bank, scenarios.take(rows), rows, key, jnp.float32(beta), policy=policy,
+                           window=window.validate(), protocol=protocol, num_steps=num_steps, mixing=mixing,
+                           shared=bool(shared), slots=None if slots is None else int(slots), mesh=mesh)
+    real = index >= 0
+    order = np.argsort(index[real], kind="stable")  # back to scenario order
+    return Labelled(*(np.asarray(a)[real][order] for a in out))
+
+
+def _longest_first(astar_steps: np.ndarray, devices: int) -> np.ndarray:
+    """i64[devices * per_device]: the scenario each position of the sharded batch holds (-1: padding), ``per_device``
+    consecutive positions a device. The longest problems (most A* steps, so the longest budgets) go first and are
+    dealt round-robin to the devices: each device's slots start on its longest walks and end on short ones, instead
+    of one long walk running alone at the end (a walk's labels do not depend on where it runs: its key is its row)."""
+    n = len(astar_steps)
+    order = np.argsort(-astar_steps.astype(np.int64), kind="stable")
+    per_device = -(-n // devices)
+    index = np.full((devices, per_device), -1, np.int64)
+    for d in range(devices):
+        part = order[d::devices]
+        index[d, :len(part)] = part
+    return index.reshape(-1)
 
 
 class StepArrays(NamedTuple):
