@@ -27,7 +27,8 @@ sensing alone (:func:`jaxnav.agents.window.sense`), the window + ``--sweeps`` sw
 ``--budget-factor F`` gives each problem its own budget, F times its A* steps (as the evaluation's strict protocol
 does: problems of every length, so walks end at very different steps), instead of ``--steps`` for all.
 ``--stream-slots S`` adds the paper LSTM and the planner agent rolled out with ``loop="stream"`` through S slots a
-device (a slot whose agent is done takes the next scenario), each beside its own while-loop row of the same run.
+device (a slot whose agent is done takes the next scenario, the longest budgets first), each beside its own while-loop
+row of the same run, and the planner agent's stream in row order (``longest_first=False``: the same outcomes).
 
 ``dagger``: labelled learner steps per second of one DAgger round on the same ``--problems`` problems (optimal
 length <= ``--max-length``, drawn by :func:`jaxnav.training.dagger.draw_problems` from ``--dagger-folder``'s maps,
@@ -238,7 +239,10 @@ def rollout_part(args) -> dict:
               [(f"lstm stream-{args.stream_slots}", make_policy(lstm_cfg), lstm_params,
                 {"loop": "stream", "slots": args.stream_slots}),
                (f"planner-lstm stream-{args.stream_slots}", make_policy(planner_cfg), planner_params,
-                {"loop": "stream", "slots": args.stream_slots})])
+                {"loop": "stream", "slots": args.stream_slots}),
+               # the queue in row order (the stream before it took the longest budgets first): the same outcomes
+               (f"planner-lstm stream-{args.stream_slots} rows", make_policy(planner_cfg), planner_params,
+                {"loop": "stream", "slots": args.stream_slots, "longest_first": False})])
     rows = rollout_rows([("lstm", make_policy(lstm_cfg), lstm_params),
                          ("planner-lstm", make_policy(planner_cfg), planner_params),
                          ("field", F.field_policy(planner_cfg.window), {}),
@@ -267,6 +271,11 @@ def rollout_part(args) -> dict:
             r = by_name[f"{name} stream-{args.stream_slots}"]
             r["ratio_to_while"] = r["agent_steps_per_s"] / by_name[name]["agent_steps_per_s"]
             print(f"  {r['policy']} / {name} (while loop): {r['ratio_to_while']:.2f}x agent-steps/s")
+        r, rows_order = (by_name[f"planner-lstm stream-{args.stream_slots}{x}"] for x in ("", " rows"))
+        assert r["agent_steps"] == rows_order["agent_steps"] and r["success"] == rows_order["success"]
+        r["ratio_to_rows_order"] = r["agent_steps_per_s"] / rows_order["agent_steps_per_s"]
+        print(f"  {r['policy']} (longest budgets first) / {rows_order['policy']} (row order): "
+              f"{r['ratio_to_rows_order']:.2f}x agent-steps/s (the same steps and successes)")
     print(f"  load average {load():.1f}")
     print(f"where the time goes: one step alone, {args.breakdown_agents} agents x {args.breakdown_steps} steps of "
           f"random walks on {pairs[0][0].name}, one device", flush=True)

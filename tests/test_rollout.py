@@ -200,6 +200,12 @@ def test_stream_loop_equals_the_reference_and_the_scan_for_any_slot_count(world,
     other = rollout(sampler, params, bank, batch, proto, record_cells=True, key=jax.random.key(6), loop="stream",
                     slots=slots)
     assert not np.array_equal(other.cells, stream.cells)  # the key matters: the test can fail
+    if slots == 5:  # the queue in row order instead of longest budgets first: the same walks
+        assert len(np.unique(np.asarray(batch.astar_steps))) > 1  # the two orders differ
+        rows_order = rollout(sampler, params, bank, batch, proto, record_cells=True, key=jax.random.key(5),
+                             loop="stream", slots=slots, longest_first=False)
+        for a, b in zip(fields(scan), fields(rows_order)):
+            np.testing.assert_array_equal(a, b)
     with pytest.raises(JaxnavError, match="slots must be a positive integer, got 0"):
         rollout(policy, params, bank, batch, proto, loop="stream", slots=0)
 

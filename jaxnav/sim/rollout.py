@@ -165,16 +165,31 @@ def where_rows(mask, a, b):
 
 
 def _stream_loop(agent_step, policy: Policy, start: EnvState, keys, slots: int, num_steps: int,
-                 record_cells: bool):
+                 record_cells: bool, longest_first: bool = True):
     """Every scenario of ``start`` (EnvState[N], the start states) stepped through ``slots`` agents: a slot steps its
     agent at the agent's own step ``t`` (its steps taken so far: the loop step of the other loops while it is not
     done), and once the agent is done its state is written to the scenario's row and the slot takes the next
-    scenario in row order (its start state, a fresh carry), until none is left. Returns the final EnvState[N] and,
+    scenario of the queue (its start state, a fresh carry), until none is left. Returns the final EnvState[N] and,
     with ``record_cells``, the cells i32[N, T + 1, 2] as the scan loop records them (each position written at its
     step, a finished walk's last cell repeated after it).
 
     Every scenario's budget is at most the loop length, so each is done within that many steps of being taken; the
-    loop ends when every slot is idle."""
+    loop ends when every slot is idle. The scenarios are taken longest budget first (a stable order: equal budgets
+    keep their rows' order), so the slots end on short walks instead of one long walk running alone at the end; each
+    keeps its own key and its results go back to its row, so the order changes nothing but the time
+    (``longest_first=False``: in row order, for benchmarks)."""
+    if not longest_first:
+        return _stream_queue(agent_step, policy, start, keys, slots, num_steps, record_cells)
+    order = jnp.argsort(-start.budget, stable=True)  # i32[N]: the queue, longest budget first
+    start, keys = take_rows(start, order), keys[order]
+    final, cells = _stream_queue(agent_step, policy, start, keys, slots, num_steps, record_cells)
+    inverse = jnp.argsort(order)  # back to row order
+    return take_rows(final, inverse), None if cells is None else cells[inverse]
+
+
+def _stream_queue(agent_step, policy: Policy, start: EnvState, keys, slots: int, num_steps: int,
+                  record_cells: bool):
+    """:func:`_stream_loop` over the scenarios in the order given (the queue): the final EnvState[N] and cells."""
     n = start.done.shape[0]
     s = min(slots, n)
     init = policy.init_carry()
@@ -216,8 +231,8 @@ def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, para
 
     def batch_step(t, state, carry):
         return vmapped(t, state, carry, keys)
-    if loop == "stream":  # the slots carry their own agents' state
-        state, cells = _stream_loop(agent_step, policy, state, keys, slots, num_steps, record_cells)
+    if loop == "stream":  # the slots carry their own agents' state; ``slots`` is (count, longest_first)
+        state, cells = _stream_loop(agent_step, policy, state, keys, slots[0], num_steps, record_cells, slots[1])
         return _record(state, cells)
     carry = broadcast_rows(policy.init_carry(), scenarios.map_index.shape[0])
     cells = None
@@ -289,7 +304,7 @@ def _pad(scenarios: ScenarioBatch, total: int) -> ScenarioBatch:
 def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
             max_steps: int | None = None, record_cells: bool = False, *, key=None, devices=None,
             loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None,
-            slots: int = SLOTS) -> Outcome:
+            slots: int = SLOTS, longest_first: bool = True) -> Outcome:
     """Roll ``policy`` out on every scenario at once: the :class:`~jaxnav.sim.outcome.Outcome` of each (host arrays,
     ``agent`` the policy's name).
 
@@ -301,7 +316,8 @@ def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, pro
     ``record_cells`` also records the walks (``cells`` i32[N, T + 1, 2], T the loop length); ``devices`` defaults to
     the local devices; ``loop`` is ``"while"`` (default; stops when all are done),
     ``"scan"`` (always used with ``record_cells``) or ``"stream"`` (``slots`` agents a device at a time, a finished
-    one replaced by the next scenario: the same outcomes, less work when budgets or walks differ in length);
+    one replaced by the next scenario, the longest budgets first unless ``longest_first`` is False: the same
+    outcomes, less work when budgets or walks differ in length);
     ``unroll`` is the scan's unroll factor; ``chunk`` the most agents a device steps at once with the other loops (more
     run as sequential chunks: a smaller working set stays in cache).
     """
@@ -310,10 +326,10 @@ def rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, pro
         raise JaxnavError("rollout needs at least one scenario")
     if devices is None and jax.process_count() > 1:
         return _rollout_processes(policy, params, bank, scenarios, protocol, max_steps, record_cells, key=key,
-                                  loop=loop, unroll=unroll, chunk=chunk, slots=slots)
+                                  loop=loop, unroll=unroll, chunk=chunk, slots=slots, longest_first=longest_first)
     compiled, args = lower_rollout(policy, params, bank, scenarios, protocol, max_steps, record_cells, key=key,
                                    devices=devices, loop=loop, unroll=unroll, chunk=chunk, rows=rows, compile=False,
-                                   slots=slots)
+                                   slots=slots, longest_first=longest_first)
     return host_outcome(compiled(*args), n, policy.name)
 
 
@@ -336,7 +352,7 @@ def _rollout_processes(policy: Policy, params, bank: MapBank, scenarios: Scenari
 def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatch, protocol: Protocol,
                   max_steps: int | None = None, record_cells: bool = False, *, key=None, devices=None,
                   loop: str | None = None, unroll: int = 1, chunk: int = CHUNK, rows=None, compile: bool = True,
-                  slots: int = SLOTS):
+                  slots: int = SLOTS, longest_first: bool = True):
     """``(compiled, args)``: the rollout program compiled ahead of time (to time compiling apart
     from running); ``compiled(*args)`` returns the padded, device-resident record (a dict of :data:`RECORD`'s
     arrays; :func:`host_outcome` reads it).
@@ -357,7 +373,7 @@ def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatc
     mesh = make_mesh(devices)
     stream = loop == "stream"  # one chunk a device: its slots are the working set
     chunks, total = _layout(len(scenarios), mesh.size, len(scenarios) if stream else int(chunk))
-    slots = int(slots) if stream else None
+    slots = (int(slots), bool(longest_first)) if stream else None
     replicated = NamedSharding(mesh, P())
     n = len(scenarios)
     rows = np.arange(n, dtype=np.int32) if rows is None else np.asarray(rows, np.int32).reshape(n)
