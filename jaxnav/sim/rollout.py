@@ -177,21 +177,13 @@ def _stream_loop(agent_step, policy: Policy, start: EnvState, keys, slots: int, 
     loop ends when every slot is idle. The scenarios are taken longest budget first (a stable order: equal budgets
     keep their rows' order), so the slots end on short walks instead of one long walk running alone at the end; each
     keeps its own key and its results go back to its row, so the order changes nothing but the time
-    (``longest_first=False``: in row order, for benchmarks)."""
-    if not longest_first:
-        return _stream_queue(agent_step, policy, start, keys, slots, num_steps, record_cells)
-    order = jnp.argsort(-start.budget, stable=True)  # i32[N]: the queue, longest budget first
-    start, keys = take_rows(start, order), keys[order]
-    final, cells = _stream_queue(agent_step, policy, start, keys, slots, num_steps, record_cells)
-    inverse = jnp.argsort(order)  # back to row order
-    return take_rows(final, inverse), None if cells is None else cells[inverse]
-
-
-def _stream_queue(agent_step, policy: Policy, start: EnvState, keys, slots: int, num_steps: int,
-                  record_cells: bool):
-    """:func:`_stream_loop` over the scenarios in the order given (the queue): the final EnvState[N] and cells."""
+    (``longest_first=False``: in row order, for benchmarks). The slots hold queue positions; the row of a position
+    is ``order[position]``, so results are written at their rows directly (no permuted copy of the records)."""
     n = start.done.shape[0]
     s = min(slots, n)
+    # i32[N]: the queue, the row of each position (longest budget first)
+    order = (jnp.argsort(-start.budget, stable=True).astype(jnp.int32) if longest_first
+             else jnp.arange(n, dtype=jnp.int32))
     init = policy.init_carry()
     vmapped = jax.vmap(agent_step, in_axes=(0, 0, 0, 0))
 
@@ -199,21 +191,22 @@ def _stream_queue(agent_step, policy: Policy, start: EnvState, keys, slots: int,
         return jnp.any(loop_carry[2] >= 0)
 
     def body(loop_carry):
-        state, carry, row, nxt, final, cells = loop_carry
-        moving = ~state.done & (row >= 0)
+        state, carry, queued, nxt, final, cells = loop_carry  # queued: each slot's queue position (-1: idle)
+        row = jnp.where(queued >= 0, order[jnp.maximum(queued, 0)], -1)
+        moving = ~state.done & (queued >= 0)
         state, carry = vmapped(state.steps, state, carry, keys[jnp.maximum(row, 0)])
         if record_cells:  # the position after this step, at the walk's own step
             cells = cells.at[jnp.where(moving, row, n), state.steps].set(state.pos, mode="drop")
-        done = state.done & (row >= 0)
+        done = state.done & (queued >= 0)
         final = jax.tree_util.tree_map(lambda f, x: f.at[jnp.where(done, row, n)].set(x, mode="drop"), final, state)
-        refill, taken, row, nxt = next_rows(done, row, nxt, n)
-        state = where_rows(refill, take_rows(start, taken), state)
+        refill, taken, queued, nxt = next_rows(done, queued, nxt, n)
+        state = where_rows(refill, take_rows(start, order[taken]), state)
         carry = restart_where(refill, init, carry)
-        return state, carry, row, nxt, final, cells
+        return state, carry, queued, nxt, final, cells
 
     first = jnp.arange(s, dtype=jnp.int32)
     cells = jnp.broadcast_to(start.pos[:, None], (n, num_steps + 1, 2)) if record_cells else None
-    loop_carry = (take_rows(start, first), broadcast_rows(init, s), first, jnp.int32(s), start, cells)
+    loop_carry = (take_rows(start, order[first]), broadcast_rows(init, s), first, jnp.int32(s), start, cells)
     *_, final, cells = jax.lax.while_loop(cond, body, loop_carry)
     if record_cells:  # after its last step a walk stays where it ended
         after = jnp.arange(num_steps + 1, dtype=jnp.int32)[None, :] > final.steps[:, None]
