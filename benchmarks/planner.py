@@ -496,8 +496,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dagger-repeats", type=positive_int, default=3)
     p.add_argument("--dagger-ablations", action="store_true",
                    help="dagger: also the device teacher in the problems' own order, on every device and on one")
-    p.add_argument("--dagger-slots", type=positive_int, default=None,
-                   help="dagger: the device teacher's slots a device (default: device_teacher.SLOTS)")
+    p.add_argument("--dagger-slots", type=positive_int, default=SLOTS,
+                   help=f"dagger: the device teacher's slots a device (default {SLOTS})")
     p.add_argument("--host-devices", type=positive_int, default=None,
                    help="split the CPU into this many XLA devices (set before jax is imported)")
     p.add_argument("--seed", type=int, default=0)
@@ -509,8 +509,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     window_config(args)  # a bad --size / --sweeps / --coarse: one line
-    if args.dagger_slots is None:
-        args.dagger_slots = SLOTS
     if args.baseline is not None:
         W.WindowConfig(size=args.baseline[0], sweeps=args.baseline[1]).validate()
     wall0 = time.perf_counter()

@@ -214,7 +214,8 @@ def _stream_loop(agent_step, policy: Policy, start: EnvState, keys, slots: int, 
     return final, cells
 
 
-def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, params, bank, key, chunk, slots=None):
+def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, params, bank, key, chunk, slots=None,
+                   longest_first=True):
     """The rollout of one chunk of ``(scenarios, rows)``, all agents at once (batched with vmap)."""
     scenarios, rows = chunk
     state = start_states(bank, scenarios, protocol, num_steps)
@@ -224,8 +225,8 @@ def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, para
 
     def batch_step(t, state, carry):
         return vmapped(t, state, carry, keys)
-    if loop == "stream":  # the slots carry their own agents' state; ``slots`` is (count, longest_first)
-        state, cells = _stream_loop(agent_step, policy, state, keys, slots[0], num_steps, record_cells, slots[1])
+    if loop == "stream":  # the slots carry their own agents' state
+        state, cells = _stream_loop(agent_step, policy, state, keys, slots, num_steps, record_cells, longest_first)
         return _record(state, cells)
     carry = broadcast_rows(policy.init_carry(), scenarios.map_index.shape[0])
     cells = None
@@ -241,8 +242,8 @@ def _chunk_rollout(policy, protocol, num_steps, record_cells, loop, unroll, para
 
 def _shard_rollout(settings, chunks: int, params, bank, key, scenarios, rows):
     """One device's slice: ``chunks`` equal chunks rolled out one after another (``lax.map``)."""
-    *settings, slots = settings
-    run = functools.partial(_chunk_rollout, *settings, params, bank, key, slots=slots)
+    *settings, slots, longest_first = settings
+    run = functools.partial(_chunk_rollout, *settings, params, bank, key, slots=slots, longest_first=longest_first)
     if chunks == 1:
         return run((scenarios, rows))
     split = jax.tree_util.tree_map(lambda a: a.reshape((chunks, -1) + a.shape[1:]), (scenarios, rows))
@@ -251,13 +252,13 @@ def _shard_rollout(settings, chunks: int, params, bank, key, scenarios, rows):
 
 
 @functools.partial(jax.jit, static_argnames=("policy", "protocol", "num_steps", "record_cells", "loop", "unroll",
-                                             "chunks", "mesh", "slots"))
+                                             "chunks", "mesh", "slots", "longest_first"))
 def _rollout_program(params, bank, key, scenarios, rows, *, policy, protocol, num_steps, record_cells, loop, unroll,
-                     chunks, mesh, slots=None):
+                     chunks, mesh, slots=None, longest_first=True):
     """The whole batched rollout as one program, split over ``mesh``'s devices."""
     global TRACE_COUNT
     TRACE_COUNT += 1
-    settings = (policy, protocol, num_steps, record_cells, loop, unroll, slots)
+    settings = (policy, protocol, num_steps, record_cells, loop, unroll, slots, longest_first)
     shard = functools.partial(_shard_rollout, settings, chunks)
     out_specs = {k: P(AXIS) for k in RECORD if record_cells or k != "cells"}
     return jax.shard_map(shard, mesh=mesh, in_specs=(P(), P(), P(), P(AXIS), P(AXIS)), out_specs=out_specs,
@@ -366,7 +367,8 @@ def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatc
     mesh = make_mesh(devices)
     stream = loop == "stream"  # one chunk a device: its slots are the working set
     chunks, total = _layout(len(scenarios), mesh.size, len(scenarios) if stream else int(chunk))
-    slots = (int(slots), bool(longest_first)) if stream else None
+    slots = int(slots) if stream else None
+    longest_first = bool(longest_first) if stream else True  # only the stream has a queue
     replicated = NamedSharding(mesh, P())
     n = len(scenarios)
     rows = np.arange(n, dtype=np.int32) if rows is None else np.asarray(rows, np.int32).reshape(n)
@@ -378,10 +380,10 @@ def lower_rollout(policy: Policy, params, bank: MapBank, scenarios: ScenarioBatc
             jax.device_put(rows, sharded))
     program = functools.partial(_rollout_program, policy=policy, protocol=protocol, num_steps=num_steps,
                                 record_cells=record_cells, loop=loop, unroll=int(unroll), chunks=chunks, mesh=mesh,
-                                slots=slots)
+                                slots=slots, longest_first=longest_first)
     if not compile:
         return program, args
     lowered = _rollout_program.lower(*args, policy=policy, protocol=protocol, num_steps=num_steps,
                                      record_cells=record_cells, loop=loop, unroll=int(unroll), chunks=chunks,
-                                     mesh=mesh, slots=slots)
+                                     mesh=mesh, slots=slots, longest_first=longest_first)
     return lowered.compile(), args
