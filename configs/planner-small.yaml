@@ -1,6 +1,6 @@
 # Issue 18, target (a): the planner agent at paper size. An 11-cell LSTM fed, beside the 11 inputs, the free-space
 # field's relative neighbour distances (8 inputs) from a 32-cell knowledge window in its carry (4 sweeps a step,
-# 6,152 bytes of state), and a learned prior gain on them (logits - gain * features): 1,461 weights. Mixture B at
+# 4,488 bytes of state), and a learned prior gain on them (logits - gain * features): 1,461 weights. Mixture B at
 # 1x Table I's steps with the masked loss (inputs-masked.yaml's data and recipe, whole paths per sequence), then
 # DAgger rounds with the device teacher (the free-space planner on the same 32-cell window, a coin per step).
 base: inputs-masked  # configs/levers/inputs-masked.yaml

@@ -165,7 +165,7 @@ def test_two_level_field_planner_rollout_equals_the_numpy_twin_cell_for_cell():
 def test_memory_per_agent_and_name():
     cfg = W.WindowConfig(size=32, sweeps=4, coarse=C.CoarseConfig(size=32, block=8))
     state = W.empty_window(cfg)
-    assert sum(x.nbytes for x in jax.tree_util.tree_leaves(state)) == cfg.bytes_per_agent() == 6_152 + 9_224
+    assert sum(x.nbytes for x in jax.tree_util.tree_leaves(state)) == cfg.bytes_per_agent() == 4_488 + 9_224
     assert F.field_name(cfg) == "window-field-m32-k4-c32x8k2w1"
     from jaxnav.agents.registry import window_field_agent
 

@@ -145,14 +145,14 @@ def test_with_a_large_prior_an_untrained_agent_takes_the_free_space_planners_mov
 
 def test_paper_size_weights_and_state():
     """LSTM-12 on 11 + 8 inputs is exactly issue 18's 1,640 weights; the prior adds one; the carry is the window and
-    the network's (c, h); a 32-cell window is 6,152 bytes."""
+    the network's (c, h); a 32-cell window is 4,488 bytes."""
     plain = ModelConfig(kind="planner-lstm", hidden=12, window=WindowConfig(size=32, sweeps=4))
     assert param_count(jax.eval_shape(functools.partial(init_params, plain), jax.random.key(0))) == 1640
     prior = dataclasses.replace(plain, hidden=11, field_prior=4.0)
     assert param_count(jax.eval_shape(functools.partial(init_params, prior), jax.random.key(0))) == 1461
     window, net = init_carry_for(plain)
     assert isinstance(window, WindowState) and len(net) == 1
-    assert plain.window.bytes_per_agent() == 6152
+    assert plain.window.bytes_per_agent() == 4488
 
 
 @pytest.mark.parametrize("key, value, needle", [

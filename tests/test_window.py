@@ -256,7 +256,7 @@ def test_bad_settings_are_one_line_errors(field, value, match):
 
 
 def test_memory_per_agent():
-    assert W.WindowConfig(size=64).bytes_per_agent() == 24_584
+    assert W.WindowConfig(size=64).bytes_per_agent() == 17_928  # 4 M^2 of field, 3 bit rows of 4 M (M / 32), 8
     state = W.empty_window(W.WindowConfig(size=32))
     assert sum(x.nbytes for x in jax.tree_util.tree_leaves(state)) == W.WindowConfig(size=32).bytes_per_agent()
 

@@ -1,5 +1,5 @@
 # Issue 18: the planner agent with a 64-cell window (configs/planner.yaml until the 128-cell window replaced it).
-# A 32-cell LSTM fed, beside the 11 inputs, the free-space field's relative neighbour distances (8 inputs) from a 64-cell knowledge window in its carry (4 sweeps a step, 24,584
+# A 32-cell LSTM fed, beside the 11 inputs, the free-space field's relative neighbour distances (8 inputs) from a 64-cell knowledge window in its carry (4 sweeps a step, 17,928
 # bytes of state), and a learned prior gain on them: 6,921 weights. planner-small.yaml's data and recipe (mixture B,
 # 1x Table I's steps, the masked loss, whole paths per sequence), then DAgger rounds with the device teacher on the
 # same 64-cell window (a coin per step).

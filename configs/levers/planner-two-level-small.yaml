@@ -2,7 +2,7 @@
 # field's relative neighbour distances, a learned prior gain: 1,461 weights) with a coarse level under its 32-cell
 # window: 32 x 32 blocks of 8 cells (256 x 256 cells remembered: each block's known-blocked count and the distance the
 # fine field last had for it), 2 coarse sweeps a step, the coarse field the fine field's border condition
-# (jaxnav/agents/coarse.py). 15,376 bytes of state (6,152 fine + 9,224 coarse). The same for its device teacher.
+# (jaxnav/agents/coarse.py). 13,712 bytes of state (4,488 fine + 9,224 coarse). The same for its device teacher.
 base: planner-small  # configs/planner-small.yaml: the same data, recipe and DAgger rounds
 name: planner-two-level-small
 models:

@@ -45,14 +45,17 @@ to inf at once and then lowers it; that converges in fewer sweeps after a big ri
 order to be correct, which a fixed number of parallel sweeps does not keep; the plain operator is exact in
 the limit and, per step, close to it where the agent is (the region that changed is small).
 
-Each sweep copies the field with its wrap rows (:func:`jaxnav.agents.window.wrap_reader`) and is then one
-fused pass that reads the edges as one byte per slot (:func:`jaxnav.agents.window.edge_bits`; an optimization
-barrier keeps XLA from hoisting eight unpacked masks out of the sweep loop, eight bytes a slot for every sweep
-to read). The minimum is a compare and select: XLA's ``min`` propagates NaN and orders -0 below +0, several
-instructions a lane on x86, and a field holds neither (sources are octile distances from +0, edges add
-positive costs, forgotten or unreachable slots are +inf), so the two agree bit for bit. The first sweep runs
-outside the loop, so the reset of forgotten slots fuses into its read; ``bound`` reads only the window's border
-lines and the goal's projection, the only slots a finite source can hold.
+Each sweep copies the field with its wrap rows (:func:`jaxnav.agents.ring.wrap_reader`) and is then one fused pass
+that tests each slot's bit in the window's eight edge bit rows (:func:`jaxnav.agents.window.edge_words`, computed once
+a step): the row's word broadcast along the row, ANDed with the column's constant bit (a shift by a per-column count
+instead was not vectorised by XLA for one agent: 1.3-1.6x slower a step than the byte a slot the bit rows
+replaced). An optimization barrier keeps XLA from
+hoisting eight unpacked masks out of the sweep loop (eight bytes a slot for every sweep to read). The minimum is a
+compare and select: XLA's ``min`` propagates NaN and orders -0 below +0, several instructions a lane on x86, and a
+field holds neither (sources are octile distances from +0, edges add positive costs, forgotten or unreachable slots
+are +inf), so the two agree bit for bit. The first sweep runs outside the loop, so the reset of forgotten slots fuses
+into its read; ``bound`` reads only the window's border lines and the goal's projection, the only slots a finite
+source can hold.
 
 :func:`neighbour_distances` (cost to each neighbour plus its field value, inf for a known-illegal move) are
 the agent's extra inputs; :func:`field_move` (the lowest ``k`` within :data:`TIE` of their minimum) is the
@@ -67,15 +70,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.agents import bits
 from jaxnav.agents import coarse as coarse_lib
 from jaxnav.agents.ring import inside_window, slot_offsets, wrap_reader
 from jaxnav.agents.window import (
     BLOCKED,
+    BLOCKED_PLANE,
+    CLAUSE_PLANE,
     FREE,
+    FREE_PLANE,
     UNKNOWN,
     WindowConfig,
     WindowState,
-    edge_bits,
+    edge_words,
     empty_window,
     move_open,
     sense,
@@ -120,7 +127,7 @@ def sources(cfg: WindowConfig, state: WindowState):
                                       jnp.where((ocol == -half)[None, :], left[:, None], right[:, None])))
             goal_cell = (orow == goal[0])[:, None] & (ocol == goal[1])[None, :]
             src = jnp.where(edge & ~goal_cell & jnp.isfinite(far), jnp.maximum(oct_, far), src)
-    return jnp.where(state.cell == BLOCKED, jnp.inf, src).astype(jnp.float32)
+    return jnp.where(bits.unpack(state.blocked_bits), jnp.inf, src).astype(jnp.float32)
 
 
 def _largest_finite_source(cfg: WindowConfig, state: WindowState, src):
@@ -176,7 +183,8 @@ def cost_map(cfg: WindowConfig, state: WindowState, theta):
 def _sweep_fn(cfg: WindowConfig, state: WindowState, theta=None, weight=None):
     """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges, sources and cost map fixed
     (implementation notes: module docstring)."""
-    bits = edge_bits(state)
+    edges = jax.lax.optimization_barrier(edge_words(state))  # u32[8 M, W]: a plane a move, computed once
+    column = bits.column_bits(cfg.size)  # u32[1, M]: each slot column's bit in its word
     src = sources(cfg, state)
     theta = cost_theta(cfg, theta)
     priced = theta is not None or weight is not None
@@ -189,15 +197,16 @@ def _sweep_fn(cfg: WindowConfig, state: WindowState, theta=None, weight=None):
         # The barrier ties the packed edges to the field: without it XLA hoists the eight per-move masks out of
         # the sweep loop, materialising them (eight bytes a slot for every sweep to read instead of one).
         if weight is None:
-            d, edges = jax.lax.optimization_barrier((d, bits))
+            d, e = jax.lax.optimization_barrier((d, edges))
         else:
-            d, edges, w = jax.lax.optimization_barrier((d, bits, weight))
+            d, e, w = jax.lax.optimization_barrier((d, edges, weight))
         read = wrap_reader(d, 1)  # padded once, read by eight slices
         best = src
         for k in range(NUM_MOVES):
             nxt = read(int(DROW[k]), int(DCOL[k]))
             step_cost = _COST[k] if weight is None else _COST[k] * w
-            cand = jnp.where((edges & jnp.uint8(1 << k)) != 0, step_cost + nxt, jnp.inf)
+            is_edge = (bits.spread(bits.plane(e, k, cfg.size)) & column) != 0  # the slot's bit of its row's word
+            cand = jnp.where(is_edge, step_cost + nxt, jnp.inf)
             best = jnp.where(cand < best, cand, best)  # the minimum: a field holds no NaN or -0
         return jnp.where(best > bound, jnp.inf, best)
 
@@ -255,16 +264,17 @@ def step(cfg: WindowConfig, state: WindowState, obs, theta=None) -> WindowState:
 def neighbour_open(state: WindowState):
     """bool[8]: for each move ``k`` from the agent's cell, whether the window does not know it illegal (at the agent's
     own cell exactly ``ranges > 0``: the cell was just sensed)."""
-    m = state.cell.shape[0]
+    m = state.field.shape[0]
     near = jnp.mod(state.centre[:, None] + jnp.arange(-2, 3, dtype=jnp.int32)[None, :], m)  # i32[2, 5]
-    cells = state.cell[near[0][:, None], near[1][None, :]]  # u8[5, 5] around the agent
-    clauses = state.clause[near[0][:, None], near[1][None, :]]
-    return jnp.stack(move_open(lambda a, b: cells[2 + a, 2 + b], lambda a, b: clauses[2 + a, 2 + b]))
+    blocked, free, clause = bits.bits_at(  # bool[3, 5, 5] around the agent, one gather
+        state.known, near[0], near[1], m)[jnp.asarray([BLOCKED_PLANE, FREE_PLANE, CLAUSE_PLANE])]
+    return jnp.stack(move_open(lambda a, b: blocked[2 + a, 2 + b], lambda a, b: free[2 + a, 2 + b],
+                               lambda a, b: clause[2 + a, 2 + b]))
 
 
 def _distances(state: WindowState, open_):
     """f32[8]: ``cost_k`` plus the field at each neighbour, inf where ``open_`` (bool[8]) is False."""
-    m = state.cell.shape[0]
+    m = state.field.shape[0]
     ends = state.field[jnp.mod(state.centre[0] + DROW, m), jnp.mod(state.centre[1] + DCOL, m)]  # f32[8]
     return jnp.where(open_, jnp.asarray(_COST) + ends, jnp.inf)
 

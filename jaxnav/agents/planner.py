@@ -14,7 +14,7 @@ device teacher's, :func:`jaxnav.agents.field.field_move`), so the cheapest use n
 (where the free-space assumption is wrong: dead ends, doors). The features are a fixed function of the
 observation history: no gradient flows through them (:func:`sequence_features`).
 
-State per agent: the window's ``6 M^2 + 8`` bytes (6,152 B at M = 32) plus the network's carry.
+State per agent: the window's ``4 M^2 + 12 M (M / w) + 8`` bytes (4,488 B at M = 32) plus the network's carry.
 """
 
 from __future__ import annotations

@@ -25,21 +25,27 @@ knowledge map of :mod:`jaxnav.planning.knowledge` cropped to the window (tested)
 the slow twin :class:`jaxnav.testing.window.NumpyWindow` (tested). Everything is dense ``M x M`` array work
 (wrapped slices and compares, no scatter), one agent per call: vmap it.
 
-The code is shaped for XLA's CPU backend, where a vmapped batch makes every materialised intermediate a pass
-over ``B M^2`` values and XLA fuses cheap producers into every consumer, recomputing them per slot: a toroidal
-read copies whole wrap rows once and reads the rows flat (:func:`wrap_reader`); flags read at several offsets
-are packed as bits of one byte per slot, so one padded copy serves them all; the observation's facts are
-separable into one byte of ray bits per row and per column (:func:`observation_facts`); the eight edge masks
-travel as one byte per slot (:func:`edge_bits`); ``x mod M`` is ``x & (M - 1)`` (:func:`slot_offsets`). Each is
-exact: the outputs are those of the plain formulation bit for bit.
+The knowledge is held as *bit rows* (:mod:`jaxnav.agents.bits`): ``free``, ``blocked`` and ``clause`` are three
+planes of ``u32[M, M / w]`` (``w = min(M, 32)`` slots a word) one above the other, and every rule above is ANDs and
+ORs of toroidal reads, so each is a few word operations for 32 slots: recentring clears a slot row and a slot
+column; an observation's facts are separable into a row condition (bool[M]) times a packed column word
+(:func:`observation_facts`); the clause deduction and the edges (:func:`edge_words`, eight bit rows, what the
+field's sweeps read) are reads at offsets up to two, rolls of the rows and rotations of the bits; the field's sweeps
+test the edge bits in place. Dense and branch-free, and exact: the outputs are those of the byte-a-slot formulation
+the bit rows replaced, bit for bit (tested against the NumPy twin), at 1.3-1.8x less time a step of the window and
+its sweeps, from one agent to 256 (``benchmarks/README.md``). Every column condition a function needs is packed by
+one reduction, and a plane read at several offsets is copied once with its wrap rows
+(:func:`jaxnav.agents.bits.reader`): for one agent alone a step costs what its kernels cost to launch. ``x mod M``
+is ``x & (M - 1)`` (:func:`jaxnav.agents.ring.slot_offsets`).
 
 The ranges must be uncapped within the window (a protocol's ``range_cap``, if any, must exceed
 ``M/2 * sqrt 2``): a capped ray proves no stop.
 
-Memory per agent: ``cell`` and ``clause`` u8[M, M], the distance field f32[M, M] (:mod:`jaxnav.agents.field`)
-and the centre i32[2]: ``6 M^2 + 8`` bytes (6,152 B at M = 32, 24,584 B at M = 64); with a coarse level
-(``WindowConfig.coarse``, :mod:`jaxnav.agents.coarse`: blocks far past the window, what the window learnt about them
-kept after it forgets their cells) its ``9 C^2 + 8`` bytes more.
+Memory per agent: the three bit rows ``12 M (M / w)`` bytes, the distance field f32[M, M]
+(:mod:`jaxnav.agents.field`) and the centre i32[2]: ``4 M^2 + 12 M (M / w) + 8`` bytes (4,488 B at M = 32, 17,928 B
+at M = 64, 71,688 B at M = 128); with a coarse level (``WindowConfig.coarse``, :mod:`jaxnav.agents.coarse`: blocks
+far past the window, what the window learnt about them kept after it forgets their cells) its ``9 C^2 + 8`` bytes
+more.
 """
 
 from __future__ import annotations
@@ -51,9 +57,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.agents import bits
 from jaxnav.agents.coarse import CoarseConfig, CoarseState, empty_coarse
 from jaxnav.agents.memory import offset_from_obs, ray_steps
-from jaxnav.agents.ring import inside_window, slot_offsets, wrap_reader
+from jaxnav.agents.ring import slot_offsets
 from jaxnav.errors import ConfigError
 from jaxnav.moves import DCOL, DROW, IS_DIAGONAL, NUM_MOVES
 
@@ -103,117 +110,141 @@ class WindowConfig:
         return self
 
     def bytes_per_agent(self) -> int:
-        """Bytes of one agent's :class:`WindowState` (the coarse level's included)."""
-        return 6 * self.size * self.size + 8 + self.coarse.bytes_per_agent()
+        """Bytes of one agent's :class:`WindowState` (the coarse level's included): the field's ``4 M^2``, three bit
+        rows of ``4 M W`` (:mod:`jaxnav.agents.bits`) and the centre's 8."""
+        words = bits.layout(self.size)[1]
+        return 4 * self.size * self.size + 12 * self.size * words + 8 + self.coarse.bytes_per_agent()
+
+
+FREE_PLANE, BLOCKED_PLANE, CLAUSE_PLANE = 0, 1, 2  # the planes of WindowState.known
 
 
 class WindowState(NamedTuple):
-    """One agent's window (see the module docstring); batched agents add a leading axis."""
+    """One agent's window (see the module docstring); batched agents add a leading axis. The knowledge is held as
+    three planes of bit rows (:mod:`jaxnav.agents.bits`, ``W = M / min(M, 32)`` words a row), one array so that a
+    read at an offset copies it once for all three; :attr:`cell` and :attr:`clause` give it one byte a slot."""
 
-    cell: jax.Array  # u8[M, M]: UNKNOWN / FREE / BLOCKED of the cell in each slot
-    clause: jax.Array  # u8[M, M]: 1 = the square with this slot's cell as top-left is known not all free (a stop)
+    known: jax.Array  # u32[3 M, W]: bits.planes of the slot's cell known FREE, known BLOCKED (never both), and of
+    #                   the square with the slot's cell as top-left known not all free (a clause: a stop)
     field: jax.Array  # f32[M, M]: the distance-to-goal field (jaxnav.agents.field); inf = no path known
     centre: jax.Array  # i32[2]: the agent's goal-relative cell at the last update (the window's centre)
     coarse: CoarseState | None = None  # the coarse level (jaxnav.agents.coarse) when the config has one
+
+    @property
+    def free_bits(self):
+        return bits.plane(self.known, FREE_PLANE, self.field.shape[-1])
+
+    @property
+    def blocked_bits(self):
+        return bits.plane(self.known, BLOCKED_PLANE, self.field.shape[-1])
+
+    @property
+    def clause_bits(self):
+        return bits.plane(self.known, CLAUSE_PLANE, self.field.shape[-1])
+
+    @property
+    def cell(self):
+        """u8[..., M, M]: UNKNOWN / FREE / BLOCKED of the cell in each slot."""
+        return jnp.where(bits.unpack(self.blocked_bits), jnp.uint8(BLOCKED),
+                         jnp.where(bits.unpack(self.free_bits), jnp.uint8(FREE), jnp.uint8(UNKNOWN)))
+
+    @property
+    def clause(self):
+        """u8[..., M, M]: 1 where the square with the slot's cell as top-left is known not all free."""
+        return bits.unpack(self.clause_bits).astype(jnp.uint8)
 
 
 def empty_window(cfg: WindowConfig) -> WindowState:
     """The window at a path start: everything unknown, no distance known."""
     m = cfg.size
-    zeros = jnp.zeros((m, m), jnp.uint8)
     coarse = empty_coarse(cfg.coarse) if cfg.coarse.on else None
-    return WindowState(zeros, zeros, jnp.full((m, m), jnp.inf, jnp.float32), jnp.zeros(2, jnp.int32), coarse)
+    return WindowState(bits.planes(*[bits.zeros(m)] * 3), jnp.full((m, m), jnp.inf, jnp.float32),
+                       jnp.zeros(2, jnp.int32), coarse)
 
 
 # ---------------------------------------------------------------------------- the knowledge rule (the ring's geometry:
 # jaxnav.agents.ring, shared with the coarse level)
 
 
-def square_known_not_free(cell_at, clause_at, a: int, b: int):
-    """bool[...]: the square with top-left ``u + (a, b)`` is known not all free (knowledge.py's rule).
+def square_known_not_free(blocked_at, free_at, clause_at, a: int, b: int):
+    """The square with top-left ``u + (a, b)`` is known not all free (knowledge.py's rule), for every ``u``.
 
-    ``cell_at(a, b)`` / ``clause_at(a, b)`` read the cell state / clause flag at ``u + (a, b)`` for every
-    ``u``. The reads are correct for squares inside the window: a read that crosses the window's edge is
-    always masked by a clause flag, and the window stores no clause of a square reaching outside it."""
-    blocked = _any([cell_at(a + i, b + j) == BLOCKED for i in (0, 1) for j in (0, 1)])
-    up = (clause_at(a - 1, b) != 0) & (cell_at(a - 1, b) == FREE) & (cell_at(a - 1, b + 1) == FREE)
-    down = (clause_at(a + 1, b) != 0) & (cell_at(a + 2, b) == FREE) & (cell_at(a + 2, b + 1) == FREE)
-    left = (clause_at(a, b - 1) != 0) & (cell_at(a, b - 1) == FREE) & (cell_at(a + 1, b - 1) == FREE)
-    right = (clause_at(a, b + 1) != 0) & (cell_at(a, b + 2) == FREE) & (cell_at(a + 1, b + 2) == FREE)
-    return blocked | (clause_at(a, b) != 0) | up | down | left | right
+    ``blocked_at(a, b)`` / ``free_at(a, b)`` / ``clause_at(a, b)`` read whether the cell at ``u + (a, b)`` is known
+    BLOCKED / FREE and whether the square with that top-left has a clause: bool arrays, or bit rows (the rule is
+    ANDs and ORs only). The reads are correct for squares inside the window: a read that crosses the window's edge
+    is always masked by a clause flag, and the window stores no clause of a square reaching outside it."""
+    blocked = _any([blocked_at(a + i, b + j) for i in (0, 1) for j in (0, 1)])
+    up = clause_at(a - 1, b) & free_at(a - 1, b) & free_at(a - 1, b + 1)
+    down = clause_at(a + 1, b) & free_at(a + 2, b) & free_at(a + 2, b + 1)
+    left = clause_at(a, b - 1) & free_at(a, b - 1) & free_at(a + 1, b - 1)
+    right = clause_at(a, b + 1) & free_at(a, b + 2) & free_at(a + 1, b + 2)
+    return blocked | clause_at(a, b) | up | down | left | right
 
 
 def _any(parts):
-    """The elementwise OR of a list of bool arrays."""
+    """The elementwise OR of a list of arrays."""
     out = parts[0]
     for p in parts[1:]:
         out = out | p
     return out
 
 
-def move_open(cell_at, clause_at) -> list:
-    """8 bool[...]: move ``k`` from ``u`` is not known illegal (knowledge.py's rule; no window bounds)."""
-    own_free = cell_at(0, 0) != BLOCKED
+def move_open(blocked_at, free_at, clause_at) -> list:
+    """8 bool[...]: move ``k`` from ``u`` is not known illegal (knowledge.py's rule; no window bounds; the readers
+    of :func:`square_known_not_free`, bool arrays)."""
+    own_free = ~blocked_at(0, 0)
     out = []
     for k in range(NUM_MOVES):
         dr, dc = int(DROW[k]), int(DCOL[k])
         if IS_DIAGONAL[k]:
-            out.append(~square_known_not_free(cell_at, clause_at, min(0, dr), min(0, dc)))
+            out.append(~square_known_not_free(blocked_at, free_at, clause_at, min(0, dr), min(0, dc)))
         else:
-            out.append(own_free & (cell_at(dr, dc) != BLOCKED))
+            out.append(own_free & ~blocked_at(dr, dc))
     return out
 
 
-def _packed_reader(flags: dict, reach: int) -> dict:
-    """``{name: read}``: each bool[M, M] flag as :func:`wrap_reader` reads it, all packed as bits of one byte per
-    slot so that one padded array serves every flag (a copy per flag otherwise)."""
-    packed = jnp.zeros(next(iter(flags.values())).shape, jnp.uint8)
-    for i, flag in enumerate(flags.values()):
-        packed = packed | jnp.where(flag, jnp.uint8(1 << i), jnp.uint8(0))
-    read = wrap_reader(packed, reach)
-
-    def reader(i: int):
-        return lambda a, b: (read(a, b) & jnp.uint8(1 << i)) != 0
-    return {name: reader(i) for i, name in enumerate(flags)}
+def _readers(known, reach: int):
+    """The three readers of :func:`square_known_not_free` on the planes ``known`` (u32[3 M, W]; toroidal, rows
+    within ``reach``), all from one copy."""
+    size = known.shape[-2] // 3
+    at = bits.reader(known, reach, size)
+    return tuple((lambda a, b, i=i: bits.plane(at(a, b), i, size)) for i in (BLOCKED_PLANE, FREE_PLANE, CLAUSE_PLANE))
 
 
-def squares_known_not_free(cell, clause):
-    """bool[M, M]: the square with each slot's cell as top-left is known not all free (exact for the squares inside
-    the window, the only ones the graph's edges use)."""
-    read = _packed_reader({"free": cell == FREE, "blocked": cell == BLOCKED, "clause": clause != 0}, 2)
-
-    def cell_at(a: int, b: int):  # FREE, BLOCKED or UNKNOWN (standing for any other state)
-        return jnp.where(read["free"](a, b), jnp.uint8(FREE),
-                         jnp.where(read["blocked"](a, b), jnp.uint8(BLOCKED), jnp.uint8(UNKNOWN)))
-    return square_known_not_free(cell_at, read["clause"], 0, 0)
-
-
-def edge_list(state: WindowState) -> list:
-    """8 bool[M, M]: move ``k`` from the cell in each slot is an edge of the window's graph (both ends inside the
-    window, not known illegal). A list, not a stack: each mask is computed on its own (a stacked ``[8, M, M]``
-    array is laid out move-minor by XLA and copied)."""
-    m = state.cell.shape[0]
+def edge_words(state: WindowState):
+    """u32[8 M, W]: :func:`jaxnav.agents.bits.planes` of move ``k`` from each slot's cell being an edge of the
+    window's graph (both ends inside the window, not known illegal), ``k`` = 0 .. 7."""
+    m = state.field.shape[-1]
+    half = m // 2
     orow, ocol = slot_offsets(m, state.centre)
-    read = _packed_reader({"square": squares_known_not_free(state.cell, state.clause),
-                           "free": state.cell != BLOCKED}, 1)
-    square, free = read["square"], read["free"]
-    edges = []
+    blocked_at, free_at, clause_at = _readers(state.known, 2)
+    shifted = ocol[None, :] + jnp.arange(-1, 2, dtype=jnp.int32)[:, None]
+    inside = bits.pack_columns((shifted >= -half) & (shifted < half))  # u32[3, W]: the column on, for dc = -1, 0, 1
+    out = []
     for k in range(NUM_MOVES):
         dr, dc = int(DROW[k]), int(DCOL[k])
         if IS_DIAGONAL[k]:
-            open_k = ~square(min(0, dr), min(0, dc))
+            edge = bits.invert(square_known_not_free(blocked_at, free_at, clause_at, min(0, dr), min(0, dc)))
         else:
-            open_k = free(0, 0) & free(dr, dc)
-        edges.append(open_k & inside_window(orow, ocol, dr, dc, m // 2))
-    return edges
+            edge = bits.invert(blocked_at(0, 0) | blocked_at(dr, dc))
+        r = orow + dr
+        out.append(bits.select_rows((r >= -half) & (r < half), edge & inside[dc + 1]))
+    return bits.planes(*out)
+
+
+def edge_list(state: WindowState) -> list:
+    """8 bool[M, M]: move ``k`` from the cell in each slot is an edge of the window's graph (:func:`edge_words`
+    unpacked)."""
+    words = edge_words(state)
+    return [bits.unpack(bits.plane(words, k, state.field.shape[-1])) for k in range(NUM_MOVES)]
 
 
 def edge_bits(state: WindowState):
-    """u8[M, M]: :func:`edge_list` packed, bit ``k`` set where move ``k`` is an edge."""
-    bits = jnp.zeros(state.cell.shape, jnp.uint8)
+    """u8[M, M]: :func:`edge_list` packed as one byte a slot, bit ``k`` set where move ``k`` is an edge."""
+    out = jnp.zeros(state.field.shape[-2:], jnp.uint8)
     for k, edge in enumerate(edge_list(state)):
-        bits = bits | jnp.where(edge, jnp.uint8(1 << k), jnp.uint8(0))
-    return bits
+        out = out | jnp.where(edge, jnp.uint8(1 << k), jnp.uint8(0))
+    return out
 
 
 def edge_masks(state: WindowState):
@@ -232,86 +263,96 @@ def window_illegal(state: WindowState):
 def shift(state: WindowState, centre) -> WindowState:
     """The window recentred on ``centre`` (i32[2]): every slot whose cell changed is forgotten (UNKNOWN, no clause,
     field inf); a clause is kept only while its whole square is inside."""
-    m = state.cell.shape[0]
+    m = state.field.shape[-1]
     half = m // 2
     new_r, new_c = slot_offsets(m, centre)
     old_r, old_c = slot_offsets(m, state.centre)
     keep_r = new_r + centre[0] == old_r + state.centre[0]  # the slot row describes the same cell row
     keep_c = new_c + centre[1] == old_c + state.centre[1]
-    keep = keep_r[:, None] & keep_c[None, :]
-    square = keep & (new_r < half - 1)[:, None] & (new_c < half - 1)[None, :]
-    return state._replace(cell=jnp.where(keep, state.cell, jnp.uint8(UNKNOWN)),
-                          clause=jnp.where(square, state.clause, jnp.uint8(0)),
-                          field=jnp.where(keep, state.field, jnp.float32(jnp.inf)),
-                          centre=jnp.asarray(centre, jnp.int32))
+    limit = jnp.asarray([half, half, half - 1], jnp.int32)[:, None]  # a clause square's top-left: not the last line
+    rows = keep_r[None, :] & (new_r[None, :] < limit)  # bool[3, M]: per plane
+    words = bits.pack_columns(keep_c[None, :] & (new_c[None, :] < limit))  # u32[3, W]
+    field = jnp.where(keep_r[:, None] & keep_c[None, :], state.field, jnp.float32(jnp.inf))
+    known = bits.planes(*[bits.select_rows(rows[i], bits.plane(state.known, i, m) & words[i]) for i in range(3)])
+    return state._replace(known=known, field=field, centre=jnp.asarray(centre, jnp.int32))
 
 
 def observation_facts(size: int, centre, steps):
-    """``(cell u8[M, M], clause u8[M, M])``: what ``steps`` (i32[8], the legal moves along each ray) sensed at the
-    window's centre prove about the window's cells (ring layout; before the clause deduction).
+    """u32[3 M, W], the planes of :attr:`WindowState.known`: what ``steps`` (i32[8], the legal moves along each ray)
+    sensed at the window's centre prove about the window's cells (ring layout; before the clause deduction).
 
     Every condition is separable: with ``(r, c)`` a slot's offset from the centre and ``(a, b) = (r dr, c dc)``,
     ray ``k``'s cells are ``a, b`` in ranges of their own (orthogonal: ``a = 0`` and ``1 <= b <= n``, or the
     transpose; diagonal: ``0 <= a, b <= n``) and, for a diagonal, ``|a - b| <= 1`` (``|r - c| <= 1`` for SE / NW,
-    ``|r + c| <= 1`` for SW / NE; ``max(a, b) >= 1`` only excludes the own cell, FREE anyway); a stop cell or a
-    clause square's top-left is one row times one column. So each ray's row and column conditions are computed
-    on the ``M`` offsets alone, as bit ``k`` of one byte per row / column, and a slot ANDs its row's and column's
-    bytes (a handful of byte operations per slot instead of eight rays' integer arithmetic)."""
+    ``|r + c| <= 1`` for SW / NE: three slots a row; ``max(a, b) >= 1`` only excludes the own cell, FREE anyway); a
+    stop cell or a clause square's top-left is one row times one column. So each ray's facts are a row condition
+    (bool[M]) selecting a packed column word (:func:`jaxnav.agents.bits.select_rows`): a few word operations a row."""
     half = size // 2
     orow, ocol = slot_offsets(size, centre)
-    false = jnp.zeros(size, bool)
-    conds = {name: [false] * NUM_MOVES for name in ("row_free", "col_free", "row_stop", "col_stop", "row_clause",
-                                                  "col_clause")}
-    for k in range(NUM_MOVES):
-        dr, dc, n = int(DROW[k]), int(DCOL[k]), steps[k]
-        a, b = orow * dr, ocol * dc
-        if IS_DIAGONAL[k]:  # the ray cells and the side cells: |a - b| <= 1, min(a, b) >= 0, 1 <= max(a, b) <= n
-            conds["row_free"][k] = (a >= 0) & (a <= n)
-            conds["col_free"][k] = (b >= 0) & (b <= n)
-            top, left = jnp.minimum(n * dr, (n + 1) * dr), jnp.minimum(n * dc, (n + 1) * dc)
-            whole = (top < half - 1) & (left < half - 1) & (top >= -half) & (left >= -half)
-            conds["row_clause"][k] = orow == top
-            conds["col_clause"][k] = (ocol == left) & whole
-        else:  # the line a = 0 (dr = 0) or b = 0 (dc = 0); t = the other one: free 1 <= t <= n, stop t = n + 1
-            conds["row_free"][k] = orow == 0 if dr == 0 else (a >= 1) & (a <= n)
-            conds["col_free"][k] = ocol == 0 if dc == 0 else (b >= 1) & (b <= n)
-            conds["row_stop"][k] = orow == 0 if dr == 0 else a == n + 1
-            conds["col_stop"][k] = ocol == 0 if dc == 0 else b == n + 1
-    # bit k of each byte = ray k's condition; summed (distinct bits: an OR) by a reduction, which XLA materialises
-    # (M bytes) instead of fusing the per-row arithmetic into every slot
-    weights = jnp.asarray([1 << k for k in range(NUM_MOVES)], jnp.uint8)[None, :, None]
-    packed = jnp.sum(jnp.stack([jnp.stack(v) for v in conds.values()]).astype(jnp.uint8) * weights, axis=1,
-                     dtype=jnp.uint8)
-    row_free, col_free, row_stop, col_stop, row_clause, col_clause = packed
-    main = sum(1 << k for k in range(NUM_MOVES) if IS_DIAGONAL[k] and DROW[k] == DCOL[k])  # SE, NW: |r - c| <= 1
-    anti = sum(1 << k for k in range(NUM_MOVES) if IS_DIAGONAL[k] and DROW[k] != DCOL[k])  # SW, NE: |r + c| <= 1
-    orth = sum(1 << k for k in range(NUM_MOVES) if not IS_DIAGONAL[k])
-    r, c = orow[:, None], ocol[None, :]
-    both = row_free[:, None] & col_free[None, :]
-    free = (((both & jnp.uint8(orth)) != 0) | ((r == 0) & (c == 0))
-            | (((both & jnp.uint8(main)) != 0) & (jnp.abs(r - c) <= 1))
-            | (((both & jnp.uint8(anti)) != 0) & (jnp.abs(r + c) <= 1)))
-    blocked = (row_stop[:, None] & col_stop[None, :]) != 0
-    clause = (row_clause[:, None] & col_clause[None, :]) != 0
-    cell = jnp.where(blocked, jnp.uint8(BLOCKED), jnp.where(free, jnp.uint8(FREE), jnp.uint8(UNKNOWN)))
-    return cell, clause.astype(jnp.uint8)
+    # Each fact is "t in [lo, hi]" on the rows times the same on the columns, t an offset times a sign. Rows of the
+    # tables below: the eight rays' free cells, their stop cells, their clause squares, the own cell; an empty
+    # range (lo > hi) where a ray has no fact of that kind. All column conditions are one expression, packed by
+    # one reduction (a stack of separately computed conditions is a kernel each).
+    dr, dc, diag = np.asarray(DROW), np.asarray(DCOL), np.asarray(IS_DIAGONAL)
+    n = steps.astype(jnp.int32)
+    zero, empty_lo, empty_hi = jnp.zeros(NUM_MOVES, jnp.int32), jnp.ones(NUM_MOVES, jnp.int32), jnp.zeros(
+        NUM_MOVES, jnp.int32)
+    top, left = jnp.minimum(n * dr, (n + 1) * dr), jnp.minimum(n * dc, (n + 1) * dc)  # the stopped squares
+    whole = (top < half - 1) & (left < half - 1) & (top >= -half) & (left >= -half)
+
+    def ranges(d):  # (sign i32[25], lo i32[25], hi i32[25]) of one axis, d its step (dr or dc)
+        line = d == 0  # an orthogonal ray along the other axis: t = the offset itself, only t = 0
+        sign = np.concatenate([np.where(line, 1, d), np.where(line, 1, d), np.ones(NUM_MOVES, int), [1]])
+        free_lo = jnp.where(line, 0, jnp.where(diag, 0, 1))
+        free_hi = jnp.where(line, 0, n)
+        stop_lo = jnp.where(diag, empty_lo, jnp.where(line, 0, n + 1))
+        stop_hi = jnp.where(diag, empty_hi, jnp.where(line, 0, n + 1))
+        corner = top if d is dr else left
+        clause_lo = jnp.where(diag & whole, corner, empty_lo)
+        clause_hi = jnp.where(diag & whole, corner, empty_hi)
+        lo = jnp.concatenate([free_lo, stop_lo, clause_lo, zero[:1]])
+        hi = jnp.concatenate([free_hi, stop_hi, clause_hi, zero[:1]])
+        return jnp.asarray(sign, jnp.int32), lo, hi
+
+    def conditions(offset, d):  # bool[25, M]
+        sign, lo, hi = ranges(d)
+        t = offset[None, :] * sign[:, None]
+        return (t >= lo[:, None]) & (t <= hi[:, None])
+
+    row_ok = conditions(orow, dr)
+    col_words = bits.pack_columns(conditions(ocol, dc))  # u32[25, W]
+    facts = [bits.zeros(size) for _ in range(3)]  # free, stop, clause
+    for i in range(3 * NUM_MOVES + 1):
+        kind, k = (i // NUM_MOVES, i % NUM_MOVES) if i < 3 * NUM_MOVES else (0, None)
+        fact = bits.select_rows(row_ok[i], col_words[i])
+        if kind == 0 and k is not None and diag[k]:  # |r - c| <= 1 (SE / NW) or |r + c| <= 1 (SW / NE)
+            band = bits.zeros(size)  # the slots with c = r - 1, r, r + 1 or -r - 1, -r, 1 - r
+            for delta in (-1, 0, 1):
+                c = (orow if dr[k] == dc[k] else -orow) + delta
+                band = band | bits.one_bit(size, (c + centre[1]) & (size - 1), (c >= -half) & (c < half))
+            fact = fact & band
+        facts[kind] = facts[kind] | fact
+    free, stop, clause = facts
+    return bits.planes(free & bits.invert(stop), stop, clause)
 
 
-def deduce(cell, clause):
-    """u8[M, M]: ``cell`` after the clause deduction: in a clause square whose cells are all FREE but one UNKNOWN
-    cell, that cell is BLOCKED (one pass is the closure: a new BLOCKED cell never enables another).
+def deduce(known):
+    """u32[3 M, W]: the planes ``known`` after the clause deduction: in a clause square whose cells are all FREE but
+    one UNKNOWN cell, that cell is BLOCKED (one pass is the closure: a new BLOCKED cell never enables another).
 
     Read from each cell ``u``: ``u`` is UNKNOWN and one of the four squares holding it has a clause and its three
     other cells FREE (the window stores no clause of a square reaching outside it, so no read crosses its edge
     unmasked)."""
-    read = _packed_reader({"free": cell == FREE, "has": clause != 0}, 1)
-    free, has = read["free"], read["has"]
-    newly = jnp.zeros(cell.shape, bool)
+    size = known.shape[-2] // 3
+    free, blocked, clause = (bits.plane(known, i, size) for i in (FREE_PLANE, BLOCKED_PLANE, CLAUSE_PLANE))
+    at = bits.reader(known, 1, size)
+    newly = bits.zeros(free.shape[-2])
     for a in (0, 1):  # u is corner (a, b) of the square with top-left u - (a, b)
         for b in (0, 1):
-            others = [free(i - a, j - b) for i in (0, 1) for j in (0, 1) if (i, j) != (a, b)]
-            newly = newly | (has(-a, -b) & others[0] & others[1] & others[2])
-    return jnp.where(newly & (cell == UNKNOWN), jnp.uint8(BLOCKED), cell)
+            others = [bits.plane(at(i - a, j - b), FREE_PLANE, size) for i in (0, 1) for j in (0, 1)
+                      if (i, j) != (a, b)]
+            newly = newly | (bits.plane(at(-a, -b), CLAUSE_PLANE, size) & others[0] & others[1] & others[2])
+    return bits.planes(free, blocked | (newly & bits.invert(free | blocked)), clause)
 
 
 def sense(cfg: WindowConfig, state: WindowState, obs) -> WindowState:
@@ -320,9 +361,13 @@ def sense(cfg: WindowConfig, state: WindowState, obs) -> WindowState:
     forgotten (:func:`jaxnav.agents.field.relax` repairs it). One agent; vmap it."""
     centre = offset_from_obs(obs)
     state = shift(state, centre)
-    cell, clause = observation_facts(cfg.size, centre, ray_steps(obs))
-    cell = deduce(jnp.maximum(state.cell, cell), state.clause | clause)
-    return state._replace(cell=cell, clause=state.clause | clause)
+    fresh = observation_facts(cfg.size, centre, ray_steps(obs))
+    # knowledge.py's max(old, new): BLOCKED over FREE over UNKNOWN
+    blocked = state.blocked_bits | bits.plane(fresh, BLOCKED_PLANE, cfg.size)
+    free = (state.free_bits | bits.plane(fresh, FREE_PLANE, cfg.size)) & bits.invert(blocked)
+    known = bits.planes(free, blocked, state.clause_bits | bits.plane(fresh, CLAUSE_PLANE, cfg.size))
+    # materialised once: XLA would otherwise compute the planes again for each consumer's layout
+    return state._replace(known=jax.lax.optimization_barrier(deduce(known)))
 
 
 def unrolled(state: WindowState, x=None) -> np.ndarray:
@@ -336,6 +381,7 @@ def unrolled(state: WindowState, x=None) -> np.ndarray:
     return x[np.ix_(rows, cols)]
 
 
-__all__ = ["BLOCKED", "COST_FEATURES", "FREE", "UNKNOWN", "WindowConfig", "WindowState", "deduce", "edge_bits",
-           "edge_list", "edge_masks", "empty_window", "move_open", "observation_facts", "sense",
-           "shift", "square_known_not_free", "squares_known_not_free", "unrolled", "window_illegal"]
+__all__ = ["BLOCKED", "BLOCKED_PLANE", "CLAUSE_PLANE", "COST_FEATURES", "FREE", "FREE_PLANE", "UNKNOWN",
+           "WindowConfig", "WindowState", "deduce", "edge_bits", "edge_list", "edge_masks", "edge_words",
+           "empty_window", "move_open", "observation_facts", "sense", "shift", "square_known_not_free",
+           "unrolled", "window_illegal"]
