@@ -46,16 +46,15 @@ order to be correct, which a fixed number of parallel sweeps does not keep; the 
 the limit and, per step, close to it where the agent is (the region that changed is small).
 
 Each sweep copies the field with its wrap rows (:func:`jaxnav.agents.ring.wrap_reader`) and is then one fused pass
-that tests each slot's bit in the window's eight edge bit rows (:func:`jaxnav.agents.window.edge_words`, computed once
-a step): the row's word broadcast along the row, ANDed with the column's constant bit (a shift by a per-column count
-instead was not vectorised by XLA for one agent: 1.3-1.6x slower a step than the byte a slot the bit rows
-replaced). An optimization barrier keeps XLA from
-hoisting eight unpacked masks out of the sweep loop (eight bytes a slot for every sweep to read). The minimum is a
-compare and select: XLA's ``min`` propagates NaN and orders -0 below +0, several instructions a lane on x86, and a
-field holds neither (sources are octile distances from +0, edges add positive costs, forgotten or unreachable slots
-are +inf), so the two agree bit for bit. The first sweep runs outside the loop, so the reset of forgotten slots fuses
-into its read; ``bound`` reads only the window's border lines and the goal's projection, the only slots a finite
-source can hold.
+that tests each slot's bit in the window's eight edge bit rows (:func:`jaxnav.agents.window.edge_words`, computed
+once a step): the row's word broadcast along the row, ANDed with the column's constant bit (a shift by a per-column
+count instead was not vectorised by XLA for one agent: down to 0.62x the speed of the byte a slot the bit rows
+replaced). An optimization barrier keeps XLA from hoisting eight unpacked masks out of the sweep loop (eight bytes a
+slot for every sweep to read). The minimum is a compare and select: XLA's ``min`` propagates NaN and orders -0 below
++0, several instructions a lane on x86, and a field holds neither (sources are octile distances from +0, edges add
+positive costs, forgotten or unreachable slots are +inf), so the two agree bit for bit. The first sweep runs outside
+the loop, so the reset of forgotten slots fuses into its read; ``bound`` reads only the window's border lines and
+the goal's projection, the only slots a finite source can hold.
 
 :func:`neighbour_distances` (cost to each neighbour plus its field value, inf for a known-illegal move) are
 the agent's extra inputs; :func:`field_move` (the lowest ``k`` within :data:`TIE` of their minimum) is the
