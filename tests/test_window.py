@@ -102,17 +102,19 @@ def test_window_equals_knowledge_map_cropped(seed):
     assert (cell == W.BLOCKED).sum() > 5 and (cell == W.FREE).sum() > 20  # the walk learned something
 
 
-def test_window_wraps_and_forgets_like_the_twin():
-    """A 16-cell window on a 40x40 map, a walk that crosses it several times: the ring wraps, cells leave and are
-    forgotten, and the window equals its NumPy twin at every step (and holds less than the knowledge map)."""
-    cfg = W.WindowConfig(size=16)
-    blocked = small_map(5, size=40, density=0.12)
-    cells, goal = random_walk(blocked, 160, 3, drift=[(1, 1), (-1, -1), (1, 0), (-1, 1)])
+@pytest.mark.parametrize("size, side, steps", [(16, 40, 160), (64, 120, 400)])
+def test_window_wraps_and_forgets_like_the_twin(size, side, steps):
+    """A window on a larger map, a walk that crosses it several times: the ring wraps, cells leave and are
+    forgotten, and the window equals its NumPy twin at every step (and holds less than the knowledge map). At 64
+    cells a slot row is two words of bit rows (jaxnav.agents.bits), so column reads carry between words."""
+    cfg = W.WindowConfig(size=size)
+    blocked = small_map(5, size=side, density=0.12)
+    cells, goal = random_walk(blocked, steps, 3, drift=[(1, 1), (-1, -1), (1, 0), (-1, 1)])
     span = cells.max(0) - cells.min(0)
-    assert span.max() >= 24  # the walk moves farther than the window is wide
+    assert span.max() > size  # the walk moves farther than the window is wide
     obs = observations(blocked, cells, goal)
     states = run_window(cfg, obs)
-    twin = NumpyWindow(16)
+    twin = NumpyWindow(size)
     forgot = 0
     for t in range(len(cells)):
         twin.update(obs[t])

@@ -295,32 +295,31 @@ def observation_facts(size: int, centre, steps):
     # one reduction (a stack of separately computed conditions is a kernel each).
     dr, dc, diag = np.asarray(DROW), np.asarray(DCOL), np.asarray(IS_DIAGONAL)
     n = steps.astype(jnp.int32)
-    zero, empty_lo, empty_hi = jnp.zeros(NUM_MOVES, jnp.int32), jnp.ones(NUM_MOVES, jnp.int32), jnp.zeros(
-        NUM_MOVES, jnp.int32)
+    empty_lo, empty_hi = jnp.ones(NUM_MOVES, jnp.int32), jnp.zeros(NUM_MOVES, jnp.int32)  # lo > hi: no fact
+    own = jnp.zeros(1, jnp.int32)  # the own cell: t = 0 on both axes
     top, left = jnp.minimum(n * dr, (n + 1) * dr), jnp.minimum(n * dc, (n + 1) * dc)  # the stopped squares
     whole = (top < half - 1) & (left < half - 1) & (top >= -half) & (left >= -half)
 
-    def ranges(d):  # (sign i32[25], lo i32[25], hi i32[25]) of one axis, d its step (dr or dc)
+    def ranges(d, corner):  # (sign i32[25], lo i32[25], hi i32[25]) of one axis: d its steps, corner the clauses'
         line = d == 0  # an orthogonal ray along the other axis: t = the offset itself, only t = 0
         sign = np.concatenate([np.where(line, 1, d), np.where(line, 1, d), np.ones(NUM_MOVES, int), [1]])
         free_lo = jnp.where(line, 0, jnp.where(diag, 0, 1))
         free_hi = jnp.where(line, 0, n)
         stop_lo = jnp.where(diag, empty_lo, jnp.where(line, 0, n + 1))
         stop_hi = jnp.where(diag, empty_hi, jnp.where(line, 0, n + 1))
-        corner = top if d is dr else left
         clause_lo = jnp.where(diag & whole, corner, empty_lo)
         clause_hi = jnp.where(diag & whole, corner, empty_hi)
-        lo = jnp.concatenate([free_lo, stop_lo, clause_lo, zero[:1]])
-        hi = jnp.concatenate([free_hi, stop_hi, clause_hi, zero[:1]])
+        lo = jnp.concatenate([free_lo, stop_lo, clause_lo, own])
+        hi = jnp.concatenate([free_hi, stop_hi, clause_hi, own])
         return jnp.asarray(sign, jnp.int32), lo, hi
 
-    def conditions(offset, d):  # bool[25, M]
-        sign, lo, hi = ranges(d)
+    def conditions(offset, d, corner):  # bool[25, M]
+        sign, lo, hi = ranges(d, corner)
         t = offset[None, :] * sign[:, None]
         return (t >= lo[:, None]) & (t <= hi[:, None])
 
-    row_ok = conditions(orow, dr)
-    col_words = bits.pack_columns(conditions(ocol, dc))  # u32[25, W]
+    row_ok = conditions(orow, dr, top)
+    col_words = bits.pack_columns(conditions(ocol, dc, left))  # u32[25, W]
     facts = [bits.zeros(size) for _ in range(3)]  # free, stop, clause
     for i in range(3 * NUM_MOVES + 1):
         kind, k = (i // NUM_MOVES, i % NUM_MOVES) if i < 3 * NUM_MOVES else (0, None)
