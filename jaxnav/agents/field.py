@@ -53,8 +53,8 @@ replaced). An optimization barrier keeps XLA from hoisting eight unpacked masks 
 slot for every sweep to read). The minimum is a compare and select: XLA's ``min`` propagates NaN and orders -0 below
 +0, several instructions a lane on x86, and a field holds neither (sources are octile distances from +0, edges add
 positive costs, forgotten or unreachable slots are +inf), so the two agree bit for bit. The first sweep runs outside
-the loop, so the reset of forgotten slots fuses into its read; ``bound`` reads only the window's border lines and
-the goal's projection, the only slots a finite source can hold.
+the loop, so the reset of forgotten slots fuses into its read (except with two sweeps: see :func:`relax`); ``bound``
+reads only the window's border lines and the goal's projection, the only slots a finite source can hold.
 
 :func:`neighbour_distances` (cost to each neighbour plus its field value, inf for a known-illegal move) are
 the agent's extra inputs; :func:`field_move` (the lowest ``k`` within :data:`TIE` of their minimum) is the
@@ -182,13 +182,15 @@ def cost_map(cfg: WindowConfig, state: WindowState, theta):
 def _sweep_fn(cfg: WindowConfig, state: WindowState, theta=None, weight=None):
     """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges, sources and cost map fixed
     (implementation notes: module docstring)."""
-    edges = jax.lax.optimization_barrier(edge_words(state))  # u32[8 M, W]: a plane a move, computed once
+    with jax.named_scope("window.edges"):  # the scopes name the kernels in a profile (benchmarks/profile.py)
+        edges = jax.lax.optimization_barrier(edge_words(state))  # u32[8 M, W]: a plane a move, computed once
     column = bits.column_bits(cfg.size)  # u32[1, M]: each slot column's bit in its word
-    src = sources(cfg, state)
     theta = cost_theta(cfg, theta)
     priced = theta is not None or weight is not None
-    span = jnp.float32(SQRT2 * cfg.size * cfg.size) * (jnp.float32(W_MAX) if priced else 1.0)
-    bound = _largest_finite_source(cfg, state, src) + span
+    with jax.named_scope("field.sources"):
+        src = sources(cfg, state)
+        span = jnp.float32(SQRT2 * cfg.size * cfg.size) * (jnp.float32(W_MAX) if priced else 1.0)
+        bound = _largest_finite_source(cfg, state, src) + span
     if weight is None and theta is not None:
         weight = cost_map(cfg, state, theta)
 
@@ -220,9 +222,14 @@ def relax(cfg: WindowConfig, state: WindowState, sweeps: int | None = None, thet
     if count == 0:
         return state
     sweep = _sweep_fn(cfg, state, theta, weight)
-    # the first sweep outside the loop: XLA fuses the field's reset of forgotten slots (:func:`sense`) into its read
-    # instead of writing the reset field out as the loop's input
-    return state._replace(field=jax.lax.fori_loop(1, count, lambda _, d: sweep(d), sweep(state.field)))
+    # The first sweep outside the loop: XLA fuses the field's reset of forgotten slots (:func:`sense`) into its read
+    # instead of writing the reset field out as the loop's input. Not for two sweeps: a loop of one trip is inlined,
+    # and XLA then fuses the first sweep into the second one's row copy (a concatenation, emitted element by element
+    # and recomputing the first sweep at each read): 2.5x the time of two sweeps in a loop (benchmarks/README.md).
+    first = 0 if count == 2 else 1
+    with jax.named_scope("field.sweeps"):
+        start = state.field if first == 0 else sweep(state.field)
+        return state._replace(field=jax.lax.fori_loop(first, count, lambda _, d: sweep(d), start))
 
 
 def converge(cfg: WindowConfig, state: WindowState, max_sweeps: int | None = None, theta=None) -> WindowState:
@@ -264,25 +271,28 @@ def neighbour_open(state: WindowState):
     """bool[8]: for each move ``k`` from the agent's cell, whether the window does not know it illegal (at the agent's
     own cell exactly ``ranges > 0``: the cell was just sensed)."""
     m = state.field.shape[0]
-    near = jnp.mod(state.centre[:, None] + jnp.arange(-2, 3, dtype=jnp.int32)[None, :], m)  # i32[2, 5]
-    blocked, free, clause = bits.bits_at(  # bool[3, 5, 5] around the agent, one gather
-        state.known, near[0], near[1], m)[jnp.asarray([BLOCKED_PLANE, FREE_PLANE, CLAUSE_PLANE])]
-    return jnp.stack(move_open(lambda a, b: blocked[2 + a, 2 + b], lambda a, b: free[2 + a, 2 + b],
-                               lambda a, b: clause[2 + a, 2 + b]))
+    with jax.named_scope("field.move"):
+        near = jnp.mod(state.centre[:, None] + jnp.arange(-2, 3, dtype=jnp.int32)[None, :], m)  # i32[2, 5]
+        blocked, free, clause = bits.bits_at(  # bool[3, 5, 5] around the agent, one gather
+            state.known, near[0], near[1], m)[jnp.asarray([BLOCKED_PLANE, FREE_PLANE, CLAUSE_PLANE])]
+        return jnp.stack(move_open(lambda a, b: blocked[2 + a, 2 + b], lambda a, b: free[2 + a, 2 + b],
+                                   lambda a, b: clause[2 + a, 2 + b]))
 
 
 def _distances(state: WindowState, open_):
     """f32[8]: ``cost_k`` plus the field at each neighbour, inf where ``open_`` (bool[8]) is False."""
     m = state.field.shape[0]
-    ends = state.field[jnp.mod(state.centre[0] + DROW, m), jnp.mod(state.centre[1] + DCOL, m)]  # f32[8]
-    return jnp.where(open_, jnp.asarray(_COST) + ends, jnp.inf)
+    with jax.named_scope("field.move"):
+        ends = state.field[jnp.mod(state.centre[0] + DROW, m), jnp.mod(state.centre[1] + DCOL, m)]  # f32[8]
+        return jnp.where(open_, jnp.asarray(_COST) + ends, jnp.inf)
 
 
 def _move(dist, open_):
     """i32[]: :func:`field_move` from the neighbour distances and the open moves."""
-    best = jnp.min(dist)
-    candidates = jnp.where(jnp.isfinite(best), dist <= best + jnp.float32(TIE), open_)
-    return jnp.argmax(candidates).astype(jnp.int32)
+    with jax.named_scope("field.move"):
+        best = jnp.min(dist)
+        candidates = jnp.where(jnp.isfinite(best), dist <= best + jnp.float32(TIE), open_)
+        return jnp.argmax(candidates).astype(jnp.int32)
 
 
 def neighbour_distances(state: WindowState):

@@ -358,15 +358,16 @@ def sense(cfg: WindowConfig, state: WindowState, obs) -> WindowState:
     """The window after the observation ``obs`` (f32[11], raw): recentred on the agent (forgetting what left),
     the observation's facts added, the clause deduction closed. The field is only reset where slots were
     forgotten (:func:`jaxnav.agents.field.relax` repairs it). One agent; vmap it."""
-    centre = offset_from_obs(obs)
-    state = shift(state, centre)
-    fresh = observation_facts(cfg.size, centre, ray_steps(obs))
-    # knowledge.py's max(old, new): BLOCKED over FREE over UNKNOWN
-    blocked = state.blocked_bits | bits.plane(fresh, BLOCKED_PLANE, cfg.size)
-    free = (state.free_bits | bits.plane(fresh, FREE_PLANE, cfg.size)) & bits.invert(blocked)
-    known = bits.planes(free, blocked, state.clause_bits | bits.plane(fresh, CLAUSE_PLANE, cfg.size))
-    # materialised once: XLA would otherwise compute the planes again for each consumer's layout
-    return state._replace(known=jax.lax.optimization_barrier(deduce(known)))
+    with jax.named_scope("window.sense"):  # names the kernels in a profile (benchmarks/profile.py)
+        centre = offset_from_obs(obs)
+        state = shift(state, centre)
+        fresh = observation_facts(cfg.size, centre, ray_steps(obs))
+        # knowledge.py's max(old, new): BLOCKED over FREE over UNKNOWN
+        blocked = state.blocked_bits | bits.plane(fresh, BLOCKED_PLANE, cfg.size)
+        free = (state.free_bits | bits.plane(fresh, FREE_PLANE, cfg.size)) & bits.invert(blocked)
+        known = bits.planes(free, blocked, state.clause_bits | bits.plane(fresh, CLAUSE_PLANE, cfg.size))
+        # materialised once: XLA would otherwise compute the planes again for each consumer's layout
+        return state._replace(known=jax.lax.optimization_barrier(deduce(known)))
 
 
 def unrolled(state: WindowState, x=None) -> np.ndarray:

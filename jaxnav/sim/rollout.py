@@ -96,11 +96,13 @@ def broadcast_rows(tree, n: int):
 def _agent_step(policy: Policy, protocol: Protocol, params, bank: MapBank, t, state: EnvState, carry, agent_key):
     """One agent, one step ``t``: observe, ask the policy (this agent's key for this step), choose the move by the
     protocol's rule, step the environment."""
-    obs = observe_state(bank, state, protocol.range_cap)
+    with jax.named_scope("simulator"):  # the scopes name the kernels in a profile (benchmarks/profile.py)
+        obs = observe_state(bank, state, protocol.range_cap)
     carry, logits = policy.apply(params, carry, obs, jax.random.fold_in(agent_key, t))
-    legal = legal_moves(bank, state, protocol, obs)
-    action = choose_action(logits, legal, protocol.move_rule)
-    return step(bank, state, action, protocol, legal), carry
+    with jax.named_scope("simulator"):
+        legal = legal_moves(bank, state, protocol, obs)
+        action = choose_action(logits, legal, protocol.move_rule)
+        return step(bank, state, action, protocol, legal), carry
 
 
 def agent_keys(key, rows):
