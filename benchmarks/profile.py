@@ -75,12 +75,18 @@ def kernel_parts(hlo_text: str) -> dict[str, str]:
     return parts
 
 
-def kernel_times(trace_dir: str) -> tuple[dict[str, float], dict[str, int]]:
-    """``({kernel: total us}, {kernel: calls})`` of the XLA kernels in the trace under ``trace_dir``."""
+def _xprof():
+    """xprof's trace converter, or a one-line error (checked before any work)."""
     try:
         from xprof.convert import raw_to_tool_data
     except ImportError as e:
         raise JaxnavError("benchmarks/profile.py reads the trace with xprof: pip install xprof") from e
+    return raw_to_tool_data
+
+
+def kernel_times(trace_dir: str) -> tuple[dict[str, float], dict[str, int]]:
+    """``({kernel: total us}, {kernel: calls})`` of the XLA kernels in the trace under ``trace_dir``."""
+    raw_to_tool_data = _xprof()
     files = [str(p) for p in Path(trace_dir).rglob("*.xplane.pb")]
     if not files:
         raise JaxnavError(f"{trace_dir}: no trace was written")
@@ -139,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     window = W.WindowConfig(size=args.size, sweeps=args.sweeps).validate()
+    _xprof()
     pairs, source = load_problems(args.folder, args.scenarios, args.seed)
     bank, batch = pack(pairs, astar_steps=[np.zeros(len(s), np.int32) for _, s in pairs])
     protocol = Protocol.strict(name="bench", budget_steps=args.steps)
