@@ -182,7 +182,7 @@ def cost_map(cfg: WindowConfig, state: WindowState, theta):
 def _sweep_fn(cfg: WindowConfig, state: WindowState, theta=None, weight=None):
     """The Bellman operator of this window (``D f32[M, M] -> D'``), its edges, sources and cost map fixed
     (implementation notes: module docstring)."""
-    with jax.named_scope("window.edges"):  # the scopes name the kernels in a profile (benchmarks/profile.py)
+    with jax.named_scope("window.edges"):  # the scopes name the kernels in a profile (benchmarks/kernel_profile.py)
         edges = jax.lax.optimization_barrier(edge_words(state))  # u32[8 M, W]: a plane a move, computed once
     column = bits.column_bits(cfg.size)  # u32[1, M]: each slot column's bit in its word
     theta = cost_theta(cfg, theta)
@@ -225,7 +225,8 @@ def relax(cfg: WindowConfig, state: WindowState, sweeps: int | None = None, thet
     # The first sweep outside the loop: XLA fuses the field's reset of forgotten slots (:func:`sense`) into its read
     # instead of writing the reset field out as the loop's input. Not for two sweeps: a loop of one trip is inlined,
     # and XLA then fuses the first sweep into the second one's row copy (a concatenation, emitted element by element
-    # and recomputing the first sweep at each read): 2.5x the time of two sweeps in a loop (benchmarks/README.md).
+    # and recomputing the first sweep at each read): 1.3-2.5x the time of two sweeps in a loop for one agent
+    # (benchmarks/README.md).
     first = 0 if count == 2 else 1
     with jax.named_scope("field.sweeps"):
         start = state.field if first == 0 else sweep(state.field)

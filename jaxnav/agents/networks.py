@@ -196,11 +196,12 @@ def step_network(cfg: ModelConfig, params, net_carry, obs):
 
 def _plan_step(cfg: ModelConfig, params, carry, x):
     """``(net carry, logits)``: the layers of :func:`layer_plan` on the network input ``x``, one step."""
-    with jax.named_scope("network"):  # names the kernels in a profile (benchmarks/profile.py)
+    with jax.named_scope("network"):  # names the kernels in a profile (benchmarks/kernel_profile.py)
         return _plan_layers(cfg, params, carry, x)
 
 
 def _plan_layers(cfg: ModelConfig, params, carry, x):
+    """:func:`_plan_step` inside its name scope."""
     act = _act(cfg.activation)
     new_carry = []
     inp = x

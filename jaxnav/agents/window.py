@@ -358,7 +358,7 @@ def sense(cfg: WindowConfig, state: WindowState, obs) -> WindowState:
     """The window after the observation ``obs`` (f32[11], raw): recentred on the agent (forgetting what left),
     the observation's facts added, the clause deduction closed. The field is only reset where slots were
     forgotten (:func:`jaxnav.agents.field.relax` repairs it). One agent; vmap it."""
-    with jax.named_scope("window.sense"):  # names the kernels in a profile (benchmarks/profile.py)
+    with jax.named_scope("window.sense"):  # names the kernels in a profile (benchmarks/kernel_profile.py)
         centre = offset_from_obs(obs)
         state = shift(state, centre)
         fresh = observation_facts(cfg.size, centre, ray_steps(obs))

@@ -96,7 +96,7 @@ def broadcast_rows(tree, n: int):
 def _agent_step(policy: Policy, protocol: Protocol, params, bank: MapBank, t, state: EnvState, carry, agent_key):
     """One agent, one step ``t``: observe, ask the policy (this agent's key for this step), choose the move by the
     protocol's rule, step the environment."""
-    with jax.named_scope("simulator"):  # the scopes name the kernels in a profile (benchmarks/profile.py)
+    with jax.named_scope("simulator"):  # the scopes name the kernels in a profile (benchmarks/kernel_profile.py)
         obs = observe_state(bank, state, protocol.range_cap)
     carry, logits = policy.apply(params, carry, obs, jax.random.fold_in(agent_key, t))
     with jax.named_scope("simulator"):

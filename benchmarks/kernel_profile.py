@@ -1,8 +1,8 @@
 """Where the planner agent's time goes: a per-kernel profile of its streamed rollout, beside the paper LSTM's.
 
-    python benchmarks/profile.py [--folder ../shared/movingai/dao] [--scenarios 2048] [--steps 128] [--slots 64]
-                                 [--size 32] [--sweeps 4] [--hidden 11] [--prior 4.0] [--top 12] [--trace DIR]
-                                 [--json]
+    python benchmarks/kernel_profile.py [--folder ../shared/movingai/dao] [--scenarios 2048] [--steps 128]
+                                        [--slots 64] [--size 32] [--sweeps 4] [--hidden 11] [--prior 4.0]
+                                        [--top 12] [--trace DIR] [--json]
 
 Each policy (the paper LSTM, the baseline; the planner agent of ``--hidden`` cells on a ``--size`` window with
 ``--sweeps`` sweeps, random weights) is rolled out as ``benchmarks/planner.py`` does (``--scenarios`` Dragon Age
@@ -80,7 +80,7 @@ def _xprof():
     try:
         from xprof.convert import raw_to_tool_data
     except ImportError as e:
-        raise JaxnavError("benchmarks/profile.py reads the trace with xprof: pip install xprof") from e
+        raise JaxnavError("benchmarks/kernel_profile.py reads the trace with xprof: pip install xprof") from e
     return raw_to_tool_data
 
 

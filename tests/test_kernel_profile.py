@@ -1,5 +1,5 @@
-"""benchmarks/profile.py's kernel attribution: each XLA kernel of a compiled program gets the agent part of the JAX
-name scope it was traced in (loops and other containers left out), on a small program compiled here."""
+"""benchmarks/kernel_profile.py's kernel attribution: each XLA kernel of a compiled program gets the agent part of
+the JAX name scope it was traced in (loops and other containers left out), on a small program compiled here."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 def profile():
     sys.path.insert(0, str(BENCHMARKS))
     try:
-        spec = importlib.util.spec_from_file_location("bench_profile", BENCHMARKS / "profile.py")
+        spec = importlib.util.spec_from_file_location("bench_kernel_profile", BENCHMARKS / "kernel_profile.py")
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         yield module
