@@ -100,7 +100,8 @@ def kernel_times(trace_dir: str) -> tuple[dict[str, float], dict[str, int]]:
     return total, calls
 
 
-def profile_one(label: str, policy, params, bank, batch, protocol, slots: int, trace_dir: str) -> dict:
+def profile_one(label: str, folder: str, policy, params, bank, batch, protocol, slots: int) -> dict:
+    """One policy's streamed rollout: timed untraced, then traced into ``folder``; its kernels by part."""
     compiled, args = lower_rollout(policy, params, bank, batch, protocol, loop="stream", slots=slots)
     parts = kernel_parts(compiled.as_text())
     out = jax.block_until_ready(compiled(*args))  # warm
@@ -108,7 +109,6 @@ def profile_one(label: str, policy, params, bank, batch, protocol, slots: int, t
     t0 = time.perf_counter()
     jax.block_until_ready(compiled(*args))
     untraced = time.perf_counter() - t0
-    folder = os.path.join(trace_dir, label)
     jax.profiler.start_trace(folder)
     t0 = time.perf_counter()
     jax.block_until_ready(compiled(*args))
@@ -153,17 +153,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"profile: {source}: {len(batch)} scenarios, {args.steps} steps, stream-{args.slots}, one device "
           f"({device.device_kind}, {platform.processor() or platform.machine()}), load average "
           f"{os.getloadavg()[0]:.1f}", flush=True)
-    configs = [("paper lstm", ModelConfig(kind="lstm")),
-               (f"planner agent M={args.size} K={args.sweeps}",
+    configs = [("paper lstm", "paper-lstm", ModelConfig(kind="lstm")),
+               (f"planner agent M={args.size} K={args.sweeps}", "planner-agent",
                 ModelConfig(kind="planner-lstm", hidden=args.hidden, field_prior=args.prior, window=window))]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         trace_dir = str(args.trace) if args.trace else tmp
-        for label, cfg in configs:
+        for label, folder, cfg in configs:
             policy, params = make_policy(cfg), init_params(cfg, jax.random.key(args.seed))
-            row = profile_one(label.split(" M=")[0].replace(" ", "-"), policy, params, bank, batch, protocol,
-                              args.slots, trace_dir)
-            row["label"] = label
+            row = profile_one(label, os.path.join(trace_dir, folder), policy, params, bank, batch, protocol,
+                              args.slots)
             rows.append(row)
             print(f"  {label}: {row['agent_steps']:,} agent-steps, {row['untraced_us_per_step']:.2f} us an agent-step "
                   f"untraced ({row['untraced_s']:.3f} s), traced {row['traced_s']:.3f} s ({row['kernel_s']:.3f} s "

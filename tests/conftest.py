@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import atexit
+import contextlib
+import importlib.util
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -49,6 +52,21 @@ def xla_env(env: dict, devices: int | None = None) -> dict:
     is given, that many host devices (else XLA's default of one)."""
     count = "" if devices is None else f" --xla_force_host_platform_device_count={devices}"
     return {**env, "XLA_FLAGS": _OPT_FLAG + count}
+
+
+@contextlib.contextmanager
+def benchmark_module(filename: str):
+    """``benchmarks/<filename>`` loaded as a module, its folder on ``sys.path`` meanwhile (as when it runs as a
+    script: its sibling imports resolve)."""
+    folder = REPO / "benchmarks"
+    sys.path.insert(0, str(folder))
+    try:
+        spec = importlib.util.spec_from_file_location(f"bench_{Path(filename).stem}", folder / filename)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.path.remove(str(folder))
 
 
 def movingai_root() -> Path:

@@ -196,31 +196,26 @@ def step_network(cfg: ModelConfig, params, net_carry, obs):
 
 def _plan_step(cfg: ModelConfig, params, carry, x):
     """``(net carry, logits)``: the layers of :func:`layer_plan` on the network input ``x``, one step."""
-    with jax.named_scope("network"):  # names the kernels in a profile (benchmarks/kernel_profile.py)
-        return _plan_layers(cfg, params, carry, x)
-
-
-def _plan_layers(cfg: ModelConfig, params, carry, x):
-    """:func:`_plan_step` inside its name scope."""
     act = _act(cfg.activation)
     new_carry = []
     inp = x
-    for layer in layer_plan(cfg):
-        p = params[layer.name]
-        if layer.kind == "prior":
-            x = x - p * inp[..., -layer.width:]
-        elif layer.kind == "lstm":
-            c, h = carry[len(new_carry)]
-            w_in, w_h, bias = packed_lstm(p)
-            c, h = lstm_update(x @ w_in + h @ w_h + bias, c, layer.width)
-            new_carry.append((c, h))
-            x = h
-        elif layer.kind == "gru":
-            x = _gru_update(p, x, carry[len(new_carry)])
-            new_carry.append(x)
-        else:
-            x = _dense_seq(p, x)
-            x = act(x) if layer.activate else x
+    with jax.named_scope("network"):  # names the kernels in a profile (benchmarks/kernel_profile.py)
+        for layer in layer_plan(cfg):
+            p = params[layer.name]
+            if layer.kind == "prior":
+                x = x - p * inp[..., -layer.width:]
+            elif layer.kind == "lstm":
+                c, h = carry[len(new_carry)]
+                w_in, w_h, bias = packed_lstm(p)
+                c, h = lstm_update(x @ w_in + h @ w_h + bias, c, layer.width)
+                new_carry.append((c, h))
+                x = h
+            elif layer.kind == "gru":
+                x = _gru_update(p, x, carry[len(new_carry)])
+                new_carry.append(x)
+            else:
+                x = _dense_seq(p, x)
+                x = act(x) if layer.activate else x
     return tuple(new_carry), x
 
 
