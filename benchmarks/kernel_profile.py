@@ -146,6 +146,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     window = W.WindowConfig(size=args.size, sweeps=args.sweeps).validate()
     _xprof()
+    if args.trace is not None:  # a folder the traces can go to, before any work
+        try:
+            args.trace.mkdir(parents=True, exist_ok=True)
+            tempfile.TemporaryFile(dir=args.trace).close()
+        except OSError as e:
+            raise JaxnavError(f"--trace {args.trace}: cannot write there ({e.strerror or e})") from e
     pairs, source = load_problems(args.folder, args.scenarios, args.seed)
     bank, batch = pack(pairs, astar_steps=[np.zeros(len(s), np.int32) for _, s in pairs])
     protocol = Protocol.strict(name="bench", budget_steps=args.steps)
